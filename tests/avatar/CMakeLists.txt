@@ -1,0 +1,1 @@
+facestream_test(avatar_test SOURCES expression_fitter_test.cpp LIBS facestream_avatar opencv_calib3d)

@@ -1,0 +1,692 @@
+// Expression-and-pose fitting on a synthetic blendshape face with known truth.
+//
+// The synthetic model: 68 landmarks in the iBUG-68 layout (jaw, brows, nose,
+// eyes, lips) on the front of a face-sized ellipsoid (15 × 20 × 18 cm), and
+// up to 53 shapes. The first few imitate ARKit shapes (jawOpen moves chin and
+// lower lip ~10 mm, eyeBlink moves two eyelid landmarks 4 mm, mouthSmile a
+// mouth corner 6 mm, ...); the rest are random local displacement fields
+// around a random landmark (2–8 mm, Gaussian fall-off, zero beyond it), so,
+// like real ARKit shapes, most of them move only a few landmarks.
+#include "facestream/avatar/expression_fitter.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <limits>
+#include <random>
+
+#include <glm/geometric.hpp>
+#include <glm/matrix.hpp>
+#include <opencv2/calib3d.hpp>
+
+#include <gtest/gtest.h>
+
+#include "test_support.h"
+
+namespace facestream {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+constexpr double kDeg = kPi / 180.0;
+
+glm::dmat3 axis_angle(const glm::dvec3& axis, double angle) {
+  const glm::dvec3 a = glm::normalize(axis);
+  const double c = std::cos(angle), s = std::sin(angle), C = 1 - c;
+  glm::dmat3 m;  // column-major: m[col][row]
+  m[0] = {c + a.x * a.x * C, a.y * a.x * C + a.z * s, a.z * a.x * C - a.y * s};
+  m[1] = {a.x * a.y * C - a.z * s, c + a.y * a.y * C, a.z * a.y * C + a.x * s};
+  m[2] = {a.x * a.z * C + a.y * s, a.y * a.z * C - a.x * s, c + a.z * a.z * C};
+  return m;
+}
+
+/// Angle between two rotations, degrees.
+double rotation_error_deg(const glm::dmat3& a, const glm::dmat3& b) {
+  const glm::dmat3 d = a * glm::transpose(b);
+  return std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) / kDeg;
+}
+
+/// Yaw, pitch, roll (degrees) about the model's y, x, z axes.
+glm::dmat3 head_rotation(double yaw_deg, double pitch_deg, double roll_deg) {
+  return axis_angle({0, 1, 0}, yaw_deg * kDeg) * axis_angle({1, 0, 0}, pitch_deg * kDeg) *
+         axis_angle({0, 0, 1}, roll_deg * kDeg);
+}
+
+// Model frame: x to the face's left (image right), y up, z out of the face.
+LandmarkBlendshapeModel synthetic_model(int shape_count, unsigned seed) {
+  std::mt19937 rng(seed);
+  std::normal_distribution<double> jitter(0.0, 0.001);
+  std::vector<glm::dvec2> front;  // (x, y) on the face plane, metres
+  const auto arc = [&](int n, double cx, double cy, double rx, double ry, double a0, double a1) {
+    for (int i = 0; i < n; ++i) {
+      const double a = a0 + (a1 - a0) * i / std::max(n - 1, 1);
+      front.emplace_back(cx + rx * std::cos(a), cy + ry * std::sin(a));
+    }
+  };
+  const auto ring = [&](int n, double cx, double cy, double rx, double ry) {
+    for (int i = 0; i < n; ++i) {
+      const double a = kPi + 2 * kPi * i / n;  // start at the outer-left corner, go over the top
+      front.emplace_back(cx + rx * std::cos(a), cy - ry * std::sin(a));
+    }
+  };
+  arc(17, 0, 0.01, 0.068, 0.095, kPi, 2 * kPi);   // 0–16 jaw: ear to ear under the chin
+  arc(5, -0.037, 0.04, 0.025, 0.008, kPi, 0);     // 17–21 right brow
+  arc(5, 0.037, 0.04, 0.025, 0.008, kPi, 0);      // 22–26 left brow
+  for (int i = 0; i < 4; ++i) front.emplace_back(0, 0.025 - 0.012 * i);  // 27–30 nose bridge
+  for (int i = 0; i < 5; ++i) front.emplace_back(-0.016 + 0.008 * i, -0.02);  // 31–35 nostrils
+  ring(6, -0.032, 0.022, 0.013, 0.005);  // 36–41 right eye
+  ring(6, 0.032, 0.022, 0.013, 0.005);   // 42–47 left eye
+  ring(12, 0, -0.048, 0.026, 0.012);     // 48–59 outer lips
+  ring(8, 0, -0.048, 0.018, 0.005);      // 60–67 inner lips
+  EXPECT_EQ(front.size(), 68u);
+
+  LandmarkBlendshapeModel m;
+  for (std::size_t l = 0; l < front.size(); ++l) {
+    const double x = front[l].x + jitter(rng), y = front[l].y + jitter(rng);
+    const double u = x / 0.075, v = y / 0.1;
+    double z = 0.09 * std::sqrt(std::max(1.0 - u * u - v * v, 0.05));
+    if (l >= 27 && l <= 35) z += l == 30 ? 0.025 : 0.012;  // the nose sticks out
+    m.neutral.emplace_back(x, y, z);
+  }
+  const std::size_t L = m.neutral.size();
+  const auto add = [&](std::string name, std::vector<std::pair<int, glm::dvec3>> moves) {
+    std::vector<glm::dvec3> d(L, glm::dvec3(0.0));
+    for (auto [l, offset] : moves) d[l] = offset;
+    m.names.push_back(std::move(name));
+    m.deltas.push_back(std::move(d));
+  };
+  const double mm = 0.001;
+  std::vector<std::pair<int, glm::dvec3>> jaw;
+  for (int l = 3; l <= 13; ++l) jaw.push_back({l, {0, -20 * mm * (1 - std::abs(l - 8) / 6.0), -4 * mm}});
+  for (int l : {55, 56, 57, 58, 59, 65, 66, 67}) jaw.push_back({l, {0, -15 * mm, -2 * mm}});
+  add("jawOpen", jaw);
+  add("eyeBlinkRight", {{37, {0, -8 * mm, 1 * mm}}, {38, {0, -8 * mm, 1 * mm}}, {41, {0, 1 * mm, 0}}, {40, {0, 1 * mm, 0}}});
+  add("eyeBlinkLeft", {{43, {0, -8 * mm, 1 * mm}}, {44, {0, -8 * mm, 1 * mm}}, {47, {0, 1 * mm, 0}}, {46, {0, 1 * mm, 0}}});
+  add("mouthSmileRight", {{48, {-7 * mm, 7 * mm, -2 * mm}}, {60, {-5 * mm, 5 * mm, -2 * mm}}, {49, {-2 * mm, 3 * mm, 0}}, {59, {-2 * mm, 3 * mm, 0}}});
+  add("mouthSmileLeft", {{54, {7 * mm, 7 * mm, -2 * mm}}, {64, {5 * mm, 5 * mm, -2 * mm}}, {53, {2 * mm, 3 * mm, 0}}, {55, {2 * mm, 3 * mm, 0}}});
+  add("browInnerUp", {{21, {0, 8 * mm, 0}}, {22, {0, 8 * mm, 0}}, {20, {0, 5 * mm, 0}}, {23, {0, 5 * mm, 0}}});
+  add("browOuterUpRight", {{17, {0, 8 * mm, 0}}, {18, {0, 6 * mm, 0}}, {19, {0, 3 * mm, 0}}});
+  add("browOuterUpLeft", {{26, {0, 8 * mm, 0}}, {25, {0, 6 * mm, 0}}, {24, {0, 3 * mm, 0}}});
+  std::vector<std::pair<int, glm::dvec3>> pucker;
+  for (int l = 48; l <= 59; ++l)
+    pucker.push_back({l, {-0.3 * (m.neutral[l].x), -0.3 * (m.neutral[l].y + 0.048), 8 * mm}});
+  add("mouthPucker", pucker);
+
+  // Random local shapes, each centred on a different landmark (a shuffled
+  // order), so no two of them are near-copies of each other.
+  std::vector<int> centres(L);
+  for (std::size_t l = 0; l < L; ++l) centres[l] = static_cast<int>(l);
+  std::shuffle(centres.begin(), centres.end(), rng);
+  std::uniform_real_distribution<double> uniform(0.0, 1.0);
+  std::normal_distribution<double> normal(0.0, 1.0);
+  for (std::size_t i = 0; static_cast<int>(m.deltas.size()) < shape_count; ++i) {
+    const glm::dvec3 c = m.neutral[centres[i % L]];
+    const double radius = 0.006 + 0.012 * uniform(rng);
+    const double magnitude = (4 + 8 * uniform(rng)) * mm;
+    // Mostly in the face plane, as expressions are; a little depth.
+    const glm::dvec3 dir = glm::normalize(glm::dvec3(normal(rng), normal(rng), 0.3 * normal(rng)));
+    std::vector<std::pair<int, glm::dvec3>> moves;
+    for (std::size_t l = 0; l < L; ++l) {
+      const double dist = glm::length(m.neutral[l] - c);
+      if (dist > 2 * radius) continue;
+      const double falloff = std::exp(-0.5 * (dist / radius) * (dist / radius));
+      moves.push_back({static_cast<int>(l), magnitude * falloff * dir});
+    }
+    add("random" + std::to_string(m.deltas.size()), moves);
+  }
+  return m;
+}
+
+/// True weights: about a quarter exactly 0, a tenth exactly 1, the rest uniform.
+std::vector<float> random_weights(std::size_t k, std::mt19937& rng) {
+  std::uniform_real_distribution<float> u(0.0f, 1.0f);
+  std::vector<float> w(k);
+  for (auto& x : w) {
+    const float pick = u(rng);
+    x = pick < 0.25f ? 0.0f : pick < 0.35f ? 1.0f : u(rng);
+  }
+  return w;
+}
+
+struct Pose {
+  glm::dmat3 R;
+  glm::dvec3 t;
+};
+
+Landmarks3d observe_3d(const LandmarkBlendshapeModel& m, const std::vector<float>& w, const Pose& pose,
+                       double noise_m, std::mt19937& rng) {
+  std::normal_distribution<double> noise(0.0, noise_m);
+  Landmarks3d obs;
+  for (const glm::dvec3& x : m.landmarks(w)) {
+    const glm::dvec3 n = noise_m > 0 ? glm::dvec3(noise(rng), noise(rng), noise(rng)) : glm::dvec3(0.0);
+    obs.points.push_back(pose.R * x + pose.t + n);
+  }
+  return obs;
+}
+
+/// A 1280×720 webcam (f = 1000 px, mild lens distortion) somewhere in the
+/// world, and head poses 0.55 m in front of it, facing it, turned by
+/// yaw/pitch/roll: the face spans ~270 px, 1 mm on the face ≈ 1.8 px.
+struct MonoRig {
+  MonoCamera camera;
+  MonoRig() {
+    camera.K = cv::Matx33d(1000, 0, 642, 0, 1001, 358, 0, 0, 1);
+    camera.distortion = {-0.12, 0.06, 0.0008, -0.0005, 0.0};
+    camera.R = axis_angle({0.2, 1, 0.1}, 25 * kDeg);
+    camera.t = {0.05, -0.1, 0.3};
+  }
+  Pose head(double yaw, double pitch, double roll, glm::dvec3 in_camera = {0.01, -0.015, 0.55}) const {
+    // R_x(π) turns the model's +z (out of the face) to the camera's −z and its +y (up) to image up.
+    const glm::dmat3 in_camera_R = axis_angle({1, 0, 0}, kPi) * head_rotation(yaw, pitch, roll);
+    return {glm::transpose(camera.R) * in_camera_R, glm::transpose(camera.R) * (in_camera - camera.t)};
+  }
+};
+
+/// The mean absolute weight error an unbiased estimator without bounds or
+/// regularisation cannot beat on average: the Cramér–Rao standard deviation
+/// of each w_k (pose unknown too; i.i.d. Gaussian noise `sigma` on every
+/// observed coordinate, metres or pixels), averaged over shapes, × sqrt(2/π).
+/// Jacobian by central differences. `camera` null: 3D observations.
+double cramer_rao_mean_abs_error(const LandmarkBlendshapeModel& m, const std::vector<float>& w, const Pose& pose,
+                                 const MonoCamera* camera, double sigma) {
+  const int K = static_cast<int>(w.size()), L = static_cast<int>(m.neutral.size()), n = K + 6;
+  const auto observe = [&](const std::vector<double>& theta) {
+    const glm::dvec3 rv(theta[K], theta[K + 1], theta[K + 2]);
+    const glm::dmat3 R = (glm::length(rv) > 0 ? axis_angle(rv, glm::length(rv)) : glm::dmat3(1.0)) * pose.R;
+    const glm::dvec3 t = pose.t + glm::dvec3(theta[K + 3], theta[K + 4], theta[K + 5]);
+    std::vector<double> out;
+    for (int l = 0; l < L; ++l) {
+      glm::dvec3 x = m.neutral[l];
+      for (int k = 0; k < K; ++k) x += theta[k] * m.deltas[k][l];
+      const glm::dvec3 xw = R * x + t;
+      if (camera == nullptr) {
+        out.insert(out.end(), {xw.x, xw.y, xw.z});
+      } else {
+        const glm::dvec2 uv = *project(*camera, xw);
+        out.insert(out.end(), {uv.x, uv.y});
+      }
+    }
+    return out;
+  };
+  std::vector<double> theta(n, 0.0);
+  for (int k = 0; k < K; ++k) theta[k] = w[k];
+  const double h = 1e-6;
+  std::vector<std::vector<double>> columns;
+  for (int j = 0; j < n; ++j) {
+    std::vector<double> plus = theta, minus = theta;
+    plus[j] += h;
+    minus[j] -= h;
+    const auto a = observe(plus), b = observe(minus);
+    std::vector<double> col(a.size());
+    for (std::size_t i = 0; i < a.size(); ++i) col[i] = (a[i] - b[i]) / (2 * h);
+    columns.push_back(std::move(col));
+  }
+  cv::Mat fisher(n, n, CV_64F);
+  for (int i = 0; i < n; ++i)
+    for (int j = 0; j < n; ++j) {
+      double s = 0;
+      for (std::size_t r = 0; r < columns[i].size(); ++r) s += columns[i][r] * columns[j][r];
+      fisher.at<double>(i, j) = s / (sigma * sigma);
+    }
+  const cv::Mat covariance = fisher.inv(cv::DECOMP_SVD);
+  double mean_sd = 0;
+  for (int k = 0; k < K; ++k) mean_sd += std::sqrt(covariance.at<double>(k, k)) / K;
+  return mean_sd * std::sqrt(2 / kPi);
+}
+
+Landmarks2d observe_2d(const LandmarkBlendshapeModel& m, const std::vector<float>& w, const Pose& pose,
+                       const MonoCamera& camera, double noise_px, std::mt19937& rng) {
+  std::normal_distribution<double> noise(0.0, noise_px);
+  Landmarks2d obs;
+  for (const glm::dvec3& x : m.landmarks(w)) {
+    const auto uv = project(camera, pose.R * x + pose.t);
+    EXPECT_TRUE(uv.has_value());
+    obs.pixels.push_back(*uv + (noise_px > 0 ? glm::dvec2(noise(rng), noise(rng)) : glm::dvec2(0.0)));
+  }
+  return obs;
+}
+
+/// Largest image motion (pixels) of any landmark when shape k goes 0 → 1 at
+/// `pose` with the other weights at `w`: a shape is observable in one view
+/// when this is well above the pixel noise.
+double shape_image_motion(const LandmarkBlendshapeModel& m, std::size_t k, const std::vector<float>& w, const Pose& pose,
+                          const MonoCamera& camera) {
+  std::vector<float> w0 = w, w1 = w;
+  w0[k] = 0;
+  w1[k] = 1;
+  const auto x0 = m.landmarks(w0), x1 = m.landmarks(w1);
+  double motion = 0;
+  for (std::size_t l = 0; l < x0.size(); ++l)
+    motion = std::max(motion, glm::length(*project(camera, pose.R * x1[l] + pose.t) - *project(camera, pose.R * x0[l] + pose.t)));
+  return motion;
+}
+
+ExpressionFitter::Config exact_config() {
+  ExpressionFitter::Config c;
+  c.regularization = 0;
+  c.temporal_smoothing = 0;
+  c.iterations = 200;
+  c.tolerance = 1e-9;
+  return c;
+}
+
+double max_abs_error(const std::vector<float>& a, const std::vector<float>& b) {
+  double e = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) e = std::max(e, std::abs(static_cast<double>(a[i]) - b[i]));
+  return e;
+}
+
+double mean_abs_error(const std::vector<float>& a, const std::vector<float>& b) {
+  double e = 0;
+  for (std::size_t i = 0; i < a.size(); ++i) e += std::abs(static_cast<double>(a[i]) - b[i]);
+  return e / static_cast<double>(a.size());
+}
+
+void expect_in_bounds(const ExpressionFit& fit) {
+  for (float w : fit.weights) {
+    EXPECT_GE(w, 0.0f);
+    EXPECT_LE(w, 1.0f);
+  }
+}
+
+// (1) Noise-free 3D landmarks with λ = λ_t = 0 determine the weights and the
+// pose exactly, including weights sitting on the bounds 0 and 1.
+TEST(ExpressionFitter, Fit3dRecoversKnownWeightsAndPoseExactly) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  std::mt19937 rng(2);
+  const std::vector<float> truth = random_weights(53, rng);
+  ASSERT_GT(std::count(truth.begin(), truth.end(), 0.0f), 0);
+  ASSERT_GT(std::count(truth.begin(), truth.end(), 1.0f), 0);
+  const Pose pose{head_rotation(25, -12, 8), {0.1, 1.6, -0.4}};
+  ExpressionFitter fitter(model, exact_config());
+  const ExpressionFit fit = fitter.fit_3d(observe_3d(model, truth, pose, 0, rng));
+  const double w_err = max_abs_error(fit.weights, truth), r_err = rotation_error_deg(fit.head_R, pose.R);
+  std::printf("3D exact: max |w error| %.2e, rotation error %.2e deg, translation error %.2e m, rms %.2e m, %d alternations\n",
+              w_err, r_err, glm::length(fit.head_t - pose.t), fit.rms_residual, fit.iterations);
+  EXPECT_TRUE(fit.converged);
+  EXPECT_LT(w_err, 1e-3);
+  EXPECT_LT(r_err, 0.01);
+  EXPECT_LT(glm::length(fit.head_t - pose.t), 1e-5);
+  EXPECT_LT(fit.rms_residual, 1e-6);
+  for (std::size_t k = 0; k < truth.size(); ++k)
+    if (truth[k] == 0.0f || truth[k] == 1.0f) {
+      EXPECT_NEAR(fit.weights[k], truth[k], 1e-3) << model.names[k];
+    }
+  expect_in_bounds(fit);
+}
+
+// (2) One camera, noise-free pixels, λ = λ_t = 0, cold start (SQPnP on the
+// neutral face): the pose comes back within 0.5°, and every shape that moves
+// some landmark by ≥ 3 px comes back within 0.02.
+TEST(ExpressionFitter, Fit2dRecoversPoseAndObservableWeights) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  const MonoRig rig;
+  std::mt19937 rng(3);
+  for (const auto& [yaw, pitch, roll] : {std::tuple{0.0, 0.0, 0.0}, std::tuple{20.0, -10.0, 5.0}, std::tuple{-30.0, 12.0, -8.0}}) {
+    const std::vector<float> truth = random_weights(53, rng);
+    const Pose pose = rig.head(yaw, pitch, roll);
+    ExpressionFitter fitter(model, exact_config());
+    const ExpressionFit fit = fitter.fit_2d(observe_2d(model, truth, pose, rig.camera, 0, rng), rig.camera);
+    double w_err = 0;
+    int observable = 0;
+    for (std::size_t k = 0; k < truth.size(); ++k) {
+      if (shape_image_motion(model, k, truth, pose, rig.camera) < 3.0) continue;
+      ++observable;
+      w_err = std::max(w_err, std::abs(static_cast<double>(fit.weights[k]) - truth[k]));
+      EXPECT_NEAR(fit.weights[k], truth[k], 0.02) << model.names[k] << " at yaw " << yaw;
+    }
+    const double r_err = rotation_error_deg(fit.head_R, pose.R);
+    std::printf("2D exact, yaw %+.0f: %d/53 observable shapes, max |w error| %.2e, rotation error %.2e deg, "
+                "translation error %.2e m, rms %.2e px, %d LM iterations\n",
+                yaw, observable, w_err, r_err, glm::length(fit.head_t - pose.t), fit.rms_residual, fit.iterations);
+    EXPECT_GT(observable, 40);
+    EXPECT_TRUE(fit.converged);
+    EXPECT_LT(r_err, 0.5);
+    EXPECT_LT(fit.rms_residual, 1e-3);
+    expect_in_bounds(fit);
+  }
+}
+
+// (3) 0.5 mm Gaussian noise on every 3D coordinate: mean absolute weight
+// error ≤ 0.05 over 20 independent frames (the default, light regularisation).
+TEST(ExpressionFitter, Fit3dWithNoiseStaysAccurate) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  std::mt19937 rng(4);
+  ExpressionFitter::Config config;
+  config.temporal_smoothing = 0;
+  ExpressionFitter fitter(model, config);
+  double mean_err = 0, max_rot = 0, bound = 0;
+  const int frames = 20;
+  for (int f = 0; f < frames; ++f) {
+    const std::vector<float> truth = random_weights(53, rng);
+    const Pose pose{head_rotation(-20 + 2.0 * f, 5, 0), {0, 0, 0.5}};
+    fitter.reset();
+    const ExpressionFit fit = fitter.fit_3d(observe_3d(model, truth, pose, 0.0005, rng));
+    mean_err += mean_abs_error(fit.weights, truth) / frames;
+    bound += cramer_rao_mean_abs_error(model, truth, pose, nullptr, 0.0005) / frames;
+    max_rot = std::max(max_rot, rotation_error_deg(fit.head_R, pose.R));
+    expect_in_bounds(fit);
+  }
+  std::printf("3D, 0.5 mm noise: mean |w error| %.4f (Cramér–Rao, unbounded: %.4f), max rotation error %.3f deg\n",
+              mean_err, bound, max_rot);
+  EXPECT_LE(mean_err, 0.05);
+  EXPECT_LT(max_rot, 1.0);
+}
+
+// (4) 0.5 px Gaussian noise in one camera: mean absolute weight error ≤ 0.05
+// over all 53 shapes, pose within 1°.
+TEST(ExpressionFitter, Fit2dWithNoiseStaysAccurate) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  const MonoRig rig;
+  std::mt19937 rng(5);
+  ExpressionFitter::Config config;
+  config.temporal_smoothing = 0;
+  ExpressionFitter fitter(model, config);
+  double mean_err = 0, max_rot = 0, bound = 0;
+  const int frames = 20;
+  for (int f = 0; f < frames; ++f) {
+    const std::vector<float> truth = random_weights(53, rng);
+    const Pose pose = rig.head(-20 + 2.0 * f, 5, 3);
+    fitter.reset();
+    const ExpressionFit fit = fitter.fit_2d(observe_2d(model, truth, pose, rig.camera, 0.5, rng), rig.camera);
+    mean_err += mean_abs_error(fit.weights, truth) / frames;
+    bound += cramer_rao_mean_abs_error(model, truth, pose, &rig.camera, 0.5) / frames;
+    max_rot = std::max(max_rot, rotation_error_deg(fit.head_R, pose.R));
+    expect_in_bounds(fit);
+  }
+  std::printf("2D, 0.5 px noise: mean |w error| %.4f (Cramér–Rao, unbounded: %.4f), max rotation error %.3f deg\n",
+              mean_err, bound, max_rot);
+  EXPECT_LE(mean_err, 0.05);
+  EXPECT_LT(max_rot, 1.0);
+}
+
+// (5) Missing landmarks (weight 0, coordinates NaN as a triangulator would
+// leave them) are ignored: the jaw line is lost, the rest still determines
+// the pose and the shapes that move the remaining landmarks.
+TEST(ExpressionFitter, MissingLandmarksAreIgnored) {
+  const LandmarkBlendshapeModel model = synthetic_model(30, 1);
+  std::mt19937 rng(6);
+  const std::vector<float> truth = random_weights(30, rng);
+  std::vector<float> valid(68, 1.0f);
+  for (int l = 0; l <= 16; l += 1) valid[l] = 0.0f;  // whole jaw contour
+  valid[30] = valid[40] = valid[50] = 0.0f;
+  const auto observed_by_valid = [&](std::size_t k) {
+    for (std::size_t l = 0; l < 68; ++l)
+      if (valid[l] > 0 && glm::length(model.deltas[k][l]) > 0.0005) return true;
+    return false;
+  };
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+
+  const Pose pose3{head_rotation(10, 20, -5), {0.2, 0.1, 0.7}};
+  Landmarks3d obs3 = observe_3d(model, truth, pose3, 0, rng);
+  obs3.weights = valid;
+  for (std::size_t l = 0; l < 68; ++l)
+    if (valid[l] == 0) obs3.points[l] = glm::dvec3(nan);
+  ExpressionFitter fitter3(model, exact_config());
+  const ExpressionFit fit3 = fitter3.fit_3d(obs3);
+  EXPECT_LT(rotation_error_deg(fit3.head_R, pose3.R), 0.01);
+
+  const MonoRig rig;
+  const Pose pose2 = rig.head(15, -5, 0);
+  Landmarks2d obs2 = observe_2d(model, truth, pose2, rig.camera, 0, rng);
+  obs2.weights = valid;
+  for (std::size_t l = 0; l < 68; ++l)
+    if (valid[l] == 0) obs2.pixels[l] = glm::dvec2(nan);
+  ExpressionFitter fitter2(model, exact_config());
+  const ExpressionFit fit2 = fitter2.fit_2d(obs2, rig.camera);
+  EXPECT_LT(rotation_error_deg(fit2.head_R, pose2.R), 0.5);
+
+  int checked = 0;
+  for (std::size_t k = 0; k < 30; ++k) {
+    if (!observed_by_valid(k)) continue;
+    ++checked;
+    EXPECT_NEAR(fit3.weights[k], truth[k], 1e-3) << model.names[k];
+    if (shape_image_motion(model, k, truth, pose2, rig.camera) >= 3.0) {
+      EXPECT_NEAR(fit2.weights[k], truth[k], 0.02) << model.names[k];
+    }
+  }
+  std::printf("missing landmarks: %d of 30 shapes still observed; rms 3D %.2e m, 2D %.2e px\n", checked,
+              fit3.rms_residual, fit2.rms_residual);
+  EXPECT_GT(checked, 20);
+  expect_in_bounds(fit3);
+  expect_in_bounds(fit2);
+}
+
+/// Mean over frames and shapes of |w_f − w_{f−1}| for a constant face with noisy landmarks.
+double jitter(const std::vector<ExpressionFit>& fits) {
+  double sum = 0;
+  for (std::size_t f = 1; f < fits.size(); ++f) sum += mean_abs_error(fits[f].weights, fits[f - 1].weights);
+  return sum / static_cast<double>(fits.size() - 1);
+}
+
+// (6) A constant expression seen through noisy landmarks: temporal smoothing
+// cuts the frame-to-frame jitter of the weights.
+TEST(ExpressionFitter, TemporalSmoothingReducesJitter) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  std::mt19937 rng(7);
+  const std::vector<float> truth = random_weights(53, rng);
+  const Pose pose{head_rotation(5, 0, 0), {0, 0, 0.5}};
+  const MonoRig rig;
+  const Pose pose2 = rig.head(5, 0, 0);
+  ExpressionFitter::Config raw, smooth;
+  raw.temporal_smoothing = 0;
+  smooth.temporal_smoothing = 2.0;
+  ExpressionFitter raw3(model, raw), smooth3(model, smooth), raw2(model, raw), smooth2(model, smooth);
+  std::vector<ExpressionFit> r3, s3, r2, s2;
+  for (int f = 0; f < 30; ++f) {
+    const Landmarks3d obs3 = observe_3d(model, truth, pose, 0.0005, rng);
+    r3.push_back(raw3.fit_3d(obs3));
+    s3.push_back(smooth3.fit_3d(obs3));
+    const Landmarks2d obs2 = observe_2d(model, truth, pose2, rig.camera, 0.5, rng);
+    r2.push_back(raw2.fit_2d(obs2, rig.camera));
+    s2.push_back(smooth2.fit_2d(obs2, rig.camera));
+  }
+  const double j_r3 = jitter(r3), j_s3 = jitter(s3), j_r2 = jitter(r2), j_s2 = jitter(s2);
+  std::printf("jitter (mean |Δw| per frame): 3D %.4f → %.4f, 2D %.4f → %.4f with temporal_smoothing 2\n", j_r3, j_s3,
+              j_r2, j_s2);
+  EXPECT_LT(j_s3, 0.6 * j_r3);
+  EXPECT_LT(j_s2, 0.6 * j_r2);
+}
+
+// (7) Observations no weight in [0, 1] can explain (true weights from −0.5 to
+// 1.5, heavy noise): every returned weight still lies in [0, 1].
+TEST(ExpressionFitter, BoundsAreNeverViolated) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  std::mt19937 rng(8);
+  std::uniform_real_distribution<float> wide(-0.5f, 1.5f);
+  const MonoRig rig;
+  ExpressionFitter fitter3(model), fitter2(model);
+  for (int f = 0; f < 10; ++f) {
+    std::vector<float> truth(53);
+    for (auto& w : truth) w = wide(rng);
+    expect_in_bounds(fitter3.fit_3d(observe_3d(model, truth, {head_rotation(f, 0, 0), {0, 0, 1}}, 0.002, rng)));
+    expect_in_bounds(fitter2.fit_2d(observe_2d(model, truth, rig.head(f, 0, 0), rig.camera, 2.0, rng), rig.camera));
+  }
+}
+
+// (8) A moving, changing face tracked frame to frame (warm starts), with the
+// per-frame fit time printed for the full-size problem (68 landmarks, 53 shapes).
+TEST(ExpressionFitter, TracksASequenceAndReportsFitTime) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  std::mt19937 rng(9);
+  const std::vector<float> a = random_weights(53, rng), b = random_weights(53, rng);
+  const MonoRig rig;
+  ExpressionFitter fitter3(model), fitter2(model);
+  const int frames = 60;
+  double t3 = 0, t2 = 0, err3 = 0, err2 = 0;
+  int it3 = 0, it2 = 0;
+  for (int f = 0; f < frames; ++f) {
+    const float s = static_cast<float>(f) / (frames - 1);
+    std::vector<float> truth(53);
+    for (std::size_t k = 0; k < 53; ++k) truth[k] = (1 - s) * a[k] + s * b[k];
+    const double yaw = -20 + 40.0 * s;
+    const Landmarks3d obs3 = observe_3d(model, truth, {head_rotation(yaw, 5, 0), {0.01 * f, 0, 0.5}}, 0.0005, rng);
+    const Landmarks2d obs2 = observe_2d(model, truth, rig.head(yaw, 5, 0), rig.camera, 0.5, rng);
+    const auto start = std::chrono::steady_clock::now();
+    const ExpressionFit fit3 = fitter3.fit_3d(obs3);
+    const auto mid = std::chrono::steady_clock::now();
+    const ExpressionFit fit2 = fitter2.fit_2d(obs2, rig.camera);
+    const auto end = std::chrono::steady_clock::now();
+    t3 += std::chrono::duration<double, std::micro>(mid - start).count() / frames;
+    t2 += std::chrono::duration<double, std::micro>(end - mid).count() / frames;
+    err3 += mean_abs_error(fit3.weights, truth) / frames;
+    err2 += mean_abs_error(fit2.weights, truth) / frames;
+    it3 += fit3.iterations;
+    it2 += fit2.iterations;
+    EXPECT_LT(rotation_error_deg(fit2.head_R, rig.head(yaw, 5, 0).R), 1.0) << "frame " << f;
+  }
+  std::printf("tracking 60 frames (defaults): fit_3d %.0f us/frame, %.1f alternations, mean |w error| %.4f; "
+              "fit_2d %.0f us/frame, %.1f LM iterations, mean |w error| %.4f\n",
+              t3, static_cast<double>(it3) / frames, err3, t2, static_cast<double>(it2) / frames, err2);
+  EXPECT_LE(err3, 0.05);
+  EXPECT_LE(err2, 0.05);
+}
+
+// (9) reset() forgets the previous frame.
+TEST(ExpressionFitter, ResetForgetsThePreviousFrame) {
+  const LandmarkBlendshapeModel model = synthetic_model(10, 1);
+  std::mt19937 rng(10);
+  ExpressionFitter fitter(model);
+  EXPECT_FALSE(fitter.has_previous());
+  fitter.fit_3d(observe_3d(model, random_weights(10, rng), {glm::dmat3(1.0), {0, 0, 0.5}}, 0, rng));
+  EXPECT_TRUE(fitter.has_previous());
+  fitter.reset();
+  EXPECT_FALSE(fitter.has_previous());
+}
+
+// (10) project() is cv::projectPoints for every supported distortion model.
+TEST(ExpressionFitter, ProjectMatchesOpenCv) {
+  std::mt19937 rng(11);
+  std::uniform_real_distribution<double> u(-1, 1);
+  for (std::size_t nd : {0u, 4u, 5u, 8u, 12u}) {
+    MonoCamera cam;
+    cam.K = cv::Matx33d(700, 0, 330, 0, 690, 250, 0, 0, 1);
+    for (std::size_t i = 0; i < nd; ++i) cam.distortion.push_back(0.05 * u(rng));
+    cam.R = axis_angle({u(rng), u(rng), 1}, 0.3);
+    cam.t = {0.1, 0.0, 0.2};
+    std::vector<cv::Point3d> world;
+    for (int i = 0; i < 20; ++i) world.emplace_back(0.2 * u(rng), 0.2 * u(rng), 0.8 + 0.2 * u(rng));
+    cv::Matx33d r;
+    for (int i = 0; i < 3; ++i)
+      for (int j = 0; j < 3; ++j) r(i, j) = cam.R[j][i];
+    cv::Vec3d rvec;
+    cv::Rodrigues(r, rvec);
+    std::vector<cv::Point2d> expected;
+    cv::projectPoints(world, rvec, cv::Vec3d(cam.t.x, cam.t.y, cam.t.z), cv::Mat(cam.K), cam.distortion, expected);
+    for (std::size_t i = 0; i < world.size(); ++i) {
+      const auto uv = project(cam, {world[i].x, world[i].y, world[i].z});
+      ASSERT_TRUE(uv.has_value());
+      EXPECT_NEAR(uv->x, expected[i].x, 1e-9) << nd << " coefficients";
+      EXPECT_NEAR(uv->y, expected[i].y, 1e-9) << nd << " coefficients";
+    }
+  }
+  EXPECT_FALSE(project(MonoCamera{}, {0, 0, -1}).has_value());
+}
+
+template <typename F>
+void expect_error(ErrorCode code, F&& f, const std::string& needle) {
+  try {
+    f();
+    ADD_FAILURE() << "no error; expected one mentioning '" << needle << "'";
+  } catch (const Error& e) {
+    EXPECT_EQ(e.code(), code) << e.what();
+    EXPECT_NE(e.message().find(needle), std::string::npos) << e.what();
+  }
+}
+
+// (11) Bad input is an Error naming what is wrong, and leaves the fitter as it was.
+TEST(ExpressionFitter, RejectsBadInput) {
+  const LandmarkBlendshapeModel model = synthetic_model(10, 1);
+  std::mt19937 rng(12);
+  const std::vector<float> w(10, 0.2f);
+  const Pose pose{glm::dmat3(1.0), {0, 0, 0.5}};
+  const Landmarks3d good3 = observe_3d(model, w, pose, 0, rng);
+  const MonoRig rig;
+  const Landmarks2d good2 = observe_2d(model, w, rig.head(0, 0, 0), rig.camera, 0, rng);
+  ExpressionFitter fitter(model);
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+
+  Landmarks3d short3 = good3;
+  short3.points.pop_back();
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_3d(short3); }, "67 observed landmarks");
+  Landmarks3d bad_weights = good3;
+  bad_weights.weights.assign(60, 1.0f);
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_3d(bad_weights); }, "60 landmark weights");
+  bad_weights.weights.assign(68, 1.0f);
+  bad_weights.weights[7] = -1.0f;
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_3d(bad_weights); }, "weight of landmark 7");
+  Landmarks3d with_nan = good3;
+  with_nan.points[5].y = nan;
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_3d(with_nan); }, "landmark 5");
+  with_nan.weights.assign(68, 1.0f);
+  with_nan.weights[5] = 0.0f;
+  EXPECT_NO_THROW(fitter.fit_3d(with_nan));  // a missing landmark may be NaN
+  fitter.reset();
+  Landmarks3d few = good3;
+  few.weights.assign(68, 0.0f);
+  few.weights[1] = few.weights[20] = few.weights[40] = 1.0f;
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_3d(few); }, "need at least 4");
+  Landmarks3d collinear = good3;
+  for (std::size_t l = 0; l < 68; ++l) collinear.points[l] = {0.001 * l, 0, 0};
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_3d(collinear); }, "collinear");
+  EXPECT_FALSE(fitter.has_previous());  // failed fits leave no trace
+
+  Landmarks2d short2 = good2;
+  short2.pixels.resize(10);
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_2d(short2, rig.camera); }, "10 observed landmarks");
+  Landmarks2d nan2 = good2;
+  nan2.pixels[3].x = nan;
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_2d(nan2, rig.camera); }, "landmark 3");
+  MonoCamera cam = rig.camera;
+  cam.distortion.resize(14, 0.0);
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_2d(good2, cam); }, "14 distortion coefficients");
+  cam = rig.camera;
+  cam.K(0, 0) = -1;
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_2d(good2, cam); }, "focal lengths");
+  cam = rig.camera;
+  cam.R[0][0] = 2;
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_2d(good2, cam); }, "not a rotation");
+  cam = rig.camera;
+  cam.t.z = nan;
+  expect_error(ErrorCode::kInput, [&] { fitter.fit_2d(good2, cam); }, "t is not finite");
+
+  LandmarkBlendshapeModel broken = model;
+  broken.deltas[3].pop_back();
+  expect_error(ErrorCode::kModel, [&] { ExpressionFitter f(broken); }, "shape 3");
+  broken = model;
+  broken.names.pop_back();
+  expect_error(ErrorCode::kModel, [&] { ExpressionFitter f(broken); }, "9 shape names");
+  ExpressionFitter::Config bad;
+  bad.iterations = 0;
+  EXPECT_THROW(ExpressionFitter(model, bad), std::invalid_argument);
+}
+
+// (12) Config::from_config reads every key of an avatar.fit mapping, keeps
+// defaults for absent keys, and rejects unknown keys and bad values.
+TEST(ExpressionFitter, ConfigFromYaml) {
+  const ConfigNode root = ConfigNode::parse(
+      "avatar:\n  fit:\n    regularization: 0.5\n    temporal_smoothing: 0.25\n    iterations: 7\n    tolerance: 1.0e-3\n",
+      "avatar.yaml");
+  const auto c = ExpressionFitter::Config::from_config(root.child("avatar").child("fit"));
+  EXPECT_EQ(c.regularization, 0.5);
+  EXPECT_EQ(c.temporal_smoothing, 0.25);
+  EXPECT_EQ(c.iterations, 7);
+  EXPECT_EQ(c.tolerance, 1e-3);
+
+  const ConfigNode empty = ConfigNode::parse("fit:\n  {}\n", "empty.yaml");
+  const auto d = ExpressionFitter::Config::from_config(empty.child("fit"));
+  EXPECT_EQ(d.iterations, ExpressionFitter::Config{}.iterations);
+
+  expect_error(ErrorCode::kConfig,
+               [] { ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  iteratons: 3\n", "typo.yaml").child("fit")); },
+               "typo.yaml:2: fit.iteratons: unknown key");
+  expect_error(ErrorCode::kConfig,
+               [] { ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  regularization: -1\n", "neg.yaml").child("fit")); },
+               "fit.regularization: must be");
+  expect_error(ErrorCode::kConfig,
+               [] { ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  tolerance: 0\n", "tol.yaml").child("fit")); },
+               "fit.tolerance");
+}
+
+}  // namespace
+}  // namespace facestream
