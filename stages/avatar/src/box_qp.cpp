@@ -3,7 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <stdexcept>
 
 namespace facestream::avatar_detail {
 
@@ -77,7 +76,10 @@ BoxQpResult solve_box_qp(std::span<const double> h, std::span<const double> b, s
         for (int c = 0; c <= r; ++c) a[r * m + c] = h[free[r] * n + free[c]];
         p[r] = -g[free[r]];
       }
-      if (!cholesky_solve(a, p, m)) throw std::runtime_error("box QP: free block of the Hessian is not positive definite");
+      if (!cholesky_solve(a, p, m)) {
+        result.positive_definite = false;
+        return result;
+      }
       double alpha = 1.0;
       int blocking = -1;
       for (int r = 0; r < m; ++r) {

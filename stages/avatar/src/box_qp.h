@@ -25,12 +25,14 @@ namespace facestream::avatar_detail {
 bool cholesky_solve(std::span<double> a, std::span<double> b, int n);
 
 struct BoxQpResult {
-  int iterations = 0;    ///< active-set iterations (one Cholesky solve each)
-  bool optimal = false;  ///< KKT conditions hold within the tolerance
+  int iterations = 0;              ///< active-set iterations (one Cholesky solve each)
+  bool optimal = false;            ///< KKT conditions hold within the tolerance
+  bool positive_definite = true;   ///< false: a free block of H could not be factorised; x is the last feasible iterate
 };
 
 /// Minimises q(x) = ½·xᵀHx − bᵀx subject to lo ≤ x ≤ hi.
-/// Returns the iteration count and whether the KKT conditions hold.
+/// Returns the iteration count, whether the KKT conditions hold and whether
+/// every Cholesky factorisation succeeded; x always ends inside the box.
 ///  h: n × n row-major, symmetric positive definite (callers add a ridge).
 ///  b, lo, hi: n values; lo may be −∞ and hi +∞ (an unbounded variable), lo ≤ hi.
 ///  x: in, the starting point (clamped into the box; variables that start on a
@@ -38,7 +40,6 @@ struct BoxQpResult {
 ///     out, the minimiser.
 ///  max_iterations: safety cap against cycling from rounding; 10·n + 10 is
 ///     far more than a well-posed problem needs.
-/// Throws std::runtime_error if a free sub-block of H is not positive definite.
 BoxQpResult solve_box_qp(std::span<const double> h, std::span<const double> b, std::span<const double> lo,
                          std::span<const double> hi, std::span<double> x, int max_iterations);
 

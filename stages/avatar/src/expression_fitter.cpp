@@ -320,7 +320,8 @@ ExpressionFit ExpressionFitter::fit_3d(const Landmarks3d& observed) {
     // active set) and no rigid correction.
     std::copy(w.begin(), w.end(), theta.begin());
     std::fill(theta.begin() + static_cast<std::ptrdiff_t>(K), theta.end(), 0.0);
-    solve_box_qp(hessian, rhs, lo, hi, theta, static_cast<int>(10 * n + 10));
+    if (!solve_box_qp(hessian, rhs, lo, hi, theta, static_cast<int>(10 * n + 10)).positive_definite)
+      fail(ErrorCode::kFit, "fit_3d: the normal equations are singular (landmarks nearly collinear?)");
     const double change = max_abs_difference(std::span<const double>(theta).first(K), w);
     std::copy(theta.begin(), theta.begin() + static_cast<std::ptrdiff_t>(K), w.begin());
     evaluate_model();
@@ -524,7 +525,8 @@ ExpressionFit ExpressionFitter::fit_2d(const Landmarks2d& observed, const MonoCa
       }
       for (std::size_t a = 0; a < n; ++a) neg_gradient[a] = -gradient[a];  // b of ½δᵀAδ − bᵀδ
       std::fill(delta.begin(), delta.end(), 0.0);
-      solve_box_qp(damped, neg_gradient, lo, hi, delta, static_cast<int>(10 * n + 10));
+      if (!solve_box_qp(damped, neg_gradient, lo, hi, delta, static_cast<int>(10 * n + 10)).positive_definite)
+        fail(ErrorCode::kFit, "fit_2d: the damped normal equations are singular (landmarks nearly collinear?)");
 
       const glm::dvec3 dr{delta[0], delta[1], delta[2]}, dt{delta[3], delta[4], delta[5]};
       const glm::dmat3 R_try = rotation_exp(dr) * R;

@@ -125,7 +125,9 @@ struct ExpressionFit {
   /// sqrt(Σ c_l‖r_l‖² / Σ c_l) over the landmarks with c_l > 0: metres for
   /// fit_3d, pixels for fit_2d (the data term only, no penalties).
   double rms_residual = 0.0;
-  int iterations = 0;      ///< alternations (3D) or Levenberg–Marquardt iterations (2D) used
+  /// Alternations (fit_3d) or Levenberg–Marquardt linearisations (fit_2d;
+  /// rejected, more damped retries of a step are not counted) used.
+  int iterations = 0;
   bool converged = false;  ///< the stopping rule was met before Config::iterations ran out
 };
 
@@ -178,7 +180,8 @@ class ExpressionFitter {
   /// frame untouched, if `observed` does not hold L points (and L weights or
   /// none), a weight is negative or not finite, a landmark with weight > 0 is
   /// not finite, fewer than 4 landmarks have weight > 0, or they are
-  /// collinear (the pose is undetermined).
+  /// collinear (the pose is undetermined); Error(kFit) if the normal
+  /// equations are nonetheless singular.
   ExpressionFit fit_3d(const Landmarks3d& observed);
 
   /// Fits one frame of pixels seen by `camera`. Returns the fit (rms in
@@ -188,7 +191,8 @@ class ExpressionFitter {
   /// frame untouched, on the same input faults as fit_3d or an invalid
   /// camera (non-finite values, fx or fy ≤ 0, K's last row not (0, 0, 1), R
   /// not a rotation, an unsupported distortion length), and Error(kFit) if
-  /// no pose puts the observed landmarks in front of the camera.
+  /// no pose puts the observed landmarks in front of the camera or the
+  /// normal equations are singular.
   ExpressionFit fit_2d(const Landmarks2d& observed, const MonoCamera& camera);
 
   /// Forgets the previous frame (call when the face was lost): the next fit
