@@ -100,18 +100,8 @@ void add_train(CLI::App& aam, const GlobalOptions& global, std::shared_ptr<std::
     const std::filesystem::path source = opt->images.empty() ? require_dataset(global.data_root(), "imm") : opt->images;
     FaceDetector detector(s.detect);
     std::vector<AamTrainingSample> samples;
-    for (const auto& image : training_images(source, s.eval)) {
-      AamTrainingSample t;
-      t.image = cv::imread(image.string(), cv::IMREAD_GRAYSCALE);
-      if (t.image.empty()) fail(ErrorCode::kData, "cannot decode training image '{}'", image.string());
-      t.landmarks = read_landmarks(annotation_for(image), t.image.cols, t.image.rows);
-      for (const auto& box : detector.detect(t.image))
-        if (detection_matches_shape(box, t.landmarks)) {
-          t.detection = box;
-          break;
-        }
-      samples.push_back(std::move(t));
-    }
+    for (const auto& image : training_images(source, s.eval))
+      samples.push_back(load_training_sample(image, annotation_for(image), detector));
     const auto detected = std::count_if(samples.begin(), samples.end(), [](const auto& t) { return t.detection.has_value(); });
     spdlog::info("{} training images from {}, {} with a matching detection", samples.size(), source.string(), detected);
     AamTrainingConfig tc = s.training;

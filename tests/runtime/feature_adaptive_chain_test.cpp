@@ -42,13 +42,7 @@ ChainFixture& fixture() {
     std::vector<AamTrainingSample> samples;
     for (const ImmSample& s : list_imm(root.path / "imm")) {
       if (s.type == 5 || s.type == 3 || s.type == 4) continue;
-      AamTrainingSample t{cv::imread(s.image.string(), cv::IMREAD_GRAYSCALE), read_asf(s.annotation), std::nullopt};
-      for (const auto& box : detector.detect(t.image))
-        if (detection_matches_shape(box, t.landmarks)) {
-          t.detection = box;
-          break;
-        }
-      samples.push_back(std::move(t));
+      samples.push_back(load_training_sample(s.image, s.annotation, detector));
     }
     x.model = std::make_shared<const AamModel>(train_aam(samples, training));
     x.chain = FeatureAdaptiveChainConfig::load(project_config_dir() / "feature-adaptive.yaml");

@@ -6,6 +6,7 @@
 
 #include <fmt/format.h>
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "aam_warp.h"
 #include "facestream/core/error.h"
@@ -287,6 +288,20 @@ AamModel train_aam(std::span<const AamTrainingSample> samples, const AamTraining
   model.box_init.dy_per_box_width = median(dy);
   report(progress, 1.0, "done");
   return model;
+}
+
+AamTrainingSample load_training_sample(const std::filesystem::path& image, const std::filesystem::path& annotation,
+                                       FaceDetector& detector) {
+  AamTrainingSample t;
+  t.image = cv::imread(image.string(), cv::IMREAD_GRAYSCALE);
+  if (t.image.empty()) fail(ErrorCode::kData, "cannot decode training image '{}'", image.string());
+  t.landmarks = read_landmarks(annotation, t.image.cols, t.image.rows);
+  for (const auto& box : detector.detect(t.image))
+    if (detection_matches_shape(box, t.landmarks)) {
+      t.detection = box;
+      break;
+    }
+  return t;
 }
 
 }  // namespace facestream

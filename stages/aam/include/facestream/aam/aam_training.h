@@ -9,6 +9,10 @@
 // aam.appearance, aam.features.
 #pragma once
 
+#include <filesystem>
+
+#include "facestream/detect/face_detector.h"
+
 #include <optional>
 #include <span>
 #include <vector>
@@ -54,6 +58,13 @@ struct AamTrainingSample {
 /// True if the detection box plausibly frames the shape: it contains the
 /// shape's centroid and its width is within [0.5, 2] × the shape's width.
 bool detection_matches_shape(const cv::Rect2f& box, const Landmarks& shape);
+
+/// Reads `image` as 8-bit grey and its landmarks from `annotation` (.asf or
+/// .pts, read_landmarks), and attaches the first box of `detector` that
+/// matches the shape (detection_matches_shape), if any. Throws Error(kData)
+/// naming the image if it cannot be decoded, and read_landmarks' errors.
+AamTrainingSample load_training_sample(const std::filesystem::path& image, const std::filesystem::path& annotation,
+                                       FaceDetector& detector);
 
 /// Trains an AAM of `config.variant`. Returns the model. The box
 /// initialisation is learned from the samples whose detection matches their
