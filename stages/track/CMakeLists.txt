@@ -1,0 +1,7 @@
+# facestream_track: tracked 2D landmarks of several calibrated cameras fused
+# into 3D landmarks and a head pose (triangulation, or PnP with one camera).
+add_library(facestream_track src/landmark_fusion.cpp)
+target_include_directories(facestream_track PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(facestream_track
+  PUBLIC facestream_core facestream_geometry facestream_aam glm::glm
+  PRIVATE opencv_core opencv_calib3d facestream_warnings)

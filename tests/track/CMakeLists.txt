@@ -1,0 +1,1 @@
+facestream_test(track_test SOURCES landmark_fusion_test.cpp LIBS facestream_track)
