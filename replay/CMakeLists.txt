@@ -14,7 +14,8 @@ add_library(facestream_replay
   src/replay_source.cpp
   src/rig/rig_config.cpp
   src/rig/expressive_face.cpp
-  src/rig/virtual_rig.cpp)
+  src/rig/virtual_rig.cpp
+  src/rig/face_model.cpp)
 target_include_directories(facestream_replay PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_replay
   PUBLIC facestream_core facestream_geometry opencv_core glm::glm
