@@ -32,5 +32,7 @@ void add_rig_command(CLI::App& app, const GlobalOptions& global);
 void add_cameras_command(CLI::App& app, const GlobalOptions& global);
 void add_simplify_command(CLI::App& app, const GlobalOptions& global);
 void add_eval_command(CLI::App& app, const GlobalOptions& global);
+/// run CONFIG: the streaming pipeline (runtime/graph/streaming_pipeline.h).
+void add_run_command(CLI::App& app, const GlobalOptions& global);
 
 }  // namespace facestream::cli

@@ -36,6 +36,7 @@ int main(int argc, char** argv) {
   cli::add_cameras_command(app, global);
   cli::add_simplify_command(app, global);
   cli::add_eval_command(app, global);
+  cli::add_run_command(app, global);
 
   spdlog::set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");
   try {

@@ -1,9 +1,11 @@
-# facestream_runtime: metrics, timestamp sync, and the compositions of stages
-# (the offline feature-adaptive chain now, the streaming flow graph later).
+# facestream_runtime: metrics, timestamp sync, and the compositions of stages:
+# the offline feature-adaptive chain and the streaming flow graph.
 # Only this library includes more than one stage header.
-add_library(facestream_runtime src/metrics.cpp src/feature_adaptive_chain.cpp src/simplification_eval.cpp)
+add_library(facestream_runtime src/metrics.cpp src/feature_adaptive_chain.cpp src/simplification_eval.cpp
+  src/pipeline_config.cpp src/stream_stages.cpp src/streaming_pipeline.cpp)
 target_include_directories(facestream_runtime PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_runtime
   PUBLIC facestream_core facestream_geometry facestream_aam facestream_detect facestream_features
-         facestream_gpu facestream_resample nlohmann_json::nlohmann_json opencv_core
-  PRIVATE opencv_imgproc opencv_quality facestream_warnings)
+         facestream_gpu facestream_resample facestream_track facestream_replay nlohmann_json::nlohmann_json opencv_core
+  PRIVATE facestream_capture facestream_capture_decode opencv_imgproc opencv_imgcodecs opencv_videoio opencv_quality
+          TBB::tbb spdlog::spdlog facestream_warnings)

@@ -9,3 +9,15 @@ if(FACESTREAM_SANITIZE)  # see facestream_test: Mesa's driver leaks at unload
   set_tests_properties(FeatureAdaptiveChain PROPERTIES
     ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1")
 endif()
+
+# The streaming graph on a short rig recording: one fixture (recording + AAM
+# training) for all its tests, so one ctest entry.
+add_executable(streaming_pipeline_test streaming_pipeline_test.cpp)
+target_link_libraries(streaming_pipeline_test PRIVATE facestream_test_support facestream_runtime facestream_replay
+  facestream_features facestream_warnings)
+add_test(NAME StreamingPipeline COMMAND streaming_pipeline_test)
+set_tests_properties(StreamingPipeline PROPERTIES LABELS gl)
+if(FACESTREAM_SANITIZE)
+  set_tests_properties(StreamingPipeline PROPERTIES
+    ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1")
+endif()

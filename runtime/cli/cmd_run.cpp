@@ -1,0 +1,105 @@
+// `facestream run CONFIG`: the streaming pipeline (runtime/graph,
+// StreamingPipeline) from a recorded sequence or live V4L2 cameras to the
+// splat renderer, with the rendered video, a window and the metrics as
+// outputs. Ctrl-C stops it cleanly: the frames in flight finish, the video
+// is closed and the metrics are written.
+#include <atomic>
+#include <csignal>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "cli_io.h"
+#include "commands.h"
+#include "facestream/core/error.h"
+#include "facestream/core/progress.h"
+#include "facestream/runtime/streaming_pipeline.h"
+
+namespace facestream::cli {
+namespace {
+
+// The one piece of process-wide state in the CLI: a signal handler can only
+// reach a lock-free atomic with static storage. The pipeline polls it.
+std::atomic<bool> g_interrupted{false};
+static_assert(std::atomic<bool>::is_always_lock_free);
+
+extern "C" void on_interrupt(int) { g_interrupted.store(true); }
+
+struct RunOptions {
+  std::filesystem::path config;
+  bool realtime = false;
+  bool fast = false;
+  bool loop = false;
+  std::uint64_t frames = 0;
+  bool window = false;
+  std::filesystem::path out;
+  std::filesystem::path metrics;
+};
+
+void print_summary(const PipelineSummary& s, const PipelineMetrics& m) {
+  const LatencySummary e2e = m.end_to_end();
+  std::string per_cam;
+  for (std::size_t c = 0; c < s.frames_per_camera.size(); ++c)
+    per_cam += fmt::format("{}cam{} {} frames, {} tracked", c ? "; " : "", c, s.frames_per_camera[c], s.tracked_per_camera[c]);
+  spdlog::info("run: {} sets in, {} rendered in {:.2f} s ({:.1f} fps); {}", s.sets_in, s.sets_done, s.seconds, m.fps(), per_cam);
+  spdlog::info("run: end-to-end latency ms min {:.1f} p50 {:.1f} p99 {:.1f} max {:.1f}; {} re-samplings; peak RSS {:.0f} MiB",
+               e2e.min_ms, e2e.p50_ms, e2e.p99_ms, e2e.max_ms, s.resample_updates, s.peak_rss_mib);
+  for (const auto& [stage, l] : m.stages())
+    spdlog::info("run:   {:<9} p50 {:7.2f} ms  p99 {:7.2f} ms  ({} samples)", stage, l.p50_ms, l.p99_ms, l.count);
+  for (const auto& [reason, n] : m.drops()) spdlog::info("run:   dropped {} ({})", n, reason);
+}
+
+void run_pipeline(const RunOptions& o, const GlobalOptions& global) {
+  if (o.realtime && o.fast) fail(ErrorCode::kInput, "--realtime and --fast exclude each other");
+  PipelineConfig config = PipelineConfig::load(o.config);
+  PipelineRunOptions run;
+  if (o.realtime) run.realtime = true;
+  if (o.fast) run.realtime = false;
+  if (o.loop) run.loop = true;
+  if (o.frames) run.frames = o.frames;
+  if (o.loop && o.frames == 0 && config.source.frames == 0)
+    spdlog::info("run: --loop without --frames: runs until Ctrl-C");
+  run.window = o.window;
+  run.video_out = o.out;
+  std::unique_ptr<StreamingPipeline> pipeline;
+  {
+    ConsoleProgress bar;
+    pipeline = std::make_unique<StreamingPipeline>(config, run, global.data_root(), PipelineHooks{}, bar.callback());
+  }
+  struct sigaction sa {};
+  sa.sa_handler = on_interrupt;
+  sigemptyset(&sa.sa_mask);
+  struct sigaction old_int {}, old_term {};
+  sigaction(SIGINT, &sa, &old_int);
+  sigaction(SIGTERM, &sa, &old_term);
+  spdlog::info("run: {} camera(s) from {}; Ctrl-C stops", pipeline->camera_count(), o.config.string());
+  const PipelineSummary summary = pipeline->run(&g_interrupted);
+  sigaction(SIGINT, &old_int, nullptr);
+  sigaction(SIGTERM, &old_term, nullptr);
+  if (g_interrupted.load()) spdlog::info("run: interrupted, stopped cleanly");
+  print_summary(summary, pipeline->metrics());
+  if (!o.out.empty()) spdlog::info("run: wrote {}", o.out.string());
+  if (!o.metrics.empty()) {
+    write_json_report(o.metrics, pipeline->report());
+    spdlog::info("run: wrote {}", o.metrics.string());
+  }
+}
+
+}  // namespace
+
+void add_run_command(CLI::App& app, const GlobalOptions& global) {
+  CLI::App* cmd = app.add_subcommand("run", "Stream cameras or a recorded sequence through detection, AAM tracking, "
+                                            "feature weights and spectral re-sampling to the splat renderer");
+  auto o = std::make_shared<RunOptions>();
+  cmd->add_option("CONFIG", o->config, "Pipeline config (e.g. configs/demo.yaml)")->required()->check(CLI::ExistingFile);
+  cmd->add_flag("--realtime", o->realtime, "Replay at the recorded pace (default of the shipped configs)");
+  cmd->add_flag("--fast", o->fast, "Replay as fast as the graph takes frames (throughput)");
+  cmd->add_flag("--loop", o->loop, "Replay: start again at the end");
+  cmd->add_option("--frames", o->frames, "Stop after N frames per camera");
+  cmd->add_flag("--window", o->window, "Show the render in a window (needs an X display)");
+  cmd->add_option("--out", o->out, "Rendered video: FILE.mkv (Matroska) or a directory for PNG frames");
+  cmd->add_option("--metrics", o->metrics, "Write the metrics JSON here");
+  cmd->callback([o, &global] { run_pipeline(*o, global); });
+}
+
+}  // namespace facestream::cli

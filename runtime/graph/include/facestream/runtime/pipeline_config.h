@@ -1,0 +1,79 @@
+// PipelineConfig: everything `facestream run CONFIG` reads (the `pipeline:`
+// section; configs/demo.yaml is the shipped example, every key there with
+// its unit). Relative paths are relative to the project root, like the
+// other configs.
+#pragma once
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "facestream/core/config.h"
+#include "facestream/features/feature_regions.h"
+#include "facestream/features/model_labels.h"
+#include "facestream/gpu/render_config.h"
+#include "facestream/track/landmark_fusion.h"
+
+namespace facestream {
+
+struct PipelineConfig {
+  /// pipeline.source: where frames come from.
+  struct Source {
+    enum class Kind { kReplay, kV4l2 } kind = Kind::kReplay;  ///< replay | v4l2
+    std::filesystem::path sequence = "out/demo/sequence";     ///< replay: a recorded sequence directory
+    bool realtime = true;            ///< replay: mode realtime (recorded rhythm) | fast (as fast as the graph takes them)
+    bool loop = false;               ///< replay: start again at the end
+    std::uint64_t frames = 0;        ///< frames per camera, 0 = all (live: until stopped)
+    std::size_t prefetch_frames = 2; ///< replay: frames decoded ahead per camera, [0, 64]
+    /// v4l2: the `capture:` section of this file lists the cameras
+    /// (configs/capture.yaml); their calibration comes from `calibration`
+    /// (a sequence.yaml with matching camera ids) or, if empty, from
+    /// `fov_y_deg` with every camera at the world origin.
+    std::filesystem::path capture_config = "configs/capture.yaml";
+    std::filesystem::path calibration;
+    double fov_y_deg = 55.0;
+  } source;
+  /// pipeline.sync: nearest match within tolerance_periods · frame period;
+  /// a camera lagging by more than stall_periods is left out until it catches up.
+  double sync_tolerance_periods = 0.5;
+  double sync_stall_periods = 3.0;
+  std::size_t max_in_flight = 3;     ///< pipeline.max_in_flight: synchronised sets between sync and render, ≥ 1
+  std::size_t warmup_frames = 15;    ///< pipeline.warmup_frames: left out of the latency summaries
+  /// pipeline.tracking
+  std::filesystem::path aam_config = "configs/aam.yaml";    ///< detect + aam.fit + aam.tracker
+  std::filesystem::path aam_model = "out/aam/dog.model";    ///< a model from `facestream aam train`
+  float fit_failure_residual_rms = 1.0f;  ///< replaces aam.fit.failure_residual_rms (rendered faces sit higher), > 0
+  /// pipeline.model: the head-frame point model that is labelled, simplified
+  /// and rendered (the virtual rig's face; replay/face_model.h).
+  std::filesystem::path model_rig_config = "configs/rig-2cam.yaml";  ///< its rig.face section and seed
+  std::size_t model_points = 150000;  ///< replaces rig.face.points, [1000, 5e6]
+  /// pipeline.fusion + pipeline.pose_anchors_ibug: iBUG-68 landmarks whose
+  /// IMM partners fix the head pose (eye corners and nose: they do not move
+  /// with expressions).
+  LandmarkFusionConfig fusion;
+  std::vector<int> pose_anchors_ibug{27, 33, 36, 39, 42, 45, 48, 54};
+  /// pipeline.features (FeatureRegionConfig keys) and its model_frame block.
+  FeatureRegionConfig features;
+  ModelLabelConfig model_frame;
+  /// pipeline.resample
+  std::filesystem::path resample_config = "configs/resample.yaml";
+  std::size_t target_splats = 40000;  ///< pipeline.resample.target_splats: samples of the first full pass, ≥ 100
+  /// pipeline.render
+  std::filesystem::path render_config = "configs/render.yaml";
+  SplatMethod render_method = SplatMethod::kSplat;
+  int view_camera = 0;                ///< the calibrated camera whose viewpoint the model is drawn from
+  double render_scale = 1.0;          ///< pipeline.render.scale: render size as a fraction of that camera's, (0, 1]
+  /// pipeline.output
+  bool side_by_side = true;           ///< video frames: camera view with landmarks | render (else the render only)
+  std::string video_codec = "mjpeg";  ///< mjpeg | ffv1 (Matroska)
+  int window_width = 1280;            ///< --window size, pixels
+  int window_height = 480;
+
+  /// Reads `pipeline:` of `root` (absent keys keep the defaults above;
+  /// unknown keys are errors naming file and line).
+  static PipelineConfig from_config(const ConfigNode& root);
+  static PipelineConfig load(const std::filesystem::path& file);
+};
+
+}  // namespace facestream

@@ -1,0 +1,108 @@
+#include "facestream/runtime/pipeline_config.h"
+
+#include <fmt/format.h>
+
+#include "facestream/core/data_root.h"
+
+namespace facestream {
+namespace {
+
+void make_absolute(std::filesystem::path& p) {
+  if (!p.empty() && p.is_relative()) p = project_source_dir() / p;
+}
+
+}  // namespace
+
+PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
+  PipelineConfig c;
+  const ConfigNode p = root.child("pipeline");
+  if (const auto s = p.optional_child("source")) {
+    s->read_enum("kind", c.source.kind, {{"replay", Source::Kind::kReplay}, {"v4l2", Source::Kind::kV4l2}});
+    s->read("sequence", c.source.sequence);
+    std::string mode = c.source.realtime ? "realtime" : "fast";
+    s->read("mode", mode);
+    if (mode != "realtime" && mode != "fast") s->fail("mode", "unknown value '" + mode + "' (accepted: realtime, fast)");
+    c.source.realtime = mode == "realtime";
+    s->read("loop", c.source.loop);
+    s->read("frames", c.source.frames);
+    std::uint64_t prefetch = c.source.prefetch_frames;
+    s->read("prefetch_frames", prefetch);
+    if (prefetch > 64) s->fail("prefetch_frames", "must be in [0, 64]");
+    c.source.prefetch_frames = static_cast<std::size_t>(prefetch);
+    s->read("capture_config", c.source.capture_config);
+    s->read("calibration", c.source.calibration);
+    s->read("fov_y_deg", c.source.fov_y_deg);
+    if (!(c.source.fov_y_deg > 5 && c.source.fov_y_deg < 150)) s->fail("fov_y_deg", "must be in (5, 150)");
+  }
+  if (const auto s = p.optional_child("sync")) {
+    s->read("tolerance_periods", c.sync_tolerance_periods);
+    s->read("stall_periods", c.sync_stall_periods);
+    if (!(c.sync_tolerance_periods > 0 && c.sync_tolerance_periods <= 1))
+      s->fail("tolerance_periods", fmt::format("must be in (0, 1], got {}", c.sync_tolerance_periods));
+    if (!(c.sync_stall_periods > c.sync_tolerance_periods))
+      s->fail("stall_periods", "must exceed tolerance_periods");
+  }
+  std::uint64_t in_flight = c.max_in_flight, warmup = c.warmup_frames;
+  p.read("max_in_flight", in_flight);
+  p.read("warmup_frames", warmup);
+  if (in_flight < 1 || in_flight > 64) p.fail("max_in_flight", "must be in [1, 64]");
+  c.max_in_flight = static_cast<std::size_t>(in_flight);
+  c.warmup_frames = static_cast<std::size_t>(warmup);
+  if (const auto t = p.optional_child("tracking")) {
+    t->read("aam_config", c.aam_config);
+    t->read("aam_model", c.aam_model);
+    t->read("fit_failure_residual_rms", c.fit_failure_residual_rms);
+    if (!(c.fit_failure_residual_rms > 0)) t->fail("fit_failure_residual_rms", "must be > 0");
+  }
+  if (const auto m = p.optional_child("model")) {
+    m->read("rig_config", c.model_rig_config);
+    std::uint64_t points = c.model_points;
+    m->read("points", points);
+    if (points < 1000 || points > 5'000'000) m->fail("points", "must be in [1000, 5e6]");
+    c.model_points = static_cast<std::size_t>(points);
+  }
+  if (const auto f = p.optional_child("fusion")) c.fusion = LandmarkFusionConfig::from_config(*f);
+  p.read("pose_anchors_ibug", c.pose_anchors_ibug);
+  for (int i : c.pose_anchors_ibug)
+    if (i < 0 || i >= 68) p.fail("pose_anchors_ibug", fmt::format("iBUG index {} outside [0, 68)", i));
+  if (p.has("features")) c.features = FeatureRegionConfig::from_config(p);
+  if (const auto m = p.optional_child("model_frame")) c.model_frame = ModelLabelConfig::from_config(*m);
+  if (const auto r = p.optional_child("resample")) {
+    r->read("config", c.resample_config);
+    std::uint64_t target = c.target_splats;
+    r->read("target_splats", target);
+    if (target < 100) r->fail("target_splats", "must be >= 100");
+    c.target_splats = static_cast<std::size_t>(target);
+  }
+  if (const auto r = p.optional_child("render")) {
+    r->read("config", c.render_config);
+    r->read_enum("method", c.render_method,
+                 {{"splat", SplatMethod::kSplat}, {"compute", SplatMethod::kCompute}, {"points", SplatMethod::kPoints}});
+    r->read("view_camera", c.view_camera);
+    if (c.view_camera < 0) r->fail("view_camera", "must be >= 0");
+    r->read("scale", c.render_scale);
+    if (!(c.render_scale > 0 && c.render_scale <= 1)) r->fail("scale", fmt::format("must be in (0, 1], got {}", c.render_scale));
+  }
+  if (const auto o = p.optional_child("output")) {
+    o->read("side_by_side", c.side_by_side);
+    o->read("video_codec", c.video_codec);
+    if (c.video_codec != "mjpeg" && c.video_codec != "ffv1")
+      o->fail("video_codec", "unknown value '" + c.video_codec + "' (accepted: mjpeg, ffv1)");
+    o->read("window_width", c.window_width);
+    o->read("window_height", c.window_height);
+    if (c.window_width < 64 || c.window_height < 64) o->fail("window_width", "windows must be at least 64x64 pixels");
+  }
+  for (auto* path : {&c.source.sequence, &c.source.capture_config, &c.source.calibration, &c.aam_config, &c.aam_model,
+                     &c.model_rig_config, &c.resample_config, &c.render_config})
+    make_absolute(*path);
+  return c;
+}
+
+PipelineConfig PipelineConfig::load(const std::filesystem::path& file) {
+  const ConfigNode root = ConfigNode::load_file(file);
+  PipelineConfig c = from_config(root);
+  root.reject_unknown_keys();
+  return c;
+}
+
+}  // namespace facestream

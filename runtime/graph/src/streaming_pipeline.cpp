@@ -1,0 +1,498 @@
+#include "facestream/runtime/streaming_pipeline.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <fstream>
+#include <mutex>
+#include <sstream>
+#include <thread>
+
+#include <fmt/format.h>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+#include <tbb/flow_graph.h>
+
+#include "facestream/aam/aam_settings.h"
+#include "facestream/core/error.h"
+#include "facestream/replay/face_model.h"
+#include "facestream/replay/sequence.h"
+#include "facestream/resample/resample_config.h"
+#include "facestream/runtime/frame_sync.h"
+#include "stream_stages.h"
+
+namespace facestream {
+namespace {
+
+double read_status_kib(const char* key) {
+  std::ifstream in("/proc/self/status");
+  std::string line;
+  const std::string prefix = std::string(key) + ":";
+  while (std::getline(in, line))
+    if (line.rfind(prefix, 0) == 0) return std::stod(line.substr(prefix.size()));
+  return 0.0;
+}
+
+/// Keeps one of the max_in_flight slots while a set is in the graph.
+class InFlightSlot {
+ public:
+  explicit InFlightSlot(std::atomic<std::size_t>& count) : count_(&count) {}
+  ~InFlightSlot() { count_->fetch_sub(1, std::memory_order_acq_rel); }
+  InFlightSlot(const InFlightSlot&) = delete;
+  InFlightSlot& operator=(const InFlightSlot&) = delete;
+
+ private:
+  std::atomic<std::size_t>* count_;
+};
+
+/// A synchronised set on its way through the graph. Stages run one after
+/// another on a set (the flow graph hands it over), so it needs no lock.
+struct Packet {
+  PipelineFrame frame;
+  std::int64_t arrival_ns = 0;  ///< the oldest member's arrival on the pipeline clock
+  bool pose_valid = false;      ///< a head pose to draw with (this set's, or the last one seen)
+  glm::dmat3 pose_R{1.0};
+  glm::dvec3 pose_t{0.0};
+  std::unique_ptr<InFlightSlot> slot;
+};
+using PacketPtr = std::shared_ptr<Packet>;
+
+std::vector<PinholeCamera> v4l2_cameras(const PipelineConfig& config) {
+  const ConfigNode root = ConfigNode::load_file(config.source.capture_config);
+  const ConfigNode capture = root.child("capture");
+  std::vector<PinholeCamera> cams;
+  std::optional<SequenceDescription> calibration;
+  if (!config.source.calibration.empty()) calibration = load_sequence_description(config.source.calibration);
+  for (const ConfigNode& c : capture.children("cameras")) {
+    std::string id;
+    c.require("id", id);
+    int w = 640, h = 480;
+    c.read("width_px", w);
+    c.read("height_px", h);
+    if (calibration) {
+      const auto k = calibration->find_camera(id);
+      if (!k) fail(ErrorCode::kConfig, "{}: camera '{}' is not in the calibration {}", config.source.capture_config.string(), id,
+                   config.source.calibration.string());
+      cams.push_back(calibration->cameras[*k].camera);
+    } else {
+      PinholeCamera cam;
+      cam.id = id;
+      cam.width = w;
+      cam.height = h;
+      cam.fy = cam.fx = 0.5 * h / std::tan(0.5 * config.source.fov_y_deg * 3.14159265358979323846 / 180.0);
+      cam.cx = 0.5 * (w - 1);
+      cam.cy = 0.5 * (h - 1);
+      cams.push_back(cam);
+    }
+  }
+  return cams;
+}
+
+}  // namespace
+
+double peak_rss_mib() { return read_status_kib("VmHWM") / 1024.0; }
+double current_rss_mib() { return read_status_kib("VmRSS") / 1024.0; }
+
+struct StreamingPipeline::Impl {
+  PipelineConfig config;
+  PipelineRunOptions options;
+  PipelineHooks hooks;
+  PipelineMetrics metrics;
+  std::vector<PinholeCamera> cameras;
+  double fps = 30.0;
+  std::string face_model;
+  std::vector<std::unique_ptr<stream::FrameSource>> sources;
+  std::unique_ptr<stream::TrackingStage> tracking;
+  std::unique_ptr<LandmarkFusion> fusion;
+  std::unique_ptr<stream::WeightStage> weights;
+  std::unique_ptr<stream::ResampleStage> resample;
+  std::unique_ptr<stream::RenderWorker> render;
+  std::unique_ptr<stream::VideoSink> video;
+  std::atomic<bool> stop{false};
+  std::atomic<std::size_t> in_flight{0};
+  std::vector<std::atomic<std::uint64_t>> frames_in, tracked;
+  std::atomic<std::uint64_t> sets_in{0}, sets_done{0};
+  std::atomic<std::uint64_t> events_pending{0};  // emitted by sources, not yet taken by the sync
+  std::optional<RigidTransform> last_pose;  // fuse stage only
+  double seconds = 0;
+  bool ran = false;
+
+  explicit Impl(std::size_t warmup) : metrics(warmup) {}
+  void build_and_run(const std::atomic<bool>* external_stop);
+};
+
+StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const PipelineRunOptions& options, const DataRoot& data,
+                                     PipelineHooks hooks, const ProgressFn& progress)
+    : impl_(std::make_unique<Impl>(config.warmup_frames)) {
+  Impl& s = *impl_;
+  s.config = config;
+  s.options = options;
+  s.hooks = std::move(hooks);
+  PipelineConfig::Source& src = s.config.source;
+  if (options.realtime) src.realtime = *options.realtime;
+  if (options.loop) src.loop = *options.loop;
+  if (options.frames) src.frames = *options.frames;
+
+  // Cameras and sources.
+  if (src.kind == PipelineConfig::Source::Kind::kReplay) {
+    if (!std::filesystem::exists(src.sequence / kSequenceFileName))
+      fail(ErrorCode::kIo, "no recorded sequence at {} (make one with `build/facestream rig configs/rig-2cam.yaml --out {}`)",
+           src.sequence.string(), src.sequence.string());
+    const SequenceDescription d = load_sequence_description(src.sequence);
+    for (const SequenceCamera& c : d.cameras) {
+      s.cameras.push_back(c.camera);
+      s.fps = std::min(s.fps, c.fps);
+    }
+    s.fps = d.cameras.front().fps;
+    for (const SequenceCamera& c : d.cameras) s.fps = std::min(s.fps, c.fps);
+    s.sources.push_back(stream::make_replay_source(src.sequence, src, s.metrics));
+  } else {
+    s.cameras = v4l2_cameras(s.config);
+    for (std::size_t c = 0; c < s.cameras.size(); ++c)
+      s.sources.push_back(stream::make_v4l2_source(src.capture_config, c, src.frames, s.metrics));
+  }
+  const std::size_t n = s.cameras.size();
+  if (s.config.view_camera >= static_cast<int>(n))
+    fail(ErrorCode::kConfig, "pipeline.render.view_camera = {} but the source has {} cameras", s.config.view_camera, n);
+  s.frames_in = std::vector<std::atomic<std::uint64_t>>(n);
+  s.tracked = std::vector<std::atomic<std::uint64_t>>(n);
+
+  // Tracking.
+  facestream::report(progress, 0.1, "loading the AAM");
+  const AamSettings aam = AamSettings::load(s.config.aam_config);
+  if (!std::filesystem::exists(s.config.aam_model))
+    fail(ErrorCode::kModel, "AAM model {} not found: train it with `build/facestream aam train --variant dog --out {}`",
+         s.config.aam_model.string(), s.config.aam_model.string());
+  auto model = std::make_shared<const AamModel>(AamModel::load(s.config.aam_model));
+  IcAamFitter::Config fit = aam.fit;
+  fit.failure_residual_rms = s.config.fit_failure_residual_rms;
+  s.tracking = std::make_unique<stream::TrackingStage>(model, fit, aam.detect, aam.tracker, n);
+
+  // The head-frame model and the fusion anchors.
+  facestream::report(progress, 0.3, "loading the face model");
+  RigConfig rig = RigConfig::load(s.config.model_rig_config);
+  rig.face.points = s.config.model_points;
+  FacePointModel face = load_face_point_model(rig.face, rig.seed, data, progress);
+  s.face_model = face.description;
+  std::vector<PoseAnchor> anchors;
+  for (const LandmarkCorrespondence& c : imm_to_ibug68()) {
+    PoseAnchor a;
+    a.imm = c.imm;
+    a.model = glm::dvec3(face.landmarks_ibug68.at(static_cast<std::size_t>(c.ibug)));
+    a.rigid = std::find(s.config.pose_anchors_ibug.begin(), s.config.pose_anchors_ibug.end(), c.ibug) !=
+              s.config.pose_anchors_ibug.end();
+    anchors.push_back(std::move(a));
+  }
+  s.fusion = std::make_unique<LandmarkFusion>(s.cameras, std::move(anchors), s.config.fusion);
+
+  // Weights, resampling, rendering.
+  facestream::report(progress, 0.6, "first spectral sampling pass");
+  const ResampleConfig resample = ResampleConfig::load(s.config.resample_config);
+  const RenderConfig render = RenderConfig::load(s.config.render_config);
+  s.weights = std::make_unique<stream::WeightStage>(face.points, s.config.features, s.config.model_frame);
+  s.resample = std::make_unique<stream::ResampleStage>(s.weights->model(), resample.spectral, s.config.target_splats,
+                                                       resample.incremental.halo_cells, render.radius);
+  facestream::report(progress, 0.9, "creating the GL context");
+  stream::RenderWorker::Options ro;
+  ro.config = render;
+  ro.method = s.config.render_method;
+  ro.window = options.window;
+  ro.window_width = s.config.window_width;
+  ro.window_height = s.config.window_height;
+  s.render = std::make_unique<stream::RenderWorker>(ro);
+  if (!options.video_out.empty()) s.video = std::make_unique<stream::VideoSink>(options.video_out, s.config.video_codec, s.fps);
+  facestream::report(progress, 1.0, "ready");
+}
+
+StreamingPipeline::~StreamingPipeline() = default;
+
+void StreamingPipeline::request_stop() noexcept { impl_->stop.store(true); }
+const PipelineMetrics& StreamingPipeline::metrics() const noexcept { return impl_->metrics; }
+std::size_t StreamingPipeline::camera_count() const noexcept { return impl_->cameras.size(); }
+
+void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_stop) {
+  using namespace tbb::flow;
+  graph g;
+  const std::size_t n = cameras.size();
+  const auto period_ns = static_cast<std::int64_t>(1e9 / fps);
+  FrameSync<PipelineCameraFrame> sync(n, std::max<std::int64_t>(1, static_cast<std::int64_t>(config.sync_tolerance_periods * period_ns)),
+                                      static_cast<std::int64_t>(config.sync_stall_periods * period_ns));
+  FrameSyncStats counted;
+  std::uint64_t next_set = 0;
+  const bool want_images = video != nullptr || hooks.want_render_images;
+  // The view camera at the render scale (pixel centres stay put: c' = (c + 0.5)·s − 0.5).
+  PinholeCamera render_camera = cameras[static_cast<std::size_t>(config.view_camera)];
+  if (config.render_scale != 1.0) {
+    const double k = config.render_scale;
+    render_camera.width = std::max(16, static_cast<int>(std::lround(render_camera.width * k)));
+    render_camera.height = std::max(16, static_cast<int>(std::lround(render_camera.height * k)));
+    render_camera.fx *= k;
+    render_camera.fy *= k;
+    render_camera.cx = (render_camera.cx + 0.5) * k - 0.5;
+    render_camera.cy = (render_camera.cy + 0.5) * k - 0.5;
+  }
+
+  using stage_node = multifunction_node<PacketPtr, std::tuple<PacketPtr>>;
+  // A stage: times itself, calls the hook, and on an exception reports it and drops the set.
+  auto make_stage = [&](const char* name, std::function<void(Packet&)> body) {
+    return std::make_unique<stage_node>(g, serial, [this, name, body](const PacketPtr& p, stage_node::output_ports_type& out) {
+      const std::int64_t t0 = monotonic_now_ns();
+      try {
+        if (hooks.before_stage) hooks.before_stage(name, p->frame.set_index);
+        body(*p);
+      } catch (const std::exception& e) {
+        metrics.record_stage_error(name, fmt::format("set {}: {}", p->frame.set_index, e.what()));
+        return;
+      }
+      metrics.record_stage_ns(name, monotonic_now_ns() - t0);
+      std::get<0>(out).try_put(p);
+    });
+  };
+
+  using sync_node_t = multifunction_node<stream::SourceEvent, std::tuple<PacketPtr>>;
+  sync_node_t sync_node(g, serial, [&](const stream::SourceEvent& ev, sync_node_t::output_ports_type& out) {
+    const std::int64_t t0 = monotonic_now_ns();
+    struct Taken {
+      std::atomic<std::uint64_t>& n;
+      ~Taken() { n.fetch_sub(1, std::memory_order_acq_rel); }
+    } taken{events_pending};
+    std::vector<FrameSync<PipelineCameraFrame>::Set> sets;
+    try {
+      if (ev.frame) {
+        frames_in[ev.camera].fetch_add(1, std::memory_order_relaxed);
+        sets = sync.push(ev.camera, *ev.frame);
+      } else {
+        sets = sync.end_of_stream(ev.camera);
+      }
+    } catch (const std::exception& e) {
+      metrics.record_stage_error("sync", e.what());
+      return;
+    }
+    const FrameSyncStats& st = sync.stats();
+    if (st.unmatched > counted.unmatched) metrics.count_drop("sync_unmatched", st.unmatched - counted.unmatched);
+    if (st.stale > counted.stale) metrics.count_drop("sync_stale", st.stale - counted.stale);
+    counted = st;
+    for (auto& set : sets) {
+      const std::uint64_t set_index = next_set++;
+      sets_in.fetch_add(1, std::memory_order_relaxed);
+      std::size_t members = 0;
+      for (const auto& f : set.frames) members += f ? 1 : 0;
+      // Latest-frame semantics: never queue behind a slow graph.
+      if (in_flight.fetch_add(1, std::memory_order_acq_rel) >= config.max_in_flight) {
+        in_flight.fetch_sub(1, std::memory_order_acq_rel);
+        metrics.count_drop("in_flight_limit", members);
+        continue;
+      }
+      auto p = std::make_shared<Packet>();
+      p->slot = std::make_unique<InFlightSlot>(in_flight);
+      p->frame.set_index = set_index;
+      p->frame.cameras = std::move(set.frames);
+      p->arrival_ns = std::numeric_limits<std::int64_t>::max();
+      for (const auto& f : p->frame.cameras)
+        if (f) p->arrival_ns = std::min(p->arrival_ns, f->arrival_ns);
+      std::get<0>(out).try_put(std::move(p));
+    }
+    metrics.record_stage_ns("sync", monotonic_now_ns() - t0);
+  });
+
+  auto track_node = make_stage("track", [this](Packet& p) {
+    p.frame.landmarks = tracking->track(p.frame.cameras);
+    for (std::size_t c = 0; c < p.frame.landmarks.size(); ++c)
+      if (p.frame.landmarks[c].tracked) tracked[c].fetch_add(1, std::memory_order_relaxed);
+  });
+  auto fuse_node = make_stage("fuse", [this](Packet& p) {
+    p.frame.fused = fusion->fuse(p.frame.landmarks);
+    if (p.frame.fused.source != FusedLandmarks::Source::kLost)
+      last_pose = RigidTransform{p.frame.fused.head_R, p.frame.fused.head_t};
+    // A lost face freezes the model at its last pose.
+    if (last_pose) {
+      p.pose_valid = true;
+      p.pose_R = last_pose->R;
+      p.pose_t = last_pose->t;
+    }
+  });
+
+  function_node<continue_msg, continue_msg, rejecting> resample_node(g, 1, [this](continue_msg) {
+    for (;;) {
+      const std::int64_t t0 = monotonic_now_ns();
+      bool worked = false;
+      try {
+        worked = resample->process();
+      } catch (const std::exception& e) {
+        metrics.record_stage_error("resample", e.what());
+      }
+      if (!worked) break;
+      metrics.record_stage_ns("resample", monotonic_now_ns() - t0);
+    }
+    return continue_msg();
+  });
+
+  auto weights_node = make_stage("weights", [this, &resample_node](Packet& p) {
+    const std::vector<std::uint32_t> changed = weights->update(p.frame.fused);
+    p.frame.changed_points = changed.size();
+    if (changed.empty()) return;
+    std::vector<float> w(changed.size());
+    for (std::size_t k = 0; k < changed.size(); ++k) w[k] = weights->model().weights[changed[k]];
+    resample->post(changed, w);
+    resample_node.try_put(continue_msg());  // rejected while busy: the running pass picks the change up
+  });
+
+  using render_node_t = async_node<PacketPtr, PacketPtr>;
+  render_node_t render_node(g, serial, [this, want_images, &render_camera](const PacketPtr& p, render_node_t::gateway_type& gateway) {
+    gateway.reserve_wait();
+    render->submit([this, p, want_images, &render_camera, &gateway](stream::RenderWorker& worker) {
+      const std::int64_t t0 = monotonic_now_ns();
+      try {
+        if (hooks.before_stage) hooks.before_stage("render", p->frame.set_index);
+        worker.ensure_uploaded(resample->latest());
+        const PinholeCamera& view = render_camera;
+        if (p->pose_valid) {
+          p->frame.render_bgr = worker.render(view, p->pose_R, p->pose_t, want_images);
+          p->frame.splats = worker.uploaded_splats();
+        } else if (want_images) {
+          p->frame.render_bgr = cv::Mat(view.height, view.width, CV_8UC3, cv::Scalar(0, 0, 0));
+        }
+        p->frame.sample_version = worker.uploaded_version();
+        const std::int64_t done = monotonic_now_ns();
+        p->frame.end_to_end_ns = done - p->arrival_ns;
+        metrics.record_stage_ns("render", done - t0);
+        metrics.record_frame_done(p->frame.end_to_end_ns, done);
+        if (options.window) {
+          const double fps_now = metrics.fps();
+          if (!worker.present(fmt::format("facestream — {:.1f} fps, {} splats, e2e {:.1f} ms", fps_now, p->frame.splats,
+                                          p->frame.end_to_end_ns * 1e-6)))
+            stop.store(true);
+        }
+      } catch (const std::exception& e) {
+        metrics.record_stage_error("render", fmt::format("set {}: {}", p->frame.set_index, e.what()));
+        gateway.release_wait();
+        return;
+      }
+      gateway.try_put(p);
+      gateway.release_wait();
+    });
+  });
+
+  function_node<PacketPtr, continue_msg> sink_node(g, serial, [this](const PacketPtr& p) {
+    const std::int64_t t0 = monotonic_now_ns();
+    try {
+      if (video) {
+        const std::size_t v = static_cast<std::size_t>(config.view_camera);
+        const auto& cam = p->frame.cameras[v];
+        const ViewLandmarks none;
+        video->write(config.side_by_side
+                         ? stream::compose_side_by_side(cam ? cam->image : cv::Mat(), p->frame.landmarks.size() > v ? p->frame.landmarks[v] : none,
+                                                        p->frame.render_bgr)
+                         : p->frame.render_bgr);
+      }
+      if (hooks.on_frame) hooks.on_frame(p->frame);
+    } catch (const std::exception& e) {
+      metrics.record_stage_error("sink", fmt::format("set {}: {}", p->frame.set_index, e.what()));
+      return continue_msg();
+    }
+    sets_done.fetch_add(1, std::memory_order_relaxed);
+    metrics.record_stage_ns("sink", monotonic_now_ns() - t0);
+    return continue_msg();
+  });
+
+  make_edge(output_port<0>(sync_node), *track_node);
+  make_edge(output_port<0>(*track_node), *fuse_node);
+  make_edge(output_port<0>(*fuse_node), *weights_node);
+  make_edge(output_port<0>(*weights_node), render_node);
+  make_edge(render_node, sink_node);
+
+  // Sources: one thread each, outside the TBB arena (they block on cameras
+  // or on the replay clock, never on the graph).
+  const auto start = std::chrono::steady_clock::now();
+  std::vector<std::thread> threads;
+  const bool throttle = config.source.kind == PipelineConfig::Source::Kind::kReplay && !config.source.realtime;
+  for (auto& source : sources) {
+    g.reserve_wait();
+    threads.emplace_back([this, &g, &sync_node, throttle, src = source.get()] {
+      src->run(
+          [&](stream::SourceEvent ev) {
+            // A recording replayed fast is a source that can wait: it hands
+            // over the next frame only when the sync has taken the last one
+            // and a slot is free, so fast mode measures throughput without
+            // drops. Live cameras and realtime replay never wait.
+            if (throttle)
+              while (!stop.load(std::memory_order_relaxed) &&
+                     (events_pending.load(std::memory_order_acquire) > 0 ||
+                      in_flight.load(std::memory_order_acquire) >= config.max_in_flight))
+                std::this_thread::sleep_for(std::chrono::microseconds(200));
+            events_pending.fetch_add(1, std::memory_order_acq_rel);
+            sync_node.try_put(ev);
+          },
+          stop);
+      g.release_wait();
+    });
+  }
+  std::atomic<bool> finished{false};
+  std::thread watcher;
+  if (external_stop)
+    watcher = std::thread([&] {
+      while (!finished.load()) {
+        if (external_stop->load()) stop.store(true);
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+    });
+  g.wait_for_all();
+  for (auto& t : threads) t.join();
+  finished.store(true);
+  if (watcher.joinable()) watcher.join();
+  if (video) video->close();
+  seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+PipelineSummary StreamingPipeline::run(const std::atomic<bool>* stop) {
+  Impl& s = *impl_;
+  if (s.ran) precondition_failed("StreamingPipeline::run called twice");
+  s.ran = true;
+  s.build_and_run(stop);
+  PipelineSummary sum;
+  sum.sets_in = s.sets_in.load();
+  sum.sets_done = s.sets_done.load();
+  for (std::size_t c = 0; c < s.cameras.size(); ++c) {
+    sum.frames_per_camera.push_back(s.frames_in[c].load());
+    sum.tracked_per_camera.push_back(s.tracked[c].load());
+  }
+  sum.resample_updates = s.resample->updates();
+  const auto drops = s.metrics.drops();
+  for (const auto& [reason, count] : drops)
+    if (reason.rfind("stage_error:", 0) == 0) sum.stage_errors += count;
+  sum.seconds = s.seconds;
+  sum.peak_rss_mib = peak_rss_mib();
+  sum.face_model = s.face_model;
+  sum.gl_renderer = s.render->gl_renderer();
+  return sum;
+}
+
+nlohmann::json StreamingPipeline::report() const {
+  const Impl& s = *impl_;
+  nlohmann::json j = s.metrics.to_json();
+  nlohmann::json cams = nlohmann::json::array();
+  for (std::size_t c = 0; c < s.cameras.size(); ++c)
+    cams.push_back({{"id", s.cameras[c].id}, {"frames", s.frames_in[c].load()}, {"tracked", s.tracked[c].load()}});
+  j["summary"] = {{"sets_in", s.sets_in.load()},
+                  {"sets_done", s.sets_done.load()},
+                  {"cameras", cams},
+                  {"resample_updates", s.resample->updates()},
+                  {"detector_runs", s.tracking->detector_runs()},
+                  {"sigma_p_mm", s.resample->sigma_p_mm()},
+                  {"splats", s.resample->latest() ? s.resample->latest()->splats.size() : 0},
+                  {"seconds", s.seconds},
+                  {"peak_rss_mib", peak_rss_mib()},
+                  {"face_model", s.face_model},
+                  {"gl_renderer", s.render->gl_renderer()}};
+  j["config"] = {{"source", s.config.source.kind == PipelineConfig::Source::Kind::kReplay ? s.config.source.sequence.string() : "v4l2"},
+                 {"mode", s.config.source.realtime ? "realtime" : "fast"},
+                 {"loop", s.config.source.loop},
+                 {"max_in_flight", s.config.max_in_flight},
+                 {"model_points", s.config.model_points},
+                 {"target_splats", s.config.target_splats},
+                 {"render_method", std::string(to_string(s.config.render_method))},
+                 {"fps_nominal", s.fps}};
+  return j;
+}
+
+}  // namespace facestream

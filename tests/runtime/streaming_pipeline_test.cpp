@@ -1,0 +1,281 @@
+// The streaming graph end to end on a short virtual-rig recording (two
+// calibrated cameras, the ICT face coloured from IMM, expressions, head
+// motion), with a DoG AAM trained on IMM. Needs the ict-facekit and imm
+// datasets and a headless GL context (llvmpipe on CPU-only machines).
+#include "facestream/runtime/streaming_pipeline.h"
+
+#include <chrono>
+#include <map>
+#include <mutex>
+#include <set>
+#include <thread>
+
+#include <glm/geometric.hpp>
+#include <gtest/gtest.h>
+
+#include "facestream/aam/aam_settings.h"
+#include "facestream/aam/aam_training.h"
+#include "facestream/features/model_labels.h"
+#include "facestream/replay/face_model.h"
+#include "facestream/replay/sequence_reader.h"
+#include "facestream/replay/virtual_rig.h"
+#include "test_support.h"
+
+namespace facestream {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+struct PipelineFixture {
+  bool ready = false;
+  std::string skip_reason;
+  std::filesystem::path sequence;
+  PipelineConfig config;
+  std::unique_ptr<SequenceReader> reader;
+  std::uint64_t frames = 0;
+};
+
+// Built once: the recording (~10 s of rig rendering) and the AAM (~4 s).
+PipelineFixture& fixture() {
+  static PipelineFixture f = [] {
+    PipelineFixture x;
+    const DataRoot root = test::data_root();
+    for (const char* d : {"ict-facekit", "imm"})
+      if (!has_dataset(root, d)) {
+        x.skip_reason = std::string("needs dataset '") + d + "' under " + root.path.string() +
+                        " (set FACESTREAM_DATA to point at a copy)";
+        return x;
+      }
+    const auto dir = test::temp_dir("streaming_pipeline");
+    RigConfig rig = RigConfig::load(project_config_dir() / "rig-2cam.yaml");
+    rig.duration_s = 0.8;  // 24 frames per camera, through the first jawOpen pulse
+    rig.face.points = 60000;
+    x.sequence = dir / "sequence";
+    run_virtual_rig(rig, x.sequence, root, "test", {});
+
+    const AamSettings aam = AamSettings::load(project_config_dir() / "aam.yaml");
+    FaceDetector detector(aam.detect);
+    std::vector<AamTrainingSample> samples;
+    for (const ImmSample& s : list_imm(root.path / "imm"))
+      if (s.type != 5) samples.push_back(load_training_sample(s.image, s.annotation, detector));
+    AamTrainingConfig training = aam.training;
+    training.variant = FeatureVariant::kDog;
+    train_aam(samples, training).save(dir / "dog.model");
+
+    x.config = PipelineConfig::load(project_config_dir() / "demo.yaml");
+    x.config.source.sequence = x.sequence;
+    x.config.aam_model = dir / "dog.model";
+    x.config.model_points = 60000;
+    x.config.target_splats = 12000;
+    x.config.warmup_frames = 0;
+    x.reader = std::make_unique<SequenceReader>(x.sequence);
+    x.frames = x.reader->frame_count(0);
+    x.ready = true;
+    return x;
+  }();
+  return f;
+}
+
+#define REQUIRE_FIXTURE()                                   \
+  PipelineFixture& fx = fixture();                          \
+  if (!fx.ready) GTEST_SKIP() << fx.skip_reason
+
+PipelineRunOptions fast() {
+  PipelineRunOptions o;
+  o.realtime = false;
+  return o;
+}
+
+double rotation_error_deg(const glm::dmat3& a, const glm::dmat3& b) {
+  const glm::dmat3 d = glm::transpose(a) * b;
+  return std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / kPi;
+}
+
+// One fast run shared by the accuracy tests.
+struct RecordedRun {
+  std::vector<PipelineFrame> frames;
+  PipelineSummary summary;
+  std::map<std::string, std::uint64_t> drops;
+};
+
+const RecordedRun& fast_run() {
+  static RecordedRun run = [] {
+    RecordedRun r;
+    PipelineHooks hooks;
+    std::mutex m;
+    hooks.on_frame = [&](const PipelineFrame& f) {
+      std::lock_guard lock(m);
+      PipelineFrame copy = f;
+      for (auto& c : copy.cameras)
+        if (c) c->image.release();
+      r.frames.push_back(std::move(copy));
+    };
+    hooks.want_render_images = true;
+    StreamingPipeline p(fixture().config, fast(), test::data_root(), hooks);
+    r.summary = p.run();
+    r.drops = p.metrics().drops();
+    return r;
+  }();
+  return run;
+}
+
+TEST(StreamingPipeline, FastReplayProcessesEveryFrameExactlyOncePerCamera) {
+  REQUIRE_FIXTURE();
+  const RecordedRun& run = fast_run();
+  EXPECT_TRUE(run.drops.empty()) << "fast replay waits for the graph instead of dropping";
+  ASSERT_EQ(run.frames.size(), fx.frames);
+  std::vector<std::multiset<std::uint64_t>> seen(2);
+  std::uint64_t last_set = 0;
+  for (const PipelineFrame& f : run.frames) {
+    EXPECT_GE(f.set_index, last_set);
+    last_set = f.set_index;
+    ASSERT_EQ(f.cameras.size(), 2u);
+    for (std::size_t c = 0; c < 2; ++c)
+      if (f.cameras[c]) seen[c].insert(f.cameras[c]->frame_index);
+  }
+  for (std::size_t c = 0; c < 2; ++c) {
+    ASSERT_EQ(seen[c].size(), fx.frames) << "camera " << c;
+    std::uint64_t k = 0;
+    for (std::uint64_t i : seen[c]) EXPECT_EQ(i, k++) << "camera " << c << ": every frame once, in order";
+  }
+  EXPECT_EQ(run.summary.frames_per_camera, (std::vector<std::uint64_t>{fx.frames, fx.frames}));
+  EXPECT_GT(run.summary.resample_updates, 0u) << "the feature regions reached the resampler";
+  EXPECT_GT(run.frames.back().splats, 1000u);
+  EXPECT_FALSE(run.frames.back().render_bgr.empty());
+}
+
+TEST(StreamingPipeline, TrackedLandmarksAndHeadPoseStayNearTheGroundTruth) {
+  REQUIRE_FIXTURE();
+  const RecordedRun& run = fast_run();
+  const auto& table = imm_to_ibug68();
+  std::vector<double> frame_errors, pose_errors, position_errors;
+
+  std::size_t tracked = 0, views = 0;
+  for (const PipelineFrame& f : run.frames) {
+    const FrameGroundTruth* gt = fx.reader->ground_truth_for(f.cameras[0]->frame_index);
+    ASSERT_NE(gt, nullptr);
+    for (std::size_t c = 0; c < 2; ++c) {
+      ++views;
+      if (!f.landmarks[c].tracked) continue;
+      ++tracked;
+      double sum = 0;
+      int n = 0;
+      for (const LandmarkCorrespondence& k : table) {
+        if (!gt->landmarks_visible[c][static_cast<std::size_t>(k.ibug)]) continue;
+        glm::dvec2 mean(0.0);
+        for (int i : k.imm) mean += glm::dvec2(f.landmarks[c].points.x[static_cast<std::size_t>(i)], f.landmarks[c].points.y[static_cast<std::size_t>(i)]);
+        mean /= static_cast<double>(k.imm.size());
+        sum += glm::length(mean - gt->landmarks_px[c][static_cast<std::size_t>(k.ibug)]);
+        ++n;
+      }
+      if (n > 0) frame_errors.push_back(sum / n);
+    }
+    if (f.fused.source != FusedLandmarks::Source::kLost) {
+      pose_errors.push_back(rotation_error_deg(f.fused.head_R, gt->head_R));
+      position_errors.push_back(glm::length(f.fused.head_t - gt->head_t));
+    }
+  }
+  std::sort(frame_errors.begin(), frame_errors.end());
+  std::sort(pose_errors.begin(), pose_errors.end());
+  std::sort(position_errors.begin(), position_errors.end());
+  ASSERT_FALSE(frame_errors.empty());
+  ASSERT_FALSE(pose_errors.empty());
+  const double median_px = frame_errors[frame_errors.size() / 2];
+  const double median_deg = pose_errors[pose_errors.size() / 2];
+  const double median_m = position_errors[position_errors.size() / 2];
+  std::printf("tracked %zu of %zu views; landmark error median %.2f px (max %.2f); head rotation error median %.2f deg "
+              "(max %.2f); position median %.1f mm\n",
+              tracked, views, median_px, frame_errors.back(), median_deg, pose_errors.back(), 1000 * median_m);
+  EXPECT_GE(tracked, views * 9 / 10);
+  EXPECT_LT(median_px, 12.0);
+  // Measured: 9.7 px, 5.4 deg, 9 mm (the AAM's eye-corner and nose biases
+  // of a few pixels tilt a pose whose lever arms are a few centimetres).
+  EXPECT_LT(median_deg, 8.0);
+  EXPECT_LT(median_m, 0.015);
+}
+
+TEST(StreamingPipeline, AThrowingStageDropsOnlyItsSet) {
+  REQUIRE_FIXTURE();
+  PipelineHooks hooks;
+  hooks.before_stage = [](std::string_view stage, std::uint64_t set) {
+    if ((stage == "fuse" && set == 3) || (stage == "render" && set == 6)) throw std::runtime_error("injected fault");
+  };
+  std::atomic<std::uint64_t> done{0};
+  hooks.on_frame = [&](const PipelineFrame&) { ++done; };
+  PipelineRunOptions o = fast();
+  o.frames = 10;
+  StreamingPipeline p(fx.config, o, test::data_root(), hooks);
+  const PipelineSummary s = p.run();
+  EXPECT_EQ(s.sets_in, 10u);
+  EXPECT_EQ(done.load(), 8u);
+  const auto drops = p.metrics().drops();
+  EXPECT_EQ(drops.at("stage_error:fuse"), 1u);
+  EXPECT_EQ(drops.at("stage_error:render"), 1u);
+  EXPECT_EQ(s.stage_errors, 2u);
+}
+
+TEST(StreamingPipeline, StopEndsARealtimeLoopWithinOneSecond) {
+  REQUIRE_FIXTURE();
+  PipelineRunOptions o;
+  o.realtime = true;
+  o.loop = true;
+  StreamingPipeline p(fx.config, o, test::data_root());
+  std::atomic<bool> stop{false};
+  std::chrono::steady_clock::time_point asked;
+  std::thread stopper([&] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+    asked = std::chrono::steady_clock::now();
+    stop.store(true);
+  });
+  const PipelineSummary s = p.run(&stop);
+  const double after_s = std::chrono::duration<double>(std::chrono::steady_clock::now() - asked).count();
+  stopper.join();
+  EXPECT_LT(after_s, 1.0) << "shutdown took " << after_s << " s";
+  EXPECT_GT(s.sets_done, 0u);
+}
+
+TEST(StreamingPipeline, MissingSequenceOrModelIsAClearError) {
+  REQUIRE_FIXTURE();
+  PipelineConfig c = fx.config;
+  c.source.sequence = "/nonexistent/sequence";
+  EXPECT_FACESTREAM_ERROR(StreamingPipeline(c, fast(), test::data_root()), ErrorCode::kIo, "/nonexistent/sequence");
+  c = fx.config;
+  c.aam_model = "/nonexistent/dog.model";
+  EXPECT_FACESTREAM_ERROR(StreamingPipeline(c, fast(), test::data_root()), ErrorCode::kModel, "aam train");
+}
+
+// Incremental weights: between two expressions only the points whose label
+// moved between feature and skin change weight, and those are exactly what
+// the weight update reports.
+TEST(StreamingPipeline, WeightUpdatesTouchOnlyPointsWhoseLabelChanged) {
+  REQUIRE_FIXTURE();
+  RigConfig rig = RigConfig::load(project_config_dir() / "rig-2cam.yaml");
+  rig.face.points = 60000;
+  const FacePointModel face = load_face_point_model(rig.face, rig.seed, test::data_root());
+  // IMM-58 model-frame landmarks of two frames: the ground truth's world
+  // landmarks are iBUG-68; use the fused ones of the recorded run instead.
+  const RecordedRun& run = fast_run();
+  const PipelineFrame* a = nullptr;
+  const PipelineFrame* b = nullptr;
+  for (const PipelineFrame& f : run.frames) {
+    if (f.fused.source == FusedLandmarks::Source::kLost) continue;
+    if (!a) a = &f;
+    b = &f;
+  }
+  ASSERT_TRUE(a && b && a != b);
+  Surfels cloud = face.points;
+  const auto la = label_model_points(cloud, a->fused.model_points, fx.config.features, fx.config.model_frame);
+  const auto lb = label_model_points(cloud, b->fused.model_points, fx.config.features, fx.config.model_frame);
+  const auto first = apply_labels(cloud, la, fx.config.features);
+  EXPECT_GT(first.size(), 1000u) << "eyes, brows and lips got w = 0.5";
+  const auto changed = apply_labels(cloud, lb, fx.config.features);
+  std::vector<std::uint32_t> expected;
+  for (std::uint32_t i = 0; i < cloud.size(); ++i)
+    if (weight_for(static_cast<FeatureLabel>(la[i]), fx.config.features) != weight_for(static_cast<FeatureLabel>(lb[i]), fx.config.features))
+      expected.push_back(i);
+  EXPECT_EQ(changed, expected);
+  EXPECT_LT(changed.size(), first.size()) << "a new frame moves region borders, not whole regions";
+}
+
+}  // namespace
+}  // namespace facestream
