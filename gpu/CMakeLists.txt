@@ -44,6 +44,7 @@ add_library(facestream_gpu
   src/egl_context.cpp
   src/egl_window.cpp
   src/gl_objects.cpp
+  src/image_blitter.cpp
   src/render_config.cpp
   src/splat_radii.cpp
   src/splat_renderer.cpp
