@@ -4,3 +4,9 @@ facestream_test(gpu_test
   SOURCES egl_context_test.cpp egl_window_test.cpp render_config_test.cpp splat_renderer_test.cpp test_scenes.cpp
   LIBS facestream_gpu facestream_geometry
   LABELS gl)
+
+# ImageBlitter: letterboxed BGR images in a window under a private Xvfb.
+facestream_test(image_blitter_test
+  SOURCES image_blitter_test.cpp
+  LIBS facestream_gpu opencv_core
+  LABELS gl)
