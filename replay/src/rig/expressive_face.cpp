@@ -282,9 +282,19 @@ void bind_samples(const std::vector<glm::vec3>& positions, ExpressiveFace& face)
   }
 }
 
+std::vector<std::string> ict_expression_names(const std::filesystem::path& ict_dir) {
+  std::ifstream in(ict_dir / "vertex_indices.json");
+  if (!in) fail(ErrorCode::kData, "cannot open '{}'", (ict_dir / "vertex_indices.json").string());
+  return nlohmann::json::parse(in).at("expressions").get<std::vector<std::string>>();
+}
+
 ExpressiveFace load_ict_face(const std::filesystem::path& ict_dir, const std::filesystem::path& imm_dir,
                              const RigConfig::Face& config, const std::vector<std::string>& used_shapes,
-                             std::uint64_t seed, const ProgressFn& progress) {
+                             std::uint64_t seed, const ProgressFn& progress,
+                             const std::optional<IctIdentity>& identity) {
+  if (identity && (identity->index < 0 || identity->index > 9 || !std::isfinite(identity->weight)))
+    fail(ErrorCode::kInput, "ICT identity {} (weight {}): the index must be 0 … 9 (identity000.obj … identity009.obj) and the weight finite",
+         identity->index, identity->weight);
   ExpressiveFace face;
   report(progress, 0.0, "loading ICT FaceKit");
   TriangleMesh mesh = load_mesh(ict_dir / "generic_neutral_mesh.obj");
@@ -292,6 +302,16 @@ ExpressiveFace load_ict_face(const std::filesystem::path& ict_dir, const std::fi
   const std::size_t file_vertices =
       *std::max_element(mesh.source_vertices.begin(), mesh.source_vertices.end()) + std::size_t{1};
   for (glm::vec3& p : mesh.positions) p *= static_cast<float>(kIctUnitsToMetres);
+  // Expression deltas are relative to the generic neutral, whatever the identity.
+  const std::vector<glm::vec3> generic = mesh.positions;
+  if (identity) {
+    const auto file = ict_dir / fmt::format("identity{:03d}.obj", identity->index);
+    const std::vector<glm::vec3> shape = read_obj_positions(file);
+    if (shape.size() != file_vertices)
+      fail(ErrorCode::kFormat, "'{}' has {} vertices, the neutral mesh {}", file.string(), shape.size(), file_vertices);
+    for (std::size_t v = 0; v < mesh.positions.size(); ++v)
+      mesh.positions[v] += identity->weight * (shape[mesh.source_vertices[v]] * static_cast<float>(kIctUnitsToMetres) - generic[v]);
+  }
   face.neutral = mesh.positions;
   face.smooth_group = mesh.source_vertices;
   face.pivot = {0.0f, 0.0f, 0.0f};  // the ICT origin sits inside the head, between the ears
@@ -317,7 +337,7 @@ ExpressiveFace load_ict_face(const std::filesystem::path& ict_dir, const std::fi
       fail(ErrorCode::kFormat, "'{}' has {} vertices, the neutral mesh {}", file.string(), shape.size(), file_vertices);
     face.deltas[k].resize(mesh.positions.size());
     for (std::size_t v = 0; v < mesh.positions.size(); ++v)
-      face.deltas[k][v] = shape[mesh.source_vertices[v]] * static_cast<float>(kIctUnitsToMetres) - mesh.positions[v];
+      face.deltas[k][v] = shape[mesh.source_vertices[v]] * static_cast<float>(kIctUnitsToMetres) - generic[v];
     report(progress, 0.1 + 0.3 * static_cast<double>(k) / static_cast<double>(face.expression_names.size()),
            "loading expression shapes");
   }
@@ -330,6 +350,8 @@ ExpressiveFace load_ict_face(const std::filesystem::path& ict_dir, const std::fi
     face.triangles.push_back(t);
     region.push_back(r);
   }
+  // The texture fades by the normal's z: an identity's own shape has its own normals.
+  if (identity) face.vertex_normals(mesh.positions, mesh.normals);
 
   // The photo and its landmarks.
   const auto photo_file = imm_dir / (config.imm_image + ".jpg");
