@@ -4,7 +4,9 @@
 #include <chrono>
 #include <condition_variable>
 #include <deque>
+#include <atomic>
 #include <exception>
+#include <functional>
 #include <limits>
 #include <mutex>
 #include <thread>
@@ -44,8 +46,14 @@ namespace {
 // after `limit` frames (0 = none).
 class CameraFeed {
  public:
-  CameraFeed(CameraFrameReader reader, std::uint64_t frames, ReplayLoop loop, std::uint64_t limit, std::size_t depth)
-      : reader_(std::move(reader)), frames_(frames), limit_(limit), loop_(loop), depth_(depth) {
+  /// `too_late(pass, index)`: frame `index` of pass `pass` is already past
+  /// its skip deadline; such frames are read without decoding and delivered
+  /// as empty images. Empty function: never.
+  using LatePredicate = std::function<bool(std::uint64_t pass, std::uint64_t index)>;
+
+  CameraFeed(CameraFrameReader reader, std::uint64_t frames, ReplayLoop loop, std::uint64_t limit, std::size_t depth,
+             LatePredicate too_late)
+      : reader_(std::move(reader)), frames_(frames), limit_(limit), loop_(loop), depth_(depth), too_late_(std::move(too_late)) {
     if (depth_ > 0 && frames_ > 0) thread_ = std::thread([this] { run(); });
   }
   ~CameraFeed() {
@@ -60,8 +68,14 @@ class CameraFeed {
   CameraFeed& operator=(const CameraFeed&) = delete;
 
   // The next frame of the stream; false at its end. Rethrows a decode error.
-  bool next(cv::Mat& image) {
-    if (depth_ == 0 || frames_ == 0) return reader_.read(image);
+  bool next(cv::Mat& image, std::uint64_t pass) {
+    if (depth_ == 0 || frames_ == 0) {
+      if (too_late_ && too_late_(pass, reader_.next_frame_index())) {
+        image.release();
+        return reader_.read_stored(skipped_);
+      }
+      return reader_.read(image);
+    }
     std::unique_lock lock(mutex_);
     changed_.wait(lock, [this] { return !queue_.empty() || done_; });
     if (!queue_.empty()) {
@@ -82,13 +96,22 @@ class CameraFeed {
  private:
   void run() {
     try {
+      std::uint64_t pass = 0;
       for (std::uint64_t produced = 0; limit_ == 0 || produced < limit_; ++produced) {
         if (reader_.next_frame_index() >= frames_) {
           if (loop_ == ReplayLoop::kOnce) break;
           reader_.rewind();
+          ++pass;
         }
         cv::Mat image;
-        if (!reader_.read(image)) break;
+        // A frame already past its deadline is skipped without decoding, so
+        // a decoder slower than the recording drops frames (as a camera
+        // would) instead of falling further and further behind.
+        if (too_late_ && too_late_(pass, reader_.next_frame_index())) {
+          if (!reader_.read_stored(skipped_)) break;
+        } else if (!reader_.read(image)) {
+          break;
+        }
         std::unique_lock lock(mutex_);
         changed_.wait(lock, [this] { return queue_.size() < depth_ || stop_; });
         if (stop_) return;
@@ -108,6 +131,8 @@ class CameraFeed {
   const std::uint64_t frames_, limit_;
   const ReplayLoop loop_;
   const std::size_t depth_;
+  const LatePredicate too_late_;
+  std::vector<std::uint8_t> skipped_;
   std::thread thread_;
   std::mutex mutex_;
   std::condition_variable changed_;
@@ -122,6 +147,9 @@ struct ReplaySource::Impl {
   const SequenceReader* reader = nullptr;
   ReplayClock* clock = nullptr;
   Config config;
+  // The first due time, for the decode workers (declared before `cameras`,
+  // whose workers read it, so that it outlives them).
+  std::atomic<std::int64_t> start_ns_shared{std::numeric_limits<std::int64_t>::min()};
   std::vector<std::unique_ptr<CameraFeed>> cameras;
   std::vector<std::uint64_t> next_index;  // per camera, within the current pass
   std::vector<std::uint64_t> delivered;   // per camera, over all passes (for frame_limit)
@@ -173,8 +201,17 @@ ReplaySource::ReplaySource(const SequenceReader& reader, ReplayClock& clock, con
   std::int64_t first = std::numeric_limits<std::int64_t>::max();
   std::int64_t last_end = std::numeric_limits<std::int64_t>::min();
   for (std::size_t c = 0; c < reader.camera_count(); ++c) {
+    CameraFeed::LatePredicate too_late;
+    if (config.mode == ReplayMode::kRealtime && config.skip_late_ns > 0)
+      too_late = [&s, &reader, c](std::uint64_t pass, std::uint64_t index) {
+        const std::int64_t start = s.start_ns_shared.load(std::memory_order_acquire);
+        if (start == std::numeric_limits<std::int64_t>::min() || index >= reader.frame_count(c)) return false;
+        const std::int64_t due = start + reader.timestamps(c)[index].capture_time_ns +
+                                 static_cast<std::int64_t>(pass) * s.loop_period_ns - s.first_capture_ns;
+        return s.clock->now_ns() > due + s.config.skip_late_ns;
+      };
     s.cameras.push_back(std::make_unique<CameraFeed>(reader.open_camera(c), reader.frame_count(c), config.loop,
-                                                     config.frame_limit, config.prefetch_frames));
+                                                     config.frame_limit, config.prefetch_frames, std::move(too_late)));
     const auto& ts = reader.timestamps(c);
     if (ts.empty()) continue;
     first = std::min(first, ts.front().capture_time_ns);
@@ -194,6 +231,14 @@ ReplaySource::ReplaySource(const SequenceReader& reader, ReplayClock& clock, con
 ReplaySource::~ReplaySource() = default;
 
 std::optional<ReplayFrame> ReplaySource::next() {
+  for (;;) {
+    std::optional<ReplayFrame> frame = next_or_skipped();
+    if (!frame || !frame->image.empty()) return frame;
+    ++impl_->stats.skipped_late;  // decoded too late to matter: dropped like a camera's overrun frame
+  }
+}
+
+std::optional<ReplayFrame> ReplaySource::next_or_skipped() {
   Impl& s = *impl_;
   if (s.limit_reached()) return std::nullopt;
   std::optional<std::size_t> camera = s.pick_camera();
@@ -215,23 +260,31 @@ std::optional<ReplayFrame> ReplaySource::next() {
 
   std::int64_t due_ns = 0;
   if (s.config.mode == ReplayMode::kRealtime) {
-    if (!s.start_ns) s.start_ns = s.clock->now_ns();
+    if (!s.start_ns) {
+      s.start_ns = s.clock->now_ns();
+      s.start_ns_shared.store(*s.start_ns, std::memory_order_release);
+    }
     due_ns = *s.start_ns + (shifted_capture_ns - s.first_capture_ns);
     s.clock->sleep_until_ns(due_ns);
   }
   // Decoding happens after the wait so a frame is as fresh as a live one;
   // decoding slower than the frame rate shows up as lateness.
   ReplayFrame frame;
-  if (!s.cameras[c]->next(frame.image))
+  if (!s.cameras[c]->next(frame.image, s.pass))
     fail(ErrorCode::kFormat, "'{}': camera '{}' frame {}: video ended before its timestamps",
          s.reader->directory().string(), s.reader->description().cameras[c].camera.id, s.next_index[c]);
   frame.delivered_ns = s.clock->now_ns();
   if (s.config.mode == ReplayMode::kRealtime) {
     const std::int64_t lateness = frame.delivered_ns - due_ns;
-    if (lateness > s.config.late_tolerance_ns) ++s.stats.late;
+    if (s.config.skip_late_ns > 0 && lateness > s.config.skip_late_ns) frame.image.release();  // skipped by next()
+    else if (lateness > s.config.late_tolerance_ns) ++s.stats.late;
     s.stats.max_lateness_ns = std::max(s.stats.max_lateness_ns, lateness);
   }
-  frame.seq = s.seq++;
+  const bool skipped = frame.image.empty();
+  if (!skipped) {
+    frame.seq = s.seq++;
+    ++s.stats.delivered;
+  }
   frame.camera = c;
   frame.camera_id = s.reader->description().cameras[c].camera.id;
   frame.frame_index = ts.frame_index;
@@ -241,7 +294,6 @@ std::optional<ReplayFrame> ReplaySource::next() {
   frame.flags = ts.flags;
   ++s.next_index[c];
   ++s.delivered[c];
-  ++s.stats.delivered;
   return frame;
 }
 

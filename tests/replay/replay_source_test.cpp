@@ -2,7 +2,9 @@
 // pacing assertions are exact and nothing depends on the machine's speed.
 #include "facestream/replay/replay_source.h"
 
+#include <chrono>
 #include <map>
+#include <thread>
 
 #include <gtest/gtest.h>
 
@@ -109,6 +111,41 @@ TEST_F(ReplaySourceTest, RealtimeSlowConsumerGetsEveryFrameLate) {
   EXPECT_EQ(count, 2 * kFrames);
   EXPECT_GT(replay.stats().late, kFrames);
   EXPECT_GT(replay.stats().max_lateness_ns, 500'000'000);
+}
+
+// skip_late_ns: the same slow consumer loses frames instead of drifting;
+// what it gets is never much later than the deadline, undecoded frames
+// included.
+TEST_F(ReplaySourceTest, RealtimeSlowConsumerWithSkipLateDropsFramesAndStaysCurrent) {
+  {
+    // A simulated clock is not thread-safe: decode on the calling thread.
+    SimulatedReplayClock clock;
+    const ReplaySource::Config config{.mode = ReplayMode::kRealtime, .prefetch_frames = 0, .skip_late_ns = 40'000'000};
+    ReplaySource replay(*reader_, clock, config);
+    std::uint64_t count = 0;
+    std::int64_t worst = 0;
+    const std::int64_t start = clock.now_ns();
+    while (const auto f = replay.next()) {
+      worst = std::max(worst, f->delivered_ns - (start + f->capture_time_ns - reader_->timestamps(0).front().capture_time_ns));
+      clock.advance_ns(50'000'000);
+      ++count;
+    }
+    EXPECT_LT(count, 2 * kFrames);
+    EXPECT_EQ(count + replay.stats().skipped_late, 2 * kFrames) << "every frame is delivered or skipped";
+    EXPECT_EQ(replay.stats().delivered, count);
+    EXPECT_LE(worst, 40'000'000 + 1) << "a delivered frame is at most skip_late_ns late";
+  }
+  // With a steady clock and decode workers: a consumer slower than the
+  // recording keeps up by skipping.
+  SteadyReplayClock steady;
+  ReplaySource replay(*reader_, steady, {.mode = ReplayMode::kRealtime, .prefetch_frames = 2, .skip_late_ns = 20'000'000});
+  std::uint64_t count = 0;
+  while (replay.next()) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(45));
+    ++count;
+  }
+  EXPECT_GT(replay.stats().skipped_late, 0u);
+  EXPECT_EQ(count + replay.stats().skipped_late, 2 * kFrames);
 }
 
 // Loop: frame indices restart each pass while capture times keep growing

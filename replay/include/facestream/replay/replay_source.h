@@ -97,6 +97,7 @@ struct ReplayStats {
   std::uint64_t late = 0;         ///< realtime: frames returned after their due time (consumer too slow)
   std::int64_t max_lateness_ns = 0;
   std::uint64_t loop_passes = 0;  ///< completed passes
+  std::uint64_t skipped_late = 0; ///< realtime with skip_late_ns: frames dropped for being too late (mostly undecoded)
 };
 
 class ReplaySource {
@@ -113,6 +114,13 @@ class ReplaySource {
     /// cameras decode in parallel (a 640×480 noisy FFV1 frame costs ~18 ms
     /// on one core, so two cameras at 30 fps need more than one core).
     std::size_t prefetch_frames = 2;
+    /// Realtime only: a frame more than this past its due time is dropped
+    /// (counted in ReplayStats::skipped_late), without decoding it when the
+    /// decoder gets there late, so a decoder or consumer slower than the
+    /// recording loses frames like a live camera does instead of drifting
+    /// ever further behind. Nanoseconds; 0 = never drop (every frame, late).
+    /// Needs a thread-safe ReplayClock when prefetch_frames > 0.
+    std::int64_t skip_late_ns = 0;
   };
 
   /// Replays `reader` (which must outlive the source) paced by `clock`
@@ -132,6 +140,7 @@ class ReplaySource {
   const ReplayStats& stats() const noexcept;
 
  private:
+  std::optional<ReplayFrame> next_or_skipped();
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
