@@ -12,18 +12,19 @@ pipeline:
     loop: false
     frames: 0                     # per camera, 0 = all
     prefetch_frames: 2            # frames decoded ahead per camera, [0, 64]
+    max_lateness_ms: 66           # realtime: frames later than this are dropped (undecoded) like a camera overrun; 0 = never
     capture_config: configs/capture.yaml  # v4l2: the cameras
     calibration: ""               # v4l2: a sequence.yaml directory with the cameras' calibration ("" = from fov_y_deg)
     fov_y_deg: 55                 # v4l2 without calibration: vertical field of view, degrees
   sync:
     tolerance_periods: 0.5        # frames of different cameras match within this fraction of a frame period
     stall_periods: 3              # a camera this many periods behind is left out until it catches up
-  max_in_flight: 3                # synchronised sets inside the graph; more are dropped (latest-frame semantics)
+  max_in_flight: 2                # synchronised sets inside the graph; more are dropped (latest-frame semantics)
   warmup_frames: 15               # left out of the latency summaries
   tracking:
     aam_config: configs/aam.yaml  # detect, aam.fit, aam.tracker
     aam_model: out/aam/dog.model  # facestream aam train --variant dog --out out/aam/dog.model
-    fit_failure_residual_rms: 1.0 # normalised appearance units; rendered faces sit above the photo-tuned 0.75
+    fit_failure_residual_rms: 1.0 # normalised appearance units: a tracked fit above it is re-detected (rig renders fit at 0.7-0.95; 0.75 lost half the frames)
   model:
     rig_config: configs/rig-2cam.yaml  # the face (rig.face) and sampling seed of the head model
     points: 150000                # surfels of the head model, [1000, 5e6]
@@ -41,17 +42,18 @@ pipeline:
     feature_weight: 0.5           # w on eyes, brows, lips (Kim et al. 2012)
     propagation_radius_rel_spacing: 4.0  # unused here (the model frame sees every point)
   model_frame:
-    resolution_mm: 0.5            # frontal label raster pixel, millimetres
+    resolution_mm: 1.0            # frontal label raster pixel, millimetres
     min_facing: 0.1               # least cosine between a labelled point's normal and the face direction
     depth_margin_m: 0.035         # points deeper than this behind the deepest landmark stay unlabelled, metres
   resample:
     config: configs/resample.yaml # spectral sampler settings and incremental.halo_cells
-    target_splats: 40000          # samples of the first pass (uniform weights); feature regions add to it
+    target_splats: 20000          # samples of the first pass (uniform weights); feature regions add to it
+    min_interval_ms: 250          # least time between two incremental passes, milliseconds
   render:
     config: configs/render.yaml
     method: splat                 # splat | compute | points
     view_camera: 0                # the model is drawn from this calibrated camera's viewpoint
-    scale: 1.0                    # render size as a fraction of that camera's image, (0, 1]
+    scale: 0.5                    # render size as a fraction of that camera's image, (0, 1]
   output:
     side_by_side: true            # video: camera view with landmarks | render
     video_codec: mjpeg            # mjpeg | ffv1, in Matroska

@@ -1,4 +1,4 @@
-// `facestream rig CONFIG --out DIR`: renders a multi-camera sequence with
+// `facestream rig CONFIG --out DIR [--duration S]`: renders a multi-camera sequence with
 // ground truth from the virtual capture rig (replay/RIG.md).
 #include <spdlog/spdlog.h>
 
@@ -15,12 +15,15 @@ void add_rig_command(CLI::App& app, const GlobalOptions& global) {
   struct Options {
     std::filesystem::path config;
     std::filesystem::path out;
+    double duration_s = 0;
   };
   auto options = std::make_shared<Options>();
   cmd->add_option("CONFIG", options->config, "Rig config (e.g. configs/rig-2cam.yaml)")->required();
   cmd->add_option("--out", options->out, "Output sequence directory (new or empty)")->required();
+  cmd->add_option("--duration", options->duration_s, "Seconds to record (replaces rig.duration_s)")->check(CLI::PositiveNumber);
   cmd->callback([&global, options] {
-    const RigConfig config = RigConfig::load(options->config);
+    RigConfig config = RigConfig::load(options->config);
+    if (options->duration_s > 0) config.duration_s = options->duration_s;
     ConsoleProgress bar;
     spdlog::info("rig: {} camera(s), {} s at {} fps -> {}", config.cameras.count, config.duration_s, config.fps,
                  options->out.string());

@@ -1,4 +1,5 @@
-// `facestream run CONFIG`: the streaming pipeline (runtime/graph,
+// `facestream run CONFIG [--realtime|--fast] [--loop] [--frames N] [--window]
+// [--out FILE.mkv|DIR] [--metrics FILE.json] [--plot DIR]`: the streaming pipeline (runtime/graph,
 // StreamingPipeline) from a recorded sequence or live V4L2 cameras to the
 // splat renderer, with the rendered video, a window and the metrics as
 // outputs. Ctrl-C stops it cleanly: the frames in flight finish, the video
@@ -10,6 +11,7 @@
 #include <spdlog/spdlog.h>
 
 #include "cli_io.h"
+#include "pipeline_plots.h"
 #include "commands.h"
 #include "facestream/core/error.h"
 #include "facestream/core/progress.h"
@@ -34,6 +36,7 @@ struct RunOptions {
   bool window = false;
   std::filesystem::path out;
   std::filesystem::path metrics;
+  std::filesystem::path plot;
 };
 
 void print_summary(const PipelineSummary& s, const PipelineMetrics& m) {
@@ -83,6 +86,10 @@ void run_pipeline(const RunOptions& o, const GlobalOptions& global) {
     write_json_report(o.metrics, pipeline->report());
     spdlog::info("run: wrote {}", o.metrics.string());
   }
+  if (!o.plot.empty()) {
+    write_pipeline_plots({plot_run_from(o.config.stem().string(), pipeline->metrics())}, o.plot);
+    spdlog::info("run: plots in {}", o.plot.string());
+  }
 }
 
 }  // namespace
@@ -99,6 +106,7 @@ void add_run_command(CLI::App& app, const GlobalOptions& global) {
   cmd->add_flag("--window", o->window, "Show the render in a window (needs an X display)");
   cmd->add_option("--out", o->out, "Rendered video: FILE.mkv (Matroska) or a directory for PNG frames");
   cmd->add_option("--metrics", o->metrics, "Write the metrics JSON here");
+  cmd->add_option("--plot", o->plot, "Directory for PNG plots (latency histogram, stage breakdown, fps over time)");
   cmd->callback([o, &global] { run_pipeline(*o, global); });
 }
 

@@ -29,6 +29,8 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
     s->read("prefetch_frames", prefetch);
     if (prefetch > 64) s->fail("prefetch_frames", "must be in [0, 64]");
     c.source.prefetch_frames = static_cast<std::size_t>(prefetch);
+    s->read("max_lateness_ms", c.source.max_lateness_ms);
+    if (!(c.source.max_lateness_ms >= 0)) s->fail("max_lateness_ms", "must be >= 0");
     s->read("capture_config", c.source.capture_config);
     s->read("calibration", c.source.calibration);
     s->read("fov_y_deg", c.source.fov_y_deg);
@@ -72,6 +74,8 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
     std::uint64_t target = c.target_splats;
     r->read("target_splats", target);
     if (target < 100) r->fail("target_splats", "must be >= 100");
+    r->read("min_interval_ms", c.resample_min_interval_ms);
+    if (!(c.resample_min_interval_ms >= 0)) r->fail("min_interval_ms", "must be >= 0");
     c.target_splats = static_cast<std::size_t>(target);
   }
   if (const auto r = p.optional_child("render")) {

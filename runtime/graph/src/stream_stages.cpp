@@ -31,6 +31,7 @@ class ReplayFrameSource final : public FrameSource {
     rc.loop = config.loop ? ReplayLoop::kLoop : ReplayLoop::kOnce;
     rc.frame_limit = config.frames;
     rc.prefetch_frames = config.prefetch_frames;
+    rc.skip_late_ns = static_cast<std::int64_t>(config.max_lateness_ms * 1e6);
     realtime_ = config.realtime;
     source_ = std::make_unique<ReplaySource>(reader_, clock_, rc);
   }
@@ -47,6 +48,10 @@ class ReplayFrameSource final : public FrameSource {
     try {
       while (!stop.load(std::memory_order_relaxed)) {
         std::optional<ReplayFrame> f = source_->next();
+        if (const std::uint64_t skipped = source_->stats().skipped_late; skipped > counted_late_) {
+          metrics_.count_drop("source_late", skipped - counted_late_);
+          counted_late_ = skipped;
+        }
         if (!f) break;
         if (!start_ns) {
           start_ns = f->delivered_ns;
@@ -82,6 +87,7 @@ class ReplayFrameSource final : public FrameSource {
   std::unique_ptr<ReplaySource> source_;
   PipelineMetrics& metrics_;
   bool realtime_ = true;
+  std::uint64_t counted_late_ = 0;
 };
 
 class V4l2FrameSource final : public FrameSource {
@@ -204,6 +210,11 @@ ResampleStage::ResampleStage(const Surfels& model, const SpectralSamplerConfig& 
 void ResampleStage::post(std::span<const std::uint32_t> indices, std::span<const float> weights) {
   std::lock_guard lock(mutex_);
   for (std::size_t k = 0; k < indices.size(); ++k) pending_[indices[k]] = weights[k];
+}
+
+bool ResampleStage::has_pending() const {
+  std::lock_guard lock(mutex_);
+  return !pending_.empty();
 }
 
 bool ResampleStage::process() {

@@ -105,6 +105,8 @@ class ResampleStage {
   ResampleStage(const Surfels& model, const SpectralSamplerConfig& config, std::size_t target, std::uint32_t halo_cells,
                 const RenderConfig::Radius& radius);
   void post(std::span<const std::uint32_t> indices, std::span<const float> weights);
+  /// True if changes are queued.
+  bool has_pending() const;
   /// Processes everything queued; false if nothing was. Not reentrant.
   bool process();
   std::shared_ptr<const SampleSet> latest() const;

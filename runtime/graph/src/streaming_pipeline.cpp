@@ -312,29 +312,32 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
     }
   });
 
-  function_node<continue_msg, continue_msg, rejecting> resample_node(g, 1, [this](continue_msg) {
-    for (;;) {
-      const std::int64_t t0 = monotonic_now_ns();
-      bool worked = false;
-      try {
-        worked = resample->process();
-      } catch (const std::exception& e) {
-        metrics.record_stage_error("resample", e.what());
-      }
-      if (!worked) break;
-      metrics.record_stage_ns("resample", monotonic_now_ns() - t0);
+  // One incremental pass per trigger; the weights stage triggers at most
+  // every min_interval_ms, and a trigger while a pass runs is rejected (the
+  // changes wait in the stage's queue for the next one).
+  std::atomic<std::int64_t> last_resample_ns{std::numeric_limits<std::int64_t>::min() / 2};
+  const auto resample_interval_ns = static_cast<std::int64_t>(config.resample_min_interval_ms * 1e6);
+  function_node<continue_msg, continue_msg, rejecting> resample_node(g, 1, [this, &last_resample_ns](continue_msg) {
+    const std::int64_t t0 = monotonic_now_ns();
+    last_resample_ns.store(t0);
+    try {
+      if (resample->process()) metrics.record_stage_ns("resample", monotonic_now_ns() - t0);
+    } catch (const std::exception& e) {
+      metrics.record_stage_error("resample", e.what());
     }
     return continue_msg();
   });
 
-  auto weights_node = make_stage("weights", [this, &resample_node](Packet& p) {
+  auto weights_node = make_stage("weights", [this, &resample_node, &last_resample_ns, resample_interval_ns](Packet& p) {
     const std::vector<std::uint32_t> changed = weights->update(p.frame.fused);
     p.frame.changed_points = changed.size();
-    if (changed.empty()) return;
-    std::vector<float> w(changed.size());
-    for (std::size_t k = 0; k < changed.size(); ++k) w[k] = weights->model().weights[changed[k]];
-    resample->post(changed, w);
-    resample_node.try_put(continue_msg());  // rejected while busy: the running pass picks the change up
+    if (!changed.empty()) {
+      std::vector<float> w(changed.size());
+      for (std::size_t k = 0; k < changed.size(); ++k) w[k] = weights->model().weights[changed[k]];
+      resample->post(changed, w);
+    }
+    if (resample->has_pending() && monotonic_now_ns() - last_resample_ns.load() >= resample_interval_ns)
+      resample_node.try_put(continue_msg());  // rejected while a pass runs: the changes wait for the next
   });
 
   using render_node_t = async_node<PacketPtr, PacketPtr>;

@@ -26,6 +26,10 @@ struct PipelineConfig {
     bool loop = false;               ///< replay: start again at the end
     std::uint64_t frames = 0;        ///< frames per camera, 0 = all (live: until stopped)
     std::size_t prefetch_frames = 2; ///< replay: frames decoded ahead per camera, [0, 64]
+    /// replay, realtime: a frame this late (milliseconds past its recorded
+    /// time) is dropped ("source_late"), undecoded where possible, as a live
+    /// camera overruns; 0 = deliver every frame however late.
+    double max_lateness_ms = 66.0;
     /// v4l2: the `capture:` section of this file lists the cameras
     /// (configs/capture.yaml); their calibration comes from `calibration`
     /// (a sequence.yaml with matching camera ids) or, if empty, from
@@ -38,12 +42,12 @@ struct PipelineConfig {
   /// a camera lagging by more than stall_periods is left out until it catches up.
   double sync_tolerance_periods = 0.5;
   double sync_stall_periods = 3.0;
-  std::size_t max_in_flight = 3;     ///< pipeline.max_in_flight: synchronised sets between sync and render, ≥ 1
+  std::size_t max_in_flight = 2;     ///< pipeline.max_in_flight: synchronised sets between sync and render, ≥ 1
   std::size_t warmup_frames = 15;    ///< pipeline.warmup_frames: left out of the latency summaries
   /// pipeline.tracking
   std::filesystem::path aam_config = "configs/aam.yaml";    ///< detect + aam.fit + aam.tracker
   std::filesystem::path aam_model = "out/aam/dog.model";    ///< a model from `facestream aam train`
-  float fit_failure_residual_rms = 1.0f;  ///< replaces aam.fit.failure_residual_rms (rendered faces sit higher), > 0
+  float fit_failure_residual_rms = 1.0f;  ///< replaces aam.fit.failure_residual_rms, > 0: above it a tracked frame is re-detected
   /// pipeline.model: the head-frame point model that is labelled, simplified
   /// and rendered (the virtual rig's face; replay/face_model.h).
   std::filesystem::path model_rig_config = "configs/rig-2cam.yaml";  ///< its rig.face section and seed
@@ -58,7 +62,11 @@ struct PipelineConfig {
   ModelLabelConfig model_frame;
   /// pipeline.resample
   std::filesystem::path resample_config = "configs/resample.yaml";
-  std::size_t target_splats = 40000;  ///< pipeline.resample.target_splats: samples of the first full pass, ≥ 100
+  std::size_t target_splats = 20000;  ///< pipeline.resample.target_splats: samples of the first full pass, ≥ 100
+  /// pipeline.resample.min_interval_ms: least time between the starts of two
+  /// incremental passes, ≥ 0. Changes arriving in between are merged into the
+  /// next pass; the interval leaves CPU to tracking and rendering.
+  double resample_min_interval_ms = 250.0;
   /// pipeline.render
   std::filesystem::path render_config = "configs/render.yaml";
   SplatMethod render_method = SplatMethod::kSplat;

@@ -29,7 +29,7 @@
 namespace facestream {
 
 struct ModelLabelConfig {
-  float resolution_mm = 0.5f;     ///< model_frame.resolution_mm: frontal raster pixel size, (0, 10]
+  float resolution_mm = 1.0f;     ///< model_frame.resolution_mm: frontal raster pixel size, (0, 10]
   float min_facing = 0.1f;        ///< model_frame.min_facing: least n_z (cosine to +z) of a labelled point, [−1, 1]
   float depth_margin_m = 0.035f;  ///< model_frame.depth_margin_m: how far behind the deepest landmark a point may be, ≥ 0
   /// Reads `model_frame` (every key optional; unknown keys are errors).

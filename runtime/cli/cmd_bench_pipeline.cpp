@@ -1,0 +1,239 @@
+// `facestream bench pipeline`: the streaming graph (StreamingPipeline) on
+// virtual-rig recordings of 1, 2 and 4 cameras, realtime and fast: fps,
+// end-to-end and per-stage latency, drops by reason, tracking accuracy
+// against the recordings' ground truth, and resident memory over a soak.
+// Writes one JSON report and PNG plots (latency histogram, per-stage
+// breakdown, fps over time, RSS over time).
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <mutex>
+#include <thread>
+
+#include <fmt/format.h>
+#include <glm/geometric.hpp>
+#include <nlohmann/json.hpp>
+#include <spdlog/spdlog.h>
+
+#include "cli_io.h"
+#include "pipeline_plots.h"
+#include "commands.h"
+#include "facestream/core/data_root.h"
+#include "facestream/core/error.h"
+#include "facestream/core/progress.h"
+#include "facestream/replay/sequence_reader.h"
+#include "facestream/replay/virtual_rig.h"
+#include "facestream/runtime/streaming_pipeline.h"
+
+namespace facestream::cli {
+namespace {
+
+constexpr double kPi = 3.14159265358979323846;
+
+struct BenchPipelineConfig {
+  std::filesystem::path pipeline_config = "configs/demo.yaml";
+  std::filesystem::path rig_config = "configs/rig-2cam.yaml";
+  std::filesystem::path sequences_dir = "out/bench/pipeline";
+  double duration_s = 4.0;
+  std::vector<int> camera_counts{1, 2, 4};
+  double ring_span_deg = 60.0;
+  std::vector<std::string> modes{"realtime", "fast"};
+  int soak_cameras = 4;
+  double soak_s = 20.0;
+
+  static BenchPipelineConfig load(const std::filesystem::path& file) {
+    const ConfigNode root = ConfigNode::load_file(file);
+    const ConfigNode n = root.child("bench_pipeline");
+    BenchPipelineConfig c;
+    n.read("pipeline_config", c.pipeline_config);
+    n.read("rig_config", c.rig_config);
+    n.read("sequences_dir", c.sequences_dir);
+    n.read("duration_s", c.duration_s);
+    n.read("camera_counts", c.camera_counts);
+    n.read("ring_span_deg", c.ring_span_deg);
+    n.read("modes", c.modes);
+    n.read("soak_cameras", c.soak_cameras);
+    n.read("soak_s", c.soak_s);
+    root.reject_unknown_keys();
+    if (!(c.duration_s > 0.2)) n.fail("duration_s", "must be > 0.2");
+    for (int k : c.camera_counts)
+      if (k < 1 || k > 16) n.fail("camera_counts", fmt::format("camera count {} outside [1, 16]", k));
+    for (const auto& m : c.modes)
+      if (m != "realtime" && m != "fast") n.fail("modes", "unknown mode '" + m + "' (accepted: realtime, fast)");
+    if (c.soak_s < 0) n.fail("soak_s", "must be >= 0");
+    for (auto* p : {&c.pipeline_config, &c.rig_config, &c.sequences_dir})
+      if (p->is_relative()) *p = project_source_dir() / *p;
+    return c;
+  }
+};
+
+/// The recording for `cameras` cameras, made once.
+std::filesystem::path ensure_sequence(const BenchPipelineConfig& b, int cameras, const DataRoot& data) {
+  const auto dir = b.sequences_dir / fmt::format("rig-{}cam-{:.1f}s", cameras, b.duration_s);
+  if (std::filesystem::exists(dir / "sequence.yaml")) return dir;
+  RigConfig rig = RigConfig::load(b.rig_config);
+  rig.duration_s = b.duration_s;
+  if (cameras != 2 || rig.cameras.count != 2) {
+    rig.cameras.layout = RigConfig::Cameras::Layout::kRing;
+    rig.cameras.ring_span_deg = cameras == 1 ? 0.0 : b.ring_span_deg;
+  }
+  rig.cameras.count = cameras;
+  spdlog::info("bench pipeline: recording {} camera(s), {:.1f} s into {}", cameras, b.duration_s, dir.string());
+  std::filesystem::remove_all(dir);
+  ConsoleProgress bar;
+  run_virtual_rig(rig, dir, data, fmt::format("bench pipeline ({} cameras)", cameras), bar.callback());
+  return dir;
+}
+
+double rotation_error_deg(const glm::dmat3& a, const glm::dmat3& b) {
+  const glm::dmat3 d = glm::transpose(a) * b;
+  return std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / kPi;
+}
+
+double median(std::vector<double> v) {
+  if (v.empty()) return 0.0;
+  std::sort(v.begin(), v.end());
+  return v[v.size() / 2];
+}
+
+/// Tracking accuracy against the recording's ground truth, accumulated by the sink hook.
+struct Accuracy {
+  std::mutex mutex;
+  std::vector<double> landmark_px, rotation_deg;
+  std::size_t views = 0, tracked = 0;
+
+  void add(const PipelineFrame& f, const SequenceReader& reader) {
+    std::lock_guard lock(mutex);
+    const FrameGroundTruth* gt = nullptr;
+    for (const auto& c : f.cameras)
+      if (c) gt = reader.ground_truth_for(c->frame_index);
+    if (!gt) return;
+    for (std::size_t c = 0; c < f.landmarks.size(); ++c) {
+      if (!f.cameras[c]) continue;
+      ++views;
+      if (!f.landmarks[c].tracked) continue;
+      ++tracked;
+      double sum = 0;
+      int n = 0;
+      for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
+        if (!gt->landmarks_visible[c][static_cast<std::size_t>(k.ibug)]) continue;
+        glm::dvec2 m(0.0);
+        for (int i : k.imm)
+          m += glm::dvec2(f.landmarks[c].points.x[static_cast<std::size_t>(i)], f.landmarks[c].points.y[static_cast<std::size_t>(i)]);
+        sum += glm::length(m / static_cast<double>(k.imm.size()) - gt->landmarks_px[c][static_cast<std::size_t>(k.ibug)]);
+        ++n;
+      }
+      if (n) landmark_px.push_back(sum / n);
+    }
+    if (f.fused.source != FusedLandmarks::Source::kLost) rotation_deg.push_back(rotation_error_deg(f.fused.head_R, gt->head_R));
+  }
+  nlohmann::json to_json() {
+    std::lock_guard lock(mutex);
+    return {{"views", views},
+            {"tracked_views", tracked},
+            {"landmark_error_px_median", median(landmark_px)},
+            {"head_rotation_error_deg_median", median(rotation_deg)}};
+  }
+};
+
+struct RunResult {
+  nlohmann::json report;
+  PipelinePlotRun plot;
+};
+
+RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequence, int cameras, bool realtime,
+                   double soak_s, const DataRoot& data) {
+  PipelineConfig config = base;
+  config.source.sequence = sequence;
+  PipelineRunOptions options;
+  options.realtime = realtime;
+  options.loop = soak_s > 0;
+  const SequenceReader reader(sequence);
+  Accuracy accuracy;
+  PipelineHooks hooks;
+  hooks.on_frame = [&](const PipelineFrame& f) { accuracy.add(f, reader); };
+  RunResult r;
+  const std::string label =
+      soak_s > 0 ? fmt::format("soak {} cam", cameras) : fmt::format("{} cam {}", cameras, realtime ? "realtime" : "fast");
+  std::vector<std::pair<double, double>> rss;
+  StreamingPipeline pipeline(config, options, data, hooks);
+  std::atomic<bool> stop{false}, done{false};
+  std::mutex rss_mutex;
+  const auto t0 = std::chrono::steady_clock::now();
+  std::thread sampler([&] {
+    while (!done.load()) {
+      const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      {
+        std::lock_guard lock(rss_mutex);
+        rss.emplace_back(t, current_rss_mib());
+      }
+      if (soak_s > 0 && t >= soak_s) stop.store(true);
+      std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    }
+  });
+  const PipelineSummary summary = pipeline.run(&stop);
+  done.store(true);
+  sampler.join();
+  r.report = pipeline.report();
+  r.report["label"] = label;
+  r.report["cameras_n"] = cameras;
+  r.report["accuracy"] = accuracy.to_json();
+  const double rss_last = rss.empty() ? 0 : rss.back().second;
+  const double rss_mid = rss.empty() ? 0 : rss[rss.size() / 2].second;
+  r.report["rss_mib"] = {{"peak", summary.peak_rss_mib}, {"middle", rss_mid}, {"end", rss_last}};
+  r.plot = plot_run_from(label, pipeline.metrics());
+  if (soak_s > 0) r.plot.rss_mib = rss;
+  const LatencySummary e2e = pipeline.metrics().end_to_end();
+  spdlog::info("bench pipeline: {:<16} {:5.1f} fps  e2e p50 {:6.1f} ms p99 {:6.1f} ms  drops {}  tracked {}/{}  "
+               "landmarks {:.1f} px  pose {:.1f} deg  RSS {:.0f} MiB",
+               label, pipeline.metrics().fps(), e2e.p50_ms, e2e.p99_ms, pipeline.metrics().total_drops(),
+               r.report["accuracy"]["tracked_views"].get<std::size_t>(), r.report["accuracy"]["views"].get<std::size_t>(),
+               r.report["accuracy"]["landmark_error_px_median"].get<double>(),
+               r.report["accuracy"]["head_rotation_error_deg_median"].get<double>(), summary.peak_rss_mib);
+  return r;
+}
+
+struct BenchOptions {
+  std::filesystem::path config;
+  std::filesystem::path report;
+  std::filesystem::path plot;
+};
+
+void bench_pipeline(const BenchOptions& o, const GlobalOptions& global) {
+  const BenchPipelineConfig b = BenchPipelineConfig::load(o.config);
+  const PipelineConfig base = PipelineConfig::load(b.pipeline_config);
+  const DataRoot data = global.data_root();
+  std::vector<RunResult> runs;
+  for (int cams : b.camera_counts) {
+    const auto seq = ensure_sequence(b, cams, data);
+    for (const std::string& mode : b.modes) runs.push_back(run_once(base, seq, cams, mode == "realtime", 0.0, data));
+  }
+  if (b.soak_s > 0) runs.push_back(run_once(base, ensure_sequence(b, b.soak_cameras, data), b.soak_cameras, true, b.soak_s, data));
+  nlohmann::json report;
+  report["bench"] = "pipeline";
+  report["config"] = {{"pipeline_config", b.pipeline_config.string()}, {"duration_s", b.duration_s},
+                      {"hardware_threads", std::thread::hardware_concurrency()}};
+  for (const RunResult& r : runs) report["runs"].push_back(r.report);
+  write_json_report(o.report, report);
+  spdlog::info("bench pipeline: wrote {}", o.report.string());
+  if (!o.plot.empty()) {
+    std::vector<PipelinePlotRun> plots;
+    for (const RunResult& r : runs) plots.push_back(r.plot);
+    write_pipeline_plots(plots, o.plot);
+    spdlog::info("bench pipeline: plots in {}", o.plot.string());
+  }
+}
+
+}  // namespace
+
+void add_bench_pipeline_command(CLI::App& bench, const GlobalOptions& global) {
+  CLI::App* cmd = bench.add_subcommand("pipeline", "Streaming graph throughput and latency: 1, 2, 4 cameras, realtime and fast");
+  auto o = std::make_shared<BenchOptions>();
+  o->config = project_config_dir() / "bench-pipeline.yaml";
+  cmd->add_option("--config", o->config, "Bench config (default configs/bench-pipeline.yaml)")->check(CLI::ExistingFile);
+  cmd->add_option("--report", o->report, "JSON report")->required();
+  cmd->add_option("--plot", o->plot, "Directory for PNG plots");
+  cmd->callback([o, &global] { bench_pipeline(*o, global); });
+}
+
+}  // namespace facestream::cli
