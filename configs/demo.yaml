@@ -24,6 +24,7 @@ pipeline:
   tracking:
     aam_config: configs/aam.yaml  # detect, aam.fit, aam.tracker
     aam_model: out/aam/dog.model  # facestream aam train --variant dog --out out/aam/dog.model
+    max_gap_frames: 3             # re-detect a camera whose last tracked frame is further back than this
     fit_failure_residual_rms: 1.0 # normalised appearance units: a tracked fit above it is re-detected (rig renders fit at 0.7-0.95; 0.75 lost half the frames)
   model:
     rig_config: configs/rig-2cam.yaml  # the face (rig.face) and sampling seed of the head model

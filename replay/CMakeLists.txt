@@ -15,7 +15,6 @@ add_library(facestream_replay
   src/rig/rig_config.cpp
   src/rig/expressive_face.cpp
   src/rig/virtual_rig.cpp
-  src/rig/face_model.cpp
   src/rig/deformable_face.cpp)
 target_include_directories(facestream_replay PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_replay

@@ -24,11 +24,10 @@
 #include "facestream/replay/sequence_reader.h"
 #include "facestream/replay/virtual_rig.h"
 #include "facestream/runtime/streaming_pipeline.h"
+#include "facestream/runtime/tracking_accuracy.h"
 
 namespace facestream::cli {
 namespace {
-
-constexpr double kPi = 3.14159265358979323846;
 
 struct BenchPipelineConfig {
   std::filesystem::path pipeline_config = "configs/demo.yaml";
@@ -40,6 +39,7 @@ struct BenchPipelineConfig {
   std::vector<std::string> modes{"realtime", "fast"};
   int soak_cameras = 4;
   double soak_s = 20.0;
+  int warmup_frames = 5;
 
   static BenchPipelineConfig load(const std::filesystem::path& file) {
     const ConfigNode root = ConfigNode::load_file(file);
@@ -54,6 +54,8 @@ struct BenchPipelineConfig {
     n.read("modes", c.modes);
     n.read("soak_cameras", c.soak_cameras);
     n.read("soak_s", c.soak_s);
+    n.read("warmup_frames", c.warmup_frames);
+    if (c.warmup_frames < 0) n.fail("warmup_frames", "must be >= 0");
     root.reject_unknown_keys();
     if (!(c.duration_s > 0.2)) n.fail("duration_s", "must be > 0.2");
     for (int k : c.camera_counts)
@@ -85,57 +87,6 @@ std::filesystem::path ensure_sequence(const BenchPipelineConfig& b, int cameras,
   return dir;
 }
 
-double rotation_error_deg(const glm::dmat3& a, const glm::dmat3& b) {
-  const glm::dmat3 d = glm::transpose(a) * b;
-  return std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / kPi;
-}
-
-double median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v[v.size() / 2];
-}
-
-/// Tracking accuracy against the recording's ground truth, accumulated by the sink hook.
-struct Accuracy {
-  std::mutex mutex;
-  std::vector<double> landmark_px, rotation_deg;
-  std::size_t views = 0, tracked = 0;
-
-  void add(const PipelineFrame& f, const SequenceReader& reader) {
-    std::lock_guard lock(mutex);
-    const FrameGroundTruth* gt = nullptr;
-    for (const auto& c : f.cameras)
-      if (c) gt = reader.ground_truth_for(c->frame_index);
-    if (!gt) return;
-    for (std::size_t c = 0; c < f.landmarks.size(); ++c) {
-      if (!f.cameras[c]) continue;
-      ++views;
-      if (!f.landmarks[c].tracked) continue;
-      ++tracked;
-      double sum = 0;
-      int n = 0;
-      for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
-        if (!gt->landmarks_visible[c][static_cast<std::size_t>(k.ibug)]) continue;
-        glm::dvec2 m(0.0);
-        for (int i : k.imm)
-          m += glm::dvec2(f.landmarks[c].points.x[static_cast<std::size_t>(i)], f.landmarks[c].points.y[static_cast<std::size_t>(i)]);
-        sum += glm::length(m / static_cast<double>(k.imm.size()) - gt->landmarks_px[c][static_cast<std::size_t>(k.ibug)]);
-        ++n;
-      }
-      if (n) landmark_px.push_back(sum / n);
-    }
-    if (f.fused.source != FusedLandmarks::Source::kLost) rotation_deg.push_back(rotation_error_deg(f.fused.head_R, gt->head_R));
-  }
-  nlohmann::json to_json() {
-    std::lock_guard lock(mutex);
-    return {{"views", views},
-            {"tracked_views", tracked},
-            {"landmark_error_px_median", median(landmark_px)},
-            {"head_rotation_error_deg_median", median(rotation_deg)}};
-  }
-};
-
 struct RunResult {
   nlohmann::json report;
   PipelinePlotRun plot;
@@ -149,14 +100,15 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
   options.realtime = realtime;
   options.loop = soak_s > 0;
   const SequenceReader reader(sequence);
-  Accuracy accuracy;
+  std::unique_ptr<TrackingAccuracy> accuracy;
   PipelineHooks hooks;
-  hooks.on_frame = [&](const PipelineFrame& f) { accuracy.add(f, reader); };
+  hooks.on_frame = [&](const PipelineFrame& f) { accuracy->add(f); };
   RunResult r;
   const std::string label =
       soak_s > 0 ? fmt::format("soak {} cam", cameras) : fmt::format("{} cam {}", cameras, realtime ? "realtime" : "fast");
   std::vector<std::pair<double, double>> rss;
   StreamingPipeline pipeline(config, options, data, hooks);
+  accuracy = std::make_unique<TrackingAccuracy>(reader, pipeline.expression_names());
   std::atomic<bool> stop{false}, done{false};
   std::mutex rss_mutex;
   const auto t0 = std::chrono::steady_clock::now();
@@ -177,7 +129,7 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
   r.report = pipeline.report();
   r.report["label"] = label;
   r.report["cameras_n"] = cameras;
-  r.report["accuracy"] = accuracy.to_json();
+  r.report["accuracy"] = accuracy->to_json();
   const double rss_last = rss.empty() ? 0 : rss.back().second;
   const double rss_mid = rss.empty() ? 0 : rss[rss.size() / 2].second;
   r.report["rss_mib"] = {{"peak", summary.peak_rss_mib}, {"middle", rss_mid}, {"end", rss_last}};
@@ -201,7 +153,8 @@ struct BenchOptions {
 
 void bench_pipeline(const BenchOptions& o, const GlobalOptions& global) {
   const BenchPipelineConfig b = BenchPipelineConfig::load(o.config);
-  const PipelineConfig base = PipelineConfig::load(b.pipeline_config);
+  PipelineConfig base = PipelineConfig::load(b.pipeline_config);
+  base.warmup_frames = static_cast<std::size_t>(b.warmup_frames);
   const DataRoot data = global.data_root();
   std::vector<RunResult> runs;
   for (int cams : b.camera_counts) {

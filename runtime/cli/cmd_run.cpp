@@ -6,6 +6,7 @@
 // is closed and the metrics are written.
 #include <atomic>
 #include <csignal>
+#include <cstdlib>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -13,9 +14,12 @@
 #include "cli_io.h"
 #include "pipeline_plots.h"
 #include "commands.h"
+#include "facestream/core/data_root.h"
 #include "facestream/core/error.h"
 #include "facestream/core/progress.h"
+#include "facestream/replay/sequence_reader.h"
 #include "facestream/runtime/streaming_pipeline.h"
+#include "facestream/runtime/tracking_accuracy.h"
 
 namespace facestream::cli {
 namespace {
@@ -52,9 +56,20 @@ void print_summary(const PipelineSummary& s, const PipelineMetrics& m) {
   for (const auto& [reason, n] : m.drops()) spdlog::info("run:   dropped {} ({})", n, reason);
 }
 
-void run_pipeline(const RunOptions& o, const GlobalOptions& global) {
+void run_pipeline(RunOptions o, const GlobalOptions& global, bool avatar) {
   if (o.realtime && o.fast) fail(ErrorCode::kInput, "--realtime and --fast exclude each other");
   PipelineConfig config = PipelineConfig::load(o.config);
+  if (avatar) {
+    if (!config.avatar.enabled)
+      fail(ErrorCode::kConfig, "{}: pipeline.avatar.enabled is not true (use `facestream run` for the neutral model)", o.config.string());
+    // Without a display the avatar goes to a video instead of a window.
+    const bool display = std::getenv("DISPLAY") != nullptr && std::getenv("DISPLAY")[0] != '\0';
+    if (!display) o.window = false;
+    if (!display && o.out.empty()) {
+      o.out = project_source_dir() / "out" / "avatar" / "avatar.mkv";
+      spdlog::info("avatar: no display: writing the side-by-side video to {}", o.out.string());
+    }
+  }
   PipelineRunOptions run;
   if (o.realtime) run.realtime = true;
   if (o.fast) run.realtime = false;
@@ -64,11 +79,21 @@ void run_pipeline(const RunOptions& o, const GlobalOptions& global) {
     spdlog::info("run: --loop without --frames: runs until Ctrl-C");
   run.window = o.window;
   run.video_out = o.out;
+  // Accuracy against the recording's ground truth, when it has one.
+  std::unique_ptr<SequenceReader> truth_reader;
+  std::unique_ptr<TrackingAccuracy> accuracy;
+  PipelineHooks hooks;
+  if (config.source.kind == PipelineConfig::Source::Kind::kReplay) {
+    truth_reader = std::make_unique<SequenceReader>(config.source.sequence);
+    if (truth_reader->ground_truth().empty()) truth_reader.reset();
+  }
+  if (truth_reader) hooks.on_frame = [&accuracy](const PipelineFrame& f) { if (accuracy) accuracy->add(f); };
   std::unique_ptr<StreamingPipeline> pipeline;
   {
     ConsoleProgress bar;
-    pipeline = std::make_unique<StreamingPipeline>(config, run, global.data_root(), PipelineHooks{}, bar.callback());
+    pipeline = std::make_unique<StreamingPipeline>(config, run, global.data_root(), hooks, bar.callback());
   }
+  if (truth_reader) accuracy = std::make_unique<TrackingAccuracy>(*truth_reader, pipeline->expression_names());
   struct sigaction sa {};
   sa.sa_handler = on_interrupt;
   sigemptyset(&sa.sa_mask);
@@ -82,8 +107,21 @@ void run_pipeline(const RunOptions& o, const GlobalOptions& global) {
   if (g_interrupted.load()) spdlog::info("run: interrupted, stopped cleanly");
   print_summary(summary, pipeline->metrics());
   if (!o.out.empty()) spdlog::info("run: wrote {}", o.out.string());
+  nlohmann::json report = pipeline->report();
+  if (accuracy) {
+    const AccuracySummary a = accuracy->summary();
+    report["accuracy"] = accuracy->to_json();
+    spdlog::info("run: against the ground truth: {} of {} views tracked, landmarks {:.1f} px, head rotation {:.1f} deg (medians)",
+                 a.tracked_views, a.views, a.landmark_error_px_median, a.head_rotation_error_deg_median);
+    if (a.expression_frames > 0) {
+      spdlog::info("run: expression weights, {} most active shapes: mean absolute error {:.3f}", a.most_active.size(),
+                   a.most_active_mean_abs_error);
+      for (const ShapeError& e : a.most_active)
+        spdlog::info("run:   {:<18} error {:.3f}  (true mean {:.2f}, max {:.2f})", e.name, e.mean_abs_error, e.mean_true, e.max_true);
+    }
+  }
   if (!o.metrics.empty()) {
-    write_json_report(o.metrics, pipeline->report());
+    write_json_report(o.metrics, report);
     spdlog::info("run: wrote {}", o.metrics.string());
   }
   if (!o.plot.empty()) {
@@ -92,12 +130,7 @@ void run_pipeline(const RunOptions& o, const GlobalOptions& global) {
   }
 }
 
-}  // namespace
-
-void add_run_command(CLI::App& app, const GlobalOptions& global) {
-  CLI::App* cmd = app.add_subcommand("run", "Stream cameras or a recorded sequence through detection, AAM tracking, "
-                                            "feature weights and spectral re-sampling to the splat renderer");
-  auto o = std::make_shared<RunOptions>();
+void add_pipeline_options(CLI::App* cmd, const std::shared_ptr<RunOptions>& o) {
   cmd->add_option("CONFIG", o->config, "Pipeline config (e.g. configs/demo.yaml)")->required()->check(CLI::ExistingFile);
   cmd->add_flag("--realtime", o->realtime, "Replay at the recorded pace (default of the shipped configs)");
   cmd->add_flag("--fast", o->fast, "Replay as fast as the graph takes frames (throughput)");
@@ -107,7 +140,26 @@ void add_run_command(CLI::App& app, const GlobalOptions& global) {
   cmd->add_option("--out", o->out, "Rendered video: FILE.mkv (Matroska) or a directory for PNG frames");
   cmd->add_option("--metrics", o->metrics, "Write the metrics JSON here");
   cmd->add_option("--plot", o->plot, "Directory for PNG plots (latency histogram, stage breakdown, fps over time)");
-  cmd->callback([o, &global] { run_pipeline(*o, global); });
+}
+
+}  // namespace
+
+void add_run_command(CLI::App& app, const GlobalOptions& global) {
+  CLI::App* cmd = app.add_subcommand("run", "Stream cameras or a recorded sequence through detection, AAM tracking, "
+                                            "feature weights and spectral re-sampling to the splat renderer");
+  auto o = std::make_shared<RunOptions>();
+  add_pipeline_options(cmd, o);
+  cmd->callback([o, &global] { run_pipeline(*o, global, false); });
+}
+
+void add_avatar_command(CLI::App& app, const GlobalOptions& global) {
+  CLI::App* cmd = app.add_subcommand("avatar", "Live expression-driven avatar: the streaming pipeline with ICT expression "
+                                               "weights fitted to the tracked landmarks (window, or video without a display)");
+  auto o = std::make_shared<RunOptions>();
+  add_pipeline_options(cmd, o);
+  o->window = true;
+  cmd->add_flag("!--no-window", o->window, "Do not open a window even with a display");
+  cmd->callback([o, &global] { run_pipeline(*o, global, true); });
 }
 
 }  // namespace facestream::cli

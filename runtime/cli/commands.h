@@ -34,6 +34,8 @@ void add_simplify_command(CLI::App& app, const GlobalOptions& global);
 void add_eval_command(CLI::App& app, const GlobalOptions& global);
 /// run CONFIG: the streaming pipeline (runtime/graph/streaming_pipeline.h).
 void add_run_command(CLI::App& app, const GlobalOptions& global);
+/// avatar CONFIG: the pipeline in avatar mode (pipeline.avatar.enabled).
+void add_avatar_command(CLI::App& app, const GlobalOptions& global);
 /// bench pipeline: throughput and latency of the streaming pipeline (under `bench`).
 void add_bench_pipeline_command(CLI::App& bench, const GlobalOptions& global);
 

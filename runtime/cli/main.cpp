@@ -37,6 +37,7 @@ int main(int argc, char** argv) {
   cli::add_simplify_command(app, global);
   cli::add_eval_command(app, global);
   cli::add_run_command(app, global);
+  cli::add_avatar_command(app, global);
   cli::add_bench_pipeline_command(*bench, global);
 
   spdlog::set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");

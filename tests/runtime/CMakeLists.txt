@@ -14,7 +14,7 @@ endif()
 # training) for all its tests, so one ctest entry.
 add_executable(streaming_pipeline_test streaming_pipeline_test.cpp)
 target_link_libraries(streaming_pipeline_test PRIVATE facestream_test_support facestream_runtime facestream_replay
-  facestream_features facestream_warnings)
+  facestream_features opencv_imgcodecs facestream_warnings)
 add_test(NAME StreamingPipeline COMMAND streaming_pipeline_test)
 set_tests_properties(StreamingPipeline PROPERTIES LABELS gl)
 if(FACESTREAM_SANITIZE)

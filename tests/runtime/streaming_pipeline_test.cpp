@@ -11,12 +11,15 @@
 #include <thread>
 
 #include <glm/geometric.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <gtest/gtest.h>
 
 #include "facestream/aam/aam_settings.h"
 #include "facestream/aam/aam_training.h"
 #include "facestream/features/model_labels.h"
-#include "facestream/replay/face_model.h"
+#include "facestream/replay/deformable_face.h"
+#include "facestream/runtime/tracking_accuracy.h"
+#include "../gpu/private_xvfb.h"
 #include "facestream/replay/sequence_reader.h"
 #include "facestream/replay/virtual_rig.h"
 #include "test_support.h"
@@ -31,6 +34,7 @@ struct PipelineFixture {
   std::string skip_reason;
   std::filesystem::path sequence;
   PipelineConfig config;
+  PipelineConfig avatar;  // configs/avatar-replay.yaml with the same overrides
   std::unique_ptr<SequenceReader> reader;
   std::uint64_t frames = 0;
 };
@@ -62,12 +66,14 @@ PipelineFixture& fixture() {
     training.variant = FeatureVariant::kDog;
     train_aam(samples, training).save(dir / "dog.model");
 
-    x.config = PipelineConfig::load(project_config_dir() / "demo.yaml");
-    x.config.source.sequence = x.sequence;
-    x.config.aam_model = dir / "dog.model";
-    x.config.model_points = 60000;
-    x.config.target_splats = 12000;
-    x.config.warmup_frames = 0;
+    for (auto [file, c] : {std::pair{"demo.yaml", &x.config}, std::pair{"avatar-replay.yaml", &x.avatar}}) {
+      *c = PipelineConfig::load(project_config_dir() / file);
+      c->source.sequence = x.sequence;
+      c->aam_model = dir / "dog.model";
+      c->model_points = 60000;
+      c->target_splats = 12000;
+      c->warmup_frames = 0;
+    }
     x.reader = std::make_unique<SequenceReader>(x.sequence);
     x.frames = x.reader->frame_count(0);
     x.ready = true;
@@ -251,7 +257,7 @@ TEST(StreamingPipeline, WeightUpdatesTouchOnlyPointsWhoseLabelChanged) {
   REQUIRE_FIXTURE();
   RigConfig rig = RigConfig::load(project_config_dir() / "rig-2cam.yaml");
   rig.face.points = 60000;
-  const FacePointModel face = load_face_point_model(rig.face, rig.seed, test::data_root());
+  const DeformableFaceModel face(rig.face, rig.seed, std::nullopt, test::data_root());
   // IMM-58 model-frame landmarks of two frames: the ground truth's world
   // landmarks are iBUG-68; use the fused ones of the recorded run instead.
   const RecordedRun& run = fast_run();
@@ -263,7 +269,7 @@ TEST(StreamingPipeline, WeightUpdatesTouchOnlyPointsWhoseLabelChanged) {
     b = &f;
   }
   ASSERT_TRUE(a && b && a != b);
-  Surfels cloud = face.points;
+  Surfels cloud = face.neutral_points();
   const auto la = label_model_points(cloud, a->fused.model_points, fx.config.features, fx.config.model_frame);
   const auto lb = label_model_points(cloud, b->fused.model_points, fx.config.features, fx.config.model_frame);
   const auto first = apply_labels(cloud, la, fx.config.features);
@@ -275,6 +281,106 @@ TEST(StreamingPipeline, WeightUpdatesTouchOnlyPointsWhoseLabelChanged) {
       expected.push_back(i);
   EXPECT_EQ(changed, expected);
   EXPECT_LT(changed.size(), first.size()) << "a new frame moves region borders, not whole regions";
+}
+
+// Avatar mode on the recording: expression weights and pose follow the
+// ground truth within the measured bounds; frames without a face freeze
+// the avatar and tracking resumes after them.
+TEST(StreamingPipeline, AvatarFollowsTheRecordingAndFreezesWithoutAFace) {
+  REQUIRE_FIXTURE();
+  PipelineHooks hooks;
+  // Frames 10–13 of both cameras lose the face (a grey frame).
+  hooks.on_camera_frame = [](PipelineCameraFrame& f) {
+    if (f.frame_index >= 10 && f.frame_index <= 13) f.image = cv::Mat(f.image.size(), CV_8UC3, cv::Scalar(90, 90, 90));
+  };
+  std::mutex m;
+  std::vector<PipelineFrame> frames;
+  std::unique_ptr<TrackingAccuracy> accuracy;
+  hooks.on_frame = [&](const PipelineFrame& f) {
+    std::lock_guard lock(m);
+    PipelineFrame copy = f;
+    for (auto& c : copy.cameras)
+      if (c) c->image.release();
+    frames.push_back(std::move(copy));
+    if (f.cameras[0] && (f.cameras[0]->frame_index < 10 || f.cameras[0]->frame_index > 13)) accuracy->add(f);
+  };
+  StreamingPipeline p(fx.avatar, fast(), test::data_root(), hooks);
+  accuracy = std::make_unique<TrackingAccuracy>(*fx.reader, p.expression_names());
+  p.run();
+  ASSERT_EQ(frames.size(), fx.frames);
+  const auto& names = p.expression_names();
+  ASSERT_EQ(names.size(), 53u);
+  const std::size_t jaw = static_cast<std::size_t>(std::find(names.begin(), names.end(), "jawOpen") - names.begin());
+  for (const PipelineFrame& f : frames) {
+    const std::uint64_t i = f.cameras[0]->frame_index;
+    ASSERT_EQ(f.expression_weights.size(), 53u);
+    if (i >= 10 && i <= 13) {
+      EXPECT_FALSE(f.expression_fitted) << "frame " << i << " has no face";
+      EXPECT_EQ(f.expression_weights, frames[9].expression_weights) << "frame " << i << ": frozen at the last fit";
+    }
+  }
+  std::size_t fitted_after = 0;
+  for (const PipelineFrame& f : frames)
+    if (f.cameras[0]->frame_index > 15 && f.expression_fitted) ++fitted_after;
+  EXPECT_GE(fitted_after, fx.frames - 17) << "tracking resumed after the gap";
+  const AccuracySummary a = accuracy->summary(5);
+  std::printf("avatar: %zu frames fitted; head rotation %.1f deg; 5 most active shapes: mean abs error %.3f (", a.expression_frames,
+              a.head_rotation_error_deg_median, a.most_active_mean_abs_error);
+  for (const ShapeError& e : a.most_active) std::printf(" %s %.3f/%.2f", e.name.c_str(), e.mean_abs_error, e.max_true);
+  std::printf(" )\n");
+  // The recording's first 0.8 s open the jaw to ~0.25 and blink once; the
+  // AAM-tracked landmarks are ~10 px off (see the tracking test), so the
+  // bound is loose: the fit must not invent large expressions.
+  EXPECT_LT(a.most_active_mean_abs_error, 0.3);
+  EXPECT_LT(a.head_rotation_error_deg_median, 10.0);
+  // jawOpen rises over the recording (the first pulse starts at 0.5 s).
+  EXPECT_GT(frames.back().expression_weights[jaw], frames[2].expression_weights[jaw]);
+}
+
+// The avatar in a real EGL window under a private Xvfb: the right half of
+// the window (the render) shows a face-coloured region where the model is.
+TEST(StreamingPipeline, AvatarWindowShowsAFace) {
+  REQUIRE_FIXTURE();
+  const auto xvfb_binary = test::find_in_path("Xvfb");
+  if (!xvfb_binary) GTEST_SKIP() << "Xvfb is not installed (Debian package xvfb): cannot test windows";
+  test::PrivateXvfb xvfb(*xvfb_binary);
+  if (xvfb.display().empty()) GTEST_SKIP() << "Xvfb did not start";
+  const char* old = std::getenv("DISPLAY");
+  const std::string saved = old ? old : "";
+  setenv("DISPLAY", xvfb.display().c_str(), 1);
+  PipelineConfig c = fx.avatar;
+  c.window_width = 640;
+  c.window_height = 240;
+  PipelineHooks hooks;
+  hooks.want_window_screenshots = true;
+  cv::Mat last;
+  hooks.on_frame = [&](const PipelineFrame& f) {
+    if (!f.window_bgr.empty()) last = f.window_bgr.clone();
+  };
+  PipelineRunOptions o = fast();
+  o.window = true;
+  o.frames = 8;
+  {
+    StreamingPipeline p(c, o, test::data_root(), hooks);
+    p.run();
+  }
+  if (saved.empty()) unsetenv("DISPLAY");
+  else setenv("DISPLAY", saved.c_str(), 1);
+  ASSERT_FALSE(last.empty());
+  ASSERT_EQ(last.cols, 640);
+  ASSERT_EQ(last.rows, 240);
+  cv::imwrite((test::temp_dir("avatar_window") / "window.png").string(), last);
+  // Right half: the render of the face (skin tones: red > blue, bright),
+  // against the renderer's background.
+  const cv::Mat right = last(cv::Rect(320, 0, 320, 240));
+  int skin = 0;
+  for (int y = 0; y < right.rows; ++y)
+    for (int x = 0; x < right.cols; ++x) {
+      const cv::Vec3b p = right.at<cv::Vec3b>(y, x);
+      if (p[2] > 90 && p[2] > p[0] + 20) ++skin;
+    }
+  std::printf("window screenshot: %d skin-coloured pixels of %d in the avatar half\n", skin, right.rows * right.cols);
+  EXPECT_GT(skin, right.rows * right.cols / 20) << "the avatar half shows a face";
 }
 
 }  // namespace

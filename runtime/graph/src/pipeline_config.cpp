@@ -54,6 +54,8 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
     t->read("aam_config", c.aam_config);
     t->read("aam_model", c.aam_model);
     t->read("fit_failure_residual_rms", c.fit_failure_residual_rms);
+    t->read("max_gap_frames", c.max_gap_frames);
+    if (c.max_gap_frames < 1) t->fail("max_gap_frames", "must be >= 1");
     if (!(c.fit_failure_residual_rms > 0)) t->fail("fit_failure_residual_rms", "must be > 0");
   }
   if (const auto m = p.optional_child("model")) {
@@ -95,6 +97,17 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
     o->read("window_width", c.window_width);
     o->read("window_height", c.window_height);
     if (c.window_width < 64 || c.window_height < 64) o->fail("window_width", "windows must be at least 64x64 pixels");
+  }
+  if (const auto a = p.optional_child("avatar")) {
+    a->read("enabled", c.avatar.enabled);
+    if (const auto f = a->optional_child("fit")) c.avatar.fit = ExpressionFitter::Config::from_config(*f);
+    a->read_enum("fit_from", c.avatar.fit_from, {{"world", Avatar::FitFrom::kWorld}, {"pixels", Avatar::FitFrom::kPixels}});
+    a->read("ignore_ibug", c.avatar.ignore_ibug);
+    for (int i : c.avatar.ignore_ibug)
+      if (i < 0 || i >= 68) a->fail("ignore_ibug", fmt::format("iBUG index {} outside [0, 68)", i));
+    a->read("identity", c.avatar.identity);
+    a->read("identity_weight", c.avatar.identity_weight);
+    if (c.avatar.identity < -1 || c.avatar.identity > 9) a->fail("identity", "must be -1 (generic) or 0 ... 9");
   }
   for (auto* path : {&c.source.sequence, &c.source.capture_config, &c.source.calibration, &c.aam_config, &c.aam_model,
                      &c.model_rig_config, &c.resample_config, &c.render_config})

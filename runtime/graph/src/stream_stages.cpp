@@ -156,7 +156,9 @@ std::unique_ptr<FrameSource> make_v4l2_source(const std::filesystem::path& captu
 // ---------------------------------------------------------------- tracking
 
 TrackingStage::TrackingStage(std::shared_ptr<const AamModel> model, const IcAamFitter::Config& fit,
-                             const FaceDetector::Config& detect, const AamTracker::Config& tracker, std::size_t cameras) {
+                             const FaceDetector::Config& detect, const AamTracker::Config& tracker, std::size_t cameras,
+                             std::uint64_t max_gap_frames)
+    : last_frame_(cameras), max_gap_frames_(max_gap_frames) {
   for (std::size_t c = 0; c < cameras; ++c)
     trackers_.push_back(std::make_unique<AamTracker>(model, fit, FaceDetector(detect), tracker));
 }
@@ -165,6 +167,11 @@ std::vector<ViewLandmarks> TrackingStage::track(const std::vector<std::optional<
   std::vector<ViewLandmarks> out(trackers_.size());
   tbb::parallel_for(std::size_t{0}, std::min(frames.size(), trackers_.size()), [&](std::size_t c) {
     if (!frames[c] || frames[c]->image.empty()) return;
+    // Dropped frames in between mean more motion than a tracked fit
+    // converges over: start again from a detection.
+    const std::uint64_t at = frames[c]->frame_index + (frames[c]->loop_pass << 32);
+    if (last_frame_[c] && (at < *last_frame_[c] || at - *last_frame_[c] > max_gap_frames_)) trackers_[c]->reset();
+    last_frame_[c] = at;
     const AamTracker::Frame r = trackers_[c]->track(frames[c]->image);
     if (r.detector_ran) detector_runs_.fetch_add(1, std::memory_order_relaxed);
     if (r.source == AamTracker::Source::kLost || r.fit.landmarks.size() != imm::kPointCount) return;
@@ -182,9 +189,9 @@ WeightStage::WeightStage(Surfels model, FeatureRegionConfig regions, ModelLabelC
   model_.weights.assign(model_.size(), weight_for(FeatureLabel::kNone, regions_));
 }
 
-std::vector<std::uint32_t> WeightStage::update(const FusedLandmarks& fused) {
-  if (fused.source == FusedLandmarks::Source::kLost) return {};
-  const std::vector<std::uint8_t> labels = label_model_points(model_, fused.model_points, regions_, model_frame_);
+std::vector<std::uint32_t> WeightStage::update(std::span<const glm::dvec3> landmarks, const Surfels* deformed) {
+  const std::vector<std::uint8_t> labels =
+      label_model_points(deformed ? *deformed : model_, landmarks, regions_, model_frame_);
   return apply_labels(model_, labels, regions_);
 }
 
@@ -241,6 +248,7 @@ bool ResampleStage::process() {
 void ResampleStage::publish() {
   auto set = std::make_shared<SampleSet>();
   const std::vector<std::uint32_t> samples = sampler_->samples();
+  set->indices = samples;
   set->splats.positions.reserve(samples.size());
   for (std::uint32_t i : samples) {
     set->splats.positions.push_back(base_.positions[i]);
@@ -299,6 +307,7 @@ void RenderWorker::loop(std::promise<void>* started) {
       window_ = std::make_unique<EglWindow>(w);
       gl_renderer_ = window_->info().gl_renderer;
       renderer_ = std::make_unique<SplatRenderer>(options_.config, window_->info());
+      blitter_ = std::make_unique<ImageBlitter>(window_->info());
     } else {
       HeadlessOptions h;
       h.device_index = options_.config.egl_device_index;
@@ -322,6 +331,7 @@ void RenderWorker::loop(std::promise<void>* started) {
     }
     job(*this);  // jobs catch their own errors
   }
+  blitter_.reset();
   renderer_.reset();
   window_.reset();
   context_.reset();
@@ -333,6 +343,13 @@ void RenderWorker::ensure_uploaded(const std::shared_ptr<const SampleSet>& set) 
   // upload of ≤ 100k × 24 bytes; the frames in between reuse the buffers.
   renderer_->upload(set->splats);
   uploaded_version_ = set->version;
+  uploaded_ = set;
+}
+
+void RenderWorker::apply_expression(const DeformableFaceModel& face, std::span<const float> weights) {
+  if (!uploaded_ || uploaded_->indices.empty()) return;
+  face.deform(weights, uploaded_->indices, deformed_);
+  renderer_->update(deformed_, 0, deformed_.size());
 }
 
 std::size_t RenderWorker::uploaded_splats() const noexcept { return renderer_ ? renderer_->size() : 0; }
@@ -356,13 +373,19 @@ cv::Mat RenderWorker::render(const PinholeCamera& camera, const glm::dmat3& head
   return bgr;
 }
 
-bool RenderWorker::present(const std::string& title) {
+bool RenderWorker::present(const cv::Mat& image, const std::string& title) {
   if (!window_) return true;
   const WindowEvents events = window_->poll_events();
-  renderer_->blit_to_window(window_->width(), window_->height());
+  if (image.empty()) renderer_->blit_to_window(window_->width(), window_->height());
+  else blitter_->draw(image, window_->width(), window_->height());
   window_->swap_buffers();
   window_->set_title(title);
   return !events.close_requested;
+}
+
+cv::Mat RenderWorker::window_screenshot() const {
+  if (!window_) return {};
+  return screenshot_bgr(*window_);
 }
 
 // ---------------------------------------------------------------- output
@@ -416,6 +439,13 @@ cv::Mat compose_side_by_side(const cv::Mat& camera_bgr, const ViewLandmarks& lan
   cv::Mat out;
   cv::hconcat(left, right, out);
   return out;
+}
+
+void draw_status(cv::Mat& image, const std::string& text) {
+  const int band = 26;
+  cv::Mat bottom = image(cv::Rect(0, image.rows - band, image.cols, band));
+  bottom *= 0.35;
+  cv::putText(image, text, {10, image.rows - 8}, cv::FONT_HERSHEY_SIMPLEX, 0.55, cv::Scalar(235, 235, 235), 1, cv::LINE_AA);
 }
 
 }  // namespace facestream::stream

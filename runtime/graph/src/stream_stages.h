@@ -26,6 +26,8 @@
 #include "facestream/geometry/camera.h"
 #include "facestream/geometry/surfels.h"
 #include "facestream/gpu/egl_context.h"
+#include "facestream/gpu/image_blitter.h"
+#include "facestream/replay/deformable_face.h"
 #include "facestream/gpu/render_config.h"
 #include "facestream/gpu/splat_renderer.h"
 #include "facestream/resample/spectral_sampler.h"
@@ -62,14 +64,18 @@ std::unique_ptr<FrameSource> make_v4l2_source(const std::filesystem::path& captu
 /// Per camera AAM tracking (detection only when not tracking), cameras in parallel.
 class TrackingStage {
  public:
+  /// `max_gap_frames`: a camera whose previous tracked frame is more than
+  /// this many frames back is re-detected (tracking assumes small motion).
   TrackingStage(std::shared_ptr<const AamModel> model, const IcAamFitter::Config& fit, const FaceDetector::Config& detect,
-                const AamTracker::Config& tracker, std::size_t cameras);
+                const AamTracker::Config& tracker, std::size_t cameras, std::uint64_t max_gap_frames);
   /// One result per camera; an absent frame gives an untracked view.
   std::vector<ViewLandmarks> track(const std::vector<std::optional<PipelineCameraFrame>>& frames);
   std::uint64_t detector_runs() const noexcept { return detector_runs_.load(); }
 
  private:
   std::vector<std::unique_ptr<AamTracker>> trackers_;
+  std::vector<std::optional<std::uint64_t>> last_frame_;  // per camera: frame_index + loop_pass·2^32 of the last frame tracked
+  std::uint64_t max_gap_frames_;
   std::atomic<std::uint64_t> detector_runs_{0};
 };
 
@@ -78,9 +84,12 @@ class TrackingStage {
 class WeightStage {
  public:
   WeightStage(Surfels model, FeatureRegionConfig regions, ModelLabelConfig model_frame);
-  /// Relabels the model from `fused` (a lost frame changes nothing) and
-  /// returns the indices whose weight changed; weights() then holds them.
-  std::vector<std::uint32_t> update(const FusedLandmarks& fused);
+  /// Relabels the model from 58 model-frame landmarks and returns the
+  /// indices whose weight changed; model().weights then holds them. With
+  /// `deformed` (the model's points under the current expression, same
+  /// order), labels are looked up at the deformed positions, so regions
+  /// follow the face as it moves.
+  std::vector<std::uint32_t> update(std::span<const glm::dvec3> landmarks, const Surfels* deformed = nullptr);
   const Surfels& model() const noexcept { return model_; }
 
  private:
@@ -92,7 +101,8 @@ class WeightStage {
 /// The simplified model the renderer draws.
 struct SampleSet {
   std::uint64_t version = 0;
-  Surfels splats;  ///< positions, normals, colours, radii (model frame)
+  std::vector<std::uint32_t> indices;  ///< into the dense model, ascending
+  Surfels splats;  ///< positions, normals, colours, radii (model frame, neutral expression)
 };
 
 /// Incremental spectral re-sampling at its own rate: post() queues weight
@@ -146,12 +156,19 @@ class RenderWorker {
   void submit(std::function<void(RenderWorker&)> job);
   /// On the GL thread only: uploads `set` if it is newer than the uploaded one.
   void ensure_uploaded(const std::shared_ptr<const SampleSet>& set);
+  /// On the GL thread only: moves the uploaded samples to `face` under
+  /// `weights` (positions and normals of every sample re-uploaded; a few
+  /// hundred kB for ≤ 100k splats).
+  void apply_expression(const DeformableFaceModel& face, std::span<const float> weights);
   /// On the GL thread only: renders the uploaded set from `camera` posed by
   /// (R, t) model → world; returns the BGR image when `read_back`.
   cv::Mat render(const PinholeCamera& camera, const glm::dmat3& head_R, const glm::dvec3& head_t, bool read_back);
-  /// On the GL thread only, with a window: shows the last render, polls events.
-  /// Returns false when the window asks to close.
-  bool present(const std::string& title);
+  /// On the GL thread only, with a window: shows `image` (BGR, letterboxed)
+  /// or, if empty, the last render; polls events. Returns false when the
+  /// window asks to close.
+  bool present(const cv::Mat& image, const std::string& title);
+  /// On the GL thread only: the window's pixels (BGR), empty without a window.
+  cv::Mat window_screenshot() const;
   std::uint64_t uploaded_version() const noexcept { return uploaded_version_; }
   std::size_t uploaded_splats() const noexcept;
   const std::string& gl_renderer() const noexcept { return gl_renderer_; }
@@ -163,6 +180,9 @@ class RenderWorker {
   std::unique_ptr<EglContext> context_;
   std::unique_ptr<EglWindow> window_;
   std::unique_ptr<SplatRenderer> renderer_;
+  std::unique_ptr<ImageBlitter> blitter_;
+  std::shared_ptr<const SampleSet> uploaded_;
+  Surfels deformed_;
   std::uint64_t uploaded_version_ = 0;
   std::string gl_renderer_;
   std::mutex mutex_;
@@ -192,5 +212,7 @@ class VideoSink {
 
 /// The camera image with its tracked landmarks, next to the render.
 cv::Mat compose_side_by_side(const cv::Mat& camera_bgr, const ViewLandmarks& landmarks, const cv::Mat& render_bgr);
+/// Writes `text` on a dark band along the bottom of `image` (BGR).
+void draw_status(cv::Mat& image, const std::string& text);
 
 }  // namespace facestream::stream

@@ -15,7 +15,8 @@
 
 #include "facestream/aam/aam_settings.h"
 #include "facestream/core/error.h"
-#include "facestream/replay/face_model.h"
+#include "facestream/avatar/expression_fitter.h"
+#include "facestream/replay/deformable_face.h"
 #include "facestream/replay/sequence.h"
 #include "facestream/resample/resample_config.h"
 #include "facestream/runtime/frame_sync.h"
@@ -51,6 +52,7 @@ struct Packet {
   PipelineFrame frame;
   std::int64_t arrival_ns = 0;  ///< the oldest member's arrival on the pipeline clock
   bool pose_valid = false;      ///< a head pose to draw with (this set's, or the last one seen)
+  std::vector<float> expression; ///< avatar: weights to draw with (this set's fit, or the last one)
   glm::dmat3 pose_R{1.0};
   glm::dvec3 pose_t{0.0};
   std::unique_ptr<InFlightSlot> slot;
@@ -101,6 +103,11 @@ struct StreamingPipeline::Impl {
   std::vector<PinholeCamera> cameras;
   double fps = 30.0;
   std::string face_model;
+  std::unique_ptr<DeformableFaceModel> face;
+  std::unique_ptr<ExpressionFitter> expression;       // avatar mode only
+  std::vector<std::uint32_t> all_points;              // 0 … N−1, to deform the whole model
+  Surfels deformed_scratch;                           // weights stage only
+  std::vector<float> last_expression;                 // fuse stage only
   std::vector<std::unique_ptr<stream::FrameSource>> sources;
   std::unique_ptr<stream::TrackingStage> tracking;
   std::unique_ptr<LandmarkFusion> fusion;
@@ -119,6 +126,8 @@ struct StreamingPipeline::Impl {
 
   explicit Impl(std::size_t warmup) : metrics(warmup) {}
   void build_and_run(const std::atomic<bool>* external_stop);
+  std::optional<ExpressionFit> fit_expression(const PipelineFrame& frame);
+  cv::Mat display_image(const PipelineFrame& frame, const std::string& status) const;
 };
 
 StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const PipelineRunOptions& options, const DataRoot& data,
@@ -166,19 +175,28 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
   auto model = std::make_shared<const AamModel>(AamModel::load(s.config.aam_model));
   IcAamFitter::Config fit = aam.fit;
   fit.failure_residual_rms = s.config.fit_failure_residual_rms;
-  s.tracking = std::make_unique<stream::TrackingStage>(model, fit, aam.detect, aam.tracker, n);
+  s.tracking = std::make_unique<stream::TrackingStage>(model, fit, aam.detect, aam.tracker, n, s.config.max_gap_frames);
 
   // The head-frame model and the fusion anchors.
   facestream::report(progress, 0.3, "loading the face model");
   RigConfig rig = RigConfig::load(s.config.model_rig_config);
   rig.face.points = s.config.model_points;
-  FacePointModel face = load_face_point_model(rig.face, rig.seed, data, progress);
-  s.face_model = face.description;
+  std::optional<DeformableFaceModel::Identity> identity;
+  if (s.config.avatar.identity >= 0) identity = DeformableFaceModel::Identity{s.config.avatar.identity, s.config.avatar.identity_weight};
+  s.face = std::make_unique<DeformableFaceModel>(rig.face, rig.seed, identity, data, progress);
+  s.face_model = s.face->description();
+  const LandmarkBlendshapeModel landmark_model = s.face->landmark_model();
+  if (s.config.avatar.enabled) {
+    s.expression = std::make_unique<ExpressionFitter>(landmark_model, s.config.avatar.fit);
+    s.last_expression.assign(s.face->expression_names().size(), 0.0f);
+    s.all_points.resize(s.face->point_count());
+    for (std::uint32_t i = 0; i < s.all_points.size(); ++i) s.all_points[i] = i;
+  }
   std::vector<PoseAnchor> anchors;
   for (const LandmarkCorrespondence& c : imm_to_ibug68()) {
     PoseAnchor a;
     a.imm = c.imm;
-    a.model = glm::dvec3(face.landmarks_ibug68.at(static_cast<std::size_t>(c.ibug)));
+    a.model = landmark_model.neutral.at(static_cast<std::size_t>(c.ibug));
     a.rigid = std::find(s.config.pose_anchors_ibug.begin(), s.config.pose_anchors_ibug.end(), c.ibug) !=
               s.config.pose_anchors_ibug.end();
     anchors.push_back(std::move(a));
@@ -189,7 +207,7 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
   facestream::report(progress, 0.6, "first spectral sampling pass");
   const ResampleConfig resample = ResampleConfig::load(s.config.resample_config);
   const RenderConfig render = RenderConfig::load(s.config.render_config);
-  s.weights = std::make_unique<stream::WeightStage>(face.points, s.config.features, s.config.model_frame);
+  s.weights = std::make_unique<stream::WeightStage>(s.face->neutral_points(), s.config.features, s.config.model_frame);
   s.resample = std::make_unique<stream::ResampleStage>(s.weights->model(), resample.spectral, s.config.target_splats,
                                                        resample.incremental.halo_cells, render.radius);
   facestream::report(progress, 0.9, "creating the GL context");
@@ -209,6 +227,7 @@ StreamingPipeline::~StreamingPipeline() = default;
 void StreamingPipeline::request_stop() noexcept { impl_->stop.store(true); }
 const PipelineMetrics& StreamingPipeline::metrics() const noexcept { return impl_->metrics; }
 std::size_t StreamingPipeline::camera_count() const noexcept { return impl_->cameras.size(); }
+const std::vector<std::string>& StreamingPipeline::expression_names() const noexcept { return impl_->face->expression_names(); }
 
 void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_stop) {
   using namespace tbb::flow;
@@ -219,7 +238,7 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
                                       static_cast<std::int64_t>(config.sync_stall_periods * period_ns));
   FrameSyncStats counted;
   std::uint64_t next_set = 0;
-  const bool want_images = video != nullptr || hooks.want_render_images;
+  const bool want_images = video != nullptr || hooks.want_render_images || (options.window && config.side_by_side);
   // The view camera at the render scale (pixel centres stay put: c' = (c + 0.5)·s − 0.5).
   PinholeCamera render_camera = cameras[static_cast<std::size_t>(config.view_camera)];
   if (config.render_scale != 1.0) {
@@ -260,7 +279,13 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
     try {
       if (ev.frame) {
         frames_in[ev.camera].fetch_add(1, std::memory_order_relaxed);
-        sets = sync.push(ev.camera, *ev.frame);
+        if (hooks.on_camera_frame) {
+          PipelineCameraFrame f = *ev.frame;
+          hooks.on_camera_frame(f);
+          sets = sync.push(ev.camera, std::move(f));
+        } else {
+          sets = sync.push(ev.camera, *ev.frame);
+        }
       } else {
         sets = sync.end_of_stream(ev.camera);
       }
@@ -302,13 +327,28 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
   });
   auto fuse_node = make_stage("fuse", [this](Packet& p) {
     p.frame.fused = fusion->fuse(p.frame.landmarks);
-    if (p.frame.fused.source != FusedLandmarks::Source::kLost)
-      last_pose = RigidTransform{p.frame.fused.head_R, p.frame.fused.head_t};
-    // A lost face freezes the model at its last pose.
+    const bool found = p.frame.fused.source != FusedLandmarks::Source::kLost;
+    if (found) last_pose = RigidTransform{p.frame.fused.head_R, p.frame.fused.head_t};
+    if (expression) {
+      if (found) {
+        if (const auto fit = fit_expression(p.frame)) {
+          last_pose = RigidTransform{fit->head_R, fit->head_t};
+          last_expression = fit->weights;
+          p.frame.expression_fitted = true;
+        }
+      } else {
+        expression->reset();  // tracking resumes from a detection: no temporal prior across the gap
+      }
+      p.expression = last_expression;
+      p.frame.expression_weights = last_expression;
+    }
+    // A lost face freezes the model at its last pose (and expression).
     if (last_pose) {
       p.pose_valid = true;
       p.pose_R = last_pose->R;
       p.pose_t = last_pose->t;
+      p.frame.avatar_R = last_pose->R;
+      p.frame.avatar_t = last_pose->t;
     }
   });
 
@@ -329,7 +369,20 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
   });
 
   auto weights_node = make_stage("weights", [this, &resample_node, &last_resample_ns, resample_interval_ns](Packet& p) {
-    const std::vector<std::uint32_t> changed = weights->update(p.frame.fused);
+    if (p.frame.fused.source == FusedLandmarks::Source::kLost) return;
+    std::vector<std::uint32_t> changed;
+    if (expression) {
+      // Regions follow the deformed face: label the model's points where the
+      // current expression puts them, with the landmarks in the frame of the
+      // fitted pose.
+      face->deform(p.expression, all_points, deformed_scratch);
+      std::vector<glm::dvec3> landmarks(p.frame.fused.world_points.size());
+      const glm::dmat3 Rt = glm::transpose(p.pose_R);
+      for (std::size_t i = 0; i < landmarks.size(); ++i) landmarks[i] = Rt * (p.frame.fused.world_points[i] - p.pose_t);
+      changed = weights->update(landmarks, &deformed_scratch);
+    } else {
+      changed = weights->update(p.frame.fused.model_points);
+    }
     p.frame.changed_points = changed.size();
     if (!changed.empty()) {
       std::vector<float> w(changed.size());
@@ -348,6 +401,7 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
       try {
         if (hooks.before_stage) hooks.before_stage("render", p->frame.set_index);
         worker.ensure_uploaded(resample->latest());
+        if (expression && !p->expression.empty()) worker.apply_expression(*face, p->expression);
         const PinholeCamera& view = render_camera;
         if (p->pose_valid) {
           p->frame.render_bgr = worker.render(view, p->pose_R, p->pose_t, want_images);
@@ -361,10 +415,12 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
         metrics.record_stage_ns("render", done - t0);
         metrics.record_frame_done(p->frame.end_to_end_ns, done);
         if (options.window) {
-          const double fps_now = metrics.fps();
-          if (!worker.present(fmt::format("facestream — {:.1f} fps, {} splats, e2e {:.1f} ms", fps_now, p->frame.splats,
-                                          p->frame.end_to_end_ns * 1e-6)))
-            stop.store(true);
+          const std::string status = fmt::format("{:.1f} fps  {} splats  latency {:.0f} ms", metrics.fps(), p->frame.splats,
+                                                 p->frame.end_to_end_ns * 1e-6);
+          cv::Mat shown;
+          if (config.side_by_side) shown = display_image(p->frame, status);
+          if (!worker.present(shown, "facestream - " + status)) stop.store(true);
+          if (hooks.want_window_screenshots) p->frame.window_bgr = worker.window_screenshot();
         }
       } catch (const std::exception& e) {
         metrics.record_stage_error("render", fmt::format("set {}: {}", p->frame.set_index, e.what()));
@@ -380,13 +436,9 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
     const std::int64_t t0 = monotonic_now_ns();
     try {
       if (video) {
-        const std::size_t v = static_cast<std::size_t>(config.view_camera);
-        const auto& cam = p->frame.cameras[v];
-        const ViewLandmarks none;
-        video->write(config.side_by_side
-                         ? stream::compose_side_by_side(cam ? cam->image : cv::Mat(), p->frame.landmarks.size() > v ? p->frame.landmarks[v] : none,
-                                                        p->frame.render_bgr)
-                         : p->frame.render_bgr);
+        video->write(config.side_by_side ? display_image(p->frame, fmt::format("latency {:.0f} ms  {} splats",
+                                                                                p->frame.end_to_end_ns * 1e-6, p->frame.splats))
+                                         : p->frame.render_bgr);
       }
       if (hooks.on_frame) hooks.on_frame(p->frame);
     } catch (const std::exception& e) {
@@ -445,6 +497,69 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
   if (watcher.joinable()) watcher.join();
   if (video) video->close();
   seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+}
+
+// The 53 expression weights and pose from this set's landmarks: with two or
+// more tracked views from the fused 3D landmarks, with one from its pixels.
+// Landmarks: the ICT-68 points that have IMM partners (imm_to_ibug68), the
+// others missing. A fit that throws (degenerate landmarks) counts as lost.
+std::optional<ExpressionFit> StreamingPipeline::Impl::fit_expression(const PipelineFrame& frame) {
+  std::vector<LandmarkCorrespondence> table;
+  for (const LandmarkCorrespondence& k : imm_to_ibug68())
+    if (std::find(config.avatar.ignore_ibug.begin(), config.avatar.ignore_ibug.end(), k.ibug) == config.avatar.ignore_ibug.end())
+      table.push_back(k);
+  const std::size_t L = 68;
+  const double nan = std::numeric_limits<double>::quiet_NaN();
+  try {
+    if (frame.fused.views >= 2 && config.avatar.fit_from == PipelineConfig::Avatar::FitFrom::kWorld) {
+      Landmarks3d obs;
+      obs.points.assign(L, glm::dvec3(nan));
+      obs.weights.assign(L, 0.0f);
+      for (const LandmarkCorrespondence& k : table) {
+        glm::dvec3 m(0.0);
+        for (int i : k.imm) m += frame.fused.world_points[static_cast<std::size_t>(i)];
+        obs.points[static_cast<std::size_t>(k.ibug)] = m / static_cast<double>(k.imm.size());
+        obs.weights[static_cast<std::size_t>(k.ibug)] = 1.0f;
+      }
+      return expression->fit_3d(obs);
+    }
+    std::size_t v = 0;
+    while (v < frame.landmarks.size() && !frame.landmarks[v].tracked) ++v;
+    if (v == frame.landmarks.size()) return std::nullopt;
+    Landmarks2d obs;
+    obs.pixels.assign(L, glm::dvec2(nan));
+    obs.weights.assign(L, 0.0f);
+    for (const LandmarkCorrespondence& k : table) {
+      glm::dvec2 m(0.0);
+      for (int i : k.imm)
+        m += glm::dvec2(frame.landmarks[v].points.x[static_cast<std::size_t>(i)], frame.landmarks[v].points.y[static_cast<std::size_t>(i)]);
+      obs.pixels[static_cast<std::size_t>(k.ibug)] = m / static_cast<double>(k.imm.size());
+      obs.weights[static_cast<std::size_t>(k.ibug)] = 1.0f;
+    }
+    const PinholeCamera& c = cameras[v];
+    MonoCamera mono;
+    mono.K = cv::Matx33d(c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
+    mono.distortion.assign(c.distortion.begin(), c.distortion.end());
+    mono.R = c.R;
+    mono.t = c.t;
+    return expression->fit_2d(obs, mono);
+  } catch (const Error& e) {
+    metrics.count_drop("expression_fit_failed");
+    expression->reset();
+    return std::nullopt;
+  }
+}
+
+// What the video and the window show: the view camera's image with its
+// tracked landmarks | the render, and a status line.
+cv::Mat StreamingPipeline::Impl::display_image(const PipelineFrame& frame, const std::string& status) const {
+  const std::size_t v = static_cast<std::size_t>(config.view_camera);
+  const auto& cam = frame.cameras[v];
+  const ViewLandmarks none;
+  cv::Mat out = stream::compose_side_by_side(cam ? cam->image : cv::Mat(), frame.landmarks.size() > v ? frame.landmarks[v] : none,
+                                             frame.render_bgr);
+  stream::draw_status(out, status);
+  return out;
 }
 
 PipelineSummary StreamingPipeline::run(const std::atomic<bool>* stop) {

@@ -10,6 +10,7 @@
 #include <vector>
 
 #include "facestream/core/config.h"
+#include "facestream/avatar/expression_fitter.h"
 #include "facestream/features/feature_regions.h"
 #include "facestream/features/model_labels.h"
 #include "facestream/gpu/render_config.h"
@@ -47,6 +48,9 @@ struct PipelineConfig {
   /// pipeline.tracking
   std::filesystem::path aam_config = "configs/aam.yaml";    ///< detect + aam.fit + aam.tracker
   std::filesystem::path aam_model = "out/aam/dog.model";    ///< a model from `facestream aam train`
+  /// pipeline.tracking.max_gap_frames: a camera whose last tracked frame is
+  /// further back than this (frames dropped in between) is re-detected, ≥ 1.
+  std::uint64_t max_gap_frames = 3;
   float fit_failure_residual_rms = 1.0f;  ///< replaces aam.fit.failure_residual_rms, > 0: above it a tracked frame is re-detected
   /// pipeline.model: the head-frame point model that is labelled, simplified
   /// and rendered (the virtual rig's face; replay/face_model.h).
@@ -77,6 +81,24 @@ struct PipelineConfig {
   std::string video_codec = "mjpeg";  ///< mjpeg | ffv1 (Matroska)
   int window_width = 1280;            ///< --window size, pixels
   int window_height = 480;
+  /// pipeline.avatar: expression-driven avatar. When enabled, the 53 ICT
+  /// expression weights and the head pose are fitted to the fused landmarks
+  /// every frame (stages/avatar) and the simplified model is drawn deformed
+  /// by them; otherwise the model stays neutral and follows the head pose.
+  struct Avatar {
+    bool enabled = false;
+    ExpressionFitter::Config fit;  ///< pipeline.avatar.fit (see expression_fitter.h)
+    /// pipeline.avatar.fit_from: `world` fits the fused 3D landmarks when two
+    /// or more cameras tracked (fit_3d), `pixels` always fits the 2D landmarks
+    /// of the first tracked camera (fit_2d); one camera always uses pixels.
+    enum class FitFrom { kWorld, kPixels } fit_from = FitFrom::kWorld;
+    /// pipeline.avatar.ignore_ibug: iBUG-68 landmarks left out of the fit.
+    /// The IMM jaw contour is spaced differently from iBUG's 2–14 (replay/RIG.md),
+    /// so the tracked jaw sits ~15–20 px below the ICT one and reads as jawOpen.
+    std::vector<int> ignore_ibug{2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14};
+    int identity = -1;             ///< ICT identity shape 0 … 9, −1 = the generic face
+    float identity_weight = 1.0f;  ///< its weight, unitless
+  } avatar;
 
   /// Reads `pipeline:` of `root` (absent keys keep the defaults above;
   /// unknown keys are errors naming file and line).

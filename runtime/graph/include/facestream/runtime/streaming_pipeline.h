@@ -63,10 +63,18 @@ struct PipelineFrame {
   std::vector<std::optional<PipelineCameraFrame>> cameras;
   std::vector<ViewLandmarks> landmarks;              ///< per camera (tracked or not)
   FusedLandmarks fused;
+  /// Avatar mode: the fitted expression weights (in the face model's
+  /// expression order) and head pose drawn for this set; `expression_fitted`
+  /// is false when the face was lost and the avatar froze at the last fit.
+  std::vector<float> expression_weights;
+  bool expression_fitted = false;
+  glm::dmat3 avatar_R{1.0};
+  glm::dvec3 avatar_t{0.0};
   std::size_t changed_points = 0;                    ///< points whose weight this set changed
   std::uint64_t sample_version = 0;                  ///< the sample set the render drew (0: none yet)
   std::size_t splats = 0;                            ///< splats drawn
   cv::Mat render_bgr;                                ///< the render (when video/hooks ask for it)
+  cv::Mat window_bgr;                                ///< the window's pixels (PipelineHooks::want_window_screenshots)
   std::int64_t end_to_end_ns = 0;                    ///< arrival → render complete (GL fence)
 };
 
@@ -77,8 +85,14 @@ struct PipelineHooks {
   std::function<void(std::string_view stage, std::uint64_t set_index)> before_stage;
   /// Called by the sink for every completed set, in set order.
   std::function<void(const PipelineFrame&)> on_frame;
+  /// Called by the sync for every camera frame before it enters the graph;
+  /// may alter the image (tests blank frames to take the face away).
+  std::function<void(PipelineCameraFrame&)> on_camera_frame;
   /// Read the render back for on_frame even without a video output.
   bool want_render_images = false;
+  /// With a window: read the window's pixels back after every present
+  /// (PipelineFrame::window_bgr), as the X server shows them.
+  bool want_window_screenshots = false;
 };
 
 /// Command-line choices on top of the config.
@@ -124,6 +138,8 @@ class StreamingPipeline {
 
   const PipelineMetrics& metrics() const noexcept;
   std::size_t camera_count() const noexcept;
+  /// The face model's expression names (ICT/ARKit order, as the rig's ground truth).
+  const std::vector<std::string>& expression_names() const noexcept;
   /// {"summary": {...}, "config": {...}} + metrics().to_json() fields at the top level.
   nlohmann::json report() const;
 
