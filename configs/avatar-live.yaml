@@ -74,7 +74,7 @@ pipeline:
     identity: -1                  # ICT identity shape 0 ... 9 for the avatar's face, -1 = the generic face
     identity_weight: 1.0          # its weight, unitless
     fit:                          # stages/avatar/expression_fitter.h
-      regularization: 0.05        # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless
-      temporal_smoothing: 0.1     # weight on |w - w_prev|^2, same units: trades jitter for lag
+      regularization: 0.2         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless
+      temporal_smoothing: 0.3     # weight on |w - w_prev|^2, same units: trades jitter for lag
       iterations: 20              # most alternations / LM iterations per frame
       tolerance: 0.0001           # stop when no weight moves more than this, unitless

@@ -231,7 +231,9 @@ ReplaySource::ReplaySource(const SequenceReader& reader, ReplayClock& clock, con
 ReplaySource::~ReplaySource() = default;
 
 std::optional<ReplayFrame> ReplaySource::next() {
+  const std::atomic<bool>* stop = impl_->config.stop;
   for (;;) {
+    if (stop && stop->load(std::memory_order_relaxed)) return std::nullopt;
     std::optional<ReplayFrame> frame = next_or_skipped();
     if (!frame || !frame->image.empty()) return frame;
     ++impl_->stats.skipped_late;  // decoded too late to matter: dropped like a camera's overrun frame

@@ -93,17 +93,20 @@ TEST(AamTracker, TracksAStaticFaceAndReDetectsOnSchedule) {
   AamTracker tracker(model, IcAamFitter::Config{}, FaceDetector{FaceDetector::Config{}}, tc);
   const cv::Mat frame = images[0].gray;
   std::vector<AamTracker::Source> sources;
+  std::vector<bool> detector_ran;
   for (int f = 0; f < 6; ++f) {
     const AamTracker::Frame r = tracker.track(frame);
     sources.push_back(r.source);
+    detector_ran.push_back(r.detector_ran);
     ASSERT_NE(r.source, AamTracker::Source::kLost) << "frame " << f;
     EXPECT_LT(test::mean_error_px(r.fit.landmarks, images[0].truth), 6.0f) << "frame " << f;
   }
-  // Frame 0 detects; 1–3 track; frame 4 is the 4th since the detection: re-detect.
-  const std::vector<AamTracker::Source> expected{AamTracker::Source::kDetected, AamTracker::Source::kTracked,
-                                                 AamTracker::Source::kTracked,  AamTracker::Source::kTracked,
-                                                 AamTracker::Source::kDetected, AamTracker::Source::kTracked};
-  EXPECT_EQ(sources, expected);
+  // Frame 0 detects; 1–3 track; frame 4 is the 4th since the detection: the
+  // detector runs again, and its fit is kept only if it explains the frame
+  // better than the track (on a static face either may win).
+  EXPECT_EQ(sources[0], AamTracker::Source::kDetected);
+  for (int f : {1, 2, 3, 5}) EXPECT_EQ(sources[static_cast<std::size_t>(f)], AamTracker::Source::kTracked) << "frame " << f;
+  EXPECT_EQ(detector_ran, (std::vector<bool>{true, false, false, false, true, false}));
   // A blank frame: lost, and the next real frame is detected again.
   EXPECT_EQ(tracker.track(cv::Mat(480, 640, CV_8UC1, cv::Scalar(90))).source, AamTracker::Source::kLost);
   EXPECT_EQ(tracker.track(frame).source, AamTracker::Source::kDetected);

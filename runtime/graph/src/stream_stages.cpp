@@ -24,7 +24,8 @@ namespace {
 
 class ReplayFrameSource final : public FrameSource {
  public:
-  ReplayFrameSource(const std::filesystem::path& sequence, const PipelineConfig::Source& config, PipelineMetrics& metrics)
+  ReplayFrameSource(const std::filesystem::path& sequence, const PipelineConfig::Source& config, PipelineMetrics& metrics,
+                    const std::atomic<bool>& stop)
       : reader_(sequence), metrics_(metrics) {
     ReplaySource::Config rc;
     rc.mode = config.realtime ? ReplayMode::kRealtime : ReplayMode::kFast;
@@ -32,6 +33,7 @@ class ReplayFrameSource final : public FrameSource {
     rc.frame_limit = config.frames;
     rc.prefetch_frames = config.prefetch_frames;
     rc.skip_late_ns = static_cast<std::int64_t>(config.max_lateness_ms * 1e6);
+    rc.stop = &stop;
     realtime_ = config.realtime;
     source_ = std::make_unique<ReplaySource>(reader_, clock_, rc);
   }
@@ -139,8 +141,8 @@ class V4l2FrameSource final : public FrameSource {
 }  // namespace
 
 std::unique_ptr<FrameSource> make_replay_source(const std::filesystem::path& sequence, const PipelineConfig::Source& config,
-                                                PipelineMetrics& metrics) {
-  return std::make_unique<ReplayFrameSource>(sequence, config, metrics);
+                                                PipelineMetrics& metrics, const std::atomic<bool>& stop) {
+  return std::make_unique<ReplayFrameSource>(sequence, config, metrics, stop);
 }
 
 std::unique_ptr<FrameSource> make_v4l2_source(const std::filesystem::path& capture_config, std::size_t camera,

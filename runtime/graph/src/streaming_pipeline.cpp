@@ -154,7 +154,7 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
     }
     s.fps = d.cameras.front().fps;
     for (const SequenceCamera& c : d.cameras) s.fps = std::min(s.fps, c.fps);
-    s.sources.push_back(stream::make_replay_source(src.sequence, src, s.metrics));
+    s.sources.push_back(stream::make_replay_source(src.sequence, src, s.metrics, s.stop));
   } else {
     s.cameras = v4l2_cameras(s.config);
     for (std::size_t c = 0; c < s.cameras.size(); ++c)
@@ -255,6 +255,12 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
   // A stage: times itself, calls the hook, and on an exception reports it and drops the set.
   auto make_stage = [&](const char* name, std::function<void(Packet&)> body) {
     return std::make_unique<stage_node>(g, serial, [this, name, body](const PacketPtr& p, stage_node::output_ports_type& out) {
+      // After a stop request the sets still in flight are dropped, not
+      // worked through, so shutdown takes at most the stage bodies running.
+      if (stop.load(std::memory_order_relaxed)) {
+        metrics.count_drop("shutdown");
+        return;
+      }
       const std::int64_t t0 = monotonic_now_ns();
       try {
         if (hooks.before_stage) hooks.before_stage(name, p->frame.set_index);
@@ -358,6 +364,7 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
   std::atomic<std::int64_t> last_resample_ns{std::numeric_limits<std::int64_t>::min() / 2};
   const auto resample_interval_ns = static_cast<std::int64_t>(config.resample_min_interval_ms * 1e6);
   function_node<continue_msg, continue_msg, rejecting> resample_node(g, 1, [this, &last_resample_ns](continue_msg) {
+    if (stop.load(std::memory_order_relaxed)) return continue_msg();
     const std::int64_t t0 = monotonic_now_ns();
     last_resample_ns.store(t0);
     try {
@@ -397,6 +404,11 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
   render_node_t render_node(g, serial, [this, want_images, &render_camera](const PacketPtr& p, render_node_t::gateway_type& gateway) {
     gateway.reserve_wait();
     render->submit([this, p, want_images, &render_camera, &gateway](stream::RenderWorker& worker) {
+      if (stop.load(std::memory_order_relaxed)) {
+        metrics.count_drop("shutdown");
+        gateway.release_wait();
+        return;
+      }
       const std::int64_t t0 = monotonic_now_ns();
       try {
         if (hooks.before_stage) hooks.before_stage("render", p->frame.set_index);

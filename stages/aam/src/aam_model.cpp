@@ -64,7 +64,9 @@ class Reader {
       fail(ErrorCode::kModel, "'{}': corrupt model: array of {} values where {} were expected", file_.string(), n, expected);
     need(4ull * n);
     std::vector<T> v(n);
-    std::memcpy(v.data(), bytes_.data() + pos_, 4ull * n);
+    // An empty vector's data() may be null, and memcpy from or to null is
+    // undefined even for 0 bytes (found by fuzz_aam_model).
+    if (n > 0) std::memcpy(v.data(), bytes_.data() + pos_, 4ull * n);
     pos_ += 4ull * n;
     return v;
   }

@@ -51,13 +51,25 @@ AamTracker::Frame AamTracker::track(const cv::Mat& frame) {
   }
   ++frames_since_detection_;
   const bool due = config_.redetect_every_n_frames > 0 && frames_since_detection_ >= config_.redetect_every_n_frames;
-  if (previous_ && !due) {
-    Frame out;
-    out.fit = fitter_.fit(frame, *previous_, config_.track_start_level);
-    if (!out.fit.failed && !out.fit.landmarks.empty()) {
-      out.source = Source::kTracked;
-      previous_ = out.fit.landmarks;
-      return out;
+  if (previous_) {
+    Frame tracked;
+    tracked.fit = fitter_.fit(frame, *previous_, config_.track_start_level);
+    const bool ok = !tracked.fit.failed && !tracked.fit.landmarks.empty();
+    if (ok) tracked.source = Source::kTracked;
+    if (ok && !due) {
+      previous_ = tracked.fit.landmarks;
+      return tracked;
+    }
+    if (ok) {
+      // The periodic re-detection guards against a track that drifted onto
+      // a plausible but wrong shape; it must not replace a good track with a
+      // worse fit from the box (a turned head initialises badly from a
+      // frontal detector's box): keep whichever explains the image better.
+      Frame detected = detect_and_fit(frame);
+      if (detected.source == Source::kDetected && detected.fit.residual_rms < tracked.fit.residual_rms) return detected;
+      tracked.detector_ran = true;
+      previous_ = tracked.fit.landmarks;
+      return tracked;
     }
     // Lost track: fall through to a fresh detection in this same frame.
   }

@@ -27,6 +27,7 @@
 // calling next(). Pacing (the clock) always stays on the calling thread.
 #pragma once
 
+#include <atomic>
 #include <cstddef>
 #include <cstdint>
 #include <memory>
@@ -121,6 +122,10 @@ class ReplaySource {
     /// ever further behind. Nanoseconds; 0 = never drop (every frame, late).
     /// Needs a thread-safe ReplayClock when prefetch_frames > 0.
     std::int64_t skip_late_ns = 0;
+    /// Optional: when it becomes true, next() returns nullopt as soon as it
+    /// notices (between skipped frames and after each wait), so a consumer
+    /// can stop a replay that is catching up or waiting. Must outlive the source.
+    const std::atomic<bool>* stop = nullptr;
   };
 
   /// Replays `reader` (which must outlive the source) paced by `clock`

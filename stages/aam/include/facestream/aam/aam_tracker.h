@@ -3,9 +3,11 @@
 // Each frame is fitted from the previous frame's shape (finest levels only,
 // so a tracked frame costs a few iterations). The fit is declared failed
 // from its projected-out residual and from the Mahalanobis distance of its
-// shape parameters (IcAamFitter::Config::failure_*); on failure, and at least
-// every `redetect_every_n_frames` frames, the face is re-detected
-// (Viola–Jones) and fitted from the box at all levels.
+// shape parameters (IcAamFitter::Config::failure_*); on failure the face is
+// re-detected (Viola–Jones) and fitted from the box at all levels. At least
+// every `redetect_every_n_frames` frames the detector also runs while the
+// track holds, and the fit from its box replaces the tracked one only if its
+// residual is lower.
 //
 // Input: 8-bit grey or BGR frames in order. Output: AamTracker::Frame.
 // YAML block (configs/aam.yaml):
