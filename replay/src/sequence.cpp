@@ -160,17 +160,27 @@ SequenceDescription parse_sequence_yaml(const ConfigNode& root) {
   return description;
 }
 
+namespace {
+
+// b − a for b > a (capture times strictly increase), in nanoseconds. The
+// int64 difference overflows for times far apart (the reader accepts any
+// int64; "-9e18, 9e18" was found by fuzz_sequence); the unsigned one is exact.
+double elapsed_ns(std::int64_t a, std::int64_t b) {
+  return static_cast<double>(static_cast<std::uint64_t>(b) - static_cast<std::uint64_t>(a));
+}
+
+}  // namespace
+
 TimestampStats summarize_timestamps(const std::vector<FrameTimestamp>& timestamps) {
   TimestampStats stats;
   stats.frames = timestamps.size();
   if (timestamps.size() < 2) return stats;
-  stats.duration_s = static_cast<double>(timestamps.back().capture_time_ns - timestamps.front().capture_time_ns) * 1e-9;
+  stats.duration_s = elapsed_ns(timestamps.front().capture_time_ns, timestamps.back().capture_time_ns) * 1e-9;
   stats.mean_fps = stats.duration_s > 0 ? static_cast<double>(timestamps.size() - 1) / stats.duration_s : 0;
   double sum = 0, sum_sq = 0;
   stats.period_min_ms = std::numeric_limits<double>::infinity();
   for (std::size_t i = 1; i < timestamps.size(); ++i) {
-    const double period_ms =
-        static_cast<double>(timestamps[i].capture_time_ns - timestamps[i - 1].capture_time_ns) * 1e-6;
+    const double period_ms = elapsed_ns(timestamps[i - 1].capture_time_ns, timestamps[i].capture_time_ns) * 1e-6;
     sum += period_ms;
     sum_sq += period_ms * period_ms;
     stats.period_min_ms = std::min(stats.period_min_ms, period_ms);

@@ -47,12 +47,25 @@ av::InputPtr open_video(const std::filesystem::path& path, const SequenceCamera&
   return input;
 }
 
+// nlohmann's get<integer>() of a floating-point value is a plain cast, which
+// is undefined behaviour when the value is out of range ("frame": 1e300,
+// found by fuzz_sequence), so integer fields must be JSON integers.
+std::uint64_t frame_from(const nlohmann::json& j) {
+  if (!j.is_number_unsigned()) throw std::out_of_range("frame must be a non-negative integer");
+  return j.get<std::uint64_t>();
+}
+
+bool visible_from(const nlohmann::json& j) {
+  if (j.is_number_float()) throw std::out_of_range("visible must be 0 or 1");
+  return j.get<std::int64_t>() != 0;
+}
+
 glm::dvec3 vec3_from(const nlohmann::json& j) { return {j.at(0).get<double>(), j.at(1).get<double>(), j.at(2).get<double>()}; }
 
 FrameGroundTruth parse_truth_line(const nlohmann::json& j, const SequenceDescription& description) {
   const GroundTruthSchema& schema = *description.ground_truth;
   FrameGroundTruth truth;
-  truth.frame_index = j.at("frame").get<std::uint64_t>();
+  truth.frame_index = frame_from(j.at("frame"));
   const auto& R = j.at("head_pose").at("R");
   if (R.size() != 9) throw std::out_of_range("head_pose.R needs 9 values");
   for (int r = 0; r < 3; ++r)
@@ -76,7 +89,7 @@ FrameGroundTruth parse_truth_line(const nlohmann::json& j, const SequenceDescrip
     std::vector<std::uint8_t> visible;
     for (const auto& p : points) {
       px.emplace_back(p.at(0).get<double>(), p.at(1).get<double>());
-      visible.push_back(p.at(2).get<int>() != 0 ? 1 : 0);
+      visible.push_back(visible_from(p.at(2)) ? 1 : 0);
     }
     truth.landmarks_px.push_back(std::move(px));
     truth.landmarks_visible.push_back(std::move(visible));
