@@ -6,15 +6,17 @@
 # With -DFACESTREAM_FUZZ=ON and clang (tools/fuzz), each target is linked
 # with -fsanitize=fuzzer,address,undefined into `<name>` for real fuzzing.
 function(facestream_fuzz_target name)
-  cmake_parse_arguments(F "" "" "SOURCES;LIBS" ${ARGN})
+  cmake_parse_arguments(F "" "" "SOURCES;LIBS;INCLUDES" ${ARGN})
   if(FACESTREAM_FUZZ)
     add_executable(${name} ${F_SOURCES})
+    target_include_directories(${name} PRIVATE ${F_INCLUDES})
     target_compile_options(${name} PRIVATE -fsanitize=fuzzer)
     target_link_options(${name} PRIVATE -fsanitize=fuzzer)
     target_link_libraries(${name} PRIVATE ${F_LIBS})
     set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/fuzz)
   else()
     add_executable(${name}_replay ${F_SOURCES} ${CMAKE_CURRENT_SOURCE_DIR}/replay_main.cpp)
+    target_include_directories(${name}_replay PRIVATE ${F_INCLUDES})
     target_link_libraries(${name}_replay PRIVATE ${F_LIBS} facestream_warnings)
     set(dirs ${CMAKE_CURRENT_SOURCE_DIR}/corpus/${name})
     if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/regressions/${name})
@@ -29,3 +31,34 @@ facestream_fuzz_target(fuzz_config SOURCES fuzz_config.cpp LIBS facestream_core 
 if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/fuzz_ply.cpp)
   facestream_fuzz_target(fuzz_ply SOURCES fuzz_ply.cpp LIBS facestream_geometry)
 endif()
+
+# The sequence reader and the AAM loader. The clang build compiles just the
+# sources these targets exercise instead of linking facestream_replay and
+# facestream_aam, which pull in the virtual rig, the GPU renderer, the
+# detector and the trainer: that would multiply the ASan+UBSan build that CI
+# pays for before it fuzzes. The normal build links the libraries it has built anyway.
+if(FACESTREAM_FUZZ)
+  pkg_check_modules(FUZZ_FFMPEG REQUIRED IMPORTED_TARGET libavformat libavcodec libavutil libswscale)
+  set(replay_src ${PROJECT_SOURCE_DIR}/replay/src)
+  set(aam_src ${PROJECT_SOURCE_DIR}/stages/aam/src)
+  set(sequence_reader_code ${replay_src}/sequence.cpp ${replay_src}/timestamps_file.cpp ${replay_src}/av_support.cpp
+      ${replay_src}/sequence_reader.cpp)
+  set(sequence_reader_libs facestream_core facestream_geometry PkgConfig::FUZZ_FFMPEG nlohmann_json::nlohmann_json
+      opencv_core glm::glm)
+  set(aam_loader_code ${aam_src}/aam_model.cpp ${aam_src}/shape_model.cpp ${aam_src}/feature_image.cpp
+      ${aam_src}/landmarks.cpp)
+  set(aam_loader_libs facestream_core opencv_core opencv_imgproc)
+  set(reader_includes ${PROJECT_SOURCE_DIR}/replay/include ${PROJECT_SOURCE_DIR}/stages/aam/include)
+else()
+  set(sequence_reader_libs facestream_replay)
+  set(aam_loader_libs facestream_aam)
+  # Writes the committed seeds of both (see make_seeds.cpp); built on demand only.
+  add_executable(fuzz_make_seeds EXCLUDE_FROM_ALL make_seeds.cpp)
+  target_include_directories(fuzz_make_seeds PRIVATE ${CMAKE_CURRENT_SOURCE_DIR}/../replay)
+  target_link_libraries(fuzz_make_seeds PRIVATE facestream_replay facestream_aam opencv_imgcodecs opencv_imgproc
+                        facestream_warnings)
+endif()
+facestream_fuzz_target(fuzz_sequence SOURCES fuzz_sequence.cpp ${sequence_reader_code} LIBS ${sequence_reader_libs}
+                       INCLUDES ${reader_includes})
+facestream_fuzz_target(fuzz_aam_model SOURCES fuzz_aam_model.cpp ${aam_loader_code} LIBS ${aam_loader_libs}
+                       INCLUDES ${reader_includes})
