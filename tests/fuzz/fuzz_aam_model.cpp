@@ -8,7 +8,6 @@
 #include <unistd.h>
 
 #include <cstdint>
-#include <cstdlib>
 #include <cstring>
 #include <filesystem>
 #include <fstream>
@@ -26,16 +25,19 @@ namespace fs = std::filesystem;
 constexpr std::size_t kHeaderBytes = 8 + 4 + 8;  // magic, version, payload size
 constexpr std::size_t kCrcBytes = 4;
 
+// The per-process model file every run rewrites, removed at exit.
+struct ModelFile {
+  fs::path path =
+      fs::temp_directory_path() / ("facestream_fuzz_aam_model." + std::to_string(::getpid()) + ".fsaam");
+  ~ModelFile() {
+    std::error_code ec;
+    fs::remove(path, ec);
+  }
+};
+
 const fs::path& model_file() {
-  static const fs::path file = [] {
-    fs::path f = fs::temp_directory_path() / ("facestream_fuzz_aam_model." + std::to_string(::getpid()) + ".fsaam");
-    std::atexit([] {
-      std::error_code ec;
-      fs::remove(model_file(), ec);
-    });
-    return f;
-  }();
-  return file;
+  static const ModelFile file;
+  return file.path;
 }
 
 // The sizes aam_model.h documents; load() must never return a model that breaks them.

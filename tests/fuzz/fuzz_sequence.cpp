@@ -9,7 +9,6 @@
 #include <unistd.h>
 
 #include <cstdint>
-#include <cstdlib>
 #include <filesystem>
 #include <fstream>
 #include <stdexcept>
@@ -36,17 +35,19 @@ namespace fs = std::filesystem;
 constexpr long long kMaxDecodedPixels = 1 << 20;
 constexpr int kFramesPerCamera = 3;
 
+// The per-process directory every run rewrites, removed at exit.
+struct WorkDir {
+  fs::path path = fs::temp_directory_path() / ("facestream_fuzz_sequence." + std::to_string(::getpid()));
+  WorkDir() { fs::create_directories(path); }
+  ~WorkDir() {
+    std::error_code ec;
+    fs::remove_all(path, ec);
+  }
+};
+
 const fs::path& work_dir() {
-  static const fs::path dir = [] {
-    fs::path d = fs::temp_directory_path() / ("facestream_fuzz_sequence." + std::to_string(::getpid()));
-    fs::create_directories(d);
-    std::atexit([] {
-      std::error_code ec;
-      fs::remove_all(work_dir(), ec);
-    });
-    return d;
-  }();
-  return dir;
+  static const WorkDir dir;
+  return dir.path;
 }
 
 void write_file(const fs::path& path, std::string_view bytes) {
