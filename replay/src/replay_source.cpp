@@ -202,10 +202,12 @@ ReplaySource::ReplaySource(const SequenceReader& reader, ReplayClock& clock, con
   std::int64_t last_end = std::numeric_limits<std::int64_t>::min();
   for (std::size_t c = 0; c < reader.camera_count(); ++c) {
     CameraFeed::LatePredicate too_late;
-    if (config.mode == ReplayMode::kRealtime && config.skip_late_ns > 0)
+    if (config.mode == ReplayMode::kRealtime && (config.skip_late_ns > 0 || config.consumer_busy))
       too_late = [&s, &reader, c](std::uint64_t pass, std::uint64_t index) {
         const std::int64_t start = s.start_ns_shared.load(std::memory_order_acquire);
         if (start == std::numeric_limits<std::int64_t>::min() || index >= reader.frame_count(c)) return false;
+        if (s.config.consumer_busy && s.config.consumer_busy()) return true;
+        if (s.config.skip_late_ns <= 0) return false;
         const std::int64_t due = start + reader.timestamps(c)[index].capture_time_ns +
                                  static_cast<std::int64_t>(pass) * s.loop_period_ns - s.first_capture_ns;
         return s.clock->now_ns() > due + s.config.skip_late_ns;

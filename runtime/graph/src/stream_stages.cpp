@@ -25,7 +25,7 @@ namespace {
 class ReplayFrameSource final : public FrameSource {
  public:
   ReplayFrameSource(const std::filesystem::path& sequence, const PipelineConfig::Source& config, PipelineMetrics& metrics,
-                    const std::atomic<bool>& stop)
+                    const std::atomic<bool>& stop, std::function<bool()> busy)
       : reader_(sequence), metrics_(metrics) {
     ReplaySource::Config rc;
     rc.mode = config.realtime ? ReplayMode::kRealtime : ReplayMode::kFast;
@@ -34,6 +34,7 @@ class ReplayFrameSource final : public FrameSource {
     rc.prefetch_frames = config.prefetch_frames;
     rc.skip_late_ns = static_cast<std::int64_t>(config.max_lateness_ms * 1e6);
     rc.stop = &stop;
+    rc.consumer_busy = std::move(busy);
     realtime_ = config.realtime;
     source_ = std::make_unique<ReplaySource>(reader_, clock_, rc);
   }
@@ -51,7 +52,7 @@ class ReplayFrameSource final : public FrameSource {
       while (!stop.load(std::memory_order_relaxed)) {
         std::optional<ReplayFrame> f = source_->next();
         if (const std::uint64_t skipped = source_->stats().skipped_late; skipped > counted_late_) {
-          metrics_.count_drop("source_late", skipped - counted_late_);
+          metrics_.count_drop("source_skipped", skipped - counted_late_);
           counted_late_ = skipped;
         }
         if (!f) break;
@@ -141,8 +142,9 @@ class V4l2FrameSource final : public FrameSource {
 }  // namespace
 
 std::unique_ptr<FrameSource> make_replay_source(const std::filesystem::path& sequence, const PipelineConfig::Source& config,
-                                                PipelineMetrics& metrics, const std::atomic<bool>& stop) {
-  return std::make_unique<ReplayFrameSource>(sequence, config, metrics, stop);
+                                                PipelineMetrics& metrics, const std::atomic<bool>& stop,
+                                                std::function<bool()> busy) {
+  return std::make_unique<ReplayFrameSource>(sequence, config, metrics, stop, std::move(busy));
 }
 
 std::unique_ptr<FrameSource> make_v4l2_source(const std::filesystem::path& capture_config, std::size_t camera,

@@ -56,8 +56,11 @@ class FrameSource {
 /// Replays a recorded sequence: every camera of it, interleaved by capture
 /// time (ReplaySource).
 /// `stop` (outliving the source) also interrupts a replay that is waiting or catching up.
+/// `busy` (optional, thread-safe): true while the graph would drop a new
+/// set; realtime replay then skips frames without decoding them.
 std::unique_ptr<FrameSource> make_replay_source(const std::filesystem::path& sequence, const PipelineConfig::Source& config,
-                                                PipelineMetrics& metrics, const std::atomic<bool>& stop);
+                                                PipelineMetrics& metrics, const std::atomic<bool>& stop,
+                                                std::function<bool()> busy = {});
 /// One live V4L2 camera (stages/capture), camera index `camera`.
 std::unique_ptr<FrameSource> make_v4l2_source(const std::filesystem::path& capture_config, std::size_t camera,
                                               std::uint64_t frame_limit, PipelineMetrics& metrics);

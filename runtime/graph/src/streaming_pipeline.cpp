@@ -154,7 +154,11 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
     }
     s.fps = d.cameras.front().fps;
     for (const SequenceCamera& c : d.cameras) s.fps = std::min(s.fps, c.fps);
-    s.sources.push_back(stream::make_replay_source(src.sequence, src, s.metrics, s.stop));
+    // Latest-frame semantics reach into the replay: while the graph is full a
+    // new set would be dropped, so its frames are not decoded at all.
+    std::function<bool()> busy;
+    if (src.realtime) busy = [&s] { return s.in_flight.load(std::memory_order_acquire) >= s.config.max_in_flight; };
+    s.sources.push_back(stream::make_replay_source(src.sequence, src, s.metrics, s.stop, std::move(busy)));
   } else {
     s.cameras = v4l2_cameras(s.config);
     for (std::size_t c = 0; c < s.cameras.size(); ++c)

@@ -30,6 +30,7 @@
 #include <atomic>
 #include <cstddef>
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -98,7 +99,7 @@ struct ReplayStats {
   std::uint64_t late = 0;         ///< realtime: frames returned after their due time (consumer too slow)
   std::int64_t max_lateness_ns = 0;
   std::uint64_t loop_passes = 0;  ///< completed passes
-  std::uint64_t skipped_late = 0; ///< realtime with skip_late_ns: frames dropped for being too late (mostly undecoded)
+  std::uint64_t skipped_late = 0; ///< realtime: frames dropped for being too late (skip_late_ns) or unwanted (consumer_busy), mostly undecoded
 };
 
 class ReplaySource {
@@ -126,6 +127,12 @@ class ReplaySource {
     /// notices (between skipped frames and after each wait), so a consumer
     /// can stop a replay that is catching up or waiting. Must outlive the source.
     const std::atomic<bool>* stop = nullptr;
+    /// Realtime only, optional: a frame about to be decoded while this
+    /// returns true is skipped without decoding (counted in skipped_late),
+    /// as a live camera's frame is lost when nobody takes it. Lets a consumer
+    /// with latest-frame semantics avoid decoding frames it would drop.
+    /// Called from the decode workers; must be thread-safe.
+    std::function<bool()> consumer_busy = {};
   };
 
   /// Replays `reader` (which must outlive the source) paced by `clock`

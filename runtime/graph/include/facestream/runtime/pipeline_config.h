@@ -28,7 +28,7 @@ struct PipelineConfig {
     std::uint64_t frames = 0;        ///< frames per camera, 0 = all (live: until stopped)
     std::size_t prefetch_frames = 2; ///< replay: frames decoded ahead per camera, [0, 64]
     /// replay, realtime: a frame this late (milliseconds past its recorded
-    /// time) is dropped ("source_late"), undecoded where possible, as a live
+    /// time) is dropped ("source_skipped"), undecoded where possible, as a live
     /// camera overruns; 0 = deliver every frame however late.
     double max_lateness_ms = 66.0;
     /// v4l2: the `capture:` section of this file lists the cameras
