@@ -1,16 +1,11 @@
 # The live expression-driven avatar on V4L2 cameras
-# (`facestream avatar configs/avatar-live.yaml`; the cameras are those of
-# configs/capture.yaml, calibrated by a sequence.yaml named in
-# source.calibration, else one camera of fov_y_deg at the origin). As
-# configs/avatar-replay.yaml: the streaming pipeline of
-# configs/demo.yaml (two calibrated rig cameras replayed at the recorded pace,
-# Viola-Jones + DoG-AAM tracking, fusion, feature weights, incremental
-# spectral re-sampling, EGL splats) with the 53 ICT FaceKit expression
-# weights and the head pose fitted to the fused landmarks every frame, and
-# the simplified face drawn deformed by them, next to the camera view.
-# configs/avatar-live.yaml is the same on V4L2 cameras. tools/demo records
-# the sequence and trains the AAM first. Units are in the key names;
-# relative paths are from the project root.
+# (`facestream avatar configs/avatar-live.yaml`): the cameras of
+# configs/capture.yaml, calibrated by the sequence.yaml directory named in
+# source.calibration (else one camera of fov_y_deg at the origin), through
+# Viola-Jones + DoG-AAM tracking, fusion, the ICT expression fit, feature
+# weights, incremental spectral re-sampling and EGL splats, shown next to
+# the camera view. Everything else as configs/avatar-replay.yaml. Units are
+# in the key names; relative paths are from the project root.
 pipeline:
   source:
     kind: v4l2                    # replay | v4l2
