@@ -8,6 +8,7 @@
 #include <exception>
 #include <functional>
 #include <limits>
+#include <map>
 #include <mutex>
 #include <thread>
 
@@ -160,6 +161,24 @@ struct ReplaySource::Impl {
   std::optional<std::int64_t> start_ns;   // clock time of the first frame's due time
   ReplayStats stats;
 
+  // One consumer_busy answer per capture instant (due time rounded to the
+  // shortest frame period), shared by every camera's decoder: the frames of
+  // one instant are skipped or kept together, so the consumer's sets stay
+  // whole instead of losing members to per-camera decisions.
+  std::mutex busy_mutex;
+  std::map<std::int64_t, bool> busy_by_instant;
+  std::int64_t instant_ns = 1;
+  bool consumer_busy_at(std::int64_t due_ns) {
+    const std::int64_t instant = (due_ns + instant_ns / 2) / instant_ns;
+    std::lock_guard lock(busy_mutex);
+    const auto it = busy_by_instant.find(instant);
+    if (it != busy_by_instant.end()) return it->second;
+    const bool busy = config.consumer_busy();
+    busy_by_instant.emplace(instant, busy);
+    while (busy_by_instant.size() > 256) busy_by_instant.erase(busy_by_instant.begin());
+    return busy;
+  }
+
   bool camera_active(std::size_t c) const {
     if (next_index[c] >= reader->frame_count(c)) return false;
     return config.frame_limit == 0 || delivered[c] < config.frame_limit;
@@ -206,10 +225,10 @@ ReplaySource::ReplaySource(const SequenceReader& reader, ReplayClock& clock, con
       too_late = [&s, &reader, c](std::uint64_t pass, std::uint64_t index) {
         const std::int64_t start = s.start_ns_shared.load(std::memory_order_acquire);
         if (start == std::numeric_limits<std::int64_t>::min() || index >= reader.frame_count(c)) return false;
-        if (s.config.consumer_busy && s.config.consumer_busy()) return true;
-        if (s.config.skip_late_ns <= 0) return false;
         const std::int64_t due = start + reader.timestamps(c)[index].capture_time_ns +
                                  static_cast<std::int64_t>(pass) * s.loop_period_ns - s.first_capture_ns;
+        if (s.config.consumer_busy && s.consumer_busy_at(due)) return true;
+        if (s.config.skip_late_ns <= 0) return false;
         return s.clock->now_ns() > due + s.config.skip_late_ns;
       };
     s.cameras.push_back(std::make_unique<CameraFeed>(reader.open_camera(c), reader.frame_count(c), config.loop,
@@ -226,6 +245,9 @@ ReplaySource::ReplaySource(const SequenceReader& reader, ReplayClock& clock, con
     precondition_failed("ReplaySource: the sequence '{}' has no usable frames", reader.directory().string());
   s.first_capture_ns = first;
   s.loop_period_ns = last_end - first;
+  double max_fps = 0;
+  for (const SequenceCamera& cam : reader.description().cameras) max_fps = std::max(max_fps, cam.fps);
+  s.instant_ns = std::max<std::int64_t>(1, static_cast<std::int64_t>(1e9 / std::max(1.0, max_fps)));
   s.next_index.assign(reader.camera_count(), 0);
   s.delivered.assign(reader.camera_count(), 0);
 }
