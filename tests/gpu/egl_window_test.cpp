@@ -1,72 +1,24 @@
 // X11 windows: a clear error without a display, and a real window under a
 // private Xvfb whose screenshot shows the rendered frame.
 #include <fcntl.h>
-#include <signal.h>
-#include <spawn.h>
-#include <sys/wait.h>
-#include <unistd.h>
 
 #include <cstdlib>
 #include <filesystem>
-#include <optional>
-#include <sstream>
 #include <string>
 
 #include <gtest/gtest.h>
 
 #include "facestream/gpu/egl_context.h"
 #include "facestream/gpu/splat_renderer.h"
+#include "private_xvfb.h"
 #include "test_scenes.h"
 #include "test_support.h"
-
-extern char** environ;
 
 namespace facestream {
 namespace {
 
-std::optional<std::filesystem::path> find_in_path(const std::string& program) {
-  const char* path = std::getenv("PATH");
-  std::stringstream dirs(path ? path : "/usr/bin:/bin");
-  for (std::string dir; std::getline(dirs, dir, ':');) {
-    const std::filesystem::path candidate = std::filesystem::path(dir) / program;
-    if (access(candidate.c_str(), X_OK) == 0) return candidate;
-  }
-  return std::nullopt;
-}
-
-// An Xvfb server on a free display number (it picks one and reports it
-// through -displayfd), stopped when the object dies.
-class PrivateXvfb {
- public:
-  explicit PrivateXvfb(const std::filesystem::path& binary) {
-    int fds[2];
-    if (pipe(fds) != 0) return;
-    const std::string fd = std::to_string(fds[1]);
-    std::vector<std::string> args = {binary.string(), "-displayfd", fd, "-screen", "0", "640x480x24", "-nolisten",
-                                     "tcp"};
-    std::vector<char*> argv;
-    for (auto& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    if (posix_spawn(&pid_, binary.c_str(), nullptr, nullptr, argv.data(), environ) != 0) pid_ = -1;
-    close(fds[1]);
-    std::string number;
-    char c;
-    while (pid_ > 0 && read(fds[0], &c, 1) == 1 && c != '\n') number += c;
-    close(fds[0]);
-    if (!number.empty()) display_ = ":" + number;
-  }
-  ~PrivateXvfb() {
-    if (pid_ > 0) {
-      kill(pid_, SIGTERM);
-      waitpid(pid_, nullptr, 0);
-    }
-  }
-  const std::string& display() const { return display_; }
-
- private:
-  pid_t pid_ = -1;
-  std::string display_;
-};
+using test::find_in_path;
+using test::PrivateXvfb;
 
 TEST(EglWindow, WithoutADisplayTheErrorSaysSo) {
   unsetenv("DISPLAY");

@@ -1,7 +1,6 @@
-// A private Xvfb for window tests: the same pattern as egl_window_test.cpp
-// (which keeps its own copy in an anonymous namespace), shared here so new
-// window tests need not copy it again. Header-only: each test binary that
-// opens windows includes it once.
+// A private Xvfb for window tests (egl_window_test, image_blitter_test, the
+// avatar window test). Header-only: each test binary that opens windows
+// includes it once.
 #pragma once
 
 #include <signal.h>
