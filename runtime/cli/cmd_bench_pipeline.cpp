@@ -11,7 +11,6 @@
 #include <thread>
 
 #include <fmt/format.h>
-#include <glm/geometric.hpp>
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 

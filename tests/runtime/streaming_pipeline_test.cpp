@@ -27,8 +27,6 @@
 namespace facestream {
 namespace {
 
-constexpr double kPi = 3.14159265358979323846;
-
 struct PipelineFixture {
   bool ready = false;
   std::string skip_reason;
@@ -92,11 +90,6 @@ PipelineRunOptions fast() {
   return o;
 }
 
-double rotation_error_deg(const glm::dmat3& a, const glm::dmat3& b) {
-  const glm::dmat3 d = glm::transpose(a) * b;
-  return std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / kPi;
-}
-
 // One fast run shared by the accuracy tests.
 struct RecordedRun {
   std::vector<PipelineFrame> frames;
@@ -153,45 +146,22 @@ TEST(StreamingPipeline, FastReplayProcessesEveryFrameExactlyOncePerCamera) {
 TEST(StreamingPipeline, TrackedLandmarksAndHeadPoseStayNearTheGroundTruth) {
   REQUIRE_FIXTURE();
   const RecordedRun& run = fast_run();
-  const auto& table = imm_to_ibug68();
-  std::vector<double> frame_errors, pose_errors, position_errors;
-
-  std::size_t tracked = 0, views = 0;
+  TrackingAccuracy accuracy(*fx.reader, {});
   for (const PipelineFrame& f : run.frames) {
-    const FrameGroundTruth* gt = fx.reader->ground_truth_for(f.cameras[0]->frame_index);
-    ASSERT_NE(gt, nullptr);
-    for (std::size_t c = 0; c < 2; ++c) {
-      ++views;
-      if (!f.landmarks[c].tracked) continue;
-      ++tracked;
-      double sum = 0;
-      int n = 0;
-      for (const LandmarkCorrespondence& k : table) {
-        if (!gt->landmarks_visible[c][static_cast<std::size_t>(k.ibug)]) continue;
-        glm::dvec2 mean(0.0);
-        for (int i : k.imm) mean += glm::dvec2(f.landmarks[c].points.x[static_cast<std::size_t>(i)], f.landmarks[c].points.y[static_cast<std::size_t>(i)]);
-        mean /= static_cast<double>(k.imm.size());
-        sum += glm::length(mean - gt->landmarks_px[c][static_cast<std::size_t>(k.ibug)]);
-        ++n;
-      }
-      if (n > 0) frame_errors.push_back(sum / n);
-    }
-    if (f.fused.source != FusedLandmarks::Source::kLost) {
-      pose_errors.push_back(rotation_error_deg(f.fused.head_R, gt->head_R));
-      position_errors.push_back(glm::length(f.fused.head_t - gt->head_t));
-    }
+    ASSERT_NE(fx.reader->ground_truth_for(f.cameras[0]->frame_index), nullptr);
+    accuracy.add(f);
   }
-  std::sort(frame_errors.begin(), frame_errors.end());
-  std::sort(pose_errors.begin(), pose_errors.end());
-  std::sort(position_errors.begin(), position_errors.end());
-  ASSERT_FALSE(frame_errors.empty());
-  ASSERT_FALSE(pose_errors.empty());
-  const double median_px = frame_errors[frame_errors.size() / 2];
-  const double median_deg = pose_errors[pose_errors.size() / 2];
-  const double median_m = position_errors[position_errors.size() / 2];
-  std::printf("tracked %zu of %zu views; landmark error median %.2f px (max %.2f); head rotation error median %.2f deg "
-              "(max %.2f); position median %.1f mm\n",
-              tracked, views, median_px, frame_errors.back(), median_deg, pose_errors.back(), 1000 * median_m);
+  const AccuracySummary a = accuracy.summary();
+  const std::size_t tracked = a.tracked_views, views = a.views;
+  ASSERT_EQ(views, 2 * run.frames.size());
+  const double median_px = a.landmark_error_px_median;
+  const double median_deg = a.head_rotation_error_deg_median;
+  const double median_m = a.head_position_error_m_median;
+  ASSERT_GT(median_px, 0.0);
+  ASSERT_GT(median_deg, 0.0);
+  std::printf("tracked %zu of %zu views; landmark error median %.2f px; head rotation error median %.2f deg; "
+              "position median %.1f mm\n",
+              tracked, views, median_px, median_deg, 1000 * median_m);
   EXPECT_GE(tracked, views * 9 / 10);
   EXPECT_LT(median_px, 12.0);
   // Measured: 9.7 px, 5.4 deg, 9 mm (the AAM's eye-corner and nose biases

@@ -148,12 +148,11 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
       fail(ErrorCode::kIo, "no recorded sequence at {} (make one with `build/facestream rig configs/rig-2cam.yaml --out {}`)",
            src.sequence.string(), src.sequence.string());
     const SequenceDescription d = load_sequence_description(src.sequence);
+    s.fps = d.cameras.front().fps;
     for (const SequenceCamera& c : d.cameras) {
       s.cameras.push_back(c.camera);
-      s.fps = std::min(s.fps, c.fps);
+      s.fps = std::min(s.fps, c.fps);  // the sync period follows the slowest camera
     }
-    s.fps = d.cameras.front().fps;
-    for (const SequenceCamera& c : d.cameras) s.fps = std::min(s.fps, c.fps);
     // Latest-frame semantics reach into the replay: while the graph is full a
     // new set would be dropped, so its frames are not decoded at all.
     std::function<bool()> busy;

@@ -66,6 +66,7 @@ void TrackingAccuracy::add(const PipelineFrame& f) {
   }
   if (f.expression_fitted) {
     rotation_deg_.push_back(rotation_error_deg(f.avatar_R, gt->head_R));
+    position_m_.push_back(glm::length(f.avatar_t - gt->head_t));
     rotation_by_frame_.emplace_back(gt->frame_index, rotation_deg_.back());
     ++expression_frames_;
     for (std::size_t k = 0; k < names_.size() && k < f.expression_weights.size(); ++k) {
@@ -77,6 +78,7 @@ void TrackingAccuracy::add(const PipelineFrame& f) {
     }
   } else if (f.fused.source != FusedLandmarks::Source::kLost) {
     rotation_deg_.push_back(rotation_error_deg(f.fused.head_R, gt->head_R));
+    position_m_.push_back(glm::length(f.fused.head_t - gt->head_t));
     rotation_by_frame_.emplace_back(gt->frame_index, rotation_deg_.back());
   }
 }
@@ -88,6 +90,7 @@ AccuracySummary TrackingAccuracy::summary(std::size_t top) const {
   s.tracked_views = tracked_;
   s.landmark_error_px_median = median(landmark_px_);
   s.head_rotation_error_deg_median = median(rotation_deg_);
+  s.head_position_error_m_median = median(position_m_);
   s.expression_frames = expression_frames_;
   if (expression_frames_ == 0) return s;
   std::vector<std::size_t> order(names_.size());
@@ -118,6 +121,7 @@ nlohmann::json TrackingAccuracy::to_json(std::size_t top) const {
           {"tracked_views", s.tracked_views},
           {"landmark_error_px_median", s.landmark_error_px_median},
           {"head_rotation_error_deg_median", s.head_rotation_error_deg_median},
+          {"head_position_error_m_median", s.head_position_error_m_median},
           {"expression_frames", s.expression_frames},
           {"most_active_shapes", shapes},
           {"most_active_mean_abs_error", s.most_active_mean_abs_error}};

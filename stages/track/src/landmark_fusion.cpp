@@ -316,11 +316,13 @@ FusedLandmarks LandmarkFusion::fuse(std::span<const ViewLandmarks> views) const 
     }
   }
   if (!start) return out;
-  double rms_px = 0;
-  const RigidTransform pose = tracked.size() > 1 ? refine_pose(*start, views, tracked, &rms_px) : *start;
-  if (tracked.size() == 1) rms_px = best * cameras_[tracked[0]].fx / std::max(1e-6, cameras_[tracked[0]].to_camera(start->t).z);
-  const double depth = cameras_[tracked[0]].to_camera(pose.t).z;
-  out.pose_rms_m = rms_px * depth / cameras_[tracked[0]].fx;
+  RigidTransform pose = *start;
+  out.pose_rms_m = best;  // PnP's residual, already in metres at the head's depth
+  if (tracked.size() > 1) {
+    double rms_px = 0;
+    pose = refine_pose(*start, views, tracked, &rms_px);
+    out.pose_rms_m = rms_px * cameras_[tracked[0]].to_camera(pose.t).z / cameras_[tracked[0]].fx;
+  }
   if (out.pose_rms_m > config_.max_pose_rms_m) return out;
   out.source = tracked.size() > 1 ? FusedLandmarks::Source::kTriangulated : FusedLandmarks::Source::kMono;
   out.head_R = pose.R;

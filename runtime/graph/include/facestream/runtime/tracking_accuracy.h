@@ -30,6 +30,7 @@ struct AccuracySummary {
   std::size_t views = 0, tracked_views = 0;
   double landmark_error_px_median = 0;       ///< per view: mean over visible paired landmarks; median over views
   double head_rotation_error_deg_median = 0; ///< fused (or avatar) pose against the true head pose
+  double head_position_error_m_median = 0;   ///< its translation (model origin in the world) against the truth, metres
   std::size_t expression_frames = 0;         ///< frames with a fitted expression
   std::vector<ShapeError> most_active;       ///< the `top` shapes with the largest mean true weight, most active first
   double most_active_mean_abs_error = 0;     ///< mean of their errors
@@ -52,7 +53,7 @@ class TrackingAccuracy {
   std::vector<int> truth_index_;  // per pipeline shape: its index in the ground truth, −1 absent
   mutable std::mutex mutex_;
   std::size_t views_ = 0, tracked_ = 0, expression_frames_ = 0;
-  std::vector<double> landmark_px_, rotation_deg_;
+  std::vector<double> landmark_px_, rotation_deg_, position_m_;
   std::vector<std::pair<std::uint64_t, double>> rotation_by_frame_;  // (frame index, error in degrees)
   std::vector<double> abs_error_sum_, true_sum_, true_max_;
 };
