@@ -200,8 +200,11 @@ TimestampStats summarize_timestamps(const std::vector<FrameTimestamp>& timestamp
 }
 
 SequenceDescription load_sequence_description(const std::filesystem::path& directory) {
-  const std::filesystem::path file = directory / kSequenceFileName;
   std::error_code ec;
+  // A calibration file (`facestream calibrate --out FILE.yaml`) is a
+  // sequence.yaml of its own, read the same way.
+  const bool is_file = std::filesystem::is_regular_file(directory, ec);
+  const std::filesystem::path file = is_file ? directory : directory / kSequenceFileName;
   if (!std::filesystem::is_regular_file(file, ec))
     fail(ErrorCode::kIo, "'{}' is missing: not a recorded sequence directory", file.string());
   return parse_sequence_yaml(ConfigNode::load_file(file));

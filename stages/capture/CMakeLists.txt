@@ -41,3 +41,12 @@ if(NOT FACESTREAM_SANITIZE)
     ${CMAKE_CURRENT_SOURCE_DIR}/include ${PROJECT_SOURCE_DIR}/runtime/core/include)
   target_link_libraries(facestream_capture_static PUBLIC fmt::fmt-header-only PRIVATE facestream_warnings)
 endif()
+
+# Rig calibration: the board (chessboard / ChArUco), its detection, and the
+# intrinsic + extrinsic solve (OpenCV calib3d and contrib aruco). Separate from
+# the V4L2 core, which stays free of OpenCV.
+add_library(facestream_capture_calibration src/calibration_board.cpp src/rig_calibration.cpp)
+target_include_directories(facestream_capture_calibration PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
+target_link_libraries(facestream_capture_calibration
+  PUBLIC facestream_core facestream_geometry opencv_core
+  PRIVATE opencv_calib3d opencv_aruco opencv_imgproc facestream_warnings)

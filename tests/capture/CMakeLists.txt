@@ -20,3 +20,7 @@ endif()
 
 facestream_benchmark(capture_decode_benchmark SOURCES frame_decoder_benchmark.cpp
   LIBS facestream_capture_decode opencv_imgcodecs)
+
+# Rig calibration on renders of the virtual rig's calibration board (known calibration).
+facestream_test(capture_rig_calibration_test SOURCES rig_calibration_test.cpp
+  LIBS facestream_capture_calibration facestream_replay)

@@ -138,8 +138,10 @@ std::string sequence_to_yaml(const SequenceDescription& description);
 /// file, line and key.
 SequenceDescription parse_sequence_yaml(const ConfigNode& root);
 
-/// Loads `directory/sequence.yaml`. Throws Error(kIo) naming the path if it
-/// is missing, Error(kConfig) as parse_sequence_yaml.
+/// Loads `directory/sequence.yaml`, or `directory` itself if it is a file (a
+/// calibration file written by `facestream calibrate`, which has the same
+/// format). Throws Error(kIo) naming the path if it is missing,
+/// Error(kConfig) as parse_sequence_yaml.
 SequenceDescription load_sequence_description(const std::filesystem::path& directory);
 
 }  // namespace facestream
