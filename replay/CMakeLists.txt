@@ -11,6 +11,7 @@ add_library(facestream_replay
   src/av_support.cpp
   src/sequence_writer.cpp
   src/sequence_reader.cpp
+  src/sequence_recorder.cpp
   src/replay_source.cpp
   src/rig/rig_config.cpp
   src/rig/expressive_face.cpp

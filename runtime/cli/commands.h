@@ -30,6 +30,8 @@ void add_replay_command(CLI::App& app, const GlobalOptions& global);
 /// rig CONFIG --out DIR: the virtual capture rig (replay/RIG.md).
 void add_rig_command(CLI::App& app, const GlobalOptions& global);
 void add_cameras_command(CLI::App& app, const GlobalOptions& global);
+/// record CONFIG --out DIR: live cameras into a sequence (stages/capture/live_recorder.h).
+void add_record_command(CLI::App& app, const GlobalOptions& global);
 void add_simplify_command(CLI::App& app, const GlobalOptions& global);
 void add_eval_command(CLI::App& app, const GlobalOptions& global);
 /// run CONFIG: the streaming pipeline (runtime/graph/streaming_pipeline.h).

@@ -34,6 +34,7 @@ int main(int argc, char** argv) {
   cli::add_replay_command(app, global);
   cli::add_rig_command(app, global);
   cli::add_cameras_command(app, global);
+  cli::add_record_command(app, global);
   cli::add_simplify_command(app, global);
   cli::add_eval_command(app, global);
   cli::add_run_command(app, global);

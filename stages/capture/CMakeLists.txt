@@ -31,6 +31,13 @@ target_link_libraries(facestream_capture_decode
   PUBLIC facestream_capture opencv_core
   PRIVATE opencv_imgproc opencv_imgcodecs facestream_warnings)
 
+# The recorder behind `facestream record`: live cameras (this stage) into the
+# sequence format (replay/, SequenceRecorder).
+add_library(facestream_capture_record src/live_recorder.cpp)
+target_link_libraries(facestream_capture_record
+  PUBLIC facestream_capture facestream_replay
+  PRIVATE facestream_capture_decode facestream_warnings)
+
 # Sanitizer runtimes cannot be linked statically, so the static variant (and
 # the VM test built on it) exists only in plain builds.
 if(NOT FACESTREAM_SANITIZE)

@@ -21,6 +21,20 @@ endif()
 facestream_benchmark(capture_decode_benchmark SOURCES frame_decoder_benchmark.cpp
   LIBS facestream_capture_decode opencv_imgcodecs)
 
+# The recorder (`facestream record`) where no camera is needed, and the
+# command's own errors, which come before any camera is recorded.
+facestream_test(capture_record_test SOURCES live_recorder_test.cpp LIBS facestream_capture_record)
+add_test(NAME record_cli.missing_device_is_named
+         COMMAND facestream record ${PROJECT_SOURCE_DIR}/tests/fixtures/record/missing-device.yaml
+                 --out ${CMAKE_BINARY_DIR}/tests/record_cli_missing_device)
+set_tests_properties(record_cli.missing_device_is_named PROPERTIES
+  PASS_REGULAR_EXPRESSION "device: 1 of 1 cameras could not be opened, nothing recorded: capture.cam0: /dev/video-facestream-missing open failed: ENOENT")
+add_test(NAME record_cli.non_empty_out_is_refused
+         COMMAND facestream record ${PROJECT_SOURCE_DIR}/tests/fixtures/record/missing-device.yaml
+                 --out ${PROJECT_SOURCE_DIR}/tests/fixtures/record)
+set_tests_properties(record_cli.non_empty_out_is_refused PROPERTIES
+  PASS_REGULAR_EXPRESSION "input: --out .*tests/fixtures/record: the directory is not empty")
+
 # Rig calibration on renders of the virtual rig's calibration board (known calibration).
 facestream_test(capture_rig_calibration_test SOURCES rig_calibration_test.cpp
   LIBS facestream_capture_calibration facestream_replay)

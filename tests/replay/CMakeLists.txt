@@ -6,6 +6,8 @@ facestream_test(replay_crash_test SOURCES crash_test.cpp LIBS facestream_replay)
 facestream_test(replay_rig_test SOURCES rig_test.cpp LIBS facestream_replay opencv_imgproc opencv_objdetect LABELS gl)
 # The deformable avatar face (all 53 ICT shapes) and the expression fitter on its real landmarks; no GL.
 facestream_test(replay_deformable_face_test SOURCES deformable_face_test.cpp LIBS facestream_replay facestream_avatar)
+# The recorder front of the writer (`facestream record`): threads, queue drops, flags.
+facestream_test(replay_sequence_recorder_test SOURCES sequence_recorder_test.cpp LIBS facestream_replay opencv_imgcodecs)
 # The calibration-board scene: analytic, no GL; detection through stages/capture's BoardDetector.
 facestream_test(replay_calibration_board_test SOURCES calibration_board_renderer_test.cpp
   LIBS facestream_replay facestream_capture_calibration)

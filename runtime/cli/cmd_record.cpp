@@ -1,0 +1,160 @@
+// `facestream record CONFIG --out DIR [--duration S] [--frames N] [--force]`:
+// records live V4L2 cameras into the sequence format (replay/FORMAT.md) with
+// LiveRecorder (stages/capture/live_recorder.h). CONFIG is a capture config:
+// its `capture:` block lists the cameras (configs/capture.yaml), an optional
+// `record:` block holds the recorder's settings (configs/record.yaml shows
+// every key). The granted modes are logged before recording starts, state
+// changes while recording, per-camera figures at the end. Ctrl-C (SIGINT) or
+// SIGTERM stops cleanly: the files are closed properly, nothing is lost.
+// `facestream replay DIR` inspects the result.
+#include <atomic>
+#include <csignal>
+
+#include <fmt/format.h>
+#include <spdlog/spdlog.h>
+
+#include "commands.h"
+#include "facestream/capture/capture_config.h"
+#include "facestream/capture/device_report.h"
+#include "facestream/capture/live_recorder.h"
+#include "facestream/core/config.h"
+#include "facestream/core/error.h"
+
+namespace facestream::cli {
+namespace {
+
+using namespace facestream::capture;
+
+// As in cmd_run.cpp: a signal handler can only reach a lock-free atomic with
+// static storage; the camera threads poll it between grabs.
+std::atomic<bool> g_record_interrupted{false};
+static_assert(std::atomic<bool>::is_always_lock_free);
+extern "C" void on_record_interrupt(int) { g_record_interrupted.store(true); }
+
+// Installs the handler for SIGINT and SIGTERM for its lifetime.
+class ScopedStopSignals {
+ public:
+  ScopedStopSignals() {
+    struct sigaction sa {};
+    sa.sa_handler = on_record_interrupt;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, &old_int_);
+    sigaction(SIGTERM, &sa, &old_term_);
+  }
+  ~ScopedStopSignals() {
+    sigaction(SIGINT, &old_int_, nullptr);
+    sigaction(SIGTERM, &old_term_, nullptr);
+  }
+  ScopedStopSignals(const ScopedStopSignals&) = delete;
+  ScopedStopSignals& operator=(const ScopedStopSignals&) = delete;
+
+ private:
+  struct sigaction old_int_ {};
+  struct sigaction old_term_ {};
+};
+
+struct RecordOptions {
+  std::filesystem::path config;
+  std::filesystem::path out;
+  double duration_s = 0;
+  std::uint64_t frames = 0;
+  bool force = false;
+};
+
+// Refuses to mix a new recording into an existing one: a non-empty DIR is an
+// error unless --force, which removes it first.
+void prepare_output(const std::filesystem::path& out, bool force) {
+  std::error_code ec;
+  if (!std::filesystem::exists(out, ec)) return;
+  if (!std::filesystem::is_directory(out, ec)) fail(ErrorCode::kInput, "--out {}: exists and is not a directory", out.string());
+  if (std::filesystem::is_empty(out, ec)) return;
+  if (!force)
+    fail(ErrorCode::kInput, "--out {}: the directory is not empty (a recording is never mixed into another; "
+                            "use --force to replace it)", out.string());
+  // --force replaces a recording, never an arbitrary directory.
+  if (!std::filesystem::exists(out / "sequence.yaml", ec))
+    fail(ErrorCode::kInput, "--out {}: --force replaces only a recorded sequence, and this directory has no "
+                            "sequence.yaml", out.string());
+}
+
+void log_summary(const RecordingSummary& s) {
+  spdlog::info("record: {:.2f} s into {}{}", s.seconds, s.directory.string(), s.stopped_by_flag ? " (interrupted)" : "");
+  for (const CameraRecording& c : s.cameras) {
+    if (!c.sequence_camera) {
+      spdlog::warn("record:   {} ({}) not recorded: {}", c.id, c.device, c.open_error);
+      continue;
+    }
+    const CaptureDrops& d = c.capture.drops;
+    const CaptureFaults& f = c.capture.faults;
+    spdlog::info("record:   {}: {} frames written of {} delivered; camera drops: {} error-flag, {} sequence-gap, "
+                 "{} short; recorder drops: {} queue-full, {} time-not-increasing, {} format-changed, {} write-error",
+                 c.id, c.recorder.frames_written, c.frames_delivered, d.error_flag, d.sequence_gap, d.short_buffer,
+                 c.recorder.dropped_queue_full, c.recorder.dropped_not_increasing, c.dropped_format_changed,
+                 c.recorder.dropped_after_write_error);
+    spdlog::info("record:   {}: {} frames flagged gap, {} flagged device error; faults {} (ENODEV {}, EIO {}, poll {}, "
+                 "ioctl {}, stall {}); {} reconnects, {} failed reopens, {} state changes; outages {} (longest {:.0f} ms, "
+                 "total {:.0f} ms); ended {}",
+                 c.id, c.recorder.gaps_flagged, c.recorder.device_errors_flagged, f.total(), f.no_device, f.io_error,
+                 f.poll_error, f.ioctl_error, f.stall, c.capture.reconnects, c.capture.reopen_failures,
+                 c.state_changes.size(), c.outages, c.longest_outage_ms, c.total_outage_ms, to_string(c.capture.state));
+  }
+}
+
+void run_record(const RecordOptions& o) {
+  if (o.duration_s < 0) fail(ErrorCode::kInput, "--duration must be >= 0 seconds, got {}", o.duration_s);
+  prepare_output(o.out, o.force);
+  const ConfigNode root = ConfigNode::load_file(o.config);
+  std::vector<V4l2Camera::Config> cameras = read_capture_config(root.child("capture"));
+  RecordConfig config;
+  if (const auto record = root.optional_child("record")) config = read_record_config(*record);
+  root.reject_unknown_keys();
+
+  LiveRecorder recorder(std::move(cameras), config);
+  for (const CameraRecording& c : recorder.open()) {
+    if (c.granted)
+      spdlog::info("record: {} granted {}", c.id, granted_report(*c.granted));
+    else
+      spdlog::warn("record: {} left out (record.camera_open_failure: skip): {}", c.id, c.open_error);
+  }
+  if (o.force) {
+    std::error_code ec;
+    std::filesystem::remove_all(o.out, ec);
+    if (ec) fail(ErrorCode::kIo, "--force: cannot remove {}: {}", o.out.string(), ec.message());
+  }
+
+  LiveRecorder::Options options;
+  options.duration_s = o.duration_s;
+  options.frames = o.frames;
+  options.stop = &g_record_interrupted;
+  options.source = fmt::format("facestream record {}", o.config.string());
+  options.on_state_change = [](const std::string& id, const CameraStateChange& change) {
+    if (change.to == CaptureState::kRunning)
+      spdlog::info("record: {}: {} -> running (reconnected)", id, to_string(change.from));
+    else
+      spdlog::warn("record: {}: {} -> {}{}{}", id, to_string(change.from), to_string(change.to),
+                   change.reason.empty() ? "" : ": ", change.reason);
+  };
+  ScopedStopSignals signals;
+  spdlog::info("record: recording into {}{}{}; Ctrl-C stops", o.out.string(),
+               o.duration_s > 0 ? fmt::format(" for {} s", o.duration_s) : "",
+               o.frames > 0 ? fmt::format(" ({} frames per camera at most)", o.frames) : "");
+  const RecordingSummary summary = recorder.record(o.out, options);
+  log_summary(summary);
+}
+
+}  // namespace
+
+void add_record_command(CLI::App& app, const GlobalOptions& /*global*/) {
+  auto o = std::make_shared<RecordOptions>();
+  CLI::App* cmd = app.add_subcommand("record", "Record live V4L2 cameras into a sequence (replay/FORMAT.md)");
+  cmd->add_option("CONFIG", o->config, "Capture config: capture: cameras, optional record: block (configs/record.yaml)")
+      ->required()
+      ->check(CLI::ExistingFile);
+  cmd->add_option("--out", o->out, "Sequence directory to create (must not exist or be empty)")->required();
+  cmd->add_option("--duration", o->duration_s, "Stop after this many seconds (default: until Ctrl-C)");
+  cmd->add_option("--frames", o->frames, "Stop each camera after N delivered frames");
+  cmd->add_flag("--force", o->force, "Replace an earlier recording (a directory with sequence.yaml) at --out");
+  cmd->callback([o] { run_record(*o); });
+}
+
+}  // namespace facestream::cli
