@@ -12,4 +12,5 @@ bench_pipeline:
   modes: [realtime, fast]              # realtime: recorded pace, drops counted; fast: every frame, throughput
   soak_cameras: 4                      # RSS soak: this many cameras, realtime, looping
   soak_s: 20                           # soak length, seconds (RSS sampled every 0.5 s); 0 = no soak
+  soak_window_s: 10                    # soak report: fps, drops, latency and RSS per window of this length, seconds
   warmup_frames: 5                     # rendered frames left out of the latency figures (replaces pipeline.warmup_frames)

@@ -38,6 +38,7 @@ struct BenchPipelineConfig {
   std::vector<std::string> modes{"realtime", "fast"};
   int soak_cameras = 4;
   double soak_s = 20.0;
+  double soak_window_s = 60.0;
   int warmup_frames = 5;
 
   static BenchPipelineConfig load(const std::filesystem::path& file) {
@@ -53,6 +54,7 @@ struct BenchPipelineConfig {
     n.read("modes", c.modes);
     n.read("soak_cameras", c.soak_cameras);
     n.read("soak_s", c.soak_s);
+    n.read("soak_window_s", c.soak_window_s);
     n.read("warmup_frames", c.warmup_frames);
     if (c.warmup_frames < 0) n.fail("warmup_frames", "must be >= 0");
     root.reject_unknown_keys();
@@ -62,6 +64,7 @@ struct BenchPipelineConfig {
     for (const auto& m : c.modes)
       if (m != "realtime" && m != "fast") n.fail("modes", "unknown mode '" + m + "' (accepted: realtime, fast)");
     if (c.soak_s < 0) n.fail("soak_s", "must be >= 0");
+    if (!(c.soak_window_s >= 1.0)) n.fail("soak_window_s", "must be >= 1");
     for (auto* p : {&c.pipeline_config, &c.rig_config, &c.sequences_dir})
       if (p->is_relative()) *p = project_source_dir() / *p;
     return c;
@@ -91,8 +94,53 @@ struct RunResult {
   PipelinePlotRun plot;
 };
 
+/// One window of a soak: what the graph did between two snapshots.
+struct SoakWindow {
+  double end_s = 0;            ///< window end, seconds since the start
+  double fps = 0;              ///< frames completed in the window / window length
+  std::uint64_t frames = 0;    ///< frames completed in the window
+  std::uint64_t drops = 0;     ///< frames dropped in the window (all reasons)
+  LatencySummary end_to_end;   ///< of the frames completed in the window
+  double rss_mib = 0;          ///< resident set at the window end
+};
+
+/// Soak verdict: growth from the first window (after start-up) to the last.
+nlohmann::json soak_report(const std::vector<SoakWindow>& windows, double window_s) {
+  nlohmann::json j;
+  j["window_s"] = window_s;
+  for (const SoakWindow& w : windows)
+    j["windows"].push_back({{"end_s", w.end_s}, {"fps", w.fps}, {"frames", w.frames}, {"drops", w.drops},
+                            {"e2e_p50_ms", w.end_to_end.p50_ms}, {"e2e_p99_ms", w.end_to_end.p99_ms},
+                            {"rss_mib", w.rss_mib}});
+  if (windows.size() >= 2) {
+    const SoakWindow& a = windows.front();
+    const SoakWindow& b = windows.back();
+    j["rss_growth_pct"] = a.rss_mib > 0 ? 100.0 * (b.rss_mib - a.rss_mib) / a.rss_mib : 0.0;
+    double rss_max = 0;
+    for (const SoakWindow& w : windows) rss_max = std::max(rss_max, w.rss_mib);
+    j["rss_max_over_first_pct"] = a.rss_mib > 0 ? 100.0 * (rss_max - a.rss_mib) / a.rss_mib : 0.0;
+    // Drift of drops and latency: first half of the windows against the second half.
+    const std::size_t half = windows.size() / 2;
+    auto mean = [&](std::size_t lo, std::size_t hi, auto field) {
+      double sum = 0;
+      for (std::size_t i = lo; i < hi; ++i) sum += field(windows[i]);
+      return hi > lo ? sum / static_cast<double>(hi - lo) : 0.0;
+    };
+    auto drops = [](const SoakWindow& w) { return static_cast<double>(w.drops); };
+    auto p50 = [](const SoakWindow& w) { return w.end_to_end.p50_ms; };
+    auto p99 = [](const SoakWindow& w) { return w.end_to_end.p99_ms; };
+    auto fps = [](const SoakWindow& w) { return w.fps; };
+    j["first_half"] = {{"drops_per_window", mean(0, half, drops)}, {"e2e_p50_ms", mean(0, half, p50)},
+                       {"e2e_p99_ms", mean(0, half, p99)}, {"fps", mean(0, half, fps)}};
+    j["second_half"] = {{"drops_per_window", mean(half, windows.size(), drops)},
+                        {"e2e_p50_ms", mean(half, windows.size(), p50)},
+                        {"e2e_p99_ms", mean(half, windows.size(), p99)}, {"fps", mean(half, windows.size(), fps)}};
+  }
+  return j;
+}
+
 RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequence, int cameras, bool realtime,
-                   double soak_s, const DataRoot& data) {
+                   double soak_s, double soak_window_s, const DataRoot& data) {
   PipelineConfig config = base;
   config.source.sequence = sequence;
   PipelineRunOptions options;
@@ -110,13 +158,42 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
   accuracy = std::make_unique<TrackingAccuracy>(reader, pipeline.expression_names());
   std::atomic<bool> stop{false}, done{false};
   std::mutex rss_mutex;
+  std::vector<SoakWindow> windows;
   const auto t0 = std::chrono::steady_clock::now();
   std::thread sampler([&] {
+    double window_start = 0;
+    std::uint64_t frames_before = 0, drops_before = 0;
+    std::size_t samples_before = 0;
     while (!done.load()) {
       const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+      const double rss_now = current_rss_mib();
       {
         std::lock_guard lock(rss_mutex);
-        rss.emplace_back(t, current_rss_mib());
+        rss.emplace_back(t, rss_now);
+      }
+      if (soak_s > 0 && t - window_start >= soak_window_s) {
+        const PipelineMetrics& m = pipeline.metrics();
+        SoakWindow w;
+        w.end_s = t;
+        w.frames = m.frames_done() - frames_before;
+        w.drops = m.total_drops() - drops_before;
+        w.fps = static_cast<double>(w.frames) / (t - window_start);
+        std::vector<double> samples = m.end_to_end_samples_ms();
+        w.end_to_end = summarize_latencies(
+            std::vector<double>(samples.begin() + static_cast<std::ptrdiff_t>(std::min(samples_before, samples.size())),
+                                samples.end()));
+        w.rss_mib = rss_now;
+        spdlog::info("bench pipeline: soak {:6.0f} s  {:5.1f} fps  drops {:4}  e2e p50 {:6.1f} ms p99 {:6.1f} ms  "
+                     "RSS {:.1f} MiB",
+                     t, w.fps, w.drops, w.end_to_end.p50_ms, w.end_to_end.p99_ms, w.rss_mib);
+        {
+          std::lock_guard lock(rss_mutex);
+          windows.push_back(w);
+        }
+        frames_before += w.frames;
+        drops_before += w.drops;
+        samples_before = samples.size();
+        window_start = t;
       }
       if (soak_s > 0 && t >= soak_s) stop.store(true);
       std::this_thread::sleep_for(std::chrono::milliseconds(500));
@@ -133,7 +210,10 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
   const double rss_mid = rss.empty() ? 0 : rss[rss.size() / 2].second;
   r.report["rss_mib"] = {{"peak", summary.peak_rss_mib}, {"middle", rss_mid}, {"end", rss_last}};
   r.plot = plot_run_from(label, pipeline.metrics());
-  if (soak_s > 0) r.plot.rss_mib = rss;
+  if (soak_s > 0) {
+    r.plot.rss_mib = rss;
+    r.report["soak"] = soak_report(windows, soak_window_s);
+  }
   const LatencySummary e2e = pipeline.metrics().end_to_end();
   spdlog::info("bench pipeline: {:<16} {:5.1f} fps  e2e p50 {:6.1f} ms p99 {:6.1f} ms  drops {}  tracked {}/{}  "
                "landmarks {:.1f} px  pose {:.1f} deg  RSS {:.0f} MiB",
@@ -158,9 +238,10 @@ void bench_pipeline(const BenchOptions& o, const GlobalOptions& global) {
   std::vector<RunResult> runs;
   for (int cams : b.camera_counts) {
     const auto seq = ensure_sequence(b, cams, data);
-    for (const std::string& mode : b.modes) runs.push_back(run_once(base, seq, cams, mode == "realtime", 0.0, data));
+    for (const std::string& mode : b.modes) runs.push_back(run_once(base, seq, cams, mode == "realtime", 0.0, 0.0, data));
   }
-  if (b.soak_s > 0) runs.push_back(run_once(base, ensure_sequence(b, b.soak_cameras, data), b.soak_cameras, true, b.soak_s, data));
+  if (b.soak_s > 0) runs.push_back(run_once(base, ensure_sequence(b, b.soak_cameras, data), b.soak_cameras, true, b.soak_s,
+                            b.soak_window_s, data));
   nlohmann::json report;
   report["bench"] = "pipeline";
   report["config"] = {{"pipeline_config", b.pipeline_config.string()}, {"duration_s", b.duration_s},
