@@ -35,6 +35,20 @@ add_test(NAME record_cli.non_empty_out_is_refused
 set_tests_properties(record_cli.non_empty_out_is_refused PROPERTIES
   PASS_REGULAR_EXPRESSION "input: --out .*tests/fixtures/record: the directory is not empty")
 
+# The recorder against vivid in the VM. Dynamically linked (FFmpeg and OpenCV
+# have no usable static archives), so tools/vivid-vm lends the guest the
+# host's /usr over 9p; the recordings are left in vivid-vm/out/ for a look.
+if(NOT FACESTREAM_SANITIZE)
+  add_executable(record_vm_test vm/record_vm_test.cpp)
+  target_link_libraries(record_vm_test PRIVATE facestream_capture_record GTest::gtest facestream_warnings)
+  # Only the libraries it calls: fewer for the emulated loader to map.
+  target_link_options(record_vm_test PRIVATE -Wl,--as-needed)
+  add_test(NAME record_vm
+           COMMAND ${PROJECT_SOURCE_DIR}/tools/vivid-vm --binary $<TARGET_FILE:record_vm_test>
+                   --cache ${CMAKE_BINARY_DIR}/vivid-vm --out ${CMAKE_BINARY_DIR}/vivid-vm/out --timeout 240)
+  set_tests_properties(record_vm PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "vm")
+endif()
+
 # Rig calibration on renders of the virtual rig's calibration board (known calibration).
 facestream_test(capture_rig_calibration_test SOURCES rig_calibration_test.cpp
   LIBS facestream_capture_calibration facestream_replay)

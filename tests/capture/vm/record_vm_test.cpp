@@ -1,0 +1,277 @@
+// LiveRecorder (`facestream record`) against the kernel's vivid driver inside
+// the qemu VM of tools/vivid-vm: two cameras recorded into one sequence while
+// vivid's faults strike camera 0, then the sequence read back with
+// SequenceReader. Dynamically linked (FFmpeg and OpenCV ship no usable static
+// archives): tools/vivid-vm runs it with the host's /usr mounted read-only
+// over 9p, and the recordings go to the host directory it shares as
+// $FACESTREAM_VM_OUT (kept under build-*/vivid-vm/out for inspection).
+//
+// What the fault test shows, per camera of the recording:
+//   (1) the file holds exactly the frames the camera delivered (no recorder
+//       drops), with strictly increasing capture times;
+//   (2) camera 0: the V4L2_BUF_FLAG_ERROR buffer is dropped and the next
+//       frame recorded carries kFrameDeviceError | kFrameSequenceGap; the
+//       dropped buffers (Percentage of Dropped Buffers) show as jumps in the
+//       recorded device sequence, each frame after a jump flagged, the sum of
+//       the jumps equal to the drops the camera counted; the Disconnect sends
+//       it Running -> Retrying -> Running and recording resumes in the same
+//       file (the driver's count restarts, that frame flagged as a gap);
+//   (3) camera 1 recorded throughout, including during camera 0's outage,
+//       with no fault and no state change.
+// vivid numbers frames by elapsed time, so a starved (TCG-emulated) vivid
+// thread also skips numbers: such gaps are real drops and must be flagged
+// and counted like the injected ones, on both cameras.
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <mutex>
+#include <thread>
+
+#include <gtest/gtest.h>
+
+#include "facestream/capture/live_recorder.h"
+#include "facestream/capture/v4l2_controls.h"
+#include "facestream/core/error.h"
+#include "facestream/replay/sequence_reader.h"
+
+namespace facestream::capture {
+namespace {
+
+constexpr const char* kFaultyDevice = "/dev/video0";
+constexpr const char* kHealthyDevice = "/dev/video1";
+
+std::filesystem::path out_root() {
+  const char* out = std::getenv("FACESTREAM_VM_OUT");
+  return out && *out ? std::filesystem::path(out) : std::filesystem::path("/tmp");
+}
+
+std::filesystem::path fresh_dir(const std::string& name) {
+  const std::filesystem::path dir = out_root() / name;
+  std::filesystem::remove_all(dir);
+  return dir;
+}
+
+// 320x180 at 15 fps keeps the emulated FFV1 encoder ahead of two cameras;
+// the back-off (300 ms) is long enough to see camera 1 record during camera
+// 0's outage and short enough to keep the run brief.
+V4l2Camera::Config camera_config(const std::string& id, const std::string& device) {
+  V4l2Camera::Config c;
+  c.id = id;
+  c.device = device;
+  c.formats = {PixelFormat::kYuyv};
+  c.width_px = 320;
+  c.height_px = 180;
+  c.fps = 15;
+  c.buffer_count = 4;
+  c.poll_timeout_ms = 100;
+  c.stall_timeout_ms = 3000;
+  c.retry_backoff_min_ms = 300;
+  c.retry_backoff_max_ms = 1200;
+  c.retry_backoff_factor = 2.0;
+  return c;
+}
+
+RecordConfig record_config() {
+  RecordConfig r;
+  r.queue_frames = 256;  // the emulated encoder may lag; nothing may be dropped by the recorder here
+  return r;
+}
+
+void reset_controls() {
+  for (const char* device : {kFaultyDevice, kHealthyDevice}) {
+    set_control_menu(device, "OSD Text Mode", "None");
+    set_control(device, "Percentage of Dropped Buffers", 0);
+  }
+}
+
+struct Jumps {
+  std::uint64_t missing = 0;       // numbers skipped between consecutive frames of one stream
+  std::uint64_t restarts = 0;      // the driver's count went back (a reopen)
+  bool flags_match = true;         // every frame after a jump or restart flagged, no other
+  std::string first_mismatch;
+};
+
+// Walks the recorded timestamps of one camera.
+Jumps walk(const std::vector<FrameTimestamp>& ts) {
+  Jumps j;
+  for (std::size_t i = 1; i < ts.size(); ++i) {
+    const bool restart = ts[i].device_sequence <= ts[i - 1].device_sequence;
+    const std::uint64_t skipped = restart ? 0 : ts[i].device_sequence - ts[i - 1].device_sequence - 1;
+    j.missing += skipped;
+    j.restarts += restart;
+    const bool flagged = ts[i].flags & kFrameSequenceGap;
+    if (flagged != (restart || skipped > 0) && j.flags_match) {
+      j.flags_match = false;
+      j.first_mismatch = "frame " + std::to_string(i) + ": sequence " + std::to_string(ts[i - 1].device_sequence) +
+                         " -> " + std::to_string(ts[i].device_sequence) + ", flags " + std::to_string(ts[i].flags);
+    }
+  }
+  return j;
+}
+
+TEST(RecordVm, TwoCamerasThroughInjectedFaultsAndADisconnect) {
+  reset_controls();
+  const std::filesystem::path dir = fresh_dir("record-faults");
+  LiveRecorder recorder({camera_config("cam0", kFaultyDevice), camera_config("cam1", kHealthyDevice)}, record_config());
+  const std::vector<CameraRecording>& opened = recorder.open();
+  ASSERT_EQ(opened.size(), 2u);
+  ASSERT_TRUE(opened[0].granted && opened[1].granted);
+
+  std::mutex mutex;
+  std::vector<std::pair<std::string, CameraStateChange>> changes;
+  LiveRecorder::Options options;
+  options.duration_s = 3.0;
+  options.source = "record_vm_test";
+  options.on_state_change = [&](const std::string& id, const CameraStateChange& c) {
+    std::lock_guard lock(mutex);
+    changes.emplace_back(id, c);
+  };
+  // The faults, on camera 0 only, while the recorder runs: an error-flagged
+  // buffer at 0.5 s, half the buffers dropped from 0.8 to 1.3 s, unplugged
+  // at 1.5 s (reopened by the back-off while the recording goes on).
+  std::thread faults([] {
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    set_control(kFaultyDevice, "Inject V4L2_BUF_FLAG_ERROR", 0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(300));
+    set_control(kFaultyDevice, "Percentage of Dropped Buffers", 50);
+    std::this_thread::sleep_for(std::chrono::milliseconds(500));
+    set_control(kFaultyDevice, "Percentage of Dropped Buffers", 0);
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+    set_control(kFaultyDevice, "Disconnect", 0);
+  });
+  const RecordingSummary summary = recorder.record(dir, options);
+  faults.join();
+  ASSERT_EQ(summary.cameras.size(), 2u);
+
+  SequenceReader reader(dir);
+  ASSERT_EQ(reader.camera_count(), 2u);
+  EXPECT_NE(reader.description().source.find("uncalibrated"), std::string::npos);
+  for (std::size_t c = 0; c < 2; ++c) {
+    const CameraRecording& r = summary.cameras[c];
+    SCOPED_TRACE(r.id);
+    EXPECT_TRUE(reader.recovery(c).closed_cleanly);
+    EXPECT_EQ(reader.description().cameras[c].camera.width, 320);
+    EXPECT_EQ(reader.description().cameras[c].pixel_format, facestream::PixelFormat::kBgr24);
+    // (1) every delivered frame is in the file, times strictly increasing.
+    EXPECT_EQ(r.recorder.dropped_total() + r.dropped_format_changed, 0u);
+    EXPECT_EQ(reader.frame_count(c), r.frames_delivered);
+    EXPECT_EQ(reader.frame_count(c), r.capture.frames) << "the camera's own count";
+    const std::vector<FrameTimestamp>& ts = reader.timestamps(c);
+    for (std::size_t i = 1; i < ts.size(); ++i)
+      ASSERT_GT(ts[i].capture_time_ns, ts[i - 1].capture_time_ns) << "frame " << i;
+    // Gaps: flagged exactly where the recorded sequence jumps, and the
+    // jumps add up to what the camera dropped.
+    const Jumps j = walk(ts);
+    EXPECT_TRUE(j.flags_match) << j.first_mismatch;
+    EXPECT_EQ(j.missing, r.capture.drops.total()) << "numbers missing in the file vs buffers the camera dropped";
+    EXPECT_EQ(j.restarts, r.capture.reconnects);
+    // Frames decode at the recorded size.
+    CameraFrameReader frames = reader.open_camera(c);
+    cv::Mat image;
+    ASSERT_TRUE(frames.read(image));
+    EXPECT_EQ(image.cols, 320);
+    EXPECT_EQ(image.rows, 180);
+    const TimestampStats s = summarize_timestamps(ts);
+    std::printf("[vm] %s: %llu frames in %.2f s (%.1f fps), camera drops %llu (error-flag %llu, sequence-gap %llu), "
+                "%llu gap-flagged, %llu device-error-flagged, %llu reconnects, longest outage %.0f ms\n",
+                r.id.c_str(), (unsigned long long)reader.frame_count(c), s.duration_s, s.mean_fps,
+                (unsigned long long)r.capture.drops.total(), (unsigned long long)r.capture.drops.error_flag,
+                (unsigned long long)r.capture.drops.sequence_gap, (unsigned long long)r.recorder.gaps_flagged,
+                (unsigned long long)r.recorder.device_errors_flagged, (unsigned long long)r.capture.reconnects,
+                r.longest_outage_ms);
+  }
+
+  // (2) camera 0 went through every fault.
+  const CameraRecording& faulty = summary.cameras[0];
+  const std::vector<FrameTimestamp>& t0 = reader.timestamps(0);
+  EXPECT_EQ(faulty.capture.drops.error_flag, 1u);
+  std::size_t device_errors = 0;
+  for (std::size_t i = 1; i < t0.size(); ++i) {
+    if (!(t0[i].flags & kFrameDeviceError)) continue;
+    ++device_errors;
+    EXPECT_TRUE(t0[i].flags & kFrameSequenceGap);
+    EXPECT_GE(t0[i].device_sequence, t0[i - 1].device_sequence + 2) << "the error buffer's number is missing";
+  }
+  EXPECT_EQ(device_errors, 1u);
+  EXPECT_GE(faulty.capture.drops.sequence_gap, 1u) << "50 % dropped for 0.5 s at 15 fps";
+  EXPECT_GE(faulty.capture.faults.no_device, 1u) << faulty.capture.last_error;
+  EXPECT_GE(faulty.capture.reconnects, 1u);
+  EXPECT_EQ(faulty.capture.state, CaptureState::kStopped);
+  ASSERT_GE(faulty.state_changes.size(), 2u);
+  EXPECT_EQ(faulty.state_changes[0].from, CaptureState::kRunning);
+  EXPECT_EQ(faulty.state_changes[0].to, CaptureState::kRetrying);
+  EXPECT_NE(faulty.state_changes[0].reason.find("ENODEV"), std::string::npos) << faulty.state_changes[0].reason;
+  EXPECT_EQ(faulty.state_changes[1].to, CaptureState::kRunning);
+  EXPECT_GE(faulty.outages, 1u);
+  // Recording resumed into the same file: frames after the restart of the
+  // driver's count, the first of them flagged.
+  std::size_t restart = 0;
+  for (std::size_t i = 1; i < t0.size() && !restart; ++i)
+    if (t0[i].device_sequence <= t0[i - 1].device_sequence) restart = i;
+  ASSERT_GT(restart, 0u) << "no frame recorded after the reconnect";
+  EXPECT_TRUE(t0[restart].flags & kFrameSequenceGap);
+  EXPECT_GT(t0.size() - restart, 3u) << "frames recorded after the reconnect";
+  {
+    std::lock_guard lock(mutex);
+    bool reported = false;
+    for (const auto& [id, change] : changes) reported |= id == "cam0" && change.to == CaptureState::kRetrying;
+    EXPECT_TRUE(reported) << "on_state_change was not called for camera 0's fault";
+  }
+
+  // (3) camera 1 recorded through camera 0's outage.
+  const CameraRecording& healthy = summary.cameras[1];
+  EXPECT_EQ(healthy.capture.faults.total(), 0u) << healthy.capture.last_error;
+  EXPECT_EQ(healthy.capture.reconnects, 0u);
+  EXPECT_TRUE(healthy.state_changes.empty());
+  EXPECT_EQ(healthy.capture.drops.error_flag, 0u);
+  const std::int64_t outage_from = t0[restart - 1].capture_time_ns, outage_to = t0[restart].capture_time_ns;
+  std::size_t during = 0;
+  for (const FrameTimestamp& t : reader.timestamps(1)) during += t.capture_time_ns > outage_from && t.capture_time_ns < outage_to;
+  EXPECT_GT(during, 0u) << "camera 1 recorded nothing while camera 0 was down";
+  std::printf("[vm] cam0 outage %.0f ms (last frame before the Disconnect to the first after the reconnect); cam1 recorded "
+              "%zu frames in it\n",
+              (outage_to - outage_from) * 1e-6, during);
+  reset_controls();
+}
+
+// A camera that is missing at the start: with `fail` nothing is recorded and
+// the error names the device; with `skip` the other camera is recorded alone.
+TEST(RecordVm, MissingCameraFailsFastOrIsSkipped) {
+  reset_controls();
+  const std::filesystem::path dir = fresh_dir("record-skip");
+  {
+    LiveRecorder recorder({camera_config("cam0", kFaultyDevice), camera_config("cam9", "/dev/video9")}, record_config());
+    try {
+      recorder.open();
+      ADD_FAILURE() << "open() succeeded with /dev/video9 missing";
+    } catch (const Error& e) {
+      EXPECT_EQ(e.code(), ErrorCode::kDevice);
+      EXPECT_NE(e.message().find("capture.cam9: /dev/video9 open failed: ENOENT"), std::string::npos) << e.message();
+    }
+    EXPECT_FALSE(std::filesystem::exists(dir)) << "nothing may be written when a camera fails at the start";
+  }
+  RecordConfig skip = record_config();
+  skip.camera_open_failure = RecordConfig::CameraOpenFailure::kSkip;
+  LiveRecorder recorder({camera_config("cam0", kFaultyDevice), camera_config("cam9", "/dev/video9")}, skip);
+  const std::vector<CameraRecording>& opened = recorder.open();
+  EXPECT_TRUE(opened[0].granted);
+  EXPECT_NE(opened[1].open_error.find("/dev/video9"), std::string::npos);
+  LiveRecorder::Options options;
+  options.frames = 10;
+  options.duration_s = 10;  // a bound, in case the camera stalls
+  const RecordingSummary summary = recorder.record(dir, options);
+  SequenceReader reader(dir);
+  ASSERT_EQ(reader.camera_count(), 1u);
+  EXPECT_EQ(reader.description().cameras[0].camera.id, "cam0");
+  EXPECT_EQ(reader.frame_count(0), 10u);
+  EXPECT_FALSE(summary.cameras[1].sequence_camera);
+}
+
+}  // namespace
+}  // namespace facestream::capture
+
+int main(int argc, char** argv) {
+  ::testing::InitGoogleTest(&argc, argv);
+  return RUN_ALL_TESTS();
+}
