@@ -12,6 +12,7 @@ target_link_libraries(facestream PRIVATE
   facestream_aam
   facestream_gpu
   facestream_replay
+  facestream_capture_calibration
   facestream_capture
   facestream_capture_record
   facestream_resample

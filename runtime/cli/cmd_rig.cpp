@@ -1,10 +1,12 @@
 // `facestream rig CONFIG --out DIR [--duration S]`: renders a multi-camera sequence with
-// ground truth from the virtual capture rig (replay/RIG.md).
+// ground truth from the virtual capture rig (replay/RIG.md): an expressive face, or
+// calibration-board views when CONFIG has a `board:` section.
 #include <spdlog/spdlog.h>
 
 #include "commands.h"
 #include "facestream/core/error.h"
 #include "facestream/core/progress.h"
+#include "facestream/replay/calibration_board_renderer.h"
 #include "facestream/replay/virtual_rig.h"
 
 namespace facestream::cli {
@@ -22,6 +24,19 @@ void add_rig_command(CLI::App& app, const GlobalOptions& global) {
   cmd->add_option("--out", options->out, "Output sequence directory (new or empty)")->required();
   cmd->add_option("--duration", options->duration_s, "Seconds to record (replaces rig.duration_s)")->check(CLI::PositiveNumber);
   cmd->callback([&global, options] {
+    // A config with a `board:` section renders calibration-board views
+    // instead of the face (replay/calibration_board_renderer.h).
+    if (BoardRigConfig::describes_board(options->config)) {
+      BoardRigConfig config = BoardRigConfig::load(options->config);
+      if (options->duration_s > 0) fail(ErrorCode::kInput, "--duration: a board scene's length is board.views");
+      ConsoleProgress bar;
+      spdlog::info("rig: {} camera(s), {} views of a {} -> {}", config.rig.cameras.count, config.scene.views,
+                   config.scene.board.describe(), options->out.string());
+      const RigReport report = run_board_rig(config, options->out, "rig " + options->config.string(), bar.callback());
+      spdlog::info("rig: {} views x {} cameras in {:.1f} s", report.frames, report.cameras, report.seconds);
+      for (const std::string& file : report.files) spdlog::info("rig: wrote {}", file);
+      return;
+    }
     RigConfig config = RigConfig::load(options->config);
     if (options->duration_s > 0) config.duration_s = options->duration_s;
     ConsoleProgress bar;

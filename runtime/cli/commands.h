@@ -29,6 +29,8 @@ void add_render_commands(CLI::App& app, CLI::App& bench, const GlobalOptions& gl
 void add_replay_command(CLI::App& app, const GlobalOptions& global);
 /// rig CONFIG --out DIR: the virtual capture rig (replay/RIG.md).
 void add_rig_command(CLI::App& app, const GlobalOptions& global);
+/// calibrate CONFIG --out FILE.yaml: rig intrinsics and extrinsics from board views (capture/rig_calibration.h).
+void add_calibrate_command(CLI::App& app, const GlobalOptions& global);
 void add_cameras_command(CLI::App& app, const GlobalOptions& global);
 /// record CONFIG --out DIR: live cameras into a sequence (stages/capture/live_recorder.h).
 void add_record_command(CLI::App& app, const GlobalOptions& global);

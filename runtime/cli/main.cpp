@@ -33,6 +33,7 @@ int main(int argc, char** argv) {
   cli::add_render_commands(app, *bench, global);
   cli::add_replay_command(app, global);
   cli::add_rig_command(app, global);
+  cli::add_calibrate_command(app, global);
   cli::add_cameras_command(app, global);
   cli::add_record_command(app, global);
   cli::add_simplify_command(app, global);
