@@ -301,9 +301,14 @@ std::optional<ReplayFrame> ReplaySource::next_or_skipped() {
          s.reader->directory().string(), s.reader->description().cameras[c].camera.id, s.next_index[c]);
   frame.delivered_ns = s.clock->now_ns();
   if (s.config.mode == ReplayMode::kRealtime) {
+    // Skipping is decided once, before decoding (CameraFeed). A frame that
+    // was decoded is delivered even if decoding made it later than
+    // skip_late_ns: discarding it here would, whenever one decode takes
+    // longer than skip_late_ns (a loaded machine), throw away every frame
+    // the decoder ever finishes — measured in a soak under load 14: minutes
+    // without a single delivered frame.
     const std::int64_t lateness = frame.delivered_ns - due_ns;
-    if (s.config.skip_late_ns > 0 && lateness > s.config.skip_late_ns) frame.image.release();  // skipped by next()
-    else if (lateness > s.config.late_tolerance_ns) ++s.stats.late;
+    if (lateness > s.config.late_tolerance_ns) ++s.stats.late;
     s.stats.max_lateness_ns = std::max(s.stats.max_lateness_ns, lateness);
   }
   const bool skipped = frame.image.empty();

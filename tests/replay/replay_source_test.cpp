@@ -151,6 +151,22 @@ TEST_F(ReplaySourceTest, RealtimeSlowConsumerWithSkipLateDropsFramesAndStaysCurr
 // Loop: frame indices restart each pass while capture times keep growing
 // (shifted by the recording's length plus one period); the frame limit
 // counts across passes.
+// A decoded frame is delivered even when it ends up later than
+// skip_late_ns: skipping is decided before decoding only. With a deadline
+// no decode can meet (1 ns), discarding late decoded frames would deliver
+// nothing at all — the soak of issue 9 saw minutes without a frame on a
+// loaded machine. Decode workers prefetch, so frames are ready at their due
+// time and only the wake-up jitter makes them late.
+TEST_F(ReplaySourceTest, RealtimeDecodedFramesAreDeliveredEvenWhenLaterThanSkipLate) {
+  SteadyReplayClock steady;
+  ReplaySource replay(*reader_, steady, {.mode = ReplayMode::kRealtime, .prefetch_frames = 2, .skip_late_ns = 1});
+  std::uint64_t count = 0;
+  while (replay.next()) ++count;
+  EXPECT_GT(count, 0u) << "decoded frames must not be thrown away";
+  EXPECT_EQ(count + replay.stats().skipped_late, 2 * kFrames);
+  EXPECT_EQ(replay.stats().delivered, count);
+}
+
 TEST_F(ReplaySourceTest, LoopWithFrameLimit) {
   SimulatedReplayClock clock;
   ReplaySource replay(*reader_, clock, {.mode = ReplayMode::kFast, .loop = ReplayLoop::kLoop, .frame_limit = 30});

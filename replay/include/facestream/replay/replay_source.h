@@ -99,7 +99,7 @@ struct ReplayStats {
   std::uint64_t late = 0;         ///< realtime: frames returned after their due time (consumer too slow)
   std::int64_t max_lateness_ns = 0;
   std::uint64_t loop_passes = 0;  ///< completed passes
-  std::uint64_t skipped_late = 0; ///< realtime: frames dropped for being too late (skip_late_ns) or unwanted (consumer_busy), mostly undecoded
+  std::uint64_t skipped_late = 0; ///< realtime: frames dropped for being too late (skip_late_ns) or unwanted (consumer_busy), never decoded
 };
 
 class ReplaySource {
@@ -116,11 +116,13 @@ class ReplaySource {
     /// cameras decode in parallel (a 640×480 noisy FFV1 frame costs ~18 ms
     /// on one core, so two cameras at 30 fps need more than one core).
     std::size_t prefetch_frames = 2;
-    /// Realtime only: a frame more than this past its due time is dropped
-    /// (counted in ReplayStats::skipped_late), without decoding it when the
-    /// decoder gets there late, so a decoder or consumer slower than the
+    /// Realtime only: a frame more than this past its due time when its
+    /// decoder gets to it is dropped without decoding (counted in
+    /// ReplayStats::skipped_late), so a decoder or consumer slower than the
     /// recording loses frames like a live camera does instead of drifting
-    /// ever further behind. Nanoseconds; 0 = never drop (every frame, late).
+    /// ever further behind. A frame that was decoded is always delivered, so
+    /// a delivered frame is at most skip_late_ns + one decode late.
+    /// Nanoseconds; 0 = never drop (every frame, late).
     /// Needs a thread-safe ReplayClock when prefetch_frames > 0.
     std::int64_t skip_late_ns = 0;
     /// Optional: when it becomes true, next() returns nullopt as soon as it
