@@ -26,7 +26,9 @@ record:
   encoder_threads: 1
   # Frames per camera that may wait for the encoder, [1, 1024]. A full queue
   # drops the new frame (counted) and flags the next one recorded as a gap;
-  # 8 frames at 30 fps ride out a 260 ms stall of the disk.
+  # 8 frames at 30 fps ride out a 260 ms stall of the disk. Queued frames are
+  # in memory only, so a crash loses up to flush_interval_ms plus this many
+  # frames: keep it small where the crash guarantee matters.
   queue_frames: 8
   # A camera that cannot be opened when recording starts: `fail` stops with
   # an error naming it before anything is written; `skip` records the

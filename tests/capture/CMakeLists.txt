@@ -45,10 +45,18 @@ if(NOT FACESTREAM_SANITIZE)
   target_link_options(record_vm_test PRIVATE -Wl,--as-needed)
   add_test(NAME record_vm
            COMMAND ${PROJECT_SOURCE_DIR}/tools/vivid-vm --binary $<TARGET_FILE:record_vm_test>
-                   --cache ${CMAKE_BINARY_DIR}/vivid-vm --out ${CMAKE_BINARY_DIR}/vivid-vm/out --timeout 240)
+                   --file $<TARGET_FILE:facestream> --cache ${CMAKE_BINARY_DIR}/vivid-vm
+                   --out ${CMAKE_BINARY_DIR}/vivid-vm/out --timeout 240)
   set_tests_properties(record_vm PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "vm")
 endif()
 
 # Rig calibration on renders of the virtual rig's calibration board (known calibration).
 facestream_test(capture_rig_calibration_test SOURCES rig_calibration_test.cpp
   LIBS facestream_capture_calibration facestream_replay)
+# `facestream calibrate` from live cameras before any camera streams: a missing device is named.
+add_test(NAME calibrate_cli.missing_live_device_is_named
+         COMMAND facestream calibrate tests/fixtures/calibrate/live-missing-device.yaml
+                 --out ${CMAKE_BINARY_DIR}/tests/calibrate_cli_missing_device/calib.yaml
+         WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
+set_tests_properties(calibrate_cli.missing_live_device_is_named PROPERTIES
+  PASS_REGULAR_EXPRESSION "device: capture.cam0: /dev/video-facestream-missing open failed: ENOENT")

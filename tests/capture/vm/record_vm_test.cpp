@@ -4,7 +4,8 @@
 // SequenceReader. Dynamically linked (FFmpeg and OpenCV ship no usable static
 // archives): tools/vivid-vm runs it with the host's /usr mounted read-only
 // over 9p, and the recordings go to the host directory it shares as
-// $FACESTREAM_VM_OUT (kept under build-*/vivid-vm/out for inspection).
+// $FACESTREAM_VM_OUT (kept under build-*/vivid-vm/out for inspection). The
+// last test runs the facestream CLI itself (copied in with --file).
 //
 // What the fault test shows, per camera of the recording:
 //   (1) the file holds exactly the frames the camera delivered (no recorder
@@ -21,8 +22,14 @@
 // vivid numbers frames by elapsed time, so a starved (TCG-emulated) vivid
 // thread also skips numbers: such gaps are real drops and must be flagged
 // and counted like the injected ones, on both cameras.
+#include <signal.h>
+#include <sys/wait.h>
+#include <time.h>
+#include <unistd.h>
+
 #include <atomic>
 #include <chrono>
+#include <fstream>
 #include <cstdio>
 #include <cstdlib>
 #include <mutex>
@@ -174,12 +181,13 @@ TEST(RecordVm, TwoCamerasThroughInjectedFaultsAndADisconnect) {
     EXPECT_EQ(image.rows, 180);
     const TimestampStats s = summarize_timestamps(ts);
     std::printf("[vm] %s: %llu frames in %.2f s (%.1f fps), camera drops %llu (error-flag %llu, sequence-gap %llu), "
-                "%llu gap-flagged, %llu device-error-flagged, %llu reconnects, longest outage %.0f ms\n",
+                "%llu gap-flagged, %llu device-error-flagged, %llu reconnects, longest outage %.0f ms, encoder queue "
+                "high water %zu\n",
                 r.id.c_str(), (unsigned long long)reader.frame_count(c), s.duration_s, s.mean_fps,
                 (unsigned long long)r.capture.drops.total(), (unsigned long long)r.capture.drops.error_flag,
                 (unsigned long long)r.capture.drops.sequence_gap, (unsigned long long)r.recorder.gaps_flagged,
                 (unsigned long long)r.recorder.device_errors_flagged, (unsigned long long)r.capture.reconnects,
-                r.longest_outage_ms);
+                r.longest_outage_ms, r.recorder.queue_high_water);
   }
 
   // (2) camera 0 went through every fault.
@@ -266,6 +274,98 @@ TEST(RecordVm, MissingCameraFailsFastOrIsSkipped) {
   EXPECT_EQ(reader.description().cameras[0].camera.id, "cam0");
   EXPECT_EQ(reader.frame_count(0), 10u);
   EXPECT_FALSE(summary.cameras[1].sequence_camera);
+}
+
+std::int64_t monotonic_ns() {
+  timespec ts{};
+  clock_gettime(CLOCK_MONOTONIC, &ts);
+  return std::int64_t{ts.tv_sec} * 1'000'000'000 + ts.tv_nsec;
+}
+
+// Starts `facestream record CONFIG --out DIR` and returns its pid once the
+// recording has begun (sequence.yaml is written just before the first
+// frame), or -1 if it never did within `timeout`.
+pid_t start_cli_recording(const std::filesystem::path& binary, const std::filesystem::path& config,
+                          const std::filesystem::path& dir, std::chrono::seconds timeout) {
+  const pid_t pid = fork();
+  if (pid == 0) {
+    execl(binary.c_str(), "facestream", "record", config.c_str(), "--out", dir.c_str(), static_cast<char*>(nullptr));
+    _exit(127);
+  }
+  const auto deadline = std::chrono::steady_clock::now() + timeout;
+  while (!std::filesystem::exists(dir / "sequence.yaml")) {
+    int status = 0;
+    if (waitpid(pid, &status, WNOHANG) == pid) return -1;  // it ended (an error it printed)
+    if (std::chrono::steady_clock::now() > deadline) {
+      kill(pid, SIGKILL);
+      waitpid(pid, &status, 0);
+      return -1;
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(50));
+  }
+  return pid;
+}
+
+// The command itself, on the real driver: (1) SIGINT ends a recording
+// cleanly (exit 0, every file closed with its end marker); (2) kill -9 ends
+// it abruptly, and the reader still opens it with everything captured up to
+// at most one second before the kill. What a kill loses is what waits in
+// memory: up to flush_interval_ms (500) of written frames plus the frames
+// queued for the encoder (queue_frames). Emulated (TCG) FFV1 encoding takes
+// tens of ms per frame, so the cameras run at 5 fps and the queue holds 3
+// frames here: an encoder that falls behind drops (counted) rather than
+// holding seconds of frames in memory.
+TEST(RecordVmCli, SigintStopsCleanlyAndKill9LosesAtMostTheLastSecond) {
+  const char* files = std::getenv("FACESTREAM_VM_FILES");
+  const std::filesystem::path binary = files ? std::filesystem::path(files) / "facestream" : "";
+  if (binary.empty() || !std::filesystem::exists(binary))
+    GTEST_SKIP() << "no facestream binary in the guest (tools/vivid-vm --file build/facestream)";
+  reset_controls();
+  const std::filesystem::path config = "/tmp/record-cli.yaml";
+  std::ofstream(config) << "capture:\n"
+                           "  formats: [yuyv]\n  width_px: 320\n  height_px: 180\n  fps: 5\n"
+                           "  cameras:\n    - {id: cam0, device: /dev/video0}\n    - {id: cam1, device: /dev/video1}\n"
+                           "record:\n  flush_interval_ms: 500\n  queue_frames: 3\n";
+
+  const std::filesystem::path clean = fresh_dir("record-cli-sigint");
+  const pid_t pid = start_cli_recording(binary, config, clean, std::chrono::seconds(60));
+  ASSERT_GT(pid, 0) << "facestream record did not start recording";
+  std::this_thread::sleep_for(std::chrono::milliseconds(1500));
+  kill(pid, SIGINT);
+  int status = 0;
+  ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status)) << "facestream record died on SIGINT";
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  {
+    SequenceReader reader(clean);
+    ASSERT_EQ(reader.camera_count(), 2u);
+    for (std::size_t c = 0; c < 2; ++c) {
+      EXPECT_TRUE(reader.recovery(c).closed_cleanly) << "camera " << c;
+      EXPECT_GT(reader.frame_count(c), 0u);
+    }
+  }
+
+  const std::filesystem::path killed = fresh_dir("record-cli-kill9");
+  const pid_t victim = start_cli_recording(binary, config, killed, std::chrono::seconds(60));
+  ASSERT_GT(victim, 0) << "facestream record did not start recording";
+  std::this_thread::sleep_for(std::chrono::milliseconds(2000));
+  const std::int64_t kill_ns = monotonic_ns();
+  kill(victim, SIGKILL);
+  ASSERT_EQ(waitpid(victim, &status, 0), victim);
+  SequenceReader reader(killed);
+  ASSERT_EQ(reader.camera_count(), 2u);
+  for (std::size_t c = 0; c < 2; ++c) {
+    SCOPED_TRACE("camera " + std::to_string(c));
+    EXPECT_FALSE(reader.recovery(c).closed_cleanly);
+    ASSERT_GT(reader.frame_count(c), 0u);
+    const std::int64_t last_ns = reader.timestamps(c).back().capture_time_ns;
+    // vivid stamps a frame's end when it starts filling the buffer, so the
+    // last stamp may lie up to a period after the kill (a negative gap).
+    const double lost_ms = static_cast<double>(kill_ns - last_ns) * 1e-6;
+    EXPECT_LT(lost_ms, 1000.0) << "more than the last second was lost";
+    std::printf("[vm] kill -9: camera %zu kept %llu frames, the last stamped %+.0f ms before the kill\n", c,
+                (unsigned long long)reader.frame_count(c), lost_ms);
+  }
 }
 
 }  // namespace
