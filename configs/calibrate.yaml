@@ -8,12 +8,23 @@
 # Units are in the key names.
 calibrate:
   source:
-    # A recorded sequence of board views (`facestream rig
-    # configs/rig-calibration-board.yaml --out DIR`, or a live recording);
-    # --sequence DIR replaces it.
+    kind: sequence              # sequence (a recording) | v4l2 (live cameras of capture_config)
+    # sequence: a recorded sequence of board views (`facestream rig
+    # configs/rig-calibration-board.yaml --out DIR`, or `facestream record`);
+    # --sequence DIR replaces it (and selects kind sequence).
     sequence: out/calibration-board
-    frame_step: 1               # use every Nth frame of cam0 (a 30 fps recording of a slowly moved board: ~15)
-    sync_tolerance_ms: 5        # other cameras' frame nearest in capture time, at most this far from cam0's
+    frame_step: 1               # sequence: use every Nth frame of cam0 (a 30 fps recording of a slowly moved board: ~15)
+    # Both kinds: a view's frames lie within this many milliseconds of each
+    # other (sequence: the nearest frame of each camera to cam0's). Free-running
+    # live cameras differ by up to a frame period: hold the board still.
+    sync_tolerance_ms: 20
+    # v4l2: the cameras of this file's `capture:` section; a view every
+    # grab_interval_s seconds when the board is seen by every camera, until
+    # `views` views or timeout_s seconds (Ctrl-C calibrates with what it has).
+    capture_config: configs/capture.yaml
+    grab_interval_s: 2
+    views: 20
+    timeout_s: 600
   board:                        # must describe the printed board (same keys as the rig's board scene)
     type: chessboard            # chessboard | charuco
     squares_x: 9                # squares, not inner corners (9 x 6 squares = 8 x 5 corners)

@@ -30,8 +30,11 @@ CalibrateSettings CalibrateSettings::load(const std::filesystem::path& file) {
   const ConfigNode node = root.child("calibrate");
   CalibrateSettings s;
   if (const auto source = node.optional_child("source")) {
+    source->read_enum("kind", s.source, {{"sequence", Source::kSequence}, {"v4l2", Source::kV4l2}});
     source->read("sequence", s.sequence);
     s.views = SequenceViewsConfig::from_config(*source);
+    source->read("capture_config", s.capture_config);
+    s.live = capture::LiveViewsConfig::from_config(*source);
   }
   s.board = CalibrationBoard::from_config(node.child("board"));
   s.solver = RigCalibrator::Config::from_config(node);

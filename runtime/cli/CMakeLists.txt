@@ -13,6 +13,7 @@ target_link_libraries(facestream PRIVATE
   facestream_gpu
   facestream_replay
   facestream_capture_calibration
+  facestream_capture_decode
   facestream_capture
   facestream_capture_record
   facestream_resample

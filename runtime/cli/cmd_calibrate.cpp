@@ -1,13 +1,19 @@
 // `facestream calibrate CONFIG --out FILE.yaml [--sequence DIR] [--report F.json]`:
-// intrinsics and extrinsics of a multi-camera rig from a recorded sequence of
-// synchronised board views (stages/capture/rig_calibration.h, configs/calibrate.yaml).
+// intrinsics and extrinsics of a multi-camera rig from synchronised board
+// views — a recorded sequence, or live V4L2 cameras (calibrate.source.kind:
+// v4l2, stages/capture/live_board_views.h) — by stages/capture/rig_calibration.h
+// with configs/calibrate.yaml.
 // FILE.yaml is in the sequence calibration format (a sequence.yaml), which
 // `pipeline.source.calibration` of `facestream run` reads; the RMS
 // reprojection errors are in its header comments, and with everything else
 // (per view, per camera, against the sequence's own calibration) in --report.
+#include <atomic>
 #include <chrono>
 #include <cmath>
+#include <csignal>
 #include <fstream>
+#include <memory>
+#include <optional>
 
 #include <fmt/format.h>
 #include <glm/geometric.hpp>
@@ -17,6 +23,9 @@
 
 #include "cli_io.h"
 #include "commands.h"
+#include "facestream/capture/capture_config.h"
+#include "facestream/capture/live_board_views.h"
+#include "facestream/core/config.h"
 #include "facestream/core/error.h"
 #include "facestream/core/progress.h"
 #include "facestream/replay/sequence_calibration.h"
@@ -34,6 +43,34 @@ struct CalibrateOptions {
 };
 
 constexpr double kPi = 3.14159265358979323846;
+
+// As in cmd_record.cpp: a signal handler can only reach a lock-free atomic
+// with static storage; the live collector polls it.
+std::atomic<bool> g_calibrate_interrupted{false};
+static_assert(std::atomic<bool>::is_always_lock_free);
+extern "C" void on_calibrate_interrupt(int) { g_calibrate_interrupted.store(true); }
+
+// Installs the handler for SIGINT and SIGTERM for its lifetime.
+class ScopedStopSignals {
+ public:
+  ScopedStopSignals() {
+    struct sigaction sa {};
+    sa.sa_handler = on_calibrate_interrupt;
+    sigemptyset(&sa.sa_mask);
+    sigaction(SIGINT, &sa, &old_int_);
+    sigaction(SIGTERM, &sa, &old_term_);
+  }
+  ~ScopedStopSignals() {
+    sigaction(SIGINT, &old_int_, nullptr);
+    sigaction(SIGTERM, &old_term_, nullptr);
+  }
+  ScopedStopSignals(const ScopedStopSignals&) = delete;
+  ScopedStopSignals& operator=(const ScopedStopSignals&) = delete;
+
+ private:
+  struct sigaction old_int_ {};
+  struct sigaction old_term_ {};
+};
 
 // Angle of the rotation a·bᵀ, degrees.
 double angle_between_deg(const glm::dmat3& a, const glm::dmat3& b) {
@@ -102,53 +139,90 @@ nlohmann::json compare_with_sequence(const RigCalibration& rig, const SequenceDe
   return out;
 }
 
+// Creates `calibrator` for the cameras of settings.capture_config and feeds
+// it live views. Returns the description the calibration file takes the
+// cameras' pixel formats and rates from.
+SequenceDescription collect_live_views(const CalibrateSettings& settings, std::unique_ptr<RigCalibrator>& calibrator) {
+  const ConfigNode root = ConfigNode::load_file(settings.capture_config);
+  const std::vector<capture::V4l2Camera::Config> configs = capture::read_capture_config(root.child("capture"));
+  std::vector<capture::V4l2Camera> cameras;
+  std::vector<std::string> ids;
+  for (const capture::V4l2Camera::Config& c : configs) {
+    cameras.emplace_back(c);
+    ids.push_back(c.id);
+  }
+  calibrator = std::make_unique<RigCalibrator>(settings.board, settings.solver, ids);
+  const BoardDetector detector(settings.board, settings.solver.detection);
+  spdlog::info("calibrate: {} live camera(s) of {}, board {}: a view every {} s when all see it, until {} views or {} s "
+               "(Ctrl-C stops early)",
+               cameras.size(), settings.capture_config.string(), settings.board.describe(), settings.live.grab_interval_s,
+               settings.live.views, settings.live.timeout_s);
+  capture::LiveViewsReport live;
+  {
+    const ScopedStopSignals signals;
+    ConsoleProgress bar;
+    live = capture::add_live_views(cameras, settings.live, detector, *calibrator, g_calibrate_interrupted, bar.callback());
+  }
+  spdlog::info("calibrate: {} views from {} frame sets ({} not synchronised within {} ms, {} without the board in every "
+               "camera, {} undecodable){}{}",
+               live.views, live.attempts, live.not_synchronised, settings.live.sync_tolerance_ms, live.board_missing,
+               live.decode_failures, live.timed_out ? "; timed out" : "", live.interrupted ? "; interrupted" : "");
+  SequenceDescription d;
+  for (const capture::V4l2Camera& cam : cameras) {
+    SequenceCamera sc;
+    sc.camera.id = cam.config().id;
+    sc.fps = cam.config().fps;
+    if (cam.granted() && cam.granted()->format == capture::PixelFormat::kMjpeg) sc.pixel_format = PixelFormat::kMjpeg;
+    d.cameras.push_back(sc);
+  }
+  return d;
+}
+
 void run_calibrate(const CalibrateOptions& options) {
   const auto start = std::chrono::steady_clock::now();
   const CalibrateSettings settings = CalibrateSettings::load(options.config);
-  const std::filesystem::path sequence = options.sequence.empty() ? settings.sequence : options.sequence;
-  if (sequence.empty())
-    fail(ErrorCode::kInput, "{}: calibrate.source.sequence is empty and no --sequence DIR was given", options.config.string());
-  const SequenceReader reader(sequence);
-  const SequenceDescription& description = reader.description();
-  std::vector<std::string> ids;
-  for (const SequenceCamera& c : description.cameras) ids.push_back(c.camera.id);
-  spdlog::info("calibrate: {} camera(s) of {}, board {}", ids.size(), sequence.string(), settings.board.describe());
-
-  RigCalibrator calibrator(settings.board, settings.solver, ids);
-  std::size_t views = 0;
-  {
+  std::unique_ptr<RigCalibrator> owned;
+  RigCalibrator* calibrator = nullptr;
+  std::optional<SequenceReader> reader;
+  SequenceDescription description;
+  std::string source;
+  if (!options.sequence.empty() || settings.source == CalibrateSettings::Source::kSequence) {
+    const std::filesystem::path sequence = options.sequence.empty() ? settings.sequence : options.sequence;
+    if (sequence.empty())
+      fail(ErrorCode::kInput, "{}: calibrate.source.sequence is empty and no --sequence DIR was given",
+           options.config.string());
+    reader.emplace(sequence);
+    description = reader->description();
+    std::vector<std::string> ids;
+    for (const SequenceCamera& c : description.cameras) ids.push_back(c.camera.id);
+    spdlog::info("calibrate: {} camera(s) of {}, board {}", ids.size(), sequence.string(), settings.board.describe());
+    owned = std::make_unique<RigCalibrator>(settings.board, settings.solver, ids);
+    calibrator = owned.get();
     ConsoleProgress bar;
-    views = add_sequence_views(reader, settings.views, calibrator, bar.callback());
+    add_sequence_views(*reader, settings.views, *calibrator, bar.callback());
+    source = fmt::format("calibrate {} --sequence {}", options.config.string(), sequence.string());
+  } else {
+    description = collect_live_views(settings, owned);
+    calibrator = owned.get();
+    source = fmt::format("calibrate {} (live: {})", options.config.string(), settings.capture_config.string());
   }
-  const RigCalibration rig = calibrator.calibrate();
-  for (const CameraCalibration& c : rig.cameras) {
-    const PinholeCamera& k = c.camera;
-    spdlog::info("calibrate: {}: rms {:.4f} px over {} of {} views ({} corners; {} views, {} corners rejected); "
-                 "fx {:.3f} fy {:.3f} cx {:.3f} cy {:.3f} k {:.5f} {:.5f} {:.6f} {:.6f} {:.5f}",
-                 k.id, c.rms_px, c.views_used, c.views_detected, c.corners_used, c.views_rejected, c.corners_rejected,
-                 k.fx, k.fy, k.cx, k.cy, k.distortion[0], k.distortion[1], k.distortion[2], k.distortion[3],
-                 k.distortion[4]);
-    if (&c != &rig.cameras.front())
-      spdlog::info("calibrate: {} relative to {}: baseline {:.2f} mm, stereo rms {:.4f} px over {} views", k.id,
-                   rig.cameras.front().camera.id, 1e3 * glm::length(k.t), c.stereo_rms_px, c.stereo_views);
-  }
-  spdlog::info("calibrate: rms reprojection error {:.4f} px over all cameras, {} views", rig.rms_px, views);
-
+  const std::size_t views = calibrator->view_count();
+  const RigCalibration rig = calibrator->calibrate();
   if (!options.out.parent_path().empty()) std::filesystem::create_directories(options.out.parent_path());
   {
     std::ofstream file(options.out);
-    file << calibration_to_yaml(rig, description, settings.board.describe(),
-                                fmt::format("calibrate {} --sequence {}", options.config.string(), sequence.string()));
+    file << calibration_to_yaml(rig, description, settings.board.describe(), source);
     file.close();
     if (!file) fail(ErrorCode::kIo, "{}: cannot write the calibration", options.out.string());
   }
   spdlog::info("calibrate: wrote {}", options.out.string());
 
-  const nlohmann::json against = compare_with_sequence(rig, description);
+  // Only a recording carries a calibration to compare with.
+  const nlohmann::json against = reader ? compare_with_sequence(rig, description) : nlohmann::json::array();
   if (!options.report.empty()) {
     nlohmann::json report;
     report["config"] = options.config.string();
-    report["sequence"] = sequence.string();
+    report["source"] = source;
     report["board"] = settings.board.describe();
     report["views"] = views;
     report["rms_px"] = rig.rms_px;

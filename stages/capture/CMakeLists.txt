@@ -51,9 +51,10 @@ endif()
 
 # Rig calibration: the board (chessboard / ChArUco), its detection, and the
 # intrinsic + extrinsic solve (OpenCV calib3d and contrib aruco). Separate from
-# the V4L2 core, which stays free of OpenCV.
-add_library(facestream_capture_calibration src/calibration_board.cpp src/rig_calibration.cpp)
+# the V4L2 core, which stays free of OpenCV; live_board_views feeds it from
+# running cameras.
+add_library(facestream_capture_calibration src/calibration_board.cpp src/rig_calibration.cpp src/live_board_views.cpp)
 target_include_directories(facestream_capture_calibration PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_capture_calibration
-  PUBLIC facestream_core facestream_geometry opencv_core
-  PRIVATE opencv_calib3d opencv_aruco opencv_imgproc facestream_warnings)
+  PUBLIC facestream_core facestream_geometry facestream_capture opencv_core
+  PRIVATE facestream_capture_decode opencv_calib3d opencv_aruco opencv_imgproc Threads::Threads facestream_warnings)

@@ -12,13 +12,14 @@
 // YAML: the `calibrate.source:` mapping of configs/calibrate.yaml:
 //   sequence: DIR            the recording (--sequence replaces it; read by the CLI)
 //   frame_step: 1            use every Nth frame of camera 0, ≥ 1
-//   sync_tolerance_ms: 5     nearest-in-time match limit, milliseconds, > 0
+//   sync_tolerance_ms: 20    nearest-in-time match limit, milliseconds, > 0
 #pragma once
 
 #include <cstddef>
 #include <filesystem>
 #include <string>
 
+#include "facestream/capture/live_board_views.h"
 #include "facestream/capture/rig_calibration.h"
 #include "facestream/core/config.h"
 #include "facestream/core/progress.h"
@@ -29,7 +30,7 @@ namespace facestream {
 
 struct SequenceViewsConfig {
   std::size_t frame_step = 1;      ///< calibrate.source.frame_step: every Nth frame of camera 0, [1, 100000]
-  double sync_tolerance_ms = 5.0;  ///< calibrate.source.sync_tolerance_ms: largest capture-time difference in a view, (0, 10000]
+  double sync_tolerance_ms = 20.0; ///< calibrate.source.sync_tolerance_ms: largest capture-time difference in a view, (0, 10000]
   /// Reads frame_step and sync_tolerance_ms from `node` (the caller reads
   /// `sequence`); errors name file, line, key.
   static SequenceViewsConfig from_config(const ConfigNode& node);
@@ -37,8 +38,12 @@ struct SequenceViewsConfig {
 
 /// configs/calibrate.yaml as a whole.
 struct CalibrateSettings {
+  /// calibrate.source.kind: sequence (a recording) | v4l2 (live cameras, capture/live_board_views.h).
+  enum class Source { kSequence, kV4l2 } source = Source::kSequence;
   std::filesystem::path sequence;  ///< calibrate.source.sequence: the recording (relative paths as written)
-  SequenceViewsConfig views;       ///< calibrate.source
+  SequenceViewsConfig views;       ///< calibrate.source: frame_step, sync_tolerance_ms (sequence)
+  std::filesystem::path capture_config = "configs/capture.yaml";  ///< calibrate.source.capture_config (v4l2): its `capture:` cameras
+  capture::LiveViewsConfig live;   ///< calibrate.source: grab_interval_s, views, timeout_s, sync_tolerance_ms (v4l2)
   CalibrationBoard board;          ///< calibrate.board
   RigCalibrator::Config solver;    ///< calibrate (min_views, max_views, max_view_rms_px, flags, detection)
   /// Loads `file`'s `calibrate:` section and rejects unknown keys; errors name file, line, key.
