@@ -24,6 +24,7 @@
 #include "facestream/replay/calibration_board_renderer.h"
 #include "facestream/replay/sequence_calibration.h"
 #include "facestream/replay/sequence_reader.h"
+#include "facestream/replay/sequence_writer.h"
 #include "test_support.h"
 
 namespace facestream {
@@ -151,6 +152,48 @@ TEST(RigCalibrator, RecoversTheChessboardRigFromARecordedSequence) {
     EXPECT_EQ(back.cameras[c].pixel_format, PixelFormat::kBgr24);
     EXPECT_EQ(back.cameras[c].fps, config.rig.fps);
   }
+}
+
+// A live-like recording: cam1's capture times trail cam0's by 4 ms and cam1
+// lost view 5. Views pair frames by nearest capture time within
+// sync_tolerance_ms, so cam1 is missing from view 5 only, and no frame of
+// cam1 is paired with the wrong view (which would wreck the stereo solve).
+TEST(SequenceCalibration, PairsFramesByCaptureTimeAndSkipsLostOnes) {
+  const BoardRigConfig config = board_config(CalibrationBoard::Type::kChessboard, 12);
+  const std::vector<PinholeCamera> cameras = rig_cameras(config.rig);
+  const std::vector<BoardPose> poses = board_trajectory(cameras, config.scene, config.rig.seed);
+  const CalibrationBoardRenderer renderer(cameras, config.scene, config.rig.noise);
+  SequenceDescription description;
+  for (const PinholeCamera& cam : cameras) description.cameras.push_back({cam, PixelFormat::kBgr24, 2.0, {}, {}});
+  const auto dir = test::temp_dir("calibration_sync") / "sequence";
+  {
+    SequenceWriter writer(dir, description);
+    for (std::size_t v = 0; v < poses.size(); ++v) {
+      const std::int64_t t = 1'000'000'000 + static_cast<std::int64_t>(v) * 500'000'000;
+      writer.write_frame(0, renderer.render(0, poses[v], v), t, v);
+      if (v != 5) writer.write_frame(1, renderer.render(1, poses[v], v), t + 4'000'000, v);
+    }
+    writer.close();
+  }
+  const SequenceReader reader(dir);
+  ASSERT_EQ(reader.frame_count(1), 11u);
+  RigCalibrator::Config solver = solver_config();
+  RigCalibrator calibrator(config.scene.board, solver, ids_of(cameras));
+  SequenceViewsConfig views;
+  views.sync_tolerance_ms = 20;
+  EXPECT_EQ(add_sequence_views(reader, views, calibrator), 12u);
+  const RigCalibration rig = calibrator.calibrate();
+  EXPECT_EQ(rig.cameras[0].views_detected, 12u);
+  EXPECT_EQ(rig.cameras[1].views_detected, 11u);
+  for (const CalibrationViewError& e : rig.cameras[1].views) EXPECT_NE(e.label, "frame 5");
+  EXPECT_EQ(rig.cameras[1].stereo_views, 11u);
+  EXPECT_LT(rig.cameras[1].stereo_rms_px, 0.2);  // a mispaired view would leave pixels of error
+
+  // With a 3 ms tolerance the 4 ms offset pairs nothing: cam1 never sees the board.
+  views.sync_tolerance_ms = 3;
+  RigCalibrator strict(config.scene.board, solver, ids_of(cameras));
+  add_sequence_views(reader, views, strict);
+  EXPECT_FACESTREAM_ERROR(strict.calibrate(), ErrorCode::kDetection, "cam1: the board");
 }
 
 TEST(RigCalibrator, RecoversTheCharucoRig) {
