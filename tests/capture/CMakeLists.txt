@@ -60,3 +60,5 @@ add_test(NAME calibrate_cli.missing_live_device_is_named
          WORKING_DIRECTORY ${PROJECT_SOURCE_DIR})
 set_tests_properties(calibrate_cli.missing_live_device_is_named PROPERTIES
   PASS_REGULAR_EXPRESSION "device: capture.cam0: /dev/video-facestream-missing open failed: ENOENT")
+facestream_benchmark(capture_rig_calibration_benchmark SOURCES rig_calibration_benchmark.cpp
+  LIBS facestream_capture_calibration facestream_replay)
