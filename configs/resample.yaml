@@ -16,6 +16,8 @@ resample:
     target_max_passes: 6         # most threshold passes the search may spend, count
     top_up_tau_step: 0.05        # top-up threshold decrement per pass, unitless
     oversample_rel: 0.0          # aim the search this fraction above the target, then trim, fraction
+    pilot_min_points: 200000     # inputs this large first predict sigma_p from a pilot on a block subset, count (0 = never)
+    pilot_block_stride: 4        # pilot: one spatial block in this many takes part, count (>= 2)
   color_regression:              # eq. 5
     radius: 2.5                  # neighbourhood, kernel units of the position and normal terms
     tolerance_rgb: 1.0e-4        # stop when no channel moves more than this, sRGB units on [0, 1]

@@ -4,6 +4,7 @@
 // the quality metrics of issue 4 in a JSON report (metrics, parameters, time,
 // peak memory).
 #include <sys/resource.h>
+#include <time.h>
 
 #include <chrono>
 #include <optional>
@@ -55,6 +56,14 @@ void prepare_weights(Surfels& cloud, const SimplifyOptions& /*options*/) {
   }
 }
 
+/// CPU time of the whole process (all threads), seconds: with the wall time
+/// it shows how busy both cores were, and it is less affected by other load.
+double process_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
 std::size_t peak_rss_bytes() {
   rusage usage{};
   getrusage(RUSAGE_SELF, &usage);
@@ -91,7 +100,9 @@ nlohmann::json spectral_json(const SpectralSamplerConfig& c) {
           {"target_tolerance_rel", c.target_tolerance_rel},
           {"target_max_passes", c.target_max_passes},
           {"top_up_tau_step", c.top_up_tau_step},
-          {"oversample_rel", c.oversample_rel}};
+          {"oversample_rel", c.oversample_rel},
+          {"pilot_min_points", c.pilot_min_points},
+          {"pilot_block_stride", c.pilot_block_stride}};
 }
 
 void run_simplify(const SimplifyOptions& opt) {
@@ -133,6 +144,7 @@ void run_simplify(const SimplifyOptions& opt) {
   ConsoleProgress bar;
   std::vector<std::uint32_t> indices;
   double simplify_s = 0.0;
+  const double cpu_simplify0 = process_cpu_seconds();
   switch (method) {
     case SimplifyMethod::kSpectral: {
       const SpectralSampling s = SpectralSampler(config.spectral)(cloud, target, bar.callback());
@@ -144,6 +156,17 @@ void run_simplify(const SimplifyOptions& opt) {
       params["threshold_count"] = s.threshold_count;
       params["topped_up"] = s.topped_up;
       params["trimmed"] = s.trimmed;
+      for (const SpectralPhase& p : s.phases)
+        report["phases"].push_back({{"name", p.name},
+                                    {"wall_s", p.seconds},
+                                    {"cpu_s", p.cpu_seconds},
+                                    {"sigma_p_mm", p.sigma_p_mm},
+                                    {"samples", p.samples},
+                                    {"evaluations", p.evaluations},
+                                    {"hard_rejections", p.hard_rejections},
+                                    {"gathered", p.gathered},
+                                    {"solved_rows", p.solved_rows},
+                                    {"resolves", p.resolves}});
       break;
     }
     case SimplifyMethod::kUniform:
@@ -163,13 +186,16 @@ void run_simplify(const SimplifyOptions& opt) {
       break;
     }
   }
+  const double simplify_cpu_s = process_cpu_seconds() - cpu_simplify0;
   Surfels out = cloud.select(indices);
   spdlog::info("{}: {} -> {} points in {:.3f} s", opt.method, cloud.size(), out.size(), simplify_s);
-  double color_s = 0.0;
+  double color_s = 0.0, color_cpu_s = 0.0;
   if (method == SimplifyMethod::kSpectral && cloud.has_colors() && !opt.no_color_regression) {
     const KernelBandwidths kernel{params["sigma_p_mm_found"].get<float>(), config.spectral.sigma_n,
                                   config.spectral.sigma_c_rgb};
+    const double cpu0 = process_cpu_seconds();
     const ColorRegression colors = regress_colors(cloud, indices, kernel, config.color_regression, bar.callback());
+    color_cpu_s = process_cpu_seconds() - cpu0;
     out.colors = to_srgb8(colors.colors);
     color_s = colors.seconds;
     params["color_regression"] = {{"radius", config.color_regression.radius},
@@ -181,6 +207,7 @@ void run_simplify(const SimplifyOptions& opt) {
   }
   report["parameters"] = params;
   report["time_s"] = {{"simplify", simplify_s}, {"color_regression", color_s}};
+  report["cpu_s"] = {{"simplify", simplify_cpu_s}, {"color_regression", color_cpu_s}};
   // Peak RSS of the simplification itself, before the metrics build their
   // kNN trees over the whole input.
   const std::size_t rss = peak_rss_bytes();

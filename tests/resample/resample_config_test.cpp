@@ -24,6 +24,8 @@ TEST(ResampleConfig, ShippedFileMatchesTheDefaults) {
   EXPECT_EQ(c.spectral.target_max_passes, d.target_max_passes);
   EXPECT_EQ(c.spectral.top_up_tau_step, d.top_up_tau_step);
   EXPECT_EQ(c.spectral.oversample_rel, d.oversample_rel);
+  EXPECT_EQ(c.spectral.pilot_min_points, d.pilot_min_points);
+  EXPECT_EQ(c.spectral.pilot_block_stride, d.pilot_block_stride);
   const ColorRegressionConfig r;
   EXPECT_EQ(c.color_regression.radius, r.radius);
   EXPECT_EQ(c.color_regression.tolerance_rgb, r.tolerance_rgb);

@@ -242,6 +242,25 @@ TEST(SpectralSampler, HitsTheTargetCountOnASphere) {
   }
 }
 
+TEST(SpectralSampler, PilotPredictsTheCountOfTheFullPass) {
+  // The pilot (A5) runs threshold passes on one block in pilot_block_stride
+  // and extrapolates the count from the block interiors; the full pass at the
+  // sigma_p it predicts must land within target_tolerance_rel, so the search
+  // needs a single full pass.
+  const Surfels cloud = test::plane_patch(200000, 0.4f, 8);
+  SpectralSamplerConfig config;
+  config.sigma_n = 0.0f;
+  config.pilot_min_points = 1000;
+  const SpectralSampling got = SpectralSampler(config)(cloud, {.count = 4000});
+  EXPECT_EQ(got.indices.size(), 4000u);
+  EXPECT_EQ(got.threshold_passes, 1u);
+  EXPECT_LE(std::abs(static_cast<double>(got.threshold_count) - 4000.0), 0.02 * 4000.0);
+  const auto pilots = std::count_if(got.phases.begin(), got.phases.end(), [](const SpectralPhase& p) { return p.name == "pilot"; });
+  EXPECT_GE(pilots, 1);
+  config.pilot_min_points = 0;  // no pilot: same target, same exact count
+  EXPECT_EQ(SpectralSampler(config)(cloud, {.count = 4000}).indices.size(), 4000u);
+}
+
 TEST(SpectralSampler, HitsTheTargetRatioOnAPlane) {
   const Surfels cloud = test::plane_patch(50000, 0.2f, 2);
   const SpectralSampler sampler(SpectralSamplerConfig{});

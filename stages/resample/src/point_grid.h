@@ -31,6 +31,49 @@ struct CellCoord {
   std::int32_t x, y, z;
 };
 
+/// Open-addressing map from packed cell coordinates (pack_cell) to dense
+/// cell ids: one flat array probed linearly, so the 125 lookups per cell of a
+/// neighbour-list build stay in a few cache lines instead of chasing the
+/// nodes of a std::unordered_map.
+class FlatCellMap {
+ public:
+  static constexpr std::uint32_t kMissing = 0xffffffffu;
+  /// Empties the map and sizes it for `count` cells (load factor <= 1/2).
+  void reset(std::size_t count) {
+    std::size_t cap = 16;
+    while (cap < 2 * count) cap <<= 1;
+    mask_ = cap - 1;
+    keys_.assign(cap, kEmpty);
+    values_.assign(cap, kMissing);
+  }
+  /// Inserts `key` -> `value`; the key must not be present yet.
+  void insert(std::uint64_t key, std::uint32_t value) {
+    std::size_t slot = hash(key) & mask_;
+    while (keys_[slot] != kEmpty) slot = (slot + 1) & mask_;
+    keys_[slot] = key;
+    values_[slot] = value;
+  }
+  /// The value of `key`, or kMissing.
+  std::uint32_t find(std::uint64_t key) const {
+    for (std::size_t slot = hash(key) & mask_;; slot = (slot + 1) & mask_) {
+      if (keys_[slot] == key) return values_[slot];
+      if (keys_[slot] == kEmpty) return kMissing;
+    }
+  }
+
+ private:
+  // pack_cell never produces all ones (its top bit is always clear).
+  static constexpr std::uint64_t kEmpty = ~std::uint64_t{0};
+  static std::size_t hash(std::uint64_t h) {
+    h = (h ^ (h >> 30)) * 0xbf58476d1ce4e5b9ull;  // splitmix64 finaliser
+    h = (h ^ (h >> 27)) * 0x94d049bb133111ebull;
+    return static_cast<std::size_t>(h ^ (h >> 31));
+  }
+  std::size_t mask_ = 0;
+  std::vector<std::uint64_t> keys_;
+  std::vector<std::uint32_t> values_;
+};
+
 class PointGrid {
  public:
   PointGrid() = default;

@@ -14,6 +14,7 @@
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
+#include <tbb/parallel_sort.h>
 
 namespace facestream::resample_detail {
 
@@ -28,6 +29,13 @@ constexpr std::size_t kMaxBatch = 1 << 15;
 // Aim for this fraction of surviving candidates needing a sequential re-solve.
 constexpr double kConflictHigh = 0.10;
 constexpr double kConflictLow = 0.03;
+// Grid cell edge in units of the largest query radius r sigma_p: with 1 every
+// query visits the 3x3x3 block around its cell. Half-radius cells (5x5x5
+// blocks) test fewer samples per query but visit about three times as many
+// cells, and a cell visit (a cache miss on its record and its first slot)
+// costs more than the extra distance tests: measured 1.5x slower on the
+// 1,004k head, and 2.5x slower to build (125 neighbour lookups per cell).
+constexpr float kCellRadii = 1.0f;
 
 // exp(x) for x <= 0 in float, branch-free so GCC vectorises the kernel rows
 // (SSE2 has no vector exp). Cody-Waite range reduction to |g| <= ln2/2, then
@@ -83,10 +91,11 @@ struct LocalSystem {
   std::vector<Real> coords[9];
   std::vector<Real> upper;
   std::vector<Real> inv_diag, z, row;
+  EngineCounters counters;
 };
 
 SpectralEngine::SpectralEngine(const Surfels& cloud, const SpectralSamplerConfig& config, float sigma_p_m,
-                               std::span<const std::uint32_t> order)
+                               std::span<const std::uint32_t> order, float headroom)
     : config_(config), sigma_p_m_(sigma_p_m) {
   const std::size_t n = cloud.size();
   radius2_ = config.neighbourhood_radius * config.neighbourhood_radius;
@@ -95,28 +104,126 @@ SpectralEngine::SpectralEngine(const Surfels& cloud, const SpectralSamplerConfig
   const float inv_n = config.sigma_n > 0.0f && cloud.has_normals() ? 1.0f / config.sigma_n : 0.0f;
   const float inv_c = config.sigma_c_rgb > 0.0f && cloud.has_colors() ? 1.0f / (255.0f * config.sigma_c_rgb) : 0.0f;
 
-  std::vector<std::uint32_t> rank(n);
-  for (std::size_t k = 0; k < n; ++k) rank[order[k]] = static_cast<std::uint32_t>(k);
+  extent_ = glm::length(b.extent());
+  grid_sigma_p_m_ = sigma_p_m * std::max(headroom, 1.0f);
+  // Cells of kCellRadii times the largest query radius (see kCellRadii).
+  cell_size_ = clamp_cell_size(kCellRadii * config_.neighbourhood_radius * grid_sigma_p_m_, extent_);
+  max_rings_ = kCellRadii >= 1.0f ? 1 : 2;
+  ring_alpha_.assign(max_rings_ + 1, 0.0f);
+  for (std::uint32_t k = 1; k <= max_rings_; ++k) {
+    const float reach = static_cast<float>(k) * cell_size_;
+    ring_alpha_[k] = radius2_ / (reach * reach);
+  }
+  const float inv_h = 1.0f / cell_size_;
+  auto cell_coord = [&](const glm::vec3& p) {
+    const glm::vec3 q = (p - centre) * inv_h;
+    return CellCoord{static_cast<std::int32_t>(std::floor(q.x)), static_cast<std::int32_t>(std::floor(q.y)),
+                     static_cast<std::int32_t>(std::floor(q.z))};
+  };
+  // Float subtraction and scaling are monotonic, so the lowest cell of any
+  // point is the cell of the bounding-box corner.
+  const CellCoord lo = cell_coord(b.min);
+  const CellCoord hi = cell_coord(b.max);
+  const auto span_bits = [](std::int32_t range) { return static_cast<std::uint32_t>(std::bit_width(static_cast<std::uint32_t>(range))); };
+  const std::uint32_t bits = std::max({span_bits(hi.x - lo.x), span_bits(hi.y - lo.y), span_bits(hi.z - lo.z), 1u});
+  auto spread = [](std::uint64_t v) {
+    v &= 0x1fffff;
+    v = (v | v << 32) & 0x1f00000000ffffull;
+    v = (v | v << 16) & 0x1f0000ff0000ffull;
+    v = (v | v << 8) & 0x100f00f00f00f00full;
+    v = (v | v << 4) & 0x10c30c30c30c30c3ull;
+    v = (v | v << 2) & 0x1249249249249249ull;
+    return v;
+  };
+  auto morton = [&](const CellCoord& c) {
+    return spread(static_cast<std::uint64_t>(c.x - lo.x)) | spread(static_cast<std::uint64_t>(c.y - lo.y)) << 1 |
+           spread(static_cast<std::uint64_t>(c.z - lo.z)) << 2;
+  };
 
-  // Kernel layout in input order first; sorted into cell order by build_grid().
+  // Local order: points sorted by the Morton (Z-curve) code of their cell,
+  // then by rank, so a cell's points are contiguous and in processing order
+  // (incremental re-sampling walks them so), and sorting candidates by local
+  // id sorts them in space (phase A of the pass reuses the cache lines of
+  // overlapping neighbourhoods). One sort of 64-bit keys (Morton code above
+  // the rank) when the code fits in 32 bits, i.e. up to 2^10 cells per axis;
+  // pairs otherwise. Keys are unique, so the order is deterministic.
+  std::vector<std::uint32_t> by_local(n);  // local id -> rank
+  std::vector<std::uint64_t> code_of;      // local id -> Morton code (pairs path only)
+  if (3 * bits <= 32) {
+    std::vector<std::uint64_t> keys(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t k = r.begin(); k != r.end(); ++k)
+        keys[k] = morton(cell_coord(cloud.positions[order[k]])) << 32 | static_cast<std::uint64_t>(k);
+    });
+    tbb::parallel_sort(keys.begin(), keys.end());
+    code_of.resize(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      by_local[k] = static_cast<std::uint32_t>(keys[k] & 0xffffffffu);
+      code_of[k] = keys[k] >> 32;
+    }
+  } else {
+    std::vector<std::pair<std::uint64_t, std::uint32_t>> keys(n);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t k = r.begin(); k != r.end(); ++k)
+        keys[k] = {morton(cell_coord(cloud.positions[order[k]])), static_cast<std::uint32_t>(k)};
+    });
+    tbb::parallel_sort(keys.begin(), keys.end());
+    code_of.resize(n);
+    for (std::size_t k = 0; k < n; ++k) {
+      by_local[k] = keys[k].second;
+      code_of[k] = keys[k].first;
+    }
+  }
+  // Cells = runs of equal codes, numbered in Morton order.
+  cell_begin_.clear();
+  cell_coord_.clear();
+  for (std::size_t k = 0; k < n; ++k)
+    if (k == 0 || code_of[k] != code_of[k - 1]) {
+      cell_begin_.push_back(static_cast<std::uint32_t>(k));
+      cell_coord_.push_back(cell_coord(cloud.positions[order[by_local[k]]]));
+    }
+  const std::size_t cells = cell_coord_.size();
+  cell_begin_.push_back(static_cast<std::uint32_t>(n));
+  code_of.clear();
+  code_of.shrink_to_fit();
+  cell_map_.reset(cells);
+  for (std::uint32_t c = 0; c < cells; ++c) cell_map_.insert(pack_cell(cell_coord_[c].x, cell_coord_[c].y, cell_coord_[c].z), c);
+
+  // Kernel layout in local order, written once. The input is read in order
+  // and the 48-byte records are scattered (stores do not stall like the
+  // random reads of the other direction).
   points_.resize(n);
   weights_.resize(n);
-  for (std::size_t i = 0; i < n; ++i) {
-    KernelPoint& kp = points_[i];
-    const glm::vec3 p = cloud.positions[i] - centre;
-    kp.p[0] = p.x, kp.p[1] = p.y, kp.p[2] = p.z;
-    const glm::vec3 nn = cloud.has_normals() ? cloud.normals[i] * inv_n : glm::vec3(0.0f);
-    kp.n[0] = nn.x, kp.n[1] = nn.y, kp.n[2] = nn.z;
-    const glm::vec3 c = cloud.has_colors() ? glm::vec3(cloud.colors[i]) * inv_c : glm::vec3(0.0f);
-    kp.c[0] = c.x, kp.c[1] = c.y, kp.c[2] = c.z;
-    weights_[i] = weight_at(cloud, i);
-    kp.rank = rank[i];
-    kp.cell = 0;
-  }
   input_of_.resize(n);
-  std::iota(input_of_.begin(), input_of_.end(), 0u);
-  extent_ = glm::length(b.extent());
-  grid_sigma_p_m_ = sigma_p_m * kScaleHeadroom;
+  local_of_.resize(n);
+  local_order_.resize(n);
+  {
+    std::vector<std::uint32_t> cell_of_local(n);
+    for (std::uint32_t c = 0; c < cells; ++c)
+      std::fill(cell_of_local.begin() + cell_begin_[c], cell_of_local.begin() + cell_begin_[c + 1], c);
+    for (std::uint32_t k = 0; k < n; ++k) {
+      const std::uint32_t rank = by_local[k];
+      local_order_[rank] = k;
+      local_of_[order[rank]] = k;
+    }
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t i = r.begin(); i != r.end(); ++i) {
+        const std::uint32_t k = local_of_[i];
+        KernelPoint& kp = points_[k];
+        const glm::vec3 p = cloud.positions[i] - centre;
+        kp.p[0] = p.x, kp.p[1] = p.y, kp.p[2] = p.z;
+        const glm::vec3 nn = cloud.has_normals() ? cloud.normals[i] * inv_n : glm::vec3(0.0f);
+        kp.n[0] = nn.x, kp.n[1] = nn.y, kp.n[2] = nn.z;
+        const glm::vec3 col = cloud.has_colors() ? glm::vec3(cloud.colors[i]) * inv_c : glm::vec3(0.0f);
+        kp.c[0] = col.x, kp.c[1] = col.y, kp.c[2] = col.z;
+        kp.alpha = 0.0f;
+        kp.rank = by_local[k];
+        kp.cell = cell_of_local[k];
+        weights_[k] = weight_at(cloud, i);
+        input_of_[k] = static_cast<std::uint32_t>(i);
+      }
+    });
+  }
   build_grid();
   rescale(sigma_p_m);
 }
@@ -125,130 +232,40 @@ SpectralEngine::~SpectralEngine() = default;
 
 void SpectralEngine::build_grid() {
   const std::size_t n = points_.size();
-  // Cells of half the largest query radius: a w = 1 query at sigma_p <=
-  // grid_sigma_p visits rings <= 2, a w = 0.5 query rings <= 1.
-  cell_size_ = clamp_cell_size(0.5f * config_.neighbourhood_radius * grid_sigma_p_m_, extent_);
-  max_rings_ = 2;
-  ring_alpha_.assign(max_rings_ + 1, 0.0f);
-  for (std::uint32_t k = 1; k <= max_rings_; ++k) {
-    const float reach = static_cast<float>(k) * cell_size_;
-    ring_alpha_[k] = radius2_ / (reach * reach);
-  }
-  const float inv_h = 1.0f / cell_size_;
-  cell_map_.clear();
-  cell_coord_.clear();
-  std::vector<std::uint32_t> cell_of(n);
-  std::vector<std::uint32_t> counts;
-  // Cells are numbered in input order (points_ is in input order on the first
-  // build and in the previous cell order on rebuilds: both deterministic).
-  for (std::size_t i = 0; i < n; ++i) {
-    const KernelPoint& kp = points_[i];
-    const CellCoord c{static_cast<std::int32_t>(std::floor(kp.p[0] * inv_h)),
-                      static_cast<std::int32_t>(std::floor(kp.p[1] * inv_h)),
-                      static_cast<std::int32_t>(std::floor(kp.p[2] * inv_h))};
-    const auto [it, inserted] =
-        cell_map_.try_emplace(pack_cell(c.x, c.y, c.z), static_cast<std::uint32_t>(cell_coord_.size()));
-    if (inserted) {
-      cell_coord_.push_back(c);
-      counts.push_back(0);
-    }
-    cell_of[i] = it->second;
-    ++counts[it->second];
-  }
   const std::size_t cells = cell_coord_.size();
-  // Renumber cells in Morton (Z-curve) order so that sorting points by local
-  // id sorts them in space: phase A of the pass evaluates a batch in that
-  // order and reuses the cache lines of overlapping neighbourhoods.
-  {
-    CellCoord lo = cell_coord_.empty() ? CellCoord{0, 0, 0} : cell_coord_[0];
-    for (const CellCoord& c : cell_coord_) lo = {std::min(lo.x, c.x), std::min(lo.y, c.y), std::min(lo.z, c.z)};
-    auto spread = [](std::uint64_t v) {
-      v &= 0x1fffff;
-      v = (v | v << 32) & 0x1f00000000ffffull;
-      v = (v | v << 16) & 0x1f0000ff0000ffull;
-      v = (v | v << 8) & 0x100f00f00f00f00full;
-      v = (v | v << 4) & 0x10c30c30c30c30c3ull;
-      v = (v | v << 2) & 0x1249249249249249ull;
-      return v;
-    };
-    std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed(cells);
-    for (std::uint32_t c = 0; c < cells; ++c) {
-      const CellCoord& cc = cell_coord_[c];
-      keyed[c] = {spread(static_cast<std::uint64_t>(cc.x - lo.x)) | spread(static_cast<std::uint64_t>(cc.y - lo.y)) << 1 |
-                      spread(static_cast<std::uint64_t>(cc.z - lo.z)) << 2,
-                  c};
-    }
-    std::sort(keyed.begin(), keyed.end());
-    std::vector<std::uint32_t> new_id(cells);
-    std::vector<CellCoord> coords(cells);
-    std::vector<std::uint32_t> new_counts(cells);
-    for (std::uint32_t k = 0; k < cells; ++k) {
-      new_id[keyed[k].second] = k;
-      coords[k] = cell_coord_[keyed[k].second];
-      new_counts[k] = counts[keyed[k].second];
-    }
-    for (auto& [key, id] : cell_map_) id = new_id[id];
-    for (auto& c : cell_of) c = new_id[c];
-    cell_coord_ = std::move(coords);
-    counts = std::move(new_counts);
-  }
-  cell_begin_.assign(cells + 1, 0);
-  for (std::size_t c = 0; c < cells; ++c) cell_begin_[c + 1] = cell_begin_[c] + counts[c];
-  // Counting sort into cell order, then by rank inside each cell (so a cell's
-  // points are already in processing order for incremental re-sampling).
-  std::vector<std::uint32_t> perm(n);
-  {
-    std::vector<std::uint32_t> fill(cell_begin_.begin(), cell_begin_.end() - 1);
-    for (std::size_t i = 0; i < n; ++i) perm[fill[cell_of[i]]++] = static_cast<std::uint32_t>(i);
-  }
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells), [&](const tbb::blocked_range<std::size_t>& r) {
-    for (std::size_t c = r.begin(); c != r.end(); ++c)
-      std::sort(perm.begin() + cell_begin_[c], perm.begin() + cell_begin_[c + 1],
-                [&](std::uint32_t a, std::uint32_t b) { return points_[a].rank < points_[b].rank; });
-  });
-  std::vector<KernelPoint> points(n);
-  std::vector<float> weights(n);
-  std::vector<std::uint32_t> input_of(n);
-  for (std::size_t k = 0; k < n; ++k) {
-    points[k] = points_[perm[k]];
-    points[k].cell = cell_of[perm[k]];
-    weights[k] = weights_[perm[k]];
-    input_of[k] = input_of_[perm[k]];
-  }
-  points_ = std::move(points);
-  weights_ = std::move(weights);
-  input_of_ = std::move(input_of);
-  local_of_.resize(n);
-  for (std::size_t k = 0; k < n; ++k) local_of_[input_of_[k]] = static_cast<std::uint32_t>(k);
-  local_order_.resize(n);
-  for (std::size_t k = 0; k < n; ++k) local_order_[points_[k].rank] = static_cast<std::uint32_t>(k);
-
   // Neighbour cells of every cell up to max_rings_, sorted by ring.
   const std::uint32_t stride = max_rings_ + 1;
   nbr_begin_.assign(cells + 1, 0);
   nbr_ring_end_.assign(cells * stride, 0);
-  std::vector<std::vector<std::uint32_t>> lists(cells);
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells), [&](const tbb::blocked_range<std::size_t>& r) {
+  // Stencil offsets sorted by ring (Chebyshev distance), so each list comes
+  // out ring by ring without a sort.
+  struct Offset {
+    int dx, dy, dz;
+    std::uint32_t ring;
+  };
+  std::vector<Offset> offsets;
+  {
     const int e = static_cast<int>(max_rings_);
+    for (int dx = -e; dx <= e; ++dx)
+      for (int dy = -e; dy <= e; ++dy)
+        for (int dz = -e; dz <= e; ++dz)
+          offsets.push_back({dx, dy, dz, static_cast<std::uint32_t>(std::max({std::abs(dx), std::abs(dy), std::abs(dz)}))});
+    std::stable_sort(offsets.begin(), offsets.end(), [](const Offset& a, const Offset& b) { return a.ring < b.ring; });
+  }
+  std::vector<std::vector<std::uint32_t>> lists(cells);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 256), [&](const tbb::blocked_range<std::size_t>& r) {
+    std::vector<std::uint32_t> found;
     for (std::size_t c = r.begin(); c != r.end(); ++c) {
       const CellCoord cc = cell_coord_[c];
-      std::vector<std::pair<std::uint32_t, std::uint32_t>> found;  // (ring, cell)
-      for (int dx = -e; dx <= e; ++dx)
-        for (int dy = -e; dy <= e; ++dy)
-          for (int dz = -e; dz <= e; ++dz) {
-            const auto it = cell_map_.find(pack_cell(cc.x + dx, cc.y + dy, cc.z + dz));
-            if (it == cell_map_.end()) continue;
-            const auto ring = static_cast<std::uint32_t>(std::max({std::abs(dx), std::abs(dy), std::abs(dz)}));
-            found.emplace_back(ring, it->second);
-          }
-      std::sort(found.begin(), found.end());
-      lists[c].resize(found.size());
-      for (std::size_t k = 0; k < found.size(); ++k) lists[c][k] = found[k].second;
-      std::uint32_t k = 0;
-      for (std::uint32_t ring = 0; ring <= max_rings_; ++ring) {
-        while (k < found.size() && found[k].first <= ring) ++k;
-        nbr_ring_end_[c * stride + ring] = k;  // relative for now
+      found.clear();
+      std::uint32_t ring = 0;
+      for (const Offset& o : offsets) {
+        while (ring < o.ring) nbr_ring_end_[c * stride + ring++] = static_cast<std::uint32_t>(found.size());
+        const std::uint32_t id = cell_map_.find(pack_cell(cc.x + o.dx, cc.y + o.dy, cc.z + o.dz));
+        if (id != FlatCellMap::kMissing) found.push_back(id);
       }
+      while (ring <= max_rings_) nbr_ring_end_[c * stride + ring++] = static_cast<std::uint32_t>(found.size());
+      lists[c].assign(found.begin(), found.end());  // ring ends relative for now
     }
   });
   for (std::size_t c = 0; c < cells; ++c) nbr_begin_[c + 1] = nbr_begin_[c] + static_cast<std::uint32_t>(lists[c].size());
@@ -363,6 +380,9 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
                               ? static_cast<float>(-std::log(1.0 - static_cast<double>(stop_below)) / 2.0)
                               : -1.0f;
   const float hit = gather(q, visibility, s.neighbours, reject_d2);
+  ++s.counters.evaluations;
+  if (hit >= 0.0f) ++s.counters.hard_rejections;
+  else s.counters.gathered += s.neighbours.size();
   if (hit >= 0.0f) return std::min(stop_below, Real(1) - exp_neg(Real(-2) * static_cast<Real>(hit)));
   const std::size_t m = s.neighbours.size();
   if (m == 0) return Real(1);
@@ -412,6 +432,7 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
     s.upper[j * cap + j] = Real(1) / s.inv_diag[j];
     s.z[j] = zz * s.inv_diag[j];
     d -= s.z[j] * s.z[j];
+    ++s.counters.solved_rows;
     // Delta never grows as samples are added (design note 3c), so once it is
     // at or below the threshold the candidate is rejected whatever follows.
     if (d <= stop_below) return d;
@@ -511,6 +532,7 @@ std::size_t SpectralEngine::threshold_pass_impl(std::span<const std::uint32_t> c
       Real d = value[k - pos];
       if (touched_in_batch(q)) {
         ++conflicts;
+        ++counters_.resolves;
         d = delta<Real>(q, tau, visibility, sequential);
       }
       if (d > tau) insert_sample(q, static_cast<float>(d));
@@ -525,6 +547,8 @@ std::size_t SpectralEngine::threshold_pass_impl(std::span<const std::uint32_t> c
     pos = end;
     report(progress, p0 + (p1 - p0) * static_cast<double>(pos) / static_cast<double>(candidates.size()), phase);
   }
+  for (const LocalSystem<Real>& system : systems) counters_ += system.counters;
+  counters_ += sequential.counters;
   return sample_count_ - before;
 }
 
@@ -576,6 +600,8 @@ std::size_t SpectralEngine::trim_impl(std::size_t count) {
       heap.push(fresh);
     }
   }
+  for (const LocalSystem<Real>& system : systems) counters_ += system.counters;
+  counters_ += sequential.counters;
   return removed;
 }
 
@@ -602,10 +628,10 @@ std::vector<std::uint32_t> SpectralEngine::dilate(std::span<const std::uint32_t>
     for (int dx = -e; dx <= e; ++dx)
       for (int dy = -e; dy <= e; ++dy)
         for (int dz = -e; dz <= e; ++dz) {
-          const auto it = cell_map_.find(pack_cell(cc.x + dx, cc.y + dy, cc.z + dz));
-          if (it == cell_map_.end() || in[it->second]) continue;
-          in[it->second] = 1;
-          out.push_back(it->second);
+          const std::uint32_t id = cell_map_.find(pack_cell(cc.x + dx, cc.y + dy, cc.z + dz));
+          if (id == FlatCellMap::kMissing || in[id]) continue;
+          in[id] = 1;
+          out.push_back(id);
         }
   }
   std::sort(out.begin(), out.end());

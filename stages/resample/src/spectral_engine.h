@@ -69,16 +69,35 @@ struct Neighbour {
 template <typename Real>
 struct LocalSystem;
 
+/// Work counters of the threshold passes and trims (diagnostics: where the
+/// time goes; they never change a result).
+struct EngineCounters {
+  std::size_t evaluations = 0;      ///< Delta evaluations (gathers started)
+  std::size_t hard_rejections = 0;  ///< settled by the hard-disk test (A3b) during the gather
+  std::size_t gathered = 0;         ///< neighbours collected by completed gathers
+  std::size_t solved_rows = 0;      ///< Cholesky rows computed
+  std::size_t resolves = 0;         ///< phase-B re-solves (conflicts)
+  EngineCounters& operator+=(const EngineCounters& o) {
+    evaluations += o.evaluations, hard_rejections += o.hard_rejections, gathered += o.gathered;
+    solved_rows += o.solved_rows, resolves += o.resolves;
+    return *this;
+  }
+};
+
 class SpectralEngine {
  public:
   /// Builds the kernel layout and grid of `cloud` (already validated) at
   /// sigma_p (metres); `order` is the processing order (input indices).
-  /// The grid stays valid for sigma_p up to kScaleHeadroom times this one.
+  /// The grid stays valid for sigma_p up to `headroom` (>= 1) times this one;
+  /// a larger headroom means coarser cells, so more samples tested per query.
   SpectralEngine(const Surfels& cloud, const SpectralSamplerConfig& config, float sigma_p_m,
-                 std::span<const std::uint32_t> order);
+                 std::span<const std::uint32_t> order, float headroom = kScaleHeadroom);
   ~SpectralEngine();
 
+  /// Headroom while sigma_p is still unknown (the area estimate can be off by
+  /// tens of percent); once the pilot has predicted it, kPredictedHeadroom.
   static constexpr float kScaleHeadroom = 1.6f;
+  static constexpr float kPredictedHeadroom = 1.15f;
 
   /// Changes sigma_p (metres) and drops every sample. Returns false if the
   /// grid is too fine for it (the caller must rebuild).
@@ -99,6 +118,10 @@ class SpectralEngine {
   /// Delta of local point `q` against the current samples (double arithmetic
   /// regardless of the config; for tests and diagnostics).
   double delta_of(std::uint32_t q, Visibility visibility) const;
+
+  /// Work done since construction (or the last reset_counters()).
+  const EngineCounters& counters() const { return counters_; }
+  void reset_counters() { counters_ = {}; }
 
   std::size_t size() const { return points_.size(); }
   std::size_t sample_count() const { return sample_count_; }
@@ -167,7 +190,7 @@ class SpectralEngine {
   std::vector<std::uint32_t> nbr_begin_;     ///< per cell: offset into nbr_cells_
   std::vector<std::uint32_t> nbr_cells_;     ///< neighbour cells, by ring
   std::vector<std::uint32_t> nbr_ring_end_;  ///< per cell and ring 0..max_rings_: end offset
-  std::unordered_map<std::uint64_t, std::uint32_t> cell_map_;
+  FlatCellMap cell_map_;
 
   // Samples: the samples of cell c are slots_[cells_[c].begin + k], k < cells_[c].count.
   std::vector<CellInfo> cells_;
@@ -176,6 +199,7 @@ class SpectralEngine {
   std::vector<std::uint8_t> is_sample_;
   std::vector<float> delta_;  ///< Delta at acceptance (or last evaluation)
   std::size_t sample_count_ = 0;
+  EngineCounters counters_;
 };
 
 }  // namespace facestream::resample_detail

@@ -70,6 +70,14 @@
 //     all current samples exceeds tau - k * top_up_tau_step) or a trim (lazy
 //     greedy removal of the smallest leave-one-out Delta = 1 / [K^-1]_ii,
 //     design note 3d). Both touch only that few percent of the samples.
+//     Pilot: on large inputs (pilot_min_points) the first search steps are
+//     threshold passes over one spatial block in pilot_block_stride (blocks
+//     6 neighbourhood radii wide); the samples at least one radius inside
+//     their block see their whole neighbourhood, so interior samples / interior
+//     points times the input size predicts the full pass's count (within ~1 %
+//     on the 1,004k head, measured) for a fraction of a pass. The full pass at
+//     the predicted sigma_p then usually lands inside the tolerance at once.
+//     The pilot only chooses sigma_p: the selection criterion is unchanged.
 //
 // Parallelism and determinism
 // ---------------------------
@@ -99,6 +107,8 @@
 #include "facestream/resample/spectral_sampler.h"
 
 #include <algorithm>
+#include <time.h>
+
 #include <chrono>
 #include <cmath>
 #include <limits>
@@ -212,6 +222,115 @@ double effective_area_m2(const Surfels& cloud) {
 
 std::vector<std::uint32_t> all_candidates(const SpectralEngine& engine) { return engine.local_order(); }
 
+// Pilot of the sigma_p search (A5). One block in pilot_block_stride of a grid
+// of cubic blocks kPilotBlockRadii neighbourhood radii wide takes part;
+// samples at least one neighbourhood radius inside their block have their
+// whole neighbourhood in the pilot, so their density is that of the full pass
+// (up to the weak cascade from the block border), and count / points there
+// times the input size predicts the full count for a fraction of a pass.
+// Blocks of 6 radii leave (4/6)^2 = 44 % of a block's surface inside the margin.
+constexpr double kPilotBlockRadii = 6.0;
+// Pilot passes before the first full pass: the second corrects the slope
+// assumption of the first (count ~ sigma^-2), and is skipped when the first
+// already predicts a count within half the tolerance.
+constexpr std::uint32_t kPilotRounds = 2;
+
+struct PilotSubset {
+  Surfels cloud;                       ///< the points of the chosen blocks
+  std::vector<std::uint32_t> order;    ///< processing order restricted to them (pilot indices)
+  std::vector<std::uint8_t> interior;  ///< per pilot point: inside its block by the margin
+  double block_m = 0.0;
+  glm::dvec3 origin{0.0};  ///< block grid corner
+};
+
+/// The pilot's points for blocks of edge `block_m` (metres); deterministic
+/// (block choice by a hash of the block coordinates, order = the global one).
+PilotSubset pilot_subset(const Surfels& cloud, std::span<const std::uint32_t> order, double block_m,
+                         std::uint32_t stride) {
+  PilotSubset pilot;
+  pilot.block_m = block_m;
+  // Half a block below the bounding box, so that a surface lying along the
+  // box (a plane, the extremes of a scan) runs through block middles, not
+  // along block faces where no point would count as interior.
+  pilot.origin = glm::dvec3(bounds_of(cloud.positions).min) - 0.5 * block_m;
+  const double inv = 1.0 / block_m;
+  std::vector<std::uint32_t> chosen;
+  std::vector<std::int32_t> pilot_index(cloud.size(), -1);
+  for (std::uint32_t i = 0; i < cloud.size(); ++i) {
+    const glm::dvec3 b = glm::floor((glm::dvec3(cloud.positions[i]) - pilot.origin) * inv);
+    std::uint64_t h = resample_detail::pack_cell(static_cast<std::int64_t>(b.x), static_cast<std::int64_t>(b.y),
+                                                 static_cast<std::int64_t>(b.z));
+    // splitmix64 finaliser: neighbouring blocks get unrelated hashes.
+    h = (h ^ (h >> 30)) * 0xbf58476d1ce4e5b9ull;
+    h = (h ^ (h >> 27)) * 0x94d049bb133111ebull;
+    h ^= h >> 31;
+    if (h % stride != 0) continue;
+    pilot_index[i] = static_cast<std::int32_t>(chosen.size());
+    chosen.push_back(i);
+  }
+  pilot.cloud = cloud.select(chosen);
+  pilot.order.reserve(chosen.size());
+  for (const std::uint32_t i : order)
+    if (pilot_index[i] >= 0) pilot.order.push_back(static_cast<std::uint32_t>(pilot_index[i]));
+  return pilot;
+}
+
+/// Marks the pilot points at least `margin_m` inside their block.
+void mark_interior(PilotSubset& pilot, double margin_m) {
+  pilot.interior.assign(pilot.cloud.size(), 0);
+  const double inv = 1.0 / pilot.block_m;
+  const double lo = margin_m * inv, hi = 1.0 - margin_m * inv;
+  for (std::size_t i = 0; i < pilot.cloud.size(); ++i) {
+    const glm::dvec3 u = (glm::dvec3(pilot.cloud.positions[i]) - pilot.origin) * inv;
+    const glm::dvec3 f = u - glm::floor(u);
+    pilot.interior[i] = f.x >= lo && f.x <= hi && f.y >= lo && f.y <= hi && f.z >= lo && f.z <= hi;
+  }
+}
+
+double process_cpu_seconds() {
+  timespec ts{};
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return static_cast<double>(ts.tv_sec) + 1e-9 * static_cast<double>(ts.tv_nsec);
+}
+
+/// Records SpectralPhase entries: wall and process CPU time since the last
+/// mark, and the engine's work counters over the same span.
+class PhaseRecorder {
+ public:
+  explicit PhaseRecorder(std::vector<SpectralPhase>& out) : out_(out) { mark(nullptr); }
+  /// Starts the next phase now (engine counters are taken from `engine`, may be null).
+  void mark(const SpectralEngine* engine) {
+    wall_ = std::chrono::steady_clock::now();
+    cpu_ = process_cpu_seconds();
+    base_ = engine ? engine->counters() : resample_detail::EngineCounters{};
+  }
+  /// Ends the current phase as `name` and starts the next one.
+  void record(std::string name, const SpectralEngine* engine, float sigma_p_mm = 0.0f) {
+    SpectralPhase p;
+    p.name = std::move(name);
+    p.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - wall_).count();
+    p.cpu_seconds = process_cpu_seconds() - cpu_;
+    p.sigma_p_mm = sigma_p_mm;
+    if (engine) {
+      const resample_detail::EngineCounters& c = engine->counters();
+      p.samples = engine->sample_count();
+      p.evaluations = c.evaluations - base_.evaluations;
+      p.hard_rejections = c.hard_rejections - base_.hard_rejections;
+      p.gathered = c.gathered - base_.gathered;
+      p.solved_rows = c.solved_rows - base_.solved_rows;
+      p.resolves = c.resolves - base_.resolves;
+    }
+    out_.push_back(std::move(p));
+    mark(engine);
+  }
+
+ private:
+  std::vector<SpectralPhase>& out_;
+  std::chrono::steady_clock::time_point wall_;
+  double cpu_ = 0.0;
+  resample_detail::EngineCounters base_;
+};
+
 void check_config(const SpectralSamplerConfig& c) {
   if (!(c.sigma_p_mm > 0.0f)) precondition_failed("SpectralSamplerConfig.sigma_p_mm must be > 0, got {}", c.sigma_p_mm);
   if (!(c.tau > 0.0f && c.tau < 1.0f)) precondition_failed("SpectralSamplerConfig.tau must be in (0, 1), got {}", c.tau);
@@ -220,6 +339,8 @@ void check_config(const SpectralSamplerConfig& c) {
   if (!(c.target_tolerance_rel > 0.0f && c.target_tolerance_rel < 0.5f))
     precondition_failed("SpectralSamplerConfig.target_tolerance_rel must be in (0, 0.5), got {}", c.target_tolerance_rel);
   if (c.target_max_passes < 1) precondition_failed("SpectralSamplerConfig.target_max_passes must be >= 1");
+  if (c.pilot_block_stride < 2)
+    precondition_failed("SpectralSamplerConfig.pilot_block_stride must be >= 2, got {}", c.pilot_block_stride);
   if (!(c.top_up_tau_step > 0.0f && c.top_up_tau_step < 1.0f))
     precondition_failed("SpectralSamplerConfig.top_up_tau_step must be in (0, 1), got {}", c.top_up_tau_step);
 }
@@ -241,6 +362,10 @@ SpectralSamplerConfig SpectralSamplerConfig::from_config(const ConfigNode& node)
   node.read("target_max_passes", c.target_max_passes);
   node.read("top_up_tau_step", c.top_up_tau_step);
   node.read("oversample_rel", c.oversample_rel);
+  node.read("pilot_min_points", c.pilot_min_points);
+  node.read("pilot_block_stride", c.pilot_block_stride);
+  if (c.pilot_block_stride < 2)
+    node.fail("pilot_block_stride", fmt::format("must be >= 2, got {}", c.pilot_block_stride));
   if (!(c.oversample_rel >= 0.0f && c.oversample_rel <= 4.0f))
     node.fail("oversample_rel", fmt::format("must be in [0, 4], got {}", c.oversample_rel));
   if (!(c.sigma_p_mm > 0.0f)) node.fail("sigma_p_mm", fmt::format("must be > 0, got {}", c.sigma_p_mm));
@@ -298,6 +423,8 @@ SpectralSampling SpectralSampler::at_scale(const Surfels& cloud_in, float sigma_
 SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const SampleTarget& target,
                                              const ProgressFn& progress) const {
   const auto t0 = std::chrono::steady_clock::now();
+  SpectralSampling out;
+  PhaseRecorder phases(out.phases);
   validate_cloud(cloud_in, "spectral sampler");
   if (target.count == 0 && target.ratio != 0.0 && !(target.ratio > 0.0 && target.ratio <= 1.0))
     fail(ErrorCode::kInput, "spectral sampler: target ratio must be in (0, 1], got {}", target.ratio);
@@ -309,17 +436,58 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
   Surfels storage;
   const Surfels& cloud = with_unit_normals(cloud_in, storage);
   const std::vector<std::uint32_t> order = processing_order(cloud.size());
+  phases.record("validate", nullptr);
 
-  SpectralSampling out;
   const std::size_t wanted = std::min(cloud.size(), static_cast<std::size_t>(std::llround(
                                                         static_cast<double>(final_count) * (1.0 + config_.oversample_rel))));
   // Initial sigma_p from the flat-region density (design note 2.3, 4.5).
   double sigma = std::sqrt(density_per_sigma2(config_.tau) * effective_area_m2(cloud) / static_cast<double>(wanted));
-  auto engine = std::make_unique<SpectralEngine>(cloud, config_, static_cast<float>(sigma), order);
+  phases.record("area", nullptr);
   const double tolerance = config_.target_tolerance_rel * static_cast<double>(wanted);
-  double lo_sigma = 0.0, hi_sigma = 0.0;  // lo: too many samples; hi: too few (0 = unknown)
   double prev_log_sigma = 0.0, prev_log_count = 0.0;
   bool have_prev = false;
+  // Secant on log count vs log sigma (slope ~ -2 for a surface), clamped to
+  // a plausible slope.
+  auto secant = [&](double log_sigma, double log_count) {
+    double slope = -2.0;
+    if (have_prev && std::abs(log_sigma - prev_log_sigma) > 1e-9)
+      slope = std::clamp((log_count - prev_log_count) / (log_sigma - prev_log_sigma), -4.0, -0.5);
+    prev_log_sigma = log_sigma;
+    prev_log_count = log_count;
+    have_prev = true;
+    return std::exp(log_sigma + (std::log(static_cast<double>(wanted)) - log_count) / slope);
+  };
+  float headroom = SpectralEngine::kScaleHeadroom;
+  if (config_.pilot_min_points > 0 && cloud.size() >= config_.pilot_min_points) {
+    PilotSubset pilot = pilot_subset(cloud, order, kPilotBlockRadii * config_.neighbourhood_radius * sigma,
+                                     config_.pilot_block_stride);
+    auto pilot_engine = std::make_unique<SpectralEngine>(pilot.cloud, config_, static_cast<float>(sigma), pilot.order);
+    for (std::uint32_t round = 0; round < kPilotRounds; ++round) {
+      if (!pilot_engine->rescale(static_cast<float>(sigma)))
+        pilot_engine = std::make_unique<SpectralEngine>(pilot.cloud, config_, static_cast<float>(sigma), pilot.order);
+      pilot_engine->threshold_pass(all_candidates(*pilot_engine), config_.tau, Visibility::kEarlierRank, kNoLimit, {},
+                                   "", 0.0, 0.0);
+      mark_interior(pilot, config_.neighbourhood_radius * sigma);
+      std::size_t points = 0, samples = 0;
+      for (std::uint32_t local = 0; local < pilot_engine->size(); ++local) {
+        if (!pilot.interior[pilot_engine->input_of(local)]) continue;
+        ++points;
+        samples += pilot_engine->is_sample(local);
+      }
+      if (points == 0 || samples == 0) break;  // blocks too coarse for this cloud: search with full passes
+      const double predicted = static_cast<double>(samples) * static_cast<double>(cloud.size()) / static_cast<double>(points);
+      phases.record("pilot", pilot_engine.get(), static_cast<float>(sigma * 1e3));
+      out.phases.back().samples = static_cast<std::size_t>(predicted);
+      const bool close = std::abs(predicted - static_cast<double>(wanted)) <= 0.5 * tolerance;
+      sigma = secant(std::log(sigma), std::log(predicted));
+      headroom = SpectralEngine::kPredictedHeadroom;
+      if (close) break;
+    }
+  }
+  auto engine = std::make_unique<SpectralEngine>(cloud, config_, static_cast<float>(sigma), order, headroom);
+  phases.record("grid", nullptr);
+  phases.mark(engine.get());
+  double lo_sigma = 0.0, hi_sigma = 0.0;  // lo: too many samples; hi: too few (0 = unknown)
   const double passes = config_.target_max_passes + 1.0;
   for (std::uint32_t pass = 0; pass < config_.target_max_passes; ++pass) {
     if (!engine->rescale(static_cast<float>(sigma)))
@@ -327,21 +495,14 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
     engine->threshold_pass(all_candidates(*engine), config_.tau, Visibility::kEarlierRank, kNoLimit, progress,
                            "spectral sampling", pass / passes, (pass + 1) / passes);
     ++out.threshold_passes;
+    phases.record("pass", engine.get(), static_cast<float>(sigma * 1e3));
     const std::size_t count = engine->sample_count();
     if (std::abs(static_cast<double>(count) - static_cast<double>(wanted)) <= tolerance) break;
     if (count > wanted) lo_sigma = std::max(lo_sigma, sigma);
     else hi_sigma = hi_sigma == 0.0 ? sigma : std::min(hi_sigma, sigma);
-    // Secant on log count vs log sigma (slope ~ -2 for a surface), clamped to
-    // a plausible slope, and kept strictly inside the bracket.
-    const double log_sigma = std::log(sigma), log_count = std::log(std::max<double>(count, 1.0));
-    double slope = -2.0;
-    if (have_prev && std::abs(log_sigma - prev_log_sigma) > 1e-9)
-      slope = std::clamp((log_count - prev_log_count) / (log_sigma - prev_log_sigma), -4.0, -0.5);
-    double next = std::exp(log_sigma + (std::log(static_cast<double>(wanted)) - log_count) / slope);
+    // Secant step, kept strictly inside the bracket.
+    double next = secant(std::log(sigma), std::log(std::max<double>(count, 1.0)));
     if (lo_sigma > 0.0 && hi_sigma > 0.0 && !(next > lo_sigma && next < hi_sigma)) next = std::sqrt(lo_sigma * hi_sigma);
-    prev_log_sigma = log_sigma;
-    prev_log_count = log_count;
-    have_prev = true;
     if (pass + 1 < config_.target_max_passes) sigma = next;
   }
   out.sigma_p_mm = static_cast<float>(engine->sigma_p_m() * 1e3);
@@ -365,13 +526,16 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
       engine->threshold_pass(rest, tau, Visibility::kAll, final_count, {}, "", 0.0, 0.0);
     }
     out.topped_up = engine->sample_count() - out.threshold_count;
+    phases.record("top-up", engine.get());
     report(progress, 1.0, "spectral top-up");
   } else if (engine->sample_count() > final_count) {
     report(progress, (passes - 1.0) / passes, "spectral trim");
     out.trimmed = engine->trim_to(final_count);
+    phases.record("trim", engine.get());
     report(progress, 1.0, "spectral trim");
   }
   out.indices = engine->sample_indices();
+  phases.record("output", nullptr);
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }
@@ -399,9 +563,10 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
   impl_->halo_cells = halo_cells;
   const SpectralSampler sampler(config);
   const std::vector<std::uint32_t> order = sampler.processing_order(cloud.size());
-  // The grid headroom is not needed at a fixed scale, but the engine keeps it
-  // so that this state is bit-identical to SpectralSampler::at_scale's.
-  impl_->engine = std::make_unique<SpectralEngine>(cloud, config, sigma_p_mm * 1e-3f, order);
+  // No grid headroom at a fixed scale: cells of exactly one neighbourhood
+  // radius, so halo_cells counts radii. The selection never depends on the
+  // grid, so this state is still bit-identical to SpectralSampler::at_scale's.
+  impl_->engine = std::make_unique<SpectralEngine>(cloud, config, sigma_p_mm * 1e-3f, order, 1.0f);
   impl_->engine->threshold_pass(impl_->engine->local_order(), config.tau, Visibility::kEarlierRank, kNoLimit, {}, "",
                                 0.0, 0.0);
   impl_->last_region.assign(cloud.size(), 0);

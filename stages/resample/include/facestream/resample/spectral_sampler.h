@@ -28,6 +28,7 @@
 #include <cstdint>
 #include <memory>
 #include <span>
+#include <string>
 #include <vector>
 
 #include "facestream/core/config.h"
@@ -79,6 +80,14 @@ struct SpectralSamplerConfig {
   /// redundant ones, which are the ones crowding a neighbour) down to the
   /// count. 0 = plain threshold pass plus top-up/trim of the remainder.
   float oversample_rel = 0.0f;
+  /// Target search: inputs of at least this many points first run the pilot
+  /// (threshold passes over one spatial block in pilot_block_stride, which
+  /// predict the count of a full pass), so that the full pass usually lands
+  /// within target_tolerance_rel at once. 0 = never (every search pass is a
+  /// full pass); below ~200k points a full pass is cheap anyway.
+  std::size_t pilot_min_points = 200000;
+  /// Pilot: one block in this many takes part (>= 2); more = cheaper, noisier.
+  std::uint32_t pilot_block_stride = 4;
 
   /// Reads the keys of a `resample.spectral` mapping; errors name file:line: key.
   static SpectralSamplerConfig from_config(const ConfigNode& node);
@@ -92,6 +101,21 @@ struct SampleTarget {
   std::size_t resolve(std::size_t input_size) const;
 };
 
+/// Time and work of one phase of a SpectralSampler call (diagnostics: they
+/// say where the time goes and never influence the selection).
+struct SpectralPhase {
+  std::string name;                 ///< "setup", "pilot", "pass", "top-up" or "trim"
+  double seconds = 0.0;             ///< wall time
+  double cpu_seconds = 0.0;         ///< CPU time of the whole process (all threads) during the phase
+  float sigma_p_mm = 0.0f;          ///< bandwidth of a pass (0 for other phases)
+  std::size_t samples = 0;          ///< samples at the end of the phase
+  std::size_t evaluations = 0;      ///< Delta evaluations (one per candidate, plus re-solves)
+  std::size_t hard_rejections = 0;  ///< evaluations settled by the hard-disk test before any solve
+  std::size_t gathered = 0;         ///< neighbours collected by the other evaluations
+  std::size_t solved_rows = 0;      ///< rows of the local Cholesky factors computed
+  std::size_t resolves = 0;         ///< candidates re-solved sequentially after a batch conflict
+};
+
 /// Result of a spectral simplification.
 struct SpectralSampling {
   std::vector<std::uint32_t> indices;  ///< selected input indices, ascending
@@ -101,6 +125,7 @@ struct SpectralSampling {
   std::size_t topped_up = 0;           ///< added by the exact-count top-up
   std::size_t trimmed = 0;             ///< removed by the exact-count trim
   double seconds = 0.0;                ///< wall time of the whole call
+  std::vector<SpectralPhase> phases;   ///< where the time went, in order
 };
 
 /// Spectral simplification of a whole cloud. Stateless apart from its config;
