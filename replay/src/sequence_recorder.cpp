@@ -18,6 +18,7 @@ struct SequenceRecorder::Impl {
     std::deque<RecorderFrame> frames;
     std::int64_t last_submitted_ns = std::numeric_limits<std::int64_t>::min();
     bool gap_pending = false;  // a frame of this camera was dropped: flag the next one queued
+    bool rejected = false;     // the writer refused a frame: flag the next one written
     RecorderCameraStats stats;
   };
 
@@ -85,18 +86,31 @@ void SequenceRecorder::Impl::run() {
       ++queues[pick].stats.dropped_after_write_error;
       continue;
     }
+    if (queues[pick].rejected) frame.flags |= kFrameSequenceGap;
+    queues[pick].rejected = false;
     lock.unlock();
     std::string failure;
+    bool refused = false;
     try {
       if (frame.jpeg.empty())
         writer.write_frame(frame.camera, frame.image, frame.capture_time_ns, frame.device_sequence, frame.flags);
       else
         writer.write_compressed_frame(frame.camera, frame.jpeg, frame.capture_time_ns, frame.device_sequence, frame.flags);
+    } catch (const std::invalid_argument&) {
+      // Checked by the writer before it writes anything (the JPEG header
+      // states another size, or there is none): this frame is unusable, the
+      // files are intact.
+      refused = true;
     } catch (const std::exception& e) {
       failure = e.what();
     }
     lock.lock();
     RecorderCameraStats& s = queues[pick].stats;
+    if (refused) {
+      ++s.dropped_rejected;
+      queues[pick].rejected = true;
+      continue;
+    }
     if (!failure.empty()) {
       if (error.empty()) error = failure;
       ++s.dropped_after_write_error;

@@ -87,11 +87,11 @@ void log_summary(const RecordingSummary& s) {
     const CaptureDrops& d = c.capture.drops;
     const CaptureFaults& f = c.capture.faults;
     spdlog::info("record:   {}: {} frames written of {} delivered; camera drops: {} error-flag, {} sequence-gap, "
-                 "{} short; recorder drops: {} queue-full, {} time-not-increasing, {} format-changed, {} write-error "
+                 "{} short; recorder drops: {} queue-full, {} time-not-increasing, {} format-changed, {} corrupt, {} write-error "
                  "(queue high water {} frames)",
                  c.id, c.recorder.frames_written, c.frames_delivered, d.error_flag, d.sequence_gap, d.short_buffer,
                  c.recorder.dropped_queue_full, c.recorder.dropped_not_increasing, c.dropped_format_changed,
-                 c.recorder.dropped_after_write_error, c.recorder.queue_high_water);
+                 c.recorder.dropped_rejected, c.recorder.dropped_after_write_error, c.recorder.queue_high_water);
     spdlog::info("record:   {}: {} frames flagged gap, {} flagged device error; faults {} (ENODEV {}, EIO {}, poll {}, "
                  "ioctl {}, stall {}); {} reconnects, {} failed reopens, {} state changes; outages {} (longest {:.0f} ms, "
                  "total {:.0f} ms); ended {}",

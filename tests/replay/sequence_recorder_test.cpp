@@ -173,6 +173,35 @@ TEST(SequenceRecorder, FullQueueDropsAreCountedAndFlagged) {
   }
 }
 
+// A camera's corrupt JPEG (no frame header, or another size) cannot be
+// stored: it is dropped and counted, the recording goes on, and the next
+// frame written carries the gap flag.
+TEST(SequenceRecorder, CorruptJpegIsDroppedAndTheRecordingGoesOn) {
+  const auto dir = test::temp_dir("sequence_recorder_corrupt_jpeg");
+  const SequenceDescription d = bgr_and_mjpeg();
+  RecorderCameraStats s;
+  {
+    SequenceRecorder recorder(dir / "seq", d, SequenceWriter::Config{}, SequenceRecorder::Config{});
+    EXPECT_TRUE(recorder.submit(frame_for(d, 1, 0)));
+    RecorderFrame garbage = frame_for(d, 1, 1);
+    garbage.jpeg.assign(100, 0x55);  // not a JPEG
+    EXPECT_TRUE(recorder.submit(std::move(garbage))) << "queued; the writer refuses it";
+    RecorderFrame wrong_size = frame_for(d, 1, 2);
+    wrong_size.jpeg = jpeg_of(cv::Mat(32, 48, CV_8UC3, cv::Scalar(10, 20, 30)));
+    EXPECT_TRUE(recorder.submit(std::move(wrong_size)));
+    EXPECT_TRUE(recorder.submit(frame_for(d, 1, 3)));
+    recorder.close();  // no error: nothing failed to be written
+    s = recorder.stats(1);
+  }
+  EXPECT_EQ(s.frames_written, 2u);
+  EXPECT_EQ(s.dropped_rejected, 2u);
+  SequenceReader reader(dir / "seq");
+  ASSERT_EQ(reader.frame_count(1), 2u);
+  EXPECT_EQ(reader.timestamps(1)[0].flags, 0u);
+  EXPECT_EQ(reader.timestamps(1)[1].flags, kFrameSequenceGap);
+  EXPECT_EQ(reader.timestamps(1)[1].device_sequence, 3u);
+}
+
 TEST(SequenceRecorder, RejectsAPayloadThatDoesNotMatchTheCamera) {
   const auto dir = test::temp_dir("sequence_recorder_payload");
   const SequenceDescription d = bgr_and_mjpeg();

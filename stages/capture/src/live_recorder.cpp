@@ -10,7 +10,6 @@
 
 #include <fmt/format.h>
 
-#include "facestream/capture/device_report.h"
 #include "facestream/capture/frame_decoder.h"
 #include "facestream/core/data_root.h"
 #include "facestream/core/error.h"
@@ -115,6 +114,7 @@ struct LiveRecorder::Impl {
   std::vector<CameraRecording> recordings;   // one per config entry
   std::optional<SequenceDescription> calibration;
   bool opened = false;
+  bool recorded = false;
 
   void camera_loop(std::size_t index, SequenceRecorder& recorder, const Options& options, std::int64_t deadline_ns);
 };
@@ -238,6 +238,8 @@ void LiveRecorder::Impl::camera_loop(std::size_t index, SequenceRecorder& record
 RecordingSummary LiveRecorder::record(const std::filesystem::path& directory, const Options& options) {
   Impl& m = *impl_;
   if (!m.opened) precondition_failed("LiveRecorder::record: open() first");
+  if (m.recorded) precondition_failed("LiveRecorder::record: a LiveRecorder records once (its cameras are stopped)");
+  m.recorded = true;
   std::vector<V4l2Camera::Config> configs;
   std::vector<GrantedFormat> granted;
   for (std::size_t i = 0; i < m.cameras.size(); ++i) {

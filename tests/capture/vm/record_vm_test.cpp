@@ -30,6 +30,7 @@
 #include <atomic>
 #include <chrono>
 #include <fstream>
+#include <functional>
 #include <cstdio>
 #include <cstdlib>
 #include <mutex>
@@ -282,15 +283,20 @@ std::int64_t monotonic_ns() {
   return std::int64_t{ts.tv_sec} * 1'000'000'000 + ts.tv_nsec;
 }
 
-// Starts `facestream record CONFIG --out DIR` and returns its pid once the
-// recording has begun (sequence.yaml is written just before the first
-// frame), or -1 if it never did within `timeout`.
-pid_t start_cli_recording(const std::filesystem::path& binary, const std::filesystem::path& config,
-                          const std::filesystem::path& dir, std::chrono::seconds timeout) {
+// Forks a child that runs `body` (which records into `dir`) and returns the
+// child's pid once the recording has begun (sequence.yaml is written just
+// before the first frame), or -1 if it never did within `timeout`.
+pid_t start_recording(const std::function<void()>& body, const std::filesystem::path& dir,
+                      std::chrono::seconds timeout) {
   const pid_t pid = fork();
   if (pid == 0) {
-    execl(binary.c_str(), "facestream", "record", config.c_str(), "--out", dir.c_str(), static_cast<char*>(nullptr));
-    _exit(127);
+    try {
+      body();
+    } catch (const std::exception& e) {
+      std::fprintf(stderr, "[vm] recording child: %s\n", e.what());
+      _exit(1);
+    }
+    _exit(0);
   }
   const auto deadline = std::chrono::steady_clock::now() + timeout;
   while (!std::filesystem::exists(dir / "sequence.yaml")) {
@@ -306,16 +312,9 @@ pid_t start_cli_recording(const std::filesystem::path& binary, const std::filesy
   return pid;
 }
 
-// The command itself, on the real driver: (1) SIGINT ends a recording
-// cleanly (exit 0, every file closed with its end marker); (2) kill -9 ends
-// it abruptly, and the reader still opens it with everything captured up to
-// at most one second before the kill. What a kill loses is what waits in
-// memory: up to flush_interval_ms (500) of written frames plus the frames
-// queued for the encoder (queue_frames). Emulated (TCG) FFV1 encoding takes
-// tens of ms per frame, so the cameras run at 5 fps and the queue holds 3
-// frames here: an encoder that falls behind drops (counted) rather than
-// holding seconds of frames in memory.
-TEST(RecordVmCli, SigintStopsCleanlyAndKill9LosesAtMostTheLastSecond) {
+// The command itself on the real driver: SIGINT ends a recording cleanly
+// (exit 0, every file closed with its end marker).
+TEST(RecordVmCli, SigintStopsCleanly) {
   const char* files = std::getenv("FACESTREAM_VM_FILES");
   const std::filesystem::path binary = files ? std::filesystem::path(files) / "facestream" : "";
   if (binary.empty() || !std::filesystem::exists(binary))
@@ -324,11 +323,14 @@ TEST(RecordVmCli, SigintStopsCleanlyAndKill9LosesAtMostTheLastSecond) {
   const std::filesystem::path config = "/tmp/record-cli.yaml";
   std::ofstream(config) << "capture:\n"
                            "  formats: [yuyv]\n  width_px: 320\n  height_px: 180\n  fps: 5\n"
-                           "  cameras:\n    - {id: cam0, device: /dev/video0}\n    - {id: cam1, device: /dev/video1}\n"
-                           "record:\n  flush_interval_ms: 500\n  queue_frames: 3\n";
-
-  const std::filesystem::path clean = fresh_dir("record-cli-sigint");
-  const pid_t pid = start_cli_recording(binary, config, clean, std::chrono::seconds(60));
+                           "  cameras:\n    - {id: cam0, device: /dev/video0}\n    - {id: cam1, device: /dev/video1}\n";
+  const std::filesystem::path dir = fresh_dir("record-cli-sigint");
+  const pid_t pid = start_recording(
+      [&] {
+        execl(binary.c_str(), "facestream", "record", config.c_str(), "--out", dir.c_str(), static_cast<char*>(nullptr));
+        _exit(127);
+      },
+      dir, std::chrono::seconds(60));
   ASSERT_GT(pid, 0) << "facestream record did not start recording";
   std::this_thread::sleep_for(std::chrono::milliseconds(1500));
   kill(pid, SIGINT);
@@ -336,23 +338,46 @@ TEST(RecordVmCli, SigintStopsCleanlyAndKill9LosesAtMostTheLastSecond) {
   ASSERT_EQ(waitpid(pid, &status, 0), pid);
   ASSERT_TRUE(WIFEXITED(status)) << "facestream record died on SIGINT";
   EXPECT_EQ(WEXITSTATUS(status), 0);
-  {
-    SequenceReader reader(clean);
-    ASSERT_EQ(reader.camera_count(), 2u);
-    for (std::size_t c = 0; c < 2; ++c) {
-      EXPECT_TRUE(reader.recovery(c).closed_cleanly) << "camera " << c;
-      EXPECT_GT(reader.frame_count(c), 0u);
-    }
+  SequenceReader reader(dir);
+  ASSERT_EQ(reader.camera_count(), 2u);
+  for (std::size_t c = 0; c < 2; ++c) {
+    EXPECT_TRUE(reader.recovery(c).closed_cleanly) << "camera " << c;
+    EXPECT_GT(reader.frame_count(c), 0u);
   }
+}
 
-  const std::filesystem::path killed = fresh_dir("record-cli-kill9");
-  const pid_t victim = start_cli_recording(binary, config, killed, std::chrono::seconds(60));
-  ASSERT_GT(victim, 0) << "facestream record did not start recording";
+// kill -9 during a recording (the LiveRecorder the command runs, in a forked
+// child: no second program start under emulation): the reader opens it with
+// everything captured up to at most one second before the kill. What a kill
+// loses is what waits in memory: up to flush_interval_ms (500) of written
+// frames plus the frames queued for the encoder (queue_frames). Emulated
+// (TCG) FFV1 encoding takes tens of ms per frame, so the cameras run at
+// 5 fps and the queue holds 3 frames: an encoder that falls behind drops
+// (counted) rather than holding seconds of frames in memory.
+TEST(RecordVm, Kill9KeepsAllButTheLastSecond) {
+  reset_controls();
+  const std::filesystem::path dir = fresh_dir("record-kill9");
+  const pid_t victim = start_recording(
+      [&] {
+        V4l2Camera::Config c0 = camera_config("cam0", kFaultyDevice), c1 = camera_config("cam1", kHealthyDevice);
+        c0.fps = c1.fps = 5;
+        RecordConfig r;
+        r.flush_interval_ms = 500;
+        r.queue_frames = 3;
+        LiveRecorder recorder({c0, c1}, r);
+        recorder.open();
+        LiveRecorder::Options options;
+        options.duration_s = 60;  // killed long before
+        recorder.record(dir, options);
+      },
+      dir, std::chrono::seconds(30));
+  ASSERT_GT(victim, 0) << "the recording child did not start recording";
   std::this_thread::sleep_for(std::chrono::milliseconds(2000));
   const std::int64_t kill_ns = monotonic_ns();
   kill(victim, SIGKILL);
+  int status = 0;
   ASSERT_EQ(waitpid(victim, &status, 0), victim);
-  SequenceReader reader(killed);
+  SequenceReader reader(dir);
   ASSERT_EQ(reader.camera_count(), 2u);
   for (std::size_t c = 0; c < 2; ++c) {
     SCOPED_TRACE("camera " + std::to_string(c));

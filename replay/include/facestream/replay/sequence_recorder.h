@@ -16,7 +16,9 @@
 //   it so without a lock around the encoder. A full queue (the encoder is
 //   slower than the cameras) drops the new frame and counts it, and the next
 //   frame this camera writes carries kFrameSequenceGap, so the recording says
-//   where it lost frames; a recording never silently skips one.
+//   where it lost frames; a recording never silently skips one. A frame the
+//   writer refuses (a camera's corrupt JPEG) is dropped the same way and the
+//   recording goes on; only a failed write (disk full, I/O error) ends it.
 //
 // Crash safety
 //   Inherits SequenceWriter's: all but the last flush_interval_ms plus one
@@ -63,12 +65,13 @@ struct RecorderCameraStats {
   std::uint64_t frames_written = 0;
   std::uint64_t dropped_queue_full = 0;       ///< the writer was behind by queue_frames frames
   std::uint64_t dropped_not_increasing = 0;   ///< capture time not after the previous frame's
+  std::uint64_t dropped_rejected = 0;         ///< refused by the writer: a JPEG without a frame header or of another size
   std::uint64_t dropped_after_write_error = 0;  ///< submitted after (or queued at) a write failure
   std::uint64_t gaps_flagged = 0;             ///< frames written with kFrameSequenceGap
   std::uint64_t device_errors_flagged = 0;    ///< frames written with kFrameDeviceError
   std::size_t queue_high_water = 0;           ///< most frames ever waiting for the writer
   std::uint64_t dropped_total() const noexcept {
-    return dropped_queue_full + dropped_not_increasing + dropped_after_write_error;
+    return dropped_queue_full + dropped_not_increasing + dropped_rejected + dropped_after_write_error;
   }
 };
 

@@ -18,9 +18,9 @@
 //     its number is then missing from the recorded device sequence, and the
 //     next frame recorded carries kFrameSequenceGap | kFrameDeviceError;
 //   - frames the driver dropped (a jump in v4l2_buffer.sequence), short
-//     buffers, and frames the recorder had to drop (queue full, a frame whose
-//     size changed at a reopen): the next frame recorded carries
-//     kFrameSequenceGap;
+//     buffers, and frames the recorder had to drop (queue full, a corrupt
+//     JPEG, a frame whose size changed at a reopen): the next frame recorded
+//     carries kFrameSequenceGap;
 //   - ENODEV, EIO, POLLERR or a stall close the device; the camera goes
 //     Retrying and reopens with back-off; recording resumes into the same
 //     file, the first frame after the outage carries kFrameSequenceGap and
@@ -160,7 +160,8 @@ class LiveRecorder {
   const std::vector<CameraRecording>& open();
 
   /// Records into `directory` (must not exist, or be empty) until a stop
-  /// condition of `options`; open() must have succeeded. Returns the
+  /// condition of `options`, then stops the cameras; open() must have
+  /// succeeded, and it may be called once. Returns the
   /// per-camera figures. Throws Error(kIo) naming the file if writing failed
   /// (everything written before the failure stays readable).
   RecordingSummary record(const std::filesystem::path& directory, const Options& options);
