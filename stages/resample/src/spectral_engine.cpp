@@ -36,6 +36,8 @@ constexpr double kConflictLow = 0.03;
 // costs more than the extra distance tests: measured 1.5x slower on the
 // 1,004k head, and 2.5x slower to build (125 neighbour lookups per cell).
 constexpr float kCellRadii = 1.0f;
+// Phase A prefetches the record of the candidate this many places ahead.
+constexpr std::size_t kPrefetchAhead = 4;
 
 // exp(x) for x <= 0 in float, branch-free so GCC vectorises the kernel rows
 // (SSE2 has no vector exp). Cody-Waite range reduction to |g| <= ln2/2, then
@@ -333,6 +335,11 @@ float SpectralEngine::gather(std::uint32_t q, Visibility visibility, std::vector
   const float h = cell_size_;
   for (std::uint32_t k = nbr_begin_[c]; k < end; ++k) {
     const CellInfo& cell = cells_[nbr_cells_[k]];
+    // The next cell's record and first slot while this one is tested.
+    if (k + 1 < end) {
+      const CellInfo& next = cells_[nbr_cells_[k + 1]];
+      __builtin_prefetch(slots_.data() + next.begin);
+    }
     const std::uint32_t count = cell.count;
     if (count == 0) continue;
     // Skip cells whose box lies outside the query ball.
@@ -515,6 +522,13 @@ std::size_t SpectralEngine::threshold_pass_impl(std::span<const std::uint32_t> c
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, end - pos, 8), [&](const tbb::blocked_range<std::size_t>& r) {
       LocalSystem<Real>& system = systems.local();
       for (std::size_t k = r.begin(); k != r.end(); ++k) {
+        // The candidates of a batch are sparse in the point array (one in
+        // tens), so the hardware prefetcher misses their records; ask early.
+        if (k + kPrefetchAhead < r.end()) {
+          const KernelPoint& ahead = points_[spatial[k + kPrefetchAhead] >> 32];
+          __builtin_prefetch(&ahead);
+          __builtin_prefetch(&nbr_begin_[ahead.cell]);
+        }
         const auto slot = static_cast<std::uint32_t>(spatial[k] & 0xffffffffu);
         const Real d = delta<Real>(static_cast<std::uint32_t>(spatial[k] >> 32), tau, visibility, system);
         value[slot] = d;
@@ -620,7 +634,8 @@ std::vector<std::uint32_t> SpectralEngine::sample_indices() const {
 }
 
 std::vector<std::uint32_t> SpectralEngine::dilate(std::span<const std::uint32_t> cells, std::uint32_t rings) const {
-  std::vector<std::uint8_t> in(cell_count(), 0);
+  // Sort + unique instead of a per-cell mask: the cost follows the region,
+  // not the cloud (incremental updates must not touch every cell).
   std::vector<std::uint32_t> out;
   const int e = static_cast<int>(rings);
   for (const std::uint32_t c : cells) {
@@ -629,12 +644,11 @@ std::vector<std::uint32_t> SpectralEngine::dilate(std::span<const std::uint32_t>
       for (int dy = -e; dy <= e; ++dy)
         for (int dz = -e; dz <= e; ++dz) {
           const std::uint32_t id = cell_map_.find(pack_cell(cc.x + dx, cc.y + dy, cc.z + dz));
-          if (id == FlatCellMap::kMissing || in[id]) continue;
-          in[id] = 1;
-          out.push_back(id);
+          if (id != FlatCellMap::kMissing) out.push_back(id);
         }
   }
   std::sort(out.begin(), out.end());
+  out.erase(std::unique(out.begin(), out.end()), out.end());
   return out;
 }
 

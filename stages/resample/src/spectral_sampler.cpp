@@ -547,7 +547,9 @@ struct IncrementalSpectralSampler::Impl {
   SpectralSamplerConfig config;
   std::uint32_t halo_cells = 0;
   std::unique_ptr<SpectralEngine> engine;
-  std::vector<std::uint8_t> last_region;  ///< input-indexed
+  std::vector<std::uint8_t> last_region;       ///< input-indexed mask of the last region
+  std::vector<std::uint32_t> region_inputs;    ///< input indices set in last_region
+  std::vector<std::uint32_t> samples;          ///< current selection, input indices ascending
 };
 
 IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, SpectralSamplerConfig config,
@@ -570,13 +572,14 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
   impl_->engine->threshold_pass(impl_->engine->local_order(), config.tau, Visibility::kEarlierRank, kNoLimit, {}, "",
                                 0.0, 0.0);
   impl_->last_region.assign(cloud.size(), 0);
+  impl_->samples = impl_->engine->sample_indices();
 }
 
 IncrementalSpectralSampler::~IncrementalSpectralSampler() = default;
 IncrementalSpectralSampler::IncrementalSpectralSampler(IncrementalSpectralSampler&&) noexcept = default;
 IncrementalSpectralSampler& IncrementalSpectralSampler::operator=(IncrementalSpectralSampler&&) noexcept = default;
 
-std::vector<std::uint32_t> IncrementalSpectralSampler::samples() const { return impl_->engine->sample_indices(); }
+std::vector<std::uint32_t> IncrementalSpectralSampler::samples() const { return impl_->samples; }
 
 float IncrementalSpectralSampler::cell_size_m() const { return impl_->engine->cell_size_m(); }
 
@@ -611,7 +614,11 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   dirty.erase(std::unique(dirty.begin(), dirty.end()), dirty.end());
   const std::vector<std::uint32_t> region = engine.dilate(dirty, impl_->halo_cells);
   std::vector<std::uint32_t> candidates;
-  std::fill(impl_->last_region.begin(), impl_->last_region.end(), std::uint8_t{0});
+  // Everything below is proportional to the region (and one merge over the
+  // sample list), never to the cloud: the mask is cleared through the list
+  // of the indices the previous update set.
+  for (const std::uint32_t i : impl_->region_inputs) impl_->last_region[i] = 0;
+  impl_->region_inputs.clear();
   for (const std::uint32_t cell : region) {
     const auto [begin, end] = engine.cell_points(cell);
     for (std::uint32_t local = begin; local < end; ++local) {
@@ -620,16 +627,36 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
         ++stats.removed;
       }
       candidates.push_back(local);
-      impl_->last_region[engine.input_of(local)] = 1;
+      const std::uint32_t input = engine.input_of(local);
+      impl_->last_region[input] = 1;
+      impl_->region_inputs.push_back(input);
     }
   }
-  // Processing order = rank order; local ids are not in rank order across cells.
-  std::sort(candidates.begin(), candidates.end(), [&](std::uint32_t a, std::uint32_t b) {
-    return engine.rank_of(a) < engine.rank_of(b);
-  });
+  // Processing order = rank order; local ids are not in rank order across
+  // cells. One sort of rank|local keys (no indirection in the comparisons).
+  {
+    std::vector<std::uint64_t> keyed(candidates.size());
+    for (std::size_t k = 0; k < candidates.size(); ++k)
+      keyed[k] = static_cast<std::uint64_t>(engine.rank_of(candidates[k])) << 32 | candidates[k];
+    std::sort(keyed.begin(), keyed.end());
+    for (std::size_t k = 0; k < keyed.size(); ++k) candidates[k] = static_cast<std::uint32_t>(keyed[k] & 0xffffffffu);
+  }
   stats.region_cells = region.size();
   stats.region_points = candidates.size();
   stats.added = engine.threshold_pass(candidates, impl_->config.tau, Visibility::kEarlierRank, kNoLimit, {}, "", 0.0, 0.0);
+  // The selection: the old one outside the region, merged with the region's new samples.
+  std::vector<std::uint32_t> fresh;
+  fresh.reserve(stats.added);
+  for (const std::uint32_t local : candidates)
+    if (engine.is_sample(local)) fresh.push_back(engine.input_of(local));
+  std::sort(fresh.begin(), fresh.end());
+  std::vector<std::uint32_t> kept;
+  kept.reserve(impl_->samples.size() - stats.removed + fresh.size());
+  for (const std::uint32_t i : impl_->samples)
+    if (!impl_->last_region[i]) kept.push_back(i);
+  std::vector<std::uint32_t> merged(kept.size() + fresh.size());
+  std::merge(kept.begin(), kept.end(), fresh.begin(), fresh.end(), merged.begin());
+  impl_->samples = std::move(merged);
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return stats;
 }
