@@ -134,7 +134,7 @@ TEST(LiveRecorder, CalibrationFileIsReadAndAMissingOneIsNamed) {
   RecordConfig config;
   config.calibration = dir / "no-such-calibration.yaml";
   LiveRecorder missing({camera("cam0", "/dev/video-facestream-none")}, config);
-  EXPECT_FACESTREAM_ERROR(missing.open(), ErrorCode::kIo, "no-such-calibration.yaml' does not exist");
+  EXPECT_FACESTREAM_ERROR(missing.open(), ErrorCode::kIo, "record.calibration: '" + (dir / "no-such-calibration.yaml").string() + "' does not exist");
   std::ofstream(dir / "broken.yaml") << "format_version: 1\ncameras:\n  - id: cam0\n    width: 640\n";
   config.calibration = dir / "broken.yaml";
   LiveRecorder broken({camera("cam0", "/dev/video-facestream-none")}, config);

@@ -24,19 +24,6 @@ std::int64_t monotonic_ns() {
   return std::int64_t{ts.tv_sec} * 1'000'000'000 + ts.tv_nsec;
 }
 
-// The calibration named by record.calibration: a sequence.yaml-style file,
-// or a directory holding sequence.yaml (a recorded or rendered sequence).
-SequenceDescription load_calibration(const std::filesystem::path& path) {
-  std::error_code ec;
-  if (std::filesystem::is_directory(path, ec)) return load_sequence_description(path);
-  if (!std::filesystem::is_regular_file(path, ec))
-    fail(ErrorCode::kIo, "record.calibration: '{}' does not exist", path.string());
-  const ConfigNode root = ConfigNode::load_file(path);
-  SequenceDescription d = parse_sequence_yaml(root);
-  root.reject_unknown_keys();
-  return d;
-}
-
 }  // namespace
 
 RecordConfig read_record_config(const ConfigNode& record) {
@@ -140,7 +127,14 @@ LiveRecorder::~LiveRecorder() {
 
 const std::vector<CameraRecording>& LiveRecorder::open() {
   Impl& m = *impl_;
-  if (!m.config.calibration.empty()) m.calibration = load_calibration(m.config.calibration);
+  // A calibration file (`facestream calibrate --out FILE.yaml`) or a
+  // sequence directory: the sequence reader's own loader takes both.
+  if (!m.config.calibration.empty()) {
+    std::error_code ec;
+    if (!std::filesystem::exists(m.config.calibration, ec))
+      fail(ErrorCode::kIo, "record.calibration: '{}' does not exist", m.config.calibration.string());
+    m.calibration = load_sequence_description(m.config.calibration);
+  }
   std::vector<std::string> failures;
   for (std::size_t i = 0; i < m.cameras.size(); ++i) {
     CameraRecording& r = m.recordings[i];
