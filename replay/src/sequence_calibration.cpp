@@ -121,8 +121,8 @@ std::string calibration_to_yaml(const RigCalibration& rig, const SequenceDescrip
                           "corners rejected as outliers",
                           c.camera.id, c.rms_px, c.views_used, c.corners_used, c.views_detected, c.views_rejected,
                           c.corners_rejected);
-    if (&c != &rig.cameras.front())
-      header += fmt::format("; vs {}: stereo_rms_px {:.4f} over {} views", rig.cameras.front().camera.id, c.stereo_rms_px,
+    if (!c.stereo_reference.empty())
+      header += fmt::format("; pose vs {}: stereo_rms_px {:.4f} over {} views", c.stereo_reference, c.stereo_rms_px,
                             c.stereo_views);
     header += "\n";
   }

@@ -99,6 +99,7 @@ nlohmann::json camera_json(const CameraCalibration& c) {
   j["corners_used"] = c.corners_used;
   j["corners_rejected"] = c.corners_rejected;
   j["intrinsics_stddev"] = c.intrinsics_stddev;  // fx fy cx cy (px), k1 k2 p1 p2 k3
+  j["stereo_reference"] = c.stereo_reference;
   j["stereo_views"] = c.stereo_views;
   j["stereo_rms_px"] = c.stereo_rms_px;
   for (const CalibrationViewError& v : c.views)
@@ -208,6 +209,19 @@ void run_calibrate(const CalibrateOptions& options) {
   }
   const std::size_t views = calibrator->view_count();
   const RigCalibration rig = calibrator->calibrate();
+  for (const CameraCalibration& c : rig.cameras) {
+    const PinholeCamera& k = c.camera;
+    spdlog::info("calibrate: {}: rms {:.4f} px over {} of {} views ({} corners; {} views, {} corners rejected); "
+                 "fx {:.3f} fy {:.3f} cx {:.3f} cy {:.3f} k {:.5f} {:.5f} {:.6f} {:.6f} {:.5f}",
+                 k.id, c.rms_px, c.views_used, c.views_detected, c.corners_used, c.views_rejected, c.corners_rejected,
+                 k.fx, k.fy, k.cx, k.cy, k.distortion[0], k.distortion[1], k.distortion[2], k.distortion[3],
+                 k.distortion[4]);
+    if (!c.stereo_reference.empty())
+      spdlog::info("calibrate: {}: centre {:.2f} mm from {}'s, pose solved against {}: stereo rms {:.4f} px over {} views",
+                   k.id, 1e3 * glm::length(k.center()), rig.cameras.front().camera.id, c.stereo_reference, c.stereo_rms_px,
+                   c.stereo_views);
+  }
+  spdlog::info("calibrate: rms reprojection error {:.4f} px over all cameras, {} views", rig.rms_px, views);
   if (!options.out.parent_path().empty()) std::filesystem::create_directories(options.out.parent_path());
   {
     std::ofstream file(options.out);
@@ -238,7 +252,7 @@ void run_calibrate(const CalibrateOptions& options) {
 
 void add_calibrate_command(CLI::App& app, const GlobalOptions& /*global*/) {
   CLI::App* cmd = app.add_subcommand(
-      "calibrate", "Calibrate a multi-camera rig (intrinsics, extrinsics) from recorded chessboard or ChArUco views");
+      "calibrate", "Calibrate a multi-camera rig (intrinsics, extrinsics) from chessboard or ChArUco views, recorded or live");
   auto options = std::make_shared<CalibrateOptions>();
   cmd->add_option("CONFIG", options->config, "Calibration config (e.g. configs/calibrate.yaml)")->required();
   cmd->add_option("--out", options->out, "Calibration file to write (sequence.yaml format)")->required();

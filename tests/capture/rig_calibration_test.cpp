@@ -59,7 +59,10 @@ double angle_between_deg(const glm::dmat3& a, const glm::dmat3& b) {
 
 // Compares a calibration with the truth: intrinsics per camera, and every
 // camera's pose relative to camera 0 (the calibration's world frame).
-void expect_matches_truth(const RigCalibration& rig, const std::vector<PinholeCamera>& truth, const char* what) {
+// Translations must be within 1 mm, or within translation_rel of the
+// distance between the camera centres when translation_rel > 0.
+void expect_matches_truth(const RigCalibration& rig, const std::vector<PinholeCamera>& truth, const char* what,
+                          double translation_rel = 0) {
   ASSERT_EQ(rig.cameras.size(), truth.size());
   for (std::size_t c = 0; c < truth.size(); ++c) {
     const PinholeCamera& e = rig.cameras[c].camera;
@@ -95,7 +98,7 @@ void expect_matches_truth(const RigCalibration& rig, const std::vector<PinholeCa
                 what, e.id.c_str(), truth[0].id.c_str(), angle, dt_mm, 1e3 * glm::length(t_rel), rig.cameras[c].stereo_rms_px,
                 rig.cameras[c].stereo_views);
     EXPECT_LT(angle, 0.2) << e.id;
-    EXPECT_LT(dt_mm, 1.0) << e.id;
+    EXPECT_LT(dt_mm, translation_rel > 0 ? translation_rel * 1e3 * glm::length(t_rel) : 1.0) << e.id;
     EXPECT_LT(rig.cameras[c].stereo_rms_px, 0.5) << e.id;
   }
   EXPECT_LT(rig.rms_px, 0.5);
@@ -218,6 +221,40 @@ TEST(RigCalibrator, RecoversTheCharucoRig) {
   for (const CalibrationViewError& e : rig.cameras[1].views) partial += e.corners < 24;
   EXPECT_GE(partial, 3u);
   expect_matches_truth(rig, cameras, "charuco");
+}
+
+// A ring of three cameras in which cam0 and cam2 never see the board in the
+// same view (the first half of the views reach cam0 and cam1, the second
+// cam1 and cam2): cam2's pose is solved against cam1 and composed, and still
+// lands on the truth relative to cam0.
+TEST(RigCalibrator, ChainsCamerasThatNeverSeeTheBoardWithCameraZero) {
+  BoardRigConfig config = board_config(CalibrationBoard::Type::kChessboard, 22);
+  config.rig.cameras.layout = RigConfig::Cameras::Layout::kRing;
+  config.rig.cameras.count = 3;
+  config.rig.cameras.ring_span_deg = 50;
+  const std::vector<PinholeCamera> cameras = rig_cameras(config.rig);
+  const std::vector<BoardPose> poses = board_trajectory(cameras, config.scene, config.rig.seed);
+  const CalibrationBoardRenderer renderer(cameras, config.scene, config.rig.noise);
+  RigCalibrator calibrator(config.scene.board, solver_config(), ids_of(cameras));
+  std::vector<std::vector<cv::Mat>> images(poses.size(), std::vector<cv::Mat>(3));
+  for (std::size_t v = 0; v < poses.size(); ++v) {
+    for (std::size_t c = 0; c < 3; ++c)
+      if (v < 11 ? c != 2 : c != 0) images[v][c] = renderer.render(c, poses[v], v);
+    calibrator.add_view(images[v], fmt::format("view {}", v));
+  }
+  const RigCalibration rig = calibrator.calibrate();
+  EXPECT_EQ(rig.cameras[1].stereo_reference, "cam0");
+  EXPECT_EQ(rig.cameras[2].stereo_reference, "cam1");
+  EXPECT_EQ(rig.cameras[2].stereo_views, 11u);
+  // cam2's pose composes two pair solves of 11 views each, 465 mm from cam0:
+  // measured 1.03 mm (0.22 % of the distance) and 0.09°; allowed 0.5 %.
+  expect_matches_truth(rig, cameras, "ring", 0.005);
+
+  // Without the middle camera the ends share nothing: the error says so.
+  RigCalibrator ends(config.scene.board, solver_config(), {"cam0", "cam2"});
+  for (std::size_t v = 0; v < poses.size(); ++v) ends.add_view(std::vector<cv::Mat>{images[v][0], images[v][2]}, "view");
+  EXPECT_FACESTREAM_ERROR(ends.calibrate(), ErrorCode::kDetection,
+                          "cam2 kept the board in at most 0 views together with an already calibrated camera (cam0)");
 }
 
 TEST(RigCalibrator, BoardNeverFoundNamesTheCamera) {

@@ -417,51 +417,88 @@ RigCalibration RigCalibrator::calibrate(const ProgressFn& progress) const {
     report(progress, 0.8 * static_cast<double>(c + 1) / static_cast<double>(cameras), "intrinsics");
   }
 
-  // Extrinsics: each camera against camera 0, intrinsics fixed, over the
-  // views both kept, on the corners both found (ChArUco views may be partial).
-  for (std::size_t c = 1; c < cameras; ++c) {
-    std::vector<std::size_t> shared;
-    for (std::size_t v = 0; v < views; ++v)
-      if (used[0][v] && used[c][v]) shared.push_back(v);
-    PointSets p0, pc;
-    std::vector<std::size_t> kept;
-    for (const std::size_t v : spread(shared, s.config.max_views)) {
-      const BoardDetection& a = work[0][v];
-      const BoardDetection& b = work[c][v];
-      std::vector<cv::Point3f> obj;
-      std::vector<cv::Point2f> ia, ib;
-      for (std::size_t i = 0, j = 0; i < a.corner_ids.size() && j < b.corner_ids.size();) {
-        if (a.corner_ids[i] < b.corner_ids[j]) {
-          ++i;
-        } else if (a.corner_ids[i] > b.corner_ids[j]) {
-          ++j;
-        } else {
-          obj.push_back(corners[static_cast<std::size_t>(a.corner_ids[i])]);
-          ia.push_back(a.image_points[i++]);
-          ib.push_back(b.image_points[j++]);
+  // Extrinsics, intrinsics fixed: a spanning tree grown from camera 0. Each
+  // step joins the unsolved camera that shares the most usable views with a
+  // solved one (the best-determined pair) and solves that pair with
+  // cv::stereoCalibrate over the views both kept, on the corners both found
+  // (ChArUco views may be partial); its pose follows by composition. With
+  // every camera seeing the board together, every camera joins camera 0
+  // directly; a wide ring whose ends never see the board at once is chained
+  // through its middle cameras.
+  std::vector<bool> solved(cameras, false);
+  solved[0] = true;
+  rig.cameras[0].camera.R = glm::dmat3(1.0);
+  rig.cameras[0].camera.t = glm::dvec3(0.0);
+  for (std::size_t step = 1; step < cameras; ++step) {
+    struct Pair {
+      std::size_t parent = 0, child = 0;
+      PointSets parent_points, child_points;
+      std::size_t views = 0;
+    } best;
+    bool any = false;
+    for (std::size_t p = 0; p < cameras; ++p) {
+      if (!solved[p]) continue;
+      for (std::size_t c = 0; c < cameras; ++c) {
+        if (solved[c]) continue;
+        std::vector<std::size_t> shared;
+        for (std::size_t v = 0; v < views; ++v)
+          if (used[p][v] && used[c][v]) shared.push_back(v);
+        Pair pair;
+        pair.parent = p;
+        pair.child = c;
+        for (const std::size_t v : spread(shared, s.config.max_views)) {
+          const BoardDetection& a = work[p][v];
+          const BoardDetection& b = work[c][v];
+          std::vector<cv::Point3f> obj;
+          std::vector<cv::Point2f> ia, ib;
+          for (std::size_t i = 0, j = 0; i < a.corner_ids.size() && j < b.corner_ids.size();) {
+            if (a.corner_ids[i] < b.corner_ids[j]) {
+              ++i;
+            } else if (a.corner_ids[i] > b.corner_ids[j]) {
+              ++j;
+            } else {
+              obj.push_back(corners[static_cast<std::size_t>(a.corner_ids[i])]);
+              ia.push_back(a.image_points[i++]);
+              ib.push_back(b.image_points[j++]);
+            }
+          }
+          if (static_cast<int>(obj.size()) < s.config.detection.min_corners_per_view) continue;
+          pair.parent_points.object.push_back(std::move(obj));
+          pair.parent_points.image.push_back(std::move(ia));
+          pair.child_points.image.push_back(std::move(ib));
+          ++pair.views;
+        }
+        if (!any || pair.views > best.views) {
+          best = std::move(pair);
+          any = true;
         }
       }
-      if (static_cast<int>(obj.size()) < s.config.detection.min_corners_per_view) continue;
-      p0.object.push_back(obj);
-      p0.image.push_back(std::move(ia));
-      pc.image.push_back(std::move(ib));
-      kept.push_back(v);
     }
-    if (kept.size() < s.config.min_views)
-      fail(ErrorCode::kDetection, "{} and {} kept the board in {} common views, calibrate.min_views is {}", s.ids[0],
-           s.ids[c], kept.size(), s.config.min_views);
+    if (best.views < s.config.min_views)
+      fail(ErrorCode::kDetection,
+           "{} kept the board in at most {} views together with an already calibrated camera ({}), "
+           "calibrate.min_views is {}",
+           s.ids[best.child], best.views, s.ids[best.parent], s.config.min_views);
+    const std::size_t p = best.parent, c = best.child;
     cv::Mat R, T, E, F, per_view;
-    const double rms = cv::stereoCalibrate(p0.object, p0.image, pc.image, K[0], D[0], K[c], D[c], s.sizes[0], R, T, E, F,
-                                           per_view, cv::CALIB_FIX_INTRINSIC, kSolveCriteria);
+    const double rms = cv::stereoCalibrate(best.parent_points.object, best.parent_points.image, best.child_points.image,
+                                           K[p], D[p], K[c], D[c], s.sizes[p], R, T, E, F, per_view,
+                                           cv::CALIB_FIX_INTRINSIC, kSolveCriteria);
     CameraCalibration& out = rig.cameras[c];
-    out.stereo_views = kept.size();
+    out.stereo_reference = s.ids[p];
+    out.stereo_views = best.views;
     out.stereo_rms_px = rms;
-    // x_c = R·x_0 + T, and camera 0's frame is the world.
+    // x_c = R·x_p + T and x_p = R_p·x_w + t_p, so x_c = (R·R_p)·x_w + (R·t_p + T).
+    glm::dmat3 R_pc;
+    glm::dvec3 T_pc;
     for (int i = 0; i < 3; ++i) {
-      for (int j = 0; j < 3; ++j) out.camera.R[j][i] = R.at<double>(i, j);  // glm is column-major: R[col][row]
-      out.camera.t[i] = T.at<double>(i);
+      for (int j = 0; j < 3; ++j) R_pc[j][i] = R.at<double>(i, j);  // glm is column-major: [col][row]
+      T_pc[i] = T.at<double>(i);
     }
-    report(progress, 0.8 + 0.2 * static_cast<double>(c) / static_cast<double>(cameras - 1), "extrinsics");
+    out.camera.R = R_pc * rig.cameras[p].camera.R;
+    out.camera.t = R_pc * rig.cameras[p].camera.t + T_pc;
+    solved[c] = true;
+    report(progress, 0.8 + 0.2 * static_cast<double>(step) / static_cast<double>(cameras - 1), "extrinsics");
   }
 
   double sum = 0;

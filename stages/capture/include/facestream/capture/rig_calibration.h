@@ -8,9 +8,11 @@
 // for camera calibration", PAMI 2000; distortion k1 k2 p1 p2 k3 as
 // PinholeCamera), drops corners whose reprojection error exceeds
 // max_corner_error_rel × RMS and views whose own RMS exceeds max_view_rms_px,
-// and solves again; then, with the intrinsics fixed, the pose
-// of every camera relative to camera 0 by cv::stereoCalibrate over the views
-// both saw. The world frame of the result is camera 0's (R = I, t = 0).
+// and solves again; then, with the intrinsics fixed, the pose of every camera
+// by cv::stereoCalibrate against the calibrated camera it shares the most
+// views with (camera 0 first: a spanning tree, so a wide ring whose ends never
+// see the board together is chained through its middle). The world frame of
+// the result is camera 0's (R = I, t = 0).
 //
 // Inputs: synchronised views (one image per camera, any may be missing),
 // fed one at a time by add_view. Output: RigCalibration (cameras in
@@ -115,7 +117,8 @@ struct CameraCalibration {
   /// Standard deviations of fx, fy, cx, cy (pixels) and k1, k2, p1, p2, k3, as
   /// estimated by cv::calibrateCamera (0 for fixed parameters).
   std::vector<double> intrinsics_stddev;
-  std::size_t stereo_views = 0;     ///< views shared with camera 0 in the extrinsic solve (0 for camera 0)
+  std::string stereo_reference;     ///< the calibrated camera this one's pose was solved against ("" for camera 0)
+  std::size_t stereo_views = 0;     ///< views shared with it in that solve (0 for camera 0)
   double stereo_rms_px = 0;         ///< RMS over both cameras of that solve, pixels (0 for camera 0)
   std::vector<CalibrationViewError> views;  ///< every view where the board was found, in add_view order
 };
@@ -172,8 +175,8 @@ class RigCalibrator {
 
   /// Solves (see the file comment). Returns the rig. Throws Error(kDetection)
   /// naming the camera when the board was never found in it, or found (or
-  /// kept after outlier removal, or shared with camera 0) in fewer than
-  /// min_views views. `progress` may be empty.
+  /// kept after outlier removal, or shared with any calibrated camera) in
+  /// fewer than min_views views. `progress` may be empty.
   RigCalibration calibrate(const ProgressFn& progress = {}) const;
 
  private:
