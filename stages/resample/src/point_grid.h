@@ -43,18 +43,20 @@ class FlatCellMap {
     std::size_t cap = 16;
     while (cap < 2 * count) cap <<= 1;
     mask_ = cap - 1;
+    size_ = 0;
     keys_.assign(cap, kEmpty);
     values_.assign(cap, kMissing);
   }
-  /// Inserts `key` -> `value`; the key must not be present yet.
+  /// Inserts `key` -> `value`; the key must not be present yet. Grows the
+  /// table (doubling) to keep the load factor at most 1/2.
   void insert(std::uint64_t key, std::uint32_t value) {
-    std::size_t slot = hash(key) & mask_;
-    while (keys_[slot] != kEmpty) slot = (slot + 1) & mask_;
-    keys_[slot] = key;
-    values_[slot] = value;
+    if (2 * (size_ + 1) > keys_.size()) grow();
+    place(key, value);
+    ++size_;
   }
   /// The value of `key`, or kMissing.
   std::uint32_t find(std::uint64_t key) const {
+    if (keys_.empty()) return kMissing;
     for (std::size_t slot = hash(key) & mask_;; slot = (slot + 1) & mask_) {
       if (keys_[slot] == key) return values_[slot];
       if (keys_[slot] == kEmpty) return kMissing;
@@ -69,7 +71,24 @@ class FlatCellMap {
     h = (h ^ (h >> 27)) * 0x94d049bb133111ebull;
     return static_cast<std::size_t>(h ^ (h >> 31));
   }
+  void place(std::uint64_t key, std::uint32_t value) {
+    std::size_t slot = hash(key) & mask_;
+    while (keys_[slot] != kEmpty) slot = (slot + 1) & mask_;
+    keys_[slot] = key;
+    values_[slot] = value;
+  }
+  void grow() {
+    std::vector<std::uint64_t> keys = std::move(keys_);
+    std::vector<std::uint32_t> values = std::move(values_);
+    const std::size_t cap = std::max<std::size_t>(16, 2 * keys.size());
+    mask_ = cap - 1;
+    keys_.assign(cap, kEmpty);
+    values_.assign(cap, kMissing);
+    for (std::size_t k = 0; k < keys.size(); ++k)
+      if (keys[k] != kEmpty) place(keys[k], values[k]);
+  }
   std::size_t mask_ = 0;
+  std::size_t size_ = 0;
   std::vector<std::uint64_t> keys_;
   std::vector<std::uint32_t> values_;
 };
@@ -87,19 +106,21 @@ class PointGrid {
     origin_ = origin;
     const std::size_t n = points.size();
     cell_of_.resize(n);
-    map_.clear();
-    map_.reserve(n / 4 + 16);
+    map_.reset(n / 16 + 16);
     coords_.clear();
     std::vector<std::uint32_t> counts;
     for (std::size_t i = 0; i < n; ++i) {
       const CellCoord c = coord_of(points[i]);
-      const auto [it, inserted] = map_.try_emplace(pack_cell(c.x, c.y, c.z), static_cast<std::uint32_t>(coords_.size()));
-      if (inserted) {
+      const std::uint64_t key = pack_cell(c.x, c.y, c.z);
+      std::uint32_t id = map_.find(key);
+      if (id == FlatCellMap::kMissing) {
+        id = static_cast<std::uint32_t>(coords_.size());
+        map_.insert(key, id);
         coords_.push_back(c);
         counts.push_back(0);
       }
-      cell_of_[i] = it->second;
-      ++counts[it->second];
+      cell_of_[i] = id;
+      ++counts[id];
     }
     begin_.assign(coords_.size() + 1, 0);
     for (std::size_t c = 0; c < coords_.size(); ++c) begin_[c + 1] = begin_[c] + counts[c];
@@ -118,8 +139,8 @@ class PointGrid {
   const CellCoord& coord(std::uint32_t cell) const { return coords_[cell]; }
   /// Dense id of the cell at `c`, or -1 if no point lies in it.
   std::int64_t find(const CellCoord& c) const {
-    const auto it = map_.find(pack_cell(c.x, c.y, c.z));
-    return it == map_.end() ? -1 : static_cast<std::int64_t>(it->second);
+    const std::uint32_t id = map_.find(pack_cell(c.x, c.y, c.z));
+    return id == FlatCellMap::kMissing ? -1 : static_cast<std::int64_t>(id);
   }
   std::uint32_t cell_of(std::uint32_t point) const { return cell_of_[point]; }
   /// Input indices of the points in `cell`, in input order.
@@ -161,7 +182,7 @@ class PointGrid {
   float cell_size_ = 1.0f;
   float inv_cell_ = 1.0f;
   glm::vec3 origin_{0.0f};
-  std::unordered_map<std::uint64_t, std::uint32_t> map_;
+  FlatCellMap map_;
   std::vector<CellCoord> coords_;
   std::vector<std::uint32_t> begin_;
   std::vector<std::uint32_t> items_;

@@ -152,7 +152,7 @@ SpectralEngine::SpectralEngine(const Surfels& cloud, const SpectralSamplerConfig
   std::vector<std::uint32_t> by_local(n);  // local id -> rank
   std::vector<std::uint64_t> code_of;      // local id -> Morton code (pairs path only)
   if (3 * bits <= 32) {
-    std::vector<std::uint64_t> keys(n);
+    HugeVector<std::uint64_t> keys(n);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t k = r.begin(); k != r.end(); ++k)
         keys[k] = morton(cell_coord(cloud.positions[order[k]])) << 32 | static_cast<std::uint64_t>(k);

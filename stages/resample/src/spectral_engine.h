@@ -5,11 +5,15 @@
 
 #include <cstddef>
 #include <cstdint>
+#include <cstdlib>
+#include <new>
 #include <span>
 #include <string_view>
 #include <unordered_map>
 #include <utility>
 #include <vector>
+
+#include <sys/mman.h>
 
 #include <glm/vec3.hpp>
 
@@ -68,6 +72,41 @@ struct Neighbour {
 
 template <typename Real>
 struct LocalSystem;
+
+/// Allocator for the engine's large per-point arrays (tens of MB at 1M
+/// points): blocks of 4 MiB or more are 2 MiB aligned and marked
+/// MADV_HUGEPAGE, so the kernel backs them with huge pages where transparent
+/// huge pages are allowed ("madvise" mode). First-touch page faults were a
+/// tenth of a 1M-point run on 4 KiB pages; contents are unaffected.
+template <typename T>
+struct HugePageAllocator {
+  using value_type = T;
+  HugePageAllocator() = default;
+  template <typename U>
+  HugePageAllocator(const HugePageAllocator<U>&) noexcept {}
+  T* allocate(std::size_t n) {
+    const std::size_t bytes = n * sizeof(T);
+    void* p = nullptr;
+    if (bytes >= kHugeThreshold) {
+      const std::size_t rounded = (bytes + kHugePage - 1) / kHugePage * kHugePage;
+      if (posix_memalign(&p, kHugePage, rounded) != 0) throw std::bad_alloc();
+      madvise(p, rounded, MADV_HUGEPAGE);  // advisory: failure just means 4 KiB pages
+    } else {
+      p = std::malloc(std::max<std::size_t>(bytes, 1));
+      if (!p) throw std::bad_alloc();
+    }
+    return static_cast<T*>(p);
+  }
+  void deallocate(T* p, std::size_t) noexcept { std::free(p); }
+  template <typename U>
+  bool operator==(const HugePageAllocator<U>&) const noexcept { return true; }
+
+ private:
+  static constexpr std::size_t kHugePage = std::size_t{2} << 20;
+  static constexpr std::size_t kHugeThreshold = std::size_t{4} << 20;
+};
+template <typename T>
+using HugeVector = std::vector<T, HugePageAllocator<T>>;
 
 /// Work counters of the threshold passes and trims (diagnostics: where the
 /// time goes; they never change a result).
@@ -178,7 +217,7 @@ class SpectralEngine {
   float radius2_ = 9.0f;
   float extent_ = 0.0f;  ///< bounding-box diagonal (metres), bounds the cell count per axis
 
-  std::vector<KernelPoint> points_;  ///< local order: by cell, then rank
+  HugeVector<KernelPoint> points_;  ///< local order: by cell, then rank
   std::vector<float> weights_;       ///< local order
   std::vector<std::uint32_t> input_of_;
   std::vector<std::uint32_t> local_of_;
@@ -194,7 +233,7 @@ class SpectralEngine {
 
   // Samples: the samples of cell c are slots_[cells_[c].begin + k], k < cells_[c].count.
   std::vector<CellInfo> cells_;
-  std::vector<SampleSlot> slots_;
+  HugeVector<SampleSlot> slots_;
   std::uint32_t batch_stamp_ = 0;
   std::vector<std::uint8_t> is_sample_;
   std::vector<float> delta_;  ///< Delta at acceptance (or last evaluation)

@@ -200,19 +200,25 @@ double effective_area_m2(const Surfels& cloud) {
   double s = diag * std::sqrt(5.3 / static_cast<double>(cloud.size()));
   double area = 0.0;
   for (int round = 0; round < 2; ++round) {
-    std::unordered_map<std::uint64_t, std::pair<std::uint32_t, double>> voxels;  // count, sum 1/w^2
-    voxels.reserve(cloud.size() / 4 + 16);
+    resample_detail::FlatCellMap ids;
+    ids.reset(cloud.size() / 8 + 16);
+    std::vector<std::pair<std::uint32_t, double>> voxels;  // count, sum 1/w^2
     for (std::size_t i = 0; i < cloud.size(); ++i) {
       const glm::vec3 p = cloud.positions[i] - b.min;
       const auto key = resample_detail::pack_cell(static_cast<std::int64_t>(p.x / s), static_cast<std::int64_t>(p.y / s),
                                                   static_cast<std::int64_t>(p.z / s));
+      std::uint32_t id = ids.find(key);
+      if (id == resample_detail::FlatCellMap::kMissing) {
+        id = static_cast<std::uint32_t>(voxels.size());
+        ids.insert(key, id);
+        voxels.emplace_back(0u, 0.0);
+      }
       const double w = weight_at(cloud, i);
-      auto& v = voxels[key];
-      v.first += 1;
-      v.second += 1.0 / (w * w);
+      voxels[id].first += 1;
+      voxels[id].second += 1.0 / (w * w);
     }
     area = 0.0;
-    for (const auto& [key, v] : voxels) area += s * s / 1.5 * v.second / v.first;
+    for (const auto& v : voxels) area += s * s / 1.5 * v.second / v.first;
     const double per_voxel = static_cast<double>(cloud.size()) / static_cast<double>(voxels.size());
     s *= std::sqrt(8.0 / std::max(per_voxel, 0.5));
     s = std::max(s, diag / static_cast<double>(1 << 19));
