@@ -43,4 +43,5 @@ board:
   supersampling: 4              # 4 x 4 samples per pixel (box filter: unbiased corner positions)
   blur_sigma_px: 0.5            # Gaussian optical blur, pixels; 0 = none
   edge_margin_px: 4             # the paper's corners stay this far inside every image, pixels
+  max_view_angle_deg: 70        # every camera sees the printed side at most this obliquely, degrees
   max_pose_attempts: 2000       # random poses tried per view before the scene is declared impossible

@@ -25,10 +25,6 @@ namespace {
 
 constexpr double kPi = 3.14159265358979323846;
 constexpr std::int64_t kCaptureOriginNs = 1'000'000'000'000;  // the face rig's origin (1000 s), for alike sequences
-// A camera must see the printed side at most this obliquely (angle between
-// the board normal and the ray to the board centre): beyond it the squares
-// foreshorten to a few pixels and no detector is expected to cope.
-constexpr double kMaxViewAngleDeg = 70.0;
 
 double deg(double d) { return d * kPi / 180.0; }
 
@@ -93,7 +89,7 @@ BoardSceneConfig BoardSceneConfig::from_config(const ConfigNode& node) {
         {"roll_max_deg", &c.roll_max_deg, 0.0, 60.0}, {"coverage", &c.coverage, 0.0, 1.0},
         {"ink_level", &c.ink_level, 0.0, 255.0}, {"paper_level", &c.paper_level, 0.0, 255.0},
         {"background_level", &c.background_level, 0.0, 255.0}, {"blur_sigma_px", &c.blur_sigma_px, 0.0, 5.0},
-        {"edge_margin_px", &c.edge_margin_px, 0.0, 1000.0}}) {
+        {"edge_margin_px", &c.edge_margin_px, 0.0, 1000.0}, {"max_view_angle_deg", &c.max_view_angle_deg, 1.0, 89.0}}) {
     node.read(key, *field);
     check(node, key, *field, low, high);
   }
@@ -152,7 +148,7 @@ std::vector<BoardPose> board_trajectory(const std::vector<PinholeCamera>& camera
   const double paper = 0.5 * scene.margin_m;  // the corners checked: the grid plus half the white border
   const glm::dvec3 outline[4] = {{-paper, -paper, 0}, {grid.x + paper, -paper, 0}, {grid.x + paper, grid.y + paper, 0},
                                  {-paper, grid.y + paper, 0}};
-  const double min_cos = std::cos(deg(kMaxViewAngleDeg));
+  const double min_cos = std::cos(deg(scene.max_view_angle_deg));
 
   cv::RNG rng(seed * 0x9E3779B97F4A7C15ull + 0xB0A2Dull);
   std::vector<BoardPose> poses;

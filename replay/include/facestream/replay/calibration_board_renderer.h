@@ -17,7 +17,8 @@
 //   rig:   fps, seed, cameras, noise (as configs/rig-2cam.yaml; no face keys)
 //   board: the CalibrationBoard keys, plus margin_m, views, distance_min_m,
 //          distance_max_m, tilt_max_deg, roll_max_deg, coverage, levels,
-//          supersampling, blur_sigma_px, edge_margin_px (BoardSceneConfig).
+//          supersampling, blur_sigma_px, edge_margin_px, max_view_angle_deg,
+//          max_pose_attempts (BoardSceneConfig).
 #pragma once
 
 #include <cstdint>
@@ -58,6 +59,10 @@ struct BoardSceneConfig {
   int supersampling = 4;           ///< board.supersampling: samples per pixel along each axis, [1, 16]
   double blur_sigma_px = 0.5;      ///< board.blur_sigma_px: Gaussian optical blur, pixels, [0, 5]; 0 = none
   double edge_margin_px = 4;       ///< board.edge_margin_px: the paper's corners stay this far inside every image, pixels, ≥ 0
+  /// board.max_view_angle_deg: every camera sees the printed side at most
+  /// this obliquely (board normal vs the ray to the board centre), [1, 89]:
+  /// beyond ~70° the squares foreshorten to a few pixels and detectors give up.
+  double max_view_angle_deg = 70;
   int max_pose_attempts = 2000;    ///< board.max_pose_attempts: random poses tried per view before giving up, ≥ 1
 
   /// Reads the `board:` mapping; absent keys keep their defaults; errors name file, line, key.
