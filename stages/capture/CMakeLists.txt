@@ -26,7 +26,7 @@ add_library(facestream_capture ${FACESTREAM_CAPTURE_V4L2_SOURCES} src/capture_co
 target_include_directories(facestream_capture PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_capture PUBLIC facestream_core PRIVATE facestream_warnings)
 
-add_library(facestream_capture_decode src/frame_decoder.cpp)
+add_library(facestream_capture_decode src/frame_decoder.cpp src/yuyv_to_bgr.cpp)
 target_link_libraries(facestream_capture_decode
   PUBLIC facestream_capture opencv_core
   PRIVATE opencv_imgproc opencv_imgcodecs facestream_warnings)

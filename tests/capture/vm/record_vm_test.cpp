@@ -137,8 +137,13 @@ TEST(RecordVm, TwoCamerasThroughInjectedFaultsAndADisconnect) {
   };
   // The faults, on camera 0 only, while the recorder runs: an error-flagged
   // buffer at 0.5 s, half the buffers dropped from 0.8 to 1.3 s, unplugged
-  // at 1.5 s (reopened by the back-off while the recording goes on).
-  std::thread faults([] {
+  // at 1.5 s (reopened by the back-off while the recording goes on). The
+  // clock starts when sequence.yaml appears, just before the camera threads
+  // start: creating the writer can take a second or more under emulation.
+  std::thread faults([&dir] {
+    const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+    while (!std::filesystem::exists(dir / "sequence.yaml") && std::chrono::steady_clock::now() < give_up)
+      std::this_thread::sleep_for(std::chrono::milliseconds(20));
     std::this_thread::sleep_for(std::chrono::milliseconds(500));
     set_control(kFaultyDevice, "Inject V4L2_BUF_FLAG_ERROR", 0);
     std::this_thread::sleep_for(std::chrono::milliseconds(300));
@@ -196,10 +201,11 @@ TEST(RecordVm, TwoCamerasThroughInjectedFaultsAndADisconnect) {
   const std::vector<FrameTimestamp>& t0 = reader.timestamps(0);
   EXPECT_EQ(faulty.capture.drops.error_flag, 1u);
   std::size_t device_errors = 0;
-  for (std::size_t i = 1; i < t0.size(); ++i) {
+  for (std::size_t i = 0; i < t0.size(); ++i) {
     if (!(t0[i].flags & kFrameDeviceError)) continue;
     ++device_errors;
     EXPECT_TRUE(t0[i].flags & kFrameSequenceGap);
+    ASSERT_GT(i, 0u) << "the error struck before the first frame recorded";
     EXPECT_GE(t0[i].device_sequence, t0[i - 1].device_sequence + 2) << "the error buffer's number is missing";
   }
   EXPECT_EQ(device_errors, 1u);
@@ -372,6 +378,20 @@ TEST(RecordVm, Kill9KeepsAllButTheLastSecond) {
       },
       dir, std::chrono::seconds(30));
   ASSERT_GT(victim, 0) << "the recording child did not start recording";
+  // The guarantee is about a recording in progress: wait for the first
+  // flush of both cameras (the encoder's start-up takes a while under
+  // emulation), then let it run for 2 s.
+  const auto durable_lines = [&](const char* file) {
+    std::ifstream in(dir / file);
+    std::string line;
+    std::size_t n = 0;
+    while (std::getline(in, line)) n += !line.empty() && line[0] != '#';
+    return n > 1 ? n - 1 : 0;  // minus the header
+  };
+  const auto give_up = std::chrono::steady_clock::now() + std::chrono::seconds(30);
+  while ((durable_lines("cam0.timestamps.csv") == 0 || durable_lines("cam1.timestamps.csv") == 0) &&
+         std::chrono::steady_clock::now() < give_up)
+    std::this_thread::sleep_for(std::chrono::milliseconds(20));
   std::this_thread::sleep_for(std::chrono::milliseconds(2000));
   const std::int64_t kill_ns = monotonic_ns();
   kill(victim, SIGKILL);
