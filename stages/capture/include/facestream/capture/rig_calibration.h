@@ -25,7 +25,8 @@
 //   max_view_rms_px: 1.0     views above are dropped and the camera solved again; 0 = keep all
 //   max_corner_error_rel: 3  corners above 3 × RMS are dropped likewise; 0 = keep all
 //   flags: [fix_k3]          cv::calibrateCamera flags, by name
-//   detection: {chessboard_flags: [...], charuco_min_markers: 2, min_corners_per_view: 8}
+//   detection: {chessboard_flags: [normalize_image], charuco_min_markers: 2,
+//               min_corners_per_view: 8, refine_window_rel: 0.4}
 #pragma once
 
 #include <cstddef>
