@@ -454,6 +454,12 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
   bool have_prev = false;
   // Secant on log count vs log sigma (slope ~ -2 for a surface), clamped to
   // a plausible slope.
+  // Each step aims half a tolerance below the target: a pass that lands in
+  // [-tolerance, 0] is closed by a top-up that only visits rejected points
+  // until the count is reached (a few percent of a pass), while any excess
+  // needs a trim whose leave-one-out Delta of every sample costs about half a
+  // pass whatever the excess.
+  const double aim = static_cast<double>(wanted) - 0.5 * tolerance;
   auto secant = [&](double log_sigma, double log_count) {
     double slope = -2.0;
     if (have_prev && std::abs(log_sigma - prev_log_sigma) > 1e-9)
@@ -461,7 +467,7 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
     prev_log_sigma = log_sigma;
     prev_log_count = log_count;
     have_prev = true;
-    return std::exp(log_sigma + (std::log(static_cast<double>(wanted)) - log_count) / slope);
+    return std::exp(log_sigma + (std::log(aim) - log_count) / slope);
   };
   float headroom = SpectralEngine::kScaleHeadroom;
   if (config_.pilot_min_points > 0 && cloud.size() >= config_.pilot_min_points) {
@@ -484,7 +490,7 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
       const double predicted = static_cast<double>(samples) * static_cast<double>(cloud.size()) / static_cast<double>(points);
       phases.record("pilot", pilot_engine.get(), static_cast<float>(sigma * 1e3));
       out.phases.back().samples = static_cast<std::size_t>(predicted);
-      const bool close = std::abs(predicted - static_cast<double>(wanted)) <= 0.5 * tolerance;
+      const bool close = std::abs(predicted - aim) <= 0.25 * tolerance;
       sigma = secant(std::log(sigma), std::log(predicted));
       headroom = SpectralEngine::kPredictedHeadroom;
       if (close) break;
