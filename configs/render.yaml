@@ -16,6 +16,7 @@ render:
     point_size_px: 2            # GL_POINTS baseline sprite edge, pixels
   compute:
     footprint_max_px: 12        # largest footprint radius a surfel is splatted over, pixels (0 = one pixel)
+    point_splat_max_px: 2.5     # surfels up to this projected radius are one-pixel points blended by the 3x3 gather, pixels; 0 = off
     atomics: auto               # auto | 32 | 64: depth+index key width (64 needs GL_NV_shader_atomic_int64)
   hole_fill:
     max_hole_px: 8              # holes up to this width are filled, pixels; wider stay visible; 0 = off
@@ -49,4 +50,5 @@ bench:                          # `facestream bench render` (Kim et al. 2012, Ta
   height_px: 720
   warmup_frames: 3
   frames: 15                    # timed frames per method and size; the median is reported
+  profile_frames: 3             # extra frames with glFinish between passes for per-pass ms (not in fps); 0 = none
   seed: 1

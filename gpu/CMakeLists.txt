@@ -12,7 +12,7 @@ set(FACESTREAM_SHADER_FILES
   points.vert
   points.frag
   fullscreen.vert
-  resolve.frag
+  resolve.comp
   compute_splat.comp
   compute_gather.comp)
 set(FACESTREAM_SHADER_DECLS "")

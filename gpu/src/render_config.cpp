@@ -65,9 +65,11 @@ RenderConfig RenderConfig::from_config(const ConfigNode& node) {
   }
   if (const auto k = node.optional_child("compute")) {
     k->read("footprint_max_px", c.compute.footprint_max_px);
+    k->read("point_splat_max_px", c.compute.point_splat_max_px);
     k->read_enum("atomics", c.compute.atomics,
                  {{"auto", AtomicWidth::kAuto}, {"32", AtomicWidth::k32}, {"64", AtomicWidth::k64}});
     check_range(*k, "footprint_max_px", c.compute.footprint_max_px, 0, 64);
+    check_range(*k, "point_splat_max_px", c.compute.point_splat_max_px, 0.0, 8.0);
   }
   if (const auto h = node.optional_child("hole_fill")) {
     h->read("max_hole_px", c.hole_fill.max_hole_px);

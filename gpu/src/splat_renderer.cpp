@@ -9,6 +9,8 @@
 
 #include <algorithm>
 #include <bit>
+#include <chrono>
+#include <ctime>
 #include <cmath>
 
 #include <fmt/format.h>
@@ -27,16 +29,19 @@ namespace {
 namespace loc {
 constexpr GLint kView = 0, kProjection = 1, kDepthOffset = 2, kPointSize = 3;
 constexpr GLint kWorldToCamera = 0, kIntrinsics = 1, kSizePx = 2, kCount = 3, kComputeDepthOffset = 4,
-                kFootprintMax = 5, kDepthRange = 6, kNear = 7, kIndexBits = 8;
-constexpr GLint kMaxHole = 0, kHoleDepthTolerance = 1, kLight = 2, kPhong = 3, kClearColor = 4,
-                kResolveIntrinsics = 5, kHeight = 6, kCoverageLevel = 7;
+                kFootprintMax = 5, kDepthRange = 6, kNear = 7, kIndexBits = 8, kPointSplatMax = 9, kTilesX = 10;
+constexpr GLint kMaxHole = 0, kHoleDepthTolerance = 1, kLight = 2, kPhong = 3, kResolveIntrinsics = 5, kHeight = 6,
+                kCoverageLevel = 7;
 }  // namespace loc
 
 // Vertex attribute / SSBO binding points of the surfel buffers.
 constexpr GLuint kPositions = 0, kNormals = 1, kColors = 2, kRadii = 3;
 // SSBO bindings of the compute path's per-pixel buffers.
-constexpr GLuint kKeys = 4, kAccumulation = 5;
+constexpr GLuint kKeys = 4, kAccumulation = 5, kTileFlags = 6, kDiskList = 7;
 constexpr GLuint kComputeGroup = 128;  // compute_splat.comp local_size_x
+constexpr int kTilePx = 8;             // compute_gather.comp / resolve.comp work groups: 8×8 pixel tiles
+// compute_splat.comp DiskList header: indirect dispatch (x, y, z), then the disk count.
+constexpr GLuint kDiskListHeader[4] = {0, 1, 1, 0};
 constexpr std::size_t kAccumulationInts = 8;  // Σ rgb·w, Σ w, Σ normal·w, unused (compute_splat.comp)
 
 // GL_INT_2_10_10_10_REV, signed normalised: x in bits 0-9, y 10-19, z 20-29.
@@ -83,15 +88,44 @@ struct SplatRenderer::Impl {
   glm::vec3 bound_center{0.0f};
   float bound_radius = 0.0f;
   GLuint index_bits = 1;
-  gl::VertexArray splat_vao, points_vao, empty_vao;
+  gl::VertexArray splat_vao, points_vao;
 
   // Render targets at the current size.
   int width = 0, height = 0;
   gl::Texture depth, visible_index, color_weight, normal_depth_weight, out_color, out_depth, out_index;
   gl::Framebuffer fbo_visibility, fbo_attribute, fbo_points, fbo_resolve;
-  gl::Buffer keys, accumulation;
+  gl::Buffer keys, accumulation, tile_flags, disk_list;
+  int tiles_x = 0, tiles_y = 0;
   bool rendered = false;
   int coverage_level = 0;  // mip level of color_weight read by the hole filling
+
+  // Per-pass timing (PassTiming::kFinishBetweenPasses): glFinish closes each pass.
+  PassTiming pass_timing = PassTiming::kOff;
+  std::vector<PassTime> pass_times;
+  std::chrono::steady_clock::time_point pass_start;
+  double pass_start_cpu_ms = 0.0;
+
+  static double process_cpu_ms() {
+    timespec t{};
+    clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &t);
+    return static_cast<double>(t.tv_sec) * 1e3 + static_cast<double>(t.tv_nsec) * 1e-6;
+  }
+  void begin_passes() {
+    pass_times.clear();
+    if (pass_timing == PassTiming::kOff) return;
+    glFinish();
+    pass_start = std::chrono::steady_clock::now();
+    pass_start_cpu_ms = process_cpu_ms();
+  }
+  void end_pass(std::string_view name) {
+    if (pass_timing == PassTiming::kOff) return;
+    glFinish();
+    const auto now = std::chrono::steady_clock::now();
+    const double cpu = process_cpu_ms();
+    pass_times.push_back({name, std::chrono::duration<double, std::milli>(now - pass_start).count(), cpu - pass_start_cpu_ms});
+    pass_start = now;
+    pass_start_cpu_ms = cpu;
+  }
 
   std::string prelude(bool compute) const {
     std::string p;
@@ -114,9 +148,7 @@ struct SplatRenderer::Impl {
     points = gl::make_program("points", {{GL_VERTEX_SHADER, shaders::points_vert},
                                          {GL_FRAGMENT_SHADER, shaders::points_frag}},
                               raster);
-    resolve = gl::make_program("resolve", {{GL_VERTEX_SHADER, shaders::fullscreen_vert},
-                                           {GL_FRAGMENT_SHADER, shaders::resolve_frag}},
-                               raster);
+    resolve = gl::make_program("resolve", {{GL_COMPUTE_SHADER, shaders::resolve_comp}}, raster);
     const std::string compute = prelude(true) + common;
     compute_visibility = gl::make_program("compute visibility", {{GL_COMPUTE_SHADER, shaders::compute_splat_comp}},
                                           "#define PASS_VISIBILITY 1\n#define PASS_BLEND 0\n" + compute);
@@ -128,7 +160,6 @@ struct SplatRenderer::Impl {
   void build_vertex_arrays() {
     splat_vao = gl::make_vertex_array();
     points_vao = gl::make_vertex_array();
-    empty_vao = gl::make_vertex_array();
     for (GLuint vao : {splat_vao.id(), points_vao.id()}) {
       glVertexArrayAttribFormat(vao, kPositions, 3, GL_FLOAT, GL_FALSE, 0);
       glVertexArrayAttribFormat(vao, kNormals, 4, GL_INT_2_10_10_10_REV, GL_TRUE, 0);
@@ -160,10 +191,11 @@ struct SplatRenderer::Impl {
     visible_index = gl::make_texture_2d(GL_R32UI, w, h);
     // Mipmapped: the resolve pass reads block coverage from a coarse level.
     // Coarsest level whose blocks (2^level px) still span the hole-filling
-    // search window of 2·max_hole_px + 1 pixels; only levels up to it are
-    // made (and regenerated each frame).
+    // search window of a whole 8×8 resolve tile, 8 + 2·max_hole_px pixels,
+    // so one test skips a background tile; only levels up to it are made
+    // (and regenerated each frame).
     const int levels = static_cast<int>(std::bit_width(static_cast<unsigned>(std::max(w, h))));
-    const int window = 2 * config.hole_fill.max_hole_px + 1;
+    const int window = kTilePx + 2 * config.hole_fill.max_hole_px;
     coverage_level = std::min(static_cast<int>(std::bit_width(static_cast<unsigned>(window - 1))), levels - 1);
     color_weight = gl::make_texture_2d(GL_RGBA32F, w, h, coverage_level + 1);
     normal_depth_weight = gl::make_texture_2d(GL_RGBA32F, w, h);
@@ -190,11 +222,14 @@ struct SplatRenderer::Impl {
     attach(fbo_attribute, {color_weight.id(), normal_depth_weight.id()}, depth.id(), "splat attribute");
     fbo_points = gl::make_framebuffer();
     attach(fbo_points, {color_weight.id(), normal_depth_weight.id(), visible_index.id()}, depth.id(), "points");
-    fbo_resolve = gl::make_framebuffer();
-    attach(fbo_resolve, {out_color.id(), out_depth.id(), out_index.id()}, 0, "resolve");
+    fbo_resolve = gl::make_framebuffer();  // read by blit_to_window only (the resolve writes images)
+    attach(fbo_resolve, {out_color.id()}, 0, "resolve");
     const auto pixels = static_cast<GLsizeiptr>(w) * h;
     keys = gl::make_buffer(pixels * (keys64 ? 8 : 4), nullptr);
     accumulation = gl::make_buffer(pixels * static_cast<GLsizeiptr>(kAccumulationInts * sizeof(std::int32_t)), nullptr);
+    tiles_x = (w + kTilePx - 1) / kTilePx;
+    tiles_y = (h + kTilePx - 1) / kTilePx;
+    tile_flags = gl::make_buffer(static_cast<GLsizeiptr>(tiles_x) * tiles_y * 4, nullptr);
     gl::check(fmt::format("creating {}x{} render targets", w, h));
   }
 
@@ -223,6 +258,7 @@ struct SplatRenderer::Impl {
     // (1) visibility: depth of the ε-shifted front surface, index of the front disk.
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, fbo_visibility.id());
     clear_raster_targets(fbo_visibility.id(), false);
+    end_pass("clear");
     glDepthFunc(GL_LESS);
     glDepthMask(GL_TRUE);
     glDisable(GL_BLEND);
@@ -231,12 +267,14 @@ struct SplatRenderer::Impl {
     glProgramUniformMatrix4fv(splat_visibility.id(), loc::kProjection, 1, GL_FALSE, glm::value_ptr(projection));
     glProgramUniform1f(splat_visibility.id(), loc::kDepthOffset, config.splat.depth_offset_m);
     glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, static_cast<GLsizei>(count));
+    end_pass("visibility");
 
     // (2) attributes: every disk within ε of the front surface, summed.
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, fbo_attribute.id());
     const GLfloat zero[4] = {0, 0, 0, 0};
     glClearNamedFramebufferfv(fbo_attribute.id(), GL_COLOR, 0, zero);
     glClearNamedFramebufferfv(fbo_attribute.id(), GL_COLOR, 1, zero);
+    end_pass("clear");
     glDepthFunc(GL_LEQUAL);
     glDepthMask(GL_FALSE);
     glEnable(GL_BLEND);
@@ -249,6 +287,7 @@ struct SplatRenderer::Impl {
     glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, static_cast<GLsizei>(count));
     glDisable(GL_BLEND);
     glDepthMask(GL_TRUE);
+    end_pass("blend");
   }
 
   void draw_points(const PinholeCamera& camera) {
@@ -257,6 +296,7 @@ struct SplatRenderer::Impl {
     glViewport(0, 0, width, height);
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, fbo_points.id());
     clear_raster_targets(fbo_points.id(), true);
+    end_pass("clear");
     glEnable(GL_DEPTH_TEST);
     glDepthFunc(GL_LESS);
     glDepthMask(GL_TRUE);
@@ -268,20 +308,29 @@ struct SplatRenderer::Impl {
     glProgramUniformMatrix4fv(points.id(), loc::kProjection, 1, GL_FALSE, glm::value_ptr(projection));
     glProgramUniform1f(points.id(), loc::kPointSize, config.points.point_size_px);
     glDrawArrays(GL_POINTS, 0, static_cast<GLsizei>(count));
+    end_pass("points");
   }
 
   void draw_compute(const PinholeCamera& camera) {
-    // Keys start at "infinitely far, no sample"; sums at 0.
+    // Keys start at "infinitely far, no sample"; sums, tile flags and the
+    // disk list at 0; Σw at 0 where the gather writes nothing.
     const GLuint all_ones = 0xFFFFFFFFu;
     const GLint zero = 0;
+    const GLfloat zero4[4] = {0, 0, 0, 0};
     glClearNamedBufferData(keys.id(), GL_R32UI, GL_RED_INTEGER, GL_UNSIGNED_INT, &all_ones);
     glClearNamedBufferData(accumulation.id(), GL_R32I, GL_RED_INTEGER, GL_INT, &zero);
+    glClearNamedBufferData(tile_flags.id(), GL_R32UI, GL_RED_INTEGER, GL_UNSIGNED_INT, &zero);
+    glNamedBufferSubData(disk_list.id(), 0, sizeof(kDiskListHeader), kDiskListHeader);
+    glClearTexImage(color_weight.id(), 0, GL_RGBA, GL_FLOAT, zero4);
+    end_pass("clear");
     for (GLuint b : {kPositions, kNormals, kColors, kRadii}) {
       const GLuint id = b == kPositions ? positions.id() : b == kNormals ? normals.id() : b == kColors ? colors.id() : radii_buffer.id();
       glBindBufferBase(GL_SHADER_STORAGE_BUFFER, b, id);
     }
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, kKeys, keys.id());
     glBindBufferBase(GL_SHADER_STORAGE_BUFFER, kAccumulation, accumulation.id());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, kTileFlags, tile_flags.id());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, kDiskList, disk_list.id());
 
     // Depth range of the cloud's bounding sphere in this view, for 32-bit keys.
     const glm::dvec3 centre = camera.to_camera(glm::dvec3(bound_center));
@@ -290,43 +339,45 @@ struct SplatRenderer::Impl {
     const float z_hi = std::max(z_lo + 1e-3f, static_cast<float>(centre.z) + bound_radius);
     const glm::mat4 m = world_to_camera(camera);
     const glm::vec4 intrinsics(camera.fx, camera.fy, camera.cx, camera.cy);
-    for (const gl::Program* program : {&compute_visibility, &compute_blend}) {
+    for (const gl::Program* program : {&compute_visibility, &compute_blend, &compute_gather}) {
       const GLuint id = program->id();
       glProgramUniformMatrix4fv(id, loc::kWorldToCamera, 1, GL_FALSE, glm::value_ptr(m));
       glProgramUniform4fv(id, loc::kIntrinsics, 1, glm::value_ptr(intrinsics));
       glProgramUniform2i(id, loc::kSizePx, width, height);
-      glProgramUniform1ui(id, loc::kCount, static_cast<GLuint>(count));
       glProgramUniform1f(id, loc::kComputeDepthOffset, config.splat.depth_offset_m);
-      glProgramUniform1i(id, loc::kFootprintMax, config.compute.footprint_max_px);
       glProgramUniform2f(id, loc::kDepthRange, z_lo, z_hi);
       glProgramUniform1f(id, loc::kNear, near_m);
+      glProgramUniform1f(id, loc::kPointSplatMax, config.compute.point_splat_max_px);
+      glProgramUniform1i(id, loc::kTilesX, tiles_x);
       if (!keys64) glProgramUniform1ui(id, loc::kIndexBits, index_bits);
+      if (program != &compute_gather) {
+        glProgramUniform1ui(id, loc::kCount, static_cast<GLuint>(count));
+        glProgramUniform1i(id, loc::kFootprintMax, config.compute.footprint_max_px);
+      }
     }
     const GLuint groups = static_cast<GLuint>((count + kComputeGroup - 1) / kComputeGroup);
     glUseProgram(compute_visibility.id());
     glDispatchCompute(groups, 1, 1);
-    glMemoryBarrier(GL_SHADER_STORAGE_BARRIER_BIT);
+    glMemoryBarrier(GL_SHADER_STORAGE_BARRIER_BIT | GL_COMMAND_BARRIER_BIT);
+    end_pass("visibility");
+    // Only the disk surfels, listed by the visibility pass (none for dense clouds).
     glUseProgram(compute_blend.id());
-    glDispatchCompute(groups, 1, 1);
+    glBindBuffer(GL_DISPATCH_INDIRECT_BUFFER, disk_list.id());
+    glDispatchComputeIndirect(0);
     glMemoryBarrier(GL_SHADER_STORAGE_BARRIER_BIT);
+    end_pass("blend");
 
     glUseProgram(compute_gather.id());
-    glProgramUniform2i(compute_gather.id(), loc::kSizePx, width, height);
-    glProgramUniform2f(compute_gather.id(), loc::kDepthRange, z_lo, z_hi);
-    if (!keys64) glProgramUniform1ui(compute_gather.id(), loc::kIndexBits, index_bits);
     glBindImageTexture(0, color_weight.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA32F);
     glBindImageTexture(1, normal_depth_weight.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA32F);
     glBindImageTexture(2, visible_index.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_R32UI);
-    glDispatchCompute(static_cast<GLuint>((width + 7) / 8), static_cast<GLuint>((height + 7) / 8), 1);
-    glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT);
+    glDispatchCompute(static_cast<GLuint>(tiles_x), static_cast<GLuint>(tiles_y), 1);
+    glMemoryBarrier(GL_TEXTURE_FETCH_BARRIER_BIT | GL_TEXTURE_UPDATE_BARRIER_BIT);
+    end_pass("gather");
   }
 
   void draw_resolve(const PinholeCamera& camera) {
-    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, fbo_resolve.id());
-    glViewport(0, 0, width, height);
-    glDisable(GL_DEPTH_TEST);
-    glDisable(GL_BLEND);
-    glUseProgram(resolve.id());
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
     const GLuint id = resolve.id();
     const auto& shading = config.shading;
     const glm::vec3 light = glm::normalize(shading.light_direction_cam);
@@ -334,18 +385,30 @@ struct SplatRenderer::Impl {
     glProgramUniform1f(id, loc::kHoleDepthTolerance, config.hole_fill.depth_tolerance_m);
     glProgramUniform3fv(id, loc::kLight, 1, glm::value_ptr(light));
     glProgramUniform4f(id, loc::kPhong, shading.ambient, shading.diffuse, shading.specular, shading.shininess);
-    glProgramUniform3fv(id, loc::kClearColor, 1, glm::value_ptr(srgb_unit(config.output.clear_color_rgb)));
     glProgramUniform4f(id, loc::kResolveIntrinsics, static_cast<float>(camera.fx), static_cast<float>(camera.fy),
                        static_cast<float>(camera.cx), static_cast<float>(camera.cy));
     glProgramUniform1i(id, loc::kHeight, height);
     glProgramUniform1i(id, loc::kCoverageLevel, coverage_level);
+    // The resolve writes covered and filled pixels only; the rest is this.
+    const glm::vec4 background(srgb_unit(config.output.clear_color_rgb), 0.0f);
+    const GLfloat zero = 0.0f;
+    const GLuint no_sample = RenderImages::kNoSample;
+    glClearTexImage(out_color.id(), 0, GL_RGBA, GL_FLOAT, glm::value_ptr(background));
+    glClearTexImage(out_depth.id(), 0, GL_RED, GL_FLOAT, &zero);
+    glClearTexImage(out_index.id(), 0, GL_RED_INTEGER, GL_UNSIGNED_INT, &no_sample);
+    end_pass("clear");
     if (config.hole_fill.max_hole_px > 0 && coverage_level > 0) glGenerateTextureMipmap(color_weight.id());
+    end_pass("mipmaps");
+    glUseProgram(id);
     glBindTextureUnit(0, color_weight.id());
     glBindTextureUnit(1, normal_depth_weight.id());
     glBindTextureUnit(2, visible_index.id());
-    glBindVertexArray(empty_vao.id());
-    glDrawArrays(GL_TRIANGLES, 0, 3);
-    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
+    glBindImageTexture(0, out_color.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA8);
+    glBindImageTexture(1, out_depth.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_R32F);
+    glBindImageTexture(2, out_index.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_R32UI);
+    glDispatchCompute(static_cast<GLuint>(tiles_x), static_cast<GLuint>(tiles_y), 1);
+    glMemoryBarrier(GL_TEXTURE_UPDATE_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT);
+    end_pass("resolve");
   }
 
   // Host-side arrays of points [first, first + n) in upload layout.
@@ -418,6 +481,7 @@ void SplatRenderer::upload(const Surfels& cloud) {
   s.normals = gl::make_buffer(static_cast<GLsizeiptr>(n * 4), nullptr);
   s.colors = gl::make_buffer(static_cast<GLsizeiptr>(n * 4), nullptr);
   s.radii_buffer = gl::make_buffer(static_cast<GLsizeiptr>(n * 4), nullptr);
+  s.disk_list = gl::make_buffer(static_cast<GLsizeiptr>(sizeof(kDiskListHeader) + n * 4), nullptr);
   s.count = n;
   s.upload_range(cloud, 0, n);
   s.bind_buffers_to_vertex_arrays();
@@ -448,13 +512,16 @@ void SplatRenderer::update(const Surfels& cloud, std::size_t first, std::size_t 
 std::size_t SplatRenderer::size() const noexcept { return impl_->count; }
 const std::vector<float>& SplatRenderer::radii() const noexcept { return impl_->radii; }
 bool SplatRenderer::uses_64bit_keys() const noexcept { return impl_->keys64; }
-std::size_t SplatRenderer::gpu_bytes_per_surfel() const noexcept { return sizeof(glm::vec3) + 4 + 4 + 4; }
+std::size_t SplatRenderer::gpu_bytes_per_surfel() const noexcept {
+  return sizeof(glm::vec3) + 4 + 4 + 4 + 4;  // + the compute path's disk list entry
+}
 
 std::size_t SplatRenderer::gpu_bytes_per_pixel(SplatMethod method) const noexcept {
   // depth 4 + index 4 + colour·w 16 + normal·w,depth·w 16 + resolved colour 4, depth 4, index 4.
   const std::size_t targets = 4 + 4 + 16 + 16 + 4 + 4 + 4;
   if (method != SplatMethod::kCompute) return targets;
-  return targets + (impl_->keys64 ? 8 : 4) + kAccumulationInts * 4;  // + mipmaps of Σ colour·w (~16/3 bytes)
+  // + keys + fixed-point sums (+ mipmaps of Σ colour·w, ~16/3 bytes, and 4 bytes per 8×8 tile)
+  return targets + (impl_->keys64 ? 8 : 4) + kAccumulationInts * 4;
 }
 
 void SplatRenderer::render(const PinholeCamera& camera, SplatMethod method) {
@@ -463,6 +530,7 @@ void SplatRenderer::render(const PinholeCamera& camera, SplatMethod method) {
   if (camera.width < 1 || camera.height < 1)
     precondition_failed("SplatRenderer::render: camera size {}x{} must be positive", camera.width, camera.height);
   if (camera.width != s.width || camera.height != s.height) s.make_targets(camera.width, camera.height);
+  s.begin_passes();
   switch (method) {
     case SplatMethod::kSplat: s.draw_splats(camera); break;
     case SplatMethod::kPoints: s.draw_points(camera); break;
@@ -516,5 +584,8 @@ void SplatRenderer::blit_to_window(int width, int height) const {
 }
 
 void SplatRenderer::finish() const { glFinish(); }
+
+void SplatRenderer::set_pass_timing(PassTiming timing) noexcept { impl_->pass_timing = timing; }
+const std::vector<PassTime>& SplatRenderer::last_pass_times() const noexcept { return impl_->pass_times; }
 
 }  // namespace facestream

@@ -53,6 +53,9 @@ struct BenchConfig {
   int height_px = 720;
   int warmup_frames = 3;
   int frames = 15;  ///< timed frames per method and size (median reported)
+  /// Frames per method and size rendered again with glFinish between passes
+  /// for the per-pass breakdown (not in the fps figures); 0 = none.
+  int profile_frames = 3;
   std::uint32_t seed = 1;
 };
 
@@ -87,6 +90,7 @@ CliConfig load_cli_config(const std::filesystem::path& file) {
     b->read("height_px", c.bench.height_px);
     b->read("warmup_frames", c.bench.warmup_frames);
     b->read("frames", c.bench.frames);
+    b->read("profile_frames", c.bench.profile_frames);
     b->read("seed", c.bench.seed);
     if (c.bench.point_counts.empty()) b->fail("point_counts", "must list at least one count");
     for (int n : c.bench.point_counts)
@@ -94,6 +98,7 @@ CliConfig load_cli_config(const std::filesystem::path& file) {
     if (!c.bench.paper_fps.empty() && c.bench.paper_fps.size() != c.bench.point_counts.size())
       b->fail("paper_fps", "must be empty or have one value per point count");
     if (c.bench.frames < 1) b->fail("frames", "must be ≥ 1");
+    if (c.bench.profile_frames < 0) b->fail("profile_frames", "must be ≥ 0");
     if (c.bench.width_px < 1 || c.bench.height_px < 1) b->fail("width_px", "sizes must be ≥ 1");
   }
   root.reject_unknown_keys();
@@ -307,7 +312,7 @@ void run_bench(const Options& o, const GlobalOptions& global) {
   report["size_px"] = {bench.width_px, bench.height_px};
   report["frames"] = bench.frames;
   report["scan_config"] = bench.scan_config.string();
-  std::map<SplatMethod, std::vector<double>> ms_by_method;
+  std::map<SplatMethod, std::vector<double>> ms_by_method, cpu_ms_by_method;
   std::vector<double> counts;
   SplatRenderer renderer(config.render, gl);
   report["compute_keys_bits"] = renderer.uses_64bit_keys() ? 64 : 32;
@@ -348,6 +353,46 @@ void run_bench(const Options& o, const GlobalOptions& global) {
                                              {"max_ms", *std::max_element(ms.begin(), ms.end())}};
       spdlog::info("{:>8} points {:>8}: {:8.2f} ms/frame median, {:7.1f} fps", cloud.size(), to_string(method), med,
                    1000.0 / med);
+      if (bench.profile_frames > 0) {
+        // Per-pass wall and process CPU time with glFinish around every
+        // pass: a pass that occurs twice in a frame (e.g. two clears) is
+        // summed; median over frames. CPU time is the figure to compare on a
+        // shared machine with a software driver (its threads are ours).
+        std::map<std::string, std::vector<double>> wall_by_pass, cpu_by_pass;
+        std::vector<double> frame_cpu;
+        std::vector<std::string> order;
+        renderer.set_pass_timing(PassTiming::kFinishBetweenPasses);
+        for (int i = 0; i < bench.profile_frames; ++i) {
+          renderer.render(camera, method);
+          std::map<std::string, double> wall, cpu;
+          double total = 0.0;
+          for (const PassTime& p : renderer.last_pass_times()) {
+            const std::string name(p.pass);
+            if (std::find(order.begin(), order.end(), name) == order.end()) order.push_back(name);
+            wall[name] += p.ms;
+            cpu[name] += p.cpu_ms;
+            total += p.cpu_ms;
+          }
+          for (const auto& [name, v] : wall) wall_by_pass[name].push_back(v);
+          for (const auto& [name, v] : cpu) cpu_by_pass[name].push_back(v);
+          frame_cpu.push_back(total);
+        }
+        renderer.set_pass_timing(PassTiming::kOff);
+        nlohmann::json passes = nlohmann::json::object(), passes_cpu = nlohmann::json::object();
+        std::string line;
+        for (const std::string& name : order) {
+          passes[name] = median(wall_by_pass[name]);
+          passes_cpu[name] = median(cpu_by_pass[name]);
+          line += fmt::format(" {} {:.1f}/{:.1f}", name, median(wall_by_pass[name]), median(cpu_by_pass[name]));
+        }
+        auto& entry = row[std::string(to_string(method))];
+        entry["passes_ms"] = passes;
+        entry["passes_cpu_ms"] = passes_cpu;
+        entry["frame_cpu_ms"] = median(frame_cpu);
+        cpu_ms_by_method[method].push_back(median(frame_cpu));
+        spdlog::info("{:>8} points {:>8}: per pass (wall/CPU ms, glFinish between passes):{}; frame CPU {:.1f} ms",
+                     cloud.size(), to_string(method), line, median(frame_cpu));
+      }
     }
     report["rows"].push_back(row);
   }
@@ -369,6 +414,9 @@ void run_bench(const Options& o, const GlobalOptions& global) {
   report["linear_fit"] = fits;
   const double points_ms = ms_by_method[SplatMethod::kPoints].front(), compute_ms = ms_by_method[SplatMethod::kCompute].front();
   report["compute_speedup_over_points_at_largest"] = points_ms / compute_ms;
+  if (!cpu_ms_by_method[SplatMethod::kPoints].empty() && !cpu_ms_by_method[SplatMethod::kCompute].empty())
+    report["compute_speedup_over_points_at_largest_cpu"] =
+        cpu_ms_by_method[SplatMethod::kPoints].front() / cpu_ms_by_method[SplatMethod::kCompute].front();
   report["gpu_memory"] = {{"bytes_per_splat", renderer.gpu_bytes_per_surfel()},
                           {"bytes_per_pixel_raster", renderer.gpu_bytes_per_pixel(SplatMethod::kSplat)},
                           {"bytes_per_pixel_compute", renderer.gpu_bytes_per_pixel(SplatMethod::kCompute)}};

@@ -58,10 +58,12 @@ TEST(SplatRadii, FollowEquationSixWithClamps) {
 
 // (1) Every pixel inside the plane's image is covered by the splat and
 // compute methods without any hole filling: eq. 6 radii close the gaps of a
-// stratified sampling.
+// stratified sampling. The compute path splats every disk over its
+// footprint here (point path off); DensePlaneOnThePointPath covers the other.
 TEST(SplatRenderer, DensePlaneRendersHoleFree) {
   RenderConfig config = unlit_config();
   config.hole_fill.max_hole_px = 0;
+  config.compute.point_splat_max_px = 0.0f;
   Gpu gpu(config);
   // 120² points 1.5 mm apart, jittered ±0.35 cells: a 178.5 mm square. At
   // 0.5 m with f = 400 px it spans ±71.4 px around the centre pixel.
@@ -76,6 +78,54 @@ TEST(SplatRenderer, DensePlaneRendersHoleFree) {
       for (int x = 96 - half; x <= 95 + half; ++x) holes += image.covered(x, y) ? 0 : 1;
     EXPECT_EQ(holes, 0) << to_string(method);
   }
+}
+
+// (1b) The compute path's point surfels (one atomicMin each, disks gathered
+// from the visible surfels of each pixel's 3×3 neighbourhood): the plane of
+// (1), whose disks project to ~1.8 px, all on the point path. The gather
+// alone leaves a few pixels without a reaching disk (centres over 2 px
+// apart); with the configured hole filling none is left, almost every
+// pixel names a sample, and each named sample projects within its disk's
+// footprint of the pixel, so the index image stays meaningful.
+TEST(SplatRenderer, DensePlaneOnThePointPath) {
+  RenderConfig config = unlit_config();
+  config.compute.point_splat_max_px = 2.5f;
+  const Surfels plane = test::plane_grid(120, 0.0015f, 0.35f);
+  const PinholeCamera camera = test::camera_on_z_axis(0.5, 192, 400.0);
+  const int half = 71 - 3;
+  auto count_inside = [&](const RenderImages& image, auto&& predicate) {
+    int n = 0;
+    for (int y = 96 - half; y <= 95 + half; ++y)
+      for (int x = 96 - half; x <= 95 + half; ++x) n += predicate(x, y) ? 1 : 0;
+    return n;
+  };
+  const int inside = (2 * half) * (2 * half);
+  {
+    config.hole_fill.max_hole_px = 0;
+    Gpu gpu(config);
+    gpu.renderer.upload(plane);
+    gpu.renderer.render(camera, SplatMethod::kCompute);
+    const RenderImages image = gpu.renderer.read_images();
+    const int holes = count_inside(image, [&](int x, int y) { return !image.covered(x, y); });
+    EXPECT_LT(holes, inside / 1000) << "the 3x3 gather alone must cover all but a few pixels";
+  }
+  config.hole_fill.max_hole_px = 8;
+  Gpu gpu(config);
+  gpu.renderer.upload(plane);
+  gpu.renderer.render(camera, SplatMethod::kCompute);
+  const RenderImages image = gpu.renderer.read_images();
+  EXPECT_EQ(count_inside(image, [&](int x, int y) { return !image.covered(x, y); }), 0);
+  const int named = count_inside(image, [&](int x, int y) { return image.index[image.pixel(x, y)] != RenderImages::kNoSample; });
+  EXPECT_GT(named, inside * 99 / 100);
+  const int far_away = count_inside(image, [&](int x, int y) {
+    const std::uint32_t index = image.index[image.pixel(x, y)];
+    if (index == RenderImages::kNoSample) return false;
+    const auto projected = camera.project_undistorted(glm::dvec3(plane.positions[index]));
+    return std::hypot(projected->x - x, projected->y - y) > gpu.renderer.radii()[index] * 400.0 / 0.5 + 0.5;
+  });
+  EXPECT_EQ(far_away, 0);
+  // The plane is uniformly grey: blending many disks must keep it so.
+  EXPECT_EQ(image.color[image.pixel(96, 96)].g, 128);
 }
 
 // (2) The silhouette of a sphere is the analytic circle: a camera at distance

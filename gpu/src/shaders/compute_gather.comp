@@ -1,55 +1,210 @@
-// Compute path, last step: turns the per-pixel fixed-point sums and keys of
-// compute_splat.comp into the float targets the shared resolve pass reads
-// (same layout as the raster attribute pass), flipping rows from OpenCV's
-// top-down order to GL's bottom-up textures.
+// Compute path, last step: the per-pixel blend. Writes the float targets the
+// shared resolve reads (same layout as the raster attribute pass), flipping
+// rows from OpenCV's top-down order to GL's bottom-up textures.
+//
+// At each pixel p it combines
+//  * the fixed-point sums that disk surfels scattered (compute_splat.comp
+//    PASS_BLEND), and
+//  * the point surfels that are visible somewhere in the 3×3 neighbourhood
+//    of p (the winners of those pixels' keys): each one's disk is
+//    intersected with p's pixel ray exactly as a scatter would, so a disk
+//    that reaches p counts with its kernel weight there, and p is covered
+//    even if no surfel centre fell into it (one-pixel points of a cloud with
+//    about one surfel per pixel leave many pixels without a centre).
+// The front surface at p is the nearest of its own key and those disks;
+// everything within ε of it blends, and the index image names the surfel
+// of the front-most disk. Gathering the point surfels' disks from the visible
+// neighbours, rather than scattering each one over its footprint, is what
+// keeps dense clouds cheap: one atomicMin per point surfel and no atomics
+// here (the per-pixel neighbourhood average of Schütz et al. 2021's
+// high-quality shading, with the splat kernel as the filter).
+// Tiles no surfel reaches (compute_splat.comp flags the others) are skipped:
+// their pixels keep the cleared Σw = 0. One work group = one 8×8 tile.
 layout(local_size_x = 8, local_size_y = 8) in;
 
+layout(std430, binding = 0) readonly buffer Positions { float positions[]; };
+layout(std430, binding = 1) readonly buffer Normals { uint normals[]; };
+layout(std430, binding = 2) readonly buffer Colors { uint colors[]; };
+layout(std430, binding = 3) readonly buffer Radii { float radii[]; };
 #if PACK64
 layout(std430, binding = 4) readonly buffer DepthIndex { uint64_t depth_index[]; };
+const uint64_t NO_KEY = 0xFFFFFFFFFFFFFFFFul;
 #else
 layout(std430, binding = 4) readonly buffer DepthIndex { uint depth_index[]; };
+const uint NO_KEY = 0xFFFFFFFFu;
 #endif
 layout(std430, binding = 5) readonly buffer Accumulation { int accumulation[]; };
+layout(std430, binding = 6) readonly buffer TileFlags { uint tile_flags[]; };
 
 layout(binding = 0, rgba32f) uniform writeonly image2D i_color_weight;
 layout(binding = 1, rgba32f) uniform writeonly image2D i_normal_depth_weight;
 layout(binding = 2, r32ui) uniform writeonly uimage2D i_index;
 
+layout(location = 0) uniform mat4 u_world_to_camera;
+layout(location = 1) uniform vec4 u_intrinsics;  // fx, fy, cx, cy (pixels)
 layout(location = 2) uniform ivec2 u_size_px;
+layout(location = 4) uniform float u_depth_offset_m;
 layout(location = 6) uniform vec2 u_depth_range_m;
+layout(location = 7) uniform float u_near_m;
+layout(location = 9) uniform float u_point_splat_max_px;
+layout(location = 10) uniform int u_tiles_x;
 
 #if !PACK64
 layout(location = 8) uniform uint u_index_bits;  // ceil(log2(surfel count)), ≤ 24
-uint index_mask() { return (1u << u_index_bits) - 1u; }
 float depth_levels() { return float((1u << (32u - u_index_bits)) - 1u); }
+float key_depth(uint key) {
+  return u_depth_range_m.x + float(key >> u_index_bits) / depth_levels() * (u_depth_range_m.y - u_depth_range_m.x);
+}
+uint key_index(uint key) { return key & ((1u << u_index_bits) - 1u); }
+float key_quantum() { return (u_depth_range_m.y - u_depth_range_m.x) / depth_levels(); }
+#else
+float key_depth(uint64_t key) { return uintBitsToFloat(uint(key >> 32)); }
+uint key_index(uint64_t key) { return uint(key & 0xFFFFFFFFul); }
+float key_quantum() { return 0.0; }
 #endif
 
+// The tile's 10×10 pixels with their 1-pixel apron, loaded once per work
+// group: each apron pixel's key and, if its winner is a point surfel, that
+// surfel's camera-space centre and radius, normal and linear colour, the
+// last two packed 10:10:10 into one word each. llvmpipe pays for every
+// 32-bit value a lane reads from memory (shared memory included), so each
+// pixel's 9 taps read 7 words each, and the transform, orientation and
+// sRGB decoding happen once per apron pixel instead of once per tap.
+const int APRON = 10;
+shared uint s_index[APRON * APRON];          // winner, or NO_SAMPLE (none, or a disk surfel)
+shared vec4 s_centre_radius[APRON * APRON];  // camera-space centre (m), radius (m)
+shared uint s_normal[APRON * APRON];         // camera-space, towards the camera, snorm 10:10:10
+shared uint s_color[APRON * APRON];          // linear, unorm 10:10:10
+
+uint pack_snorm_10_10_10(vec3 v) {
+  ivec3 q = ivec3(round(clamp(v, -1.0, 1.0) * 511.0));
+  return uint(q.x & 1023) | (uint(q.y & 1023) << 10) | (uint(q.z & 1023) << 20);
+}
+uint pack_unorm_10_10_10(vec3 v) {
+  uvec3 q = uvec3(round(clamp(v, 0.0, 1.0) * 1023.0));
+  return q.x | (q.y << 10) | (q.z << 20);
+}
+vec3 unpack_unorm_10_10_10(uint bits) {
+  return vec3(uvec3(bits, bits >> 10, bits >> 20) & 1023u) / 1023.0;
+}
+
+void load_apron(int e, ivec2 tile_origin) {
+  ivec2 q = tile_origin - 1 + ivec2(e % APRON, e / APRON);
+  s_index[e] = NO_SAMPLE;
+  if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, u_size_px))) return;
+  uint qp = uint(q.y * u_size_px.x + q.x);
+#if PACK64
+  uint64_t key = depth_index[qp];
+#else
+  uint key = depth_index[qp];
+#endif
+  if (key == NO_KEY) return;
+  uint j = key_index(key);
+  vec3 c = (u_world_to_camera * vec4(positions[3 * j], positions[3 * j + 1], positions[3 * j + 2], 1.0)).xyz;
+  float radius = radii[j];
+  vec2 fxy = u_intrinsics.xy;
+  if (radius * max(fxy.x, fxy.y) / max(c.z - radius, u_near_m) > u_point_splat_max_px) return;  // a disk surfel
+  vec3 nj = mat3(u_world_to_camera) * unpack_snorm_10_10_10(normals[j]);
+  nj = dot(nj, nj) < 0.25 ? -normalize(c) : normalize(nj);
+  if (dot(nj, c) > 0.0) nj = -nj;  // towards the camera, as the scatter orients it
+  s_index[e] = j;
+  s_centre_radius[e] = vec4(c, radius);
+  s_normal[e] = pack_snorm_10_10_10(nj);
+  s_color[e] = pack_unorm_10_10_10(srgb_to_linear(unpackUnorm4x8(colors[j]).rgb));
+}
+
 void main() {
+  ivec2 tile = ivec2(gl_WorkGroupID.xy);
+  if (tile_flags[tile.y * u_tiles_x + tile.x] == 0u) return;  // the whole group: nothing reaches this tile
+  ivec2 tile_origin = tile * 8;
+  int lid = int(gl_LocalInvocationIndex);
+  for (int e = lid; e < APRON * APRON; e += 64) load_apron(e, tile_origin);
+  barrier();
+
   ivec2 uv = ivec2(gl_GlobalInvocationID.xy);
   if (any(greaterThanEqual(uv, u_size_px))) return;
   uint pixel = uint(uv.y * u_size_px.x + uv.x);
-  ivec2 texel = ivec2(uv.x, u_size_px.y - 1 - uv.y);
-  uint base = 8u * pixel;
-  int w = accumulation[base + 3u];
-  if (w <= 0) {
-    imageStore(i_color_weight, texel, vec4(0.0));
-    imageStore(i_normal_depth_weight, texel, vec4(0.0));
-    imageStore(i_index, texel, uvec4(NO_SAMPLE));
-    return;
-  }
+  float front = 1e30;
+  uint index = NO_SAMPLE;
+  float key_front = 1e30;
 #if PACK64
   uint64_t key = depth_index[pixel];
-  float depth = uintBitsToFloat(uint(key >> 32));
-  uint index = uint(key & 0xFFFFFFFFul);
 #else
   uint key = depth_index[pixel];
-  float depth = u_depth_range_m.x + float(key >> u_index_bits) / depth_levels() * (u_depth_range_m.y - u_depth_range_m.x);
-  uint index = key & index_mask();
 #endif
-  float weight = float(w) / 255.0;
-  vec3 color = vec3(accumulation[base], accumulation[base + 1u], accumulation[base + 2u]) / (1023.0 * 255.0);
-  vec3 normal = vec3(accumulation[base + 4u], accumulation[base + 5u], accumulation[base + 6u]) / (511.0 * 255.0);
+  if (key != NO_KEY) {
+    key_front = key_depth(key);
+    front = key_front;
+    index = key_index(key);
+  }
+
+  // Point surfels visible in the 3×3 neighbourhood, each once, with the
+  // depth and kernel weight of its disk at this pixel. Loops have constant
+  // trip counts and arrays constant indices, so after unrolling they live
+  // in registers (llvmpipe spills dynamically indexed arrays to memory).
+  vec2 fxy = u_intrinsics.xy, cxy = u_intrinsics.zw;
+  vec3 ray = vec3((vec2(uv) - cxy) / fxy, 1.0);
+  ivec2 local = uv - tile_origin + 1;
+  int centre_e = local.y * APRON + local.x;
+  uint tap_index[9], tap_normal[9];
+  float tap_depth[9], tap_w[9];
+  for (int t = 0; t < 9; ++t) tap_index[t] = s_index[centre_e + (t / 3 - 1) * APRON + t % 3 - 1];
+  for (int t = 0; t < 9; ++t) {
+    tap_w[t] = 0.0;
+    tap_depth[t] = 1e30;
+    tap_normal[t] = 0u;
+    uint j = tap_index[t];
+    bool seen = j == NO_SAMPLE;
+    for (int u = 0; u < t; ++u) seen = seen || tap_index[u] == j;
+    if (seen) continue;
+    int e = centre_e + (t / 3 - 1) * APRON + t % 3 - 1;
+    vec4 cr = s_centre_radius[e];
+    tap_normal[t] = s_normal[e];
+    vec3 nj = unpack_snorm_10_10_10(tap_normal[t]);
+    float denom = dot(nj, ray);
+    float depth = cr.z, r2 = 1.0;
+    if (abs(denom) > 1e-6) {
+      depth = dot(nj, cr.xyz) / denom;
+      vec3 d = depth * ray - cr.xyz;
+      r2 = dot(d, d) / max(cr.w * cr.w, 1e-20);
+    }
+    bool own = t == 4;
+    if (r2 > 1.0 || depth <= u_near_m) {
+      if (!own) continue;
+      depth = cr.z;  // a surfel always lands on its own pixel (as in the scatter)
+      r2 = 1.0;
+    }
+    tap_w[t] = max(splat_kernel(r2), own ? 1.0 / 255.0 : 0.0);
+    tap_depth[t] = depth;
+    if (tap_w[t] > 0.0 && depth < front) {
+      front = depth;
+      index = j;
+    }
+  }
+
+  float tolerance = u_depth_offset_m + key_quantum();
+  vec3 color = vec3(0.0), normal = vec3(0.0);
+  float weight = 0.0;
+  uint base = 8u * pixel;
+  // Disk surfels' sums, unless a point surfel's disk is ε in front of them.
+  if (key_front <= front + tolerance) {
+    int w = accumulation[base + 3u];
+    if (w > 0) {
+      weight = float(w) / 255.0;
+      color = vec3(accumulation[base], accumulation[base + 1u], accumulation[base + 2u]) / (1023.0 * 255.0);
+      normal = vec3(accumulation[base + 4u], accumulation[base + 5u], accumulation[base + 6u]) / (511.0 * 255.0);
+    }
+  }
+  for (int t = 0; t < 9; ++t) {
+    if (tap_w[t] <= 0.0 || tap_depth[t] > front + tolerance) continue;
+    int e = centre_e + (t / 3 - 1) * APRON + t % 3 - 1;
+    color += tap_w[t] * unpack_unorm_10_10_10(s_color[e]);
+    normal += tap_w[t] * unpack_snorm_10_10_10(tap_normal[t]);
+    weight += tap_w[t];
+  }
+  if (weight <= 0.0) return;
+  ivec2 texel = ivec2(uv.x, u_size_px.y - 1 - uv.y);
   imageStore(i_color_weight, texel, vec4(color, weight));
-  imageStore(i_normal_depth_weight, texel, vec4(normal, depth * weight));
+  imageStore(i_normal_depth_weight, texel, vec4(normal, front * weight));
   imageStore(i_index, texel, uvec4(index));
 }

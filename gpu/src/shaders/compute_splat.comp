@@ -1,16 +1,28 @@
 // Compute-shader splatting after Schütz, Kerbl, Wimmer, "Rendering Point
 // Clouds with Compute Shaders and Vertex Order Optimization" (EGSR 2021),
 // extended from one-pixel points to the same normal-oriented disks as the
-// raster path: each invocation takes one surfel, intersects the pixel rays
-// of its screen footprint with the disk, and
-//   PASS_VISIBILITY: atomicMin of (depth, surfel index) packed into one
-//                    integer per pixel, so the nearest disk wins and its
-//                    index is known without a second buffer;
-//   PASS_BLEND:      adds colour·w, w and normal·w in fixed point to the
-//                    pixel when the disk is within ε of the winning depth.
-//                    (Taking the winning surfel's normal instead saves three
-//                    of the seven atomics but shows the per-surfel normal
-//                    noise of the scan as mottled skin, so normals blend.)
+// raster path. Each invocation takes one surfel.
+//
+// Two kinds of surfel, by projected radius rho (pixels):
+//  * point surfels (rho ≤ u_point_splat_max_px, the common case for dense
+//    clouds): as in Schütz et al., one atomicMin of (depth, index) at the
+//    pixel nearest the centre, nothing else. Their disks are blended later by
+//    compute_gather.comp, which evaluates, at every pixel, the disks of the
+//    visible surfels of its 3×3 neighbourhood: a gather without atomics.
+//  * disk surfels (larger): the footprint loop of the pixel rays that can
+//    meet the disk, in two passes:
+//      PASS_VISIBILITY: atomicMin of (depth, index) per pixel, so the nearest
+//                       disk wins and its index is known without a second
+//                       buffer; the surfel is appended to the disk list;
+//      PASS_BLEND:      run over the disk list only (indirect dispatch):
+//                       adds colour·w, w and normal·w in fixed point to the
+//                       pixel when the disk is within ε of the winning depth.
+//                       (Taking the winning surfel's normal instead saves
+//                       three of the seven atomics but shows the per-surfel
+//                       normal noise of the scan as mottled skin.)
+// PASS_VISIBILITY also flags the 8×8 tiles a surfel can reach (its footprint
+// grown by the gather's 1-pixel window), so the gather skips empty tiles.
+//
 // Packing: with 64-bit atomics (GL_NV_shader_atomic_int64) the key is
 // floatBitsToUint(depth) << 32 | index, exact. Without them (llvmpipe) it is
 // 32 bits: the depth quantised over the cloud's depth range in this view in
@@ -28,8 +40,17 @@ layout(std430, binding = 4) buffer DepthIndex { uint64_t depth_index[]; };
 layout(std430, binding = 4) buffer DepthIndex { uint depth_index[]; };
 #endif
 // Per pixel 8 ints: Σ r·w, Σ g·w, Σ b·w (linear, ×1023), Σ w (×255),
-// Σ nx·w, Σ ny·w, Σ nz·w (×511), unused.
+// Σ nx·w, Σ ny·w, Σ nz·w (×511), unused. Disk surfels only.
 layout(std430, binding = 5) buffer Accumulation { int accumulation[]; };
+// 1 per 8×8 tile that some surfel may reach, else 0.
+layout(std430, binding = 6) buffer TileFlags { uint tile_flags[]; };
+// The disk list: glDispatchComputeIndirect arguments (groups of 128 disks),
+// the number of disks, then their surfel indices.
+layout(std430, binding = 7) buffer DiskList {
+  uint disk_groups_x, disk_groups_y, disk_groups_z;
+  uint disk_count;
+  uint disks[];
+};
 
 layout(location = 0) uniform mat4 u_world_to_camera;  // OpenCV [R | t]
 layout(location = 1) uniform vec4 u_intrinsics;       // fx, fy, cx, cy (pixels)
@@ -39,10 +60,11 @@ layout(location = 4) uniform float u_depth_offset_m;   // ε: blending tolerance
 layout(location = 5) uniform int u_footprint_max_px;   // largest footprint radius looped over
 layout(location = 6) uniform vec2 u_depth_range_m;     // 32-bit packing: depth quantised over [near, far]
 layout(location = 7) uniform float u_near_m;
+layout(location = 9) uniform float u_point_splat_max_px;  // point surfels: projected radius up to this
+layout(location = 10) uniform int u_tiles_x;              // 8×8 tiles per image row
 
 #if !PACK64
 layout(location = 8) uniform uint u_index_bits;  // ceil(log2(surfel count)), ≤ 24
-uint index_mask() { return (1u << u_index_bits) - 1u; }
 float depth_levels() { return float((1u << (32u - u_index_bits)) - 1u); }
 uint pack_key(float depth, uint index) {
   float t = clamp((depth - u_depth_range_m.x) / (u_depth_range_m.y - u_depth_range_m.x), 0.0, 1.0);
@@ -59,24 +81,50 @@ float key_depth(uint64_t key) { return uintBitsToFloat(uint(key >> 32)); }
 float key_quantum() { return 0.0; }
 #endif
 
+// Flags the tiles of pixel box [lo, hi] (clamped to the image).
+void flag_tiles(ivec2 lo, ivec2 hi) {
+  ivec2 t_lo = max(lo, ivec2(0)) >> 3, t_hi = min(hi, u_size_px - 1) >> 3;
+  for (int ty = t_lo.y; ty <= t_hi.y; ++ty)
+    for (int tx = t_lo.x; tx <= t_hi.x; ++tx) {
+      uint t = uint(ty * u_tiles_x + tx);
+      if (tile_flags[t] == 0u) tile_flags[t] = 1u;  // benign race: every writer writes 1
+    }
+}
+
 void main() {
+#if PASS_BLEND
+  if (gl_GlobalInvocationID.x >= disk_count) return;
+  uint i = disks[gl_GlobalInvocationID.x];
+#else
   uint i = gl_GlobalInvocationID.x;
   if (i >= u_count) return;
+#endif
   vec3 p = (u_world_to_camera * vec4(positions[3 * i], positions[3 * i + 1], positions[3 * i + 2], 1.0)).xyz;
   if (p.z <= u_near_m) return;
   float radius = radii[i];
+  vec2 fxy = u_intrinsics.xy, cxy = u_intrinsics.zw;
+  vec2 centre = fxy * p.xy / p.z + cxy;  // OpenCV pixel (pixel centres at integers)
+  ivec2 nearest = ivec2(floor(centre + 0.5));
+  // Projected radius: pixels whose centres can lie on the disk (bounding sphere).
+  float rho = radius * max(fxy.x, fxy.y) / max(p.z - radius, u_near_m);
+
+#if PASS_VISIBILITY
+  if (rho <= u_point_splat_max_px) {
+    if (any(lessThan(nearest, ivec2(-1))) || any(greaterThan(nearest, u_size_px))) return;
+    flag_tiles(nearest - 1, nearest + 1);
+    if (any(lessThan(nearest, ivec2(0))) || any(greaterThanEqual(nearest, u_size_px))) return;
+    atomicMin(depth_index[uint(nearest.y * u_size_px.x + nearest.x)], pack_key(p.z, i));
+    return;
+  }
+#endif
+
   vec3 n = mat3(u_world_to_camera) * unpack_snorm_10_10_10(normals[i]);
   n = dot(n, n) < 0.25 ? -normalize(p) : normalize(n);
   if (dot(n, p) > 0.0) n = -n;  // towards the camera
 
-  vec2 fxy = u_intrinsics.xy, cxy = u_intrinsics.zw;
-  vec2 centre = fxy * p.xy / p.z + cxy;  // OpenCV pixel (pixel centres at integers)
-  // Footprint: pixels whose centres can lie on the disk (bounding sphere).
-  float rho = radius * max(fxy.x, fxy.y) / max(p.z - radius, u_near_m);
   rho = min(rho, float(u_footprint_max_px));
   ivec2 lo = max(ivec2(ceil(centre - rho)), ivec2(0));
   ivec2 hi = min(ivec2(floor(centre + rho)), u_size_px - 1);
-  ivec2 nearest = ivec2(floor(centre + 0.5));
   if (any(lessThan(nearest, ivec2(0))) || any(greaterThanEqual(nearest, u_size_px))) {
     if (any(greaterThan(lo, hi))) return;
   } else {
@@ -85,6 +133,12 @@ void main() {
     lo = min(lo, nearest);
     hi = max(hi, nearest);
   }
+#if PASS_VISIBILITY
+  flag_tiles(lo - 1, hi + 1);
+  uint slot = atomicAdd(disk_count, 1u);
+  disks[slot] = i;
+  if ((slot & 127u) == 0u) atomicAdd(disk_groups_x, 1u);  // one more group of 128 for PASS_BLEND
+#endif
   float n_dot_p = dot(n, p);
   float inv_r2 = 1.0 / max(radius * radius, 1e-20);
 #if PASS_BLEND

@@ -1,5 +1,8 @@
 // Pass 3, shared by every method: normalisation (Σ a·w / Σ w), image-space
-// hole filling, then deferred Phong shading.
+// hole filling, then deferred Phong shading. A compute shader over 8×8
+// tiles, so pixels with nothing to do cost one fetch and write nothing: the
+// outputs are cleared beforehand (a memset in the driver), and only covered
+// pixels and hole candidates are written.
 //
 // Hole filling is depth based. A pixel is a hole pixel of the front surface
 // if along at least two of the four lines through it (horizontal, vertical,
@@ -16,7 +19,9 @@
 // u_coverage_level of t_color_weight's mipmaps averages Σw over blocks of
 // 2^level ≥ 2·u_max_hole_px + 1 pixels, so the 2×2 blocks around a pixel
 // cover its whole search window: if they are all 0 there is nothing to find
-// and the walks are skipped.
+// and the walks are skipped. The same test over a whole tile's window lets
+// background tiles return after four fetches.
+layout(local_size_x = 8, local_size_y = 8) in;
 layout(binding = 0) uniform sampler2D t_color_weight;         // Σ colour·w (linear), Σ w
 layout(binding = 1) uniform sampler2D t_normal_depth_weight;  // Σ normal·w (OpenCV camera), Σ depth·w
 layout(binding = 2) uniform usampler2D t_index;
@@ -25,14 +30,14 @@ layout(location = 0) uniform int u_max_hole_px;                // 0 disables hol
 layout(location = 1) uniform float u_hole_depth_tolerance_m;
 layout(location = 2) uniform vec3 u_light_direction_cv;        // unit, towards the light, OpenCV camera
 layout(location = 3) uniform vec4 u_phong;                     // ambient, diffuse, specular, shininess
-layout(location = 4) uniform vec3 u_clear_color_srgb;
 layout(location = 5) uniform vec4 u_intrinsics;                // fx, fy, cx, cy (pixels)
 layout(location = 6) uniform int u_height_px;
 layout(location = 7) uniform int u_coverage_level;
 
-layout(location = 0) out vec4 o_color;   // sRGB, alpha = 1 where a surface is shown
-layout(location = 1) out float o_depth;  // OpenCV camera z, metres; 0 = nothing
-layout(location = 2) out uint o_index;   // visible surfel or NO_SAMPLE
+// Cleared to (clear colour, alpha 0), 0 and NO_SAMPLE before this pass.
+layout(binding = 0, rgba8) uniform writeonly image2D o_color;   // sRGB, alpha = 1 where a surface is shown
+layout(binding = 1, r32f) uniform writeonly image2D o_depth;    // OpenCV camera z, metres; 0 = nothing
+layout(binding = 2, r32ui) uniform writeonly uimage2D o_index;  // visible surfel or NO_SAMPLE
 
 struct Surface {
   bool covered;
@@ -53,11 +58,12 @@ Surface fetch(ivec2 p) {
   return s;
 }
 
-// True if some pixel within u_max_hole_px of p (Chebyshev) is covered.
-bool coverage_near(ivec2 p) {
+// True if some pixel within u_max_hole_px (Chebyshev) of the pixel box
+// [p_lo, p_hi] is covered; the box spans at most 2 blocks per axis.
+bool coverage_near(ivec2 p_lo, ivec2 p_hi) {
   ivec2 blocks = textureSize(t_color_weight, u_coverage_level);
-  ivec2 lo = clamp((p - u_max_hole_px) >> u_coverage_level, ivec2(0), blocks - 1);
-  ivec2 hi = clamp((p + u_max_hole_px) >> u_coverage_level, ivec2(0), blocks - 1);
+  ivec2 lo = clamp((p_lo - u_max_hole_px) >> u_coverage_level, ivec2(0), blocks - 1);
+  ivec2 hi = clamp((p_hi + u_max_hole_px) >> u_coverage_level, ivec2(0), blocks - 1);
   float sum = texelFetch(t_color_weight, lo, u_coverage_level).w + texelFetch(t_color_weight, hi, u_coverage_level).w +
               texelFetch(t_color_weight, ivec2(lo.x, hi.y), u_coverage_level).w +
               texelFetch(t_color_weight, ivec2(hi.x, lo.y), u_coverage_level).w;
@@ -82,12 +88,19 @@ int walk(ivec2 origin, ivec2 step, float depth_limit, out Surface found) {
 }
 
 void main() {
-  ivec2 p = ivec2(gl_FragCoord.xy);
+  ivec2 p = ivec2(gl_GlobalInvocationID.xy);
+  ivec2 size = textureSize(t_color_weight, 0);
+  if (any(greaterThanEqual(p, size))) return;
+  // The tile's own 8×8 box grown by the walk length spans at most two
+  // coverage blocks per axis (SplatRenderer picks 2^level ≥ 8 + 2·max_hole_px),
+  // so background tiles cost four fetches per pixel and write nothing.
+  ivec2 tile_lo = (p >> 3) << 3;
+  if (u_max_hole_px > 0 && !coverage_near(tile_lo, tile_lo + 7)) return;
   Surface s = fetch(p);
-  uint index = texelFetch(t_index, p, 0).r;
-  if (!s.covered) index = NO_SAMPLE;
+  if (!s.covered && (u_max_hole_px == 0 || !coverage_near(p, p))) return;
+  uint index = s.covered ? texelFetch(t_index, p, 0).r : NO_SAMPLE;
 
-  if (u_max_hole_px > 0 && (s.covered || coverage_near(p))) {
+  if (u_max_hole_px > 0) {
     const ivec2 lines[4] = ivec2[4](ivec2(1, 0), ivec2(0, 1), ivec2(1, 1), ivec2(1, -1));
     float depth_limit = s.covered ? s.depth - u_hole_depth_tolerance_m : 1e30;
     int short_lines = 0;
@@ -117,12 +130,7 @@ void main() {
     }
   }
 
-  if (!s.covered) {
-    o_color = vec4(u_clear_color_srgb, 0.0);
-    o_depth = 0.0;
-    o_index = NO_SAMPLE;
-    return;
-  }
+  if (!s.covered) return;
   // OpenCV pixel of this fragment (GL rows count from the bottom).
   vec2 uv = vec2(float(p.x), float(u_height_px - 1 - p.y));
   vec3 position = s.depth * vec3((uv - u_intrinsics.zw) / u_intrinsics.xy, 1.0);
@@ -132,7 +140,7 @@ void main() {
   float diffuse = max(dot(n, u_light_direction_cv), 0.0);
   float specular = diffuse > 0.0 ? pow(max(dot(n, h), 0.0), u_phong.w) : 0.0;
   vec3 lit = s.albedo * (u_phong.x + u_phong.y * diffuse) + vec3(u_phong.z * specular);
-  o_color = vec4(linear_to_srgb(lit), 1.0);
-  o_depth = s.depth;
-  o_index = index;
+  imageStore(o_color, p, vec4(linear_to_srgb(lit), 1.0));
+  imageStore(o_depth, p, vec4(s.depth));
+  imageStore(o_index, p, uvec4(index));
 }

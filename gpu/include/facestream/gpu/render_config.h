@@ -68,6 +68,14 @@ struct RenderConfig {
     /// Largest footprint radius (pixels) one surfel is splatted over, [0, 64];
     /// larger disks are cut to this square. 0 = one pixel per surfel.
     int footprint_max_px = 12;
+    /// Surfels whose projected radius (pixels) is at most this take the
+    /// point path (Schütz et al. 2021): one atomicMin at the centre pixel,
+    /// no scatter; the gather then blends, at every pixel, the disks of the
+    /// visible surfels of its 3×3 neighbourhood. Larger disks are splatted
+    /// over their footprint. [0, 8]; 0 = every surfel is splatted. Above
+    /// ~2.5 px the 3×3 window cuts off the kernel tails and holes between
+    /// centres more than 2 px apart stay open (the hole filling closes them).
+    float point_splat_max_px = 2.5f;
     AtomicWidth atomics = AtomicWidth::kAuto;  ///< render.compute.atomics: auto | 32 | 64
   } compute;
 

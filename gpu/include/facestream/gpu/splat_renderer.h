@@ -24,18 +24,24 @@
 //  * compute — compute-shader splatting after Schütz, Kerbl, Wimmer,
 //    "Rendering Point Clouds with Compute Shaders and Vertex Order
 //    Optimization" (EGSR 2021): atomicMin of packed (depth, index) per pixel
-//    over each disk's footprint (64-bit keys where the driver has 64-bit
-//    atomics, else 32-bit keys with quantised depth), then fixed-point
-//    blending of the disks within ε of the winner, then the same resolve.
+//    (64-bit keys where the driver has 64-bit atomics, else 32-bit keys with
+//    quantised depth). Surfels projecting to at most
+//    render.compute.point_splat_max_px are one-pixel points there, and a
+//    gather pass blends, at each pixel, the disks of the visible surfels of
+//    its 3×3 neighbourhood (no atomics); larger disks are splatted over
+//    their footprint and blended in fixed point by a second scatter pass.
+//    Then the same resolve.
 //
 // Splat radii: eq. 6 of Kim et al. 2012 (see splat_radii) unless the cloud
 // carries its own.
 //
-// GPU memory per surfel: 24 bytes in every method (position 3×f32, normal
-// 2_10_10_10, colour RGBA8, radius f32), shared by all three methods; per
+// GPU memory per surfel: 28 bytes (position 3×f32, normal 2_10_10_10,
+// colour RGBA8, radius f32, shared by all three methods, and the compute
+// path's disk-list entry, u32); per
 // pixel: 52 bytes of render targets (depth, index, two RGBA32F sums, and
 // the resolved colour, depth and index) plus ~5 bytes of mipmaps, and for
 // the compute path 36 bytes (32-bit keys) or 40 bytes (64-bit keys) more.
+// The resolve is a compute pass over 8×8 tiles that skips background tiles.
 //
 // YAML: the `render:` section of configs/render.yaml (RenderConfig).
 // Not thread-safe; use from the thread that has its context current.
@@ -45,6 +51,7 @@
 #include <cstdint>
 #include <memory>
 #include <span>
+#include <string_view>
 #include <vector>
 
 #include <glm/gtc/type_precision.hpp>
@@ -85,6 +92,22 @@ struct RenderImages {
 
 /// Which images read_images() copies back (colour is always read).
 enum class ReadBack { kColor, kColorDepthIndex };
+
+/// Whether render() times its passes (for `facestream bench render`).
+enum class PassTiming {
+  kOff,                  ///< no waiting: passes overlap as the driver likes (use for fps)
+  kFinishBetweenPasses,  ///< glFinish before and after every pass, wall time of each (slower frames)
+};
+
+/// Wall time of one pass of the last render() under PassTiming::kFinishBetweenPasses.
+struct PassTime {
+  std::string_view pass;  ///< e.g. "clear", "visibility", "blend", "gather", "mipmaps", "resolve"
+  double ms = 0.0;        ///< milliseconds between the glFinish before and after the pass
+  /// CPU milliseconds the process (every thread: a software driver's too)
+  /// spent in that interval; unlike ms it does not grow when other
+  /// processes share the cores.
+  double cpu_ms = 0.0;
+};
 
 class SplatRenderer {
  public:
@@ -133,9 +156,15 @@ class SplatRenderer {
   /// Blocks until the GPU has finished every command issued so far.
   void finish() const;
 
+  /// Turns per-pass timing of render() on or off (default off).
+  void set_pass_timing(PassTiming timing) noexcept;
+  /// The passes of the last render() in order with their wall times; empty
+  /// unless it ran under PassTiming::kFinishBetweenPasses.
+  const std::vector<PassTime>& last_pass_times() const noexcept;
+
   /// True if the compute path uses 64-bit depth+index keys.
   bool uses_64bit_keys() const noexcept;
-  /// GPU bytes per surfel of the uploaded buffers (24).
+  /// GPU bytes per surfel of the uploaded buffers (28).
   std::size_t gpu_bytes_per_surfel() const noexcept;
   /// GPU bytes of per-pixel targets and buffers for `method` at the current size.
   std::size_t gpu_bytes_per_pixel(SplatMethod method) const noexcept;
