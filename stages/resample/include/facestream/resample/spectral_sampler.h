@@ -138,9 +138,12 @@ class SpectralSampler {
   explicit SpectralSampler(SpectralSamplerConfig config);
 
   /// Selects samples of `cloud`. With a target, searches sigma_p so that the
-  /// threshold pass lands within target_tolerance_rel of the count, then tops
-  /// up (rejected points in processing order with a lowered threshold) or
-  /// trims (smallest leave-one-out Delta first) to exactly the target.
+  /// threshold pass lands within target_tolerance_rel of the count (on inputs
+  /// of pilot_min_points or more, first by pilot passes over a block subset,
+  /// so one full pass usually suffices; every step aims half a tolerance
+  /// below the count), then tops up (rejected points in processing order with
+  /// a lowered threshold) or trims (smallest leave-one-out Delta first) to
+  /// exactly the target. `phases` of the result says where the time went.
   /// Returns the selection; the cloud is not modified.
   /// Throws Error(kInput) naming the point for an empty cloud, a NaN/inf
   /// coordinate, a zero-length or NaN normal, a weight outside (0, 1], or a
@@ -184,8 +187,10 @@ class IncrementalSpectralSampler {
  public:
   /// Copies what it needs of `cloud` and runs a full threshold pass at
   /// `sigma_p_mm` (> 0). `halo_cells` >= 0: rings of grid cells (each
-  /// neighbourhood_radius * sigma_p * w_cell wide, see samples_cell_size_m())
-  /// re-sampled around every cell that holds a changed point.
+  /// neighbourhood_radius * sigma_p wide, see cell_size_m()) re-sampled
+  /// around every cell that holds a changed point. An update costs time in
+  /// proportion to the region (plus one merge over the sample list), not to
+  /// the cloud.
   /// Throws as SpectralSampler::operator().
   IncrementalSpectralSampler(const Surfels& cloud, SpectralSamplerConfig config, float sigma_p_mm,
                              std::uint32_t halo_cells);
@@ -193,7 +198,8 @@ class IncrementalSpectralSampler {
   IncrementalSpectralSampler(IncrementalSpectralSampler&&) noexcept;
   IncrementalSpectralSampler& operator=(IncrementalSpectralSampler&&) noexcept;
 
-  /// Current selection: input indices, ascending.
+  /// Current selection: input indices, ascending (a copy of a list kept up
+  /// to date by every update; no scan of the cloud).
   std::vector<std::uint32_t> samples() const;
   /// Sets the weights of points `indices` (input indices) to `weights` (same
   /// length, each in (0, 1]) and re-samples the affected region.
