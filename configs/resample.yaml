@@ -14,7 +14,7 @@ resample:
     seed: 1                      # processing order
     target_tolerance_rel: 0.02   # sigma_p search stops within this fraction of the target count
     target_max_passes: 6         # most threshold passes the search may spend, count
-    top_up_tau_step: 0.05        # top-up threshold decrement per pass, unitless
+    top_up_tau_step: 0.03        # top-up threshold decrement per pass, unitless
     oversample_rel: 0.0          # aim the search this fraction above the target, then trim, fraction
     pilot_min_points: 200000     # inputs this large first predict sigma_p from a pilot on a block subset, count (0 = never)
     pilot_block_stride: 4        # pilot: one spatial block in this many takes part, count (>= 2)

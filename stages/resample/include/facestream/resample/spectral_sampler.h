@@ -73,7 +73,12 @@ struct SpectralSamplerConfig {
   /// Target search: most threshold passes (each a full pass over the input).
   std::uint32_t target_max_passes = 6;
   /// Top-up: threshold decrement per extra pass over the rejected points (> 0).
-  float top_up_tau_step = 0.05f;
+  /// Smaller keeps the added samples closer to the tau spacing but may need
+  /// more passes over the rejected points: on the 1,004k head at 15 % (1.0 %
+  /// short), 0.03 kept the closest pair of the trim (min spacing 0.188) in a
+  /// third of a pass; 0.05 took a fifth of a pass but let the closest pair
+  /// drop to 0.145.
+  float top_up_tau_step = 0.03f;
   /// Oversampling before the trim, as a fraction of the target (>= 0): the
   /// sigma_p search aims at (1 + oversample_rel) * count and the lazy greedy
   /// trim removes the samples with the smallest leave-one-out Delta (the most
