@@ -10,7 +10,6 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
-#include <csignal>
 #include <fstream>
 #include <memory>
 #include <optional>
@@ -27,6 +26,7 @@
 #include "facestream/capture/live_board_views.h"
 #include "facestream/core/config.h"
 #include "facestream/core/error.h"
+#include "stop_signals.h"
 #include "facestream/core/progress.h"
 #include "facestream/replay/sequence_calibration.h"
 #include "facestream/replay/sequence_reader.h"
@@ -43,34 +43,6 @@ struct CalibrateOptions {
 };
 
 constexpr double kPi = 3.14159265358979323846;
-
-// As in cmd_record.cpp: a signal handler can only reach a lock-free atomic
-// with static storage; the live collector polls it.
-std::atomic<bool> g_calibrate_interrupted{false};
-static_assert(std::atomic<bool>::is_always_lock_free);
-extern "C" void on_calibrate_interrupt(int) { g_calibrate_interrupted.store(true); }
-
-// Installs the handler for SIGINT and SIGTERM for its lifetime.
-class ScopedStopSignals {
- public:
-  ScopedStopSignals() {
-    struct sigaction sa {};
-    sa.sa_handler = on_calibrate_interrupt;
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGINT, &sa, &old_int_);
-    sigaction(SIGTERM, &sa, &old_term_);
-  }
-  ~ScopedStopSignals() {
-    sigaction(SIGINT, &old_int_, nullptr);
-    sigaction(SIGTERM, &old_term_, nullptr);
-  }
-  ScopedStopSignals(const ScopedStopSignals&) = delete;
-  ScopedStopSignals& operator=(const ScopedStopSignals&) = delete;
-
- private:
-  struct sigaction old_int_ {};
-  struct sigaction old_term_ {};
-};
 
 // Angle of the rotation a·bᵀ, degrees.
 double angle_between_deg(const glm::dmat3& a, const glm::dmat3& b) {
@@ -162,7 +134,7 @@ SequenceDescription collect_live_views(const CalibrateSettings& settings, std::u
   {
     const ScopedStopSignals signals;
     ConsoleProgress bar;
-    live = capture::add_live_views(cameras, settings.live, detector, *calibrator, g_calibrate_interrupted, bar.callback());
+    live = capture::add_live_views(cameras, settings.live, detector, *calibrator, signals.flag(), bar.callback());
   }
   spdlog::info("calibrate: {} views from {} frame sets ({} not synchronised within {} ms, {} without the board in every "
                "camera, {} undecodable){}{}",

@@ -8,7 +8,6 @@
 // SIGTERM stops cleanly: the files are closed properly, nothing is lost.
 // `facestream replay DIR` inspects the result.
 #include <atomic>
-#include <csignal>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -19,39 +18,12 @@
 #include "facestream/capture/live_recorder.h"
 #include "facestream/core/config.h"
 #include "facestream/core/error.h"
+#include "stop_signals.h"
 
 namespace facestream::cli {
 namespace {
 
 using namespace facestream::capture;
-
-// As in cmd_run.cpp: a signal handler can only reach a lock-free atomic with
-// static storage; the camera threads poll it between grabs.
-std::atomic<bool> g_record_interrupted{false};
-static_assert(std::atomic<bool>::is_always_lock_free);
-extern "C" void on_record_interrupt(int) { g_record_interrupted.store(true); }
-
-// Installs the handler for SIGINT and SIGTERM for its lifetime.
-class ScopedStopSignals {
- public:
-  ScopedStopSignals() {
-    struct sigaction sa {};
-    sa.sa_handler = on_record_interrupt;
-    sigemptyset(&sa.sa_mask);
-    sigaction(SIGINT, &sa, &old_int_);
-    sigaction(SIGTERM, &sa, &old_term_);
-  }
-  ~ScopedStopSignals() {
-    sigaction(SIGINT, &old_int_, nullptr);
-    sigaction(SIGTERM, &old_term_, nullptr);
-  }
-  ScopedStopSignals(const ScopedStopSignals&) = delete;
-  ScopedStopSignals& operator=(const ScopedStopSignals&) = delete;
-
- private:
-  struct sigaction old_int_ {};
-  struct sigaction old_term_ {};
-};
 
 struct RecordOptions {
   std::filesystem::path config;
@@ -126,7 +98,6 @@ void run_record(const RecordOptions& o) {
   LiveRecorder::Options options;
   options.duration_s = o.duration_s;
   options.frames = o.frames;
-  options.stop = &g_record_interrupted;
   options.source = fmt::format("facestream record {}", o.config.string());
   options.on_state_change = [](const std::string& id, const CameraStateChange& change) {
     if (change.to == CaptureState::kRunning)
@@ -135,7 +106,8 @@ void run_record(const RecordOptions& o) {
       spdlog::warn("record: {}: {} -> {}{}{}", id, to_string(change.from), to_string(change.to),
                    change.reason.empty() ? "" : ": ", change.reason);
   };
-  ScopedStopSignals signals;
+  const ScopedStopSignals signals;
+  options.stop = &signals.flag();
   spdlog::info("record: recording into {}{}{}; Ctrl-C stops", o.out.string(),
                o.duration_s > 0 ? fmt::format(" for {} s", o.duration_s) : "",
                o.frames > 0 ? fmt::format(" ({} frames per camera at most)", o.frames) : "");

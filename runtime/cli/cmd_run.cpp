@@ -5,7 +5,6 @@
 // outputs. Ctrl-C stops it cleanly: the frames in flight finish, the video
 // is closed and the metrics are written.
 #include <atomic>
-#include <csignal>
 #include <cstdlib>
 
 #include <fmt/format.h>
@@ -16,6 +15,7 @@
 #include "commands.h"
 #include "facestream/core/data_root.h"
 #include "facestream/core/error.h"
+#include "stop_signals.h"
 #include "facestream/core/progress.h"
 #include "facestream/replay/sequence_reader.h"
 #include "facestream/runtime/streaming_pipeline.h"
@@ -23,13 +23,6 @@
 
 namespace facestream::cli {
 namespace {
-
-// The one piece of process-wide state in the CLI: a signal handler can only
-// reach a lock-free atomic with static storage. The pipeline polls it.
-std::atomic<bool> g_interrupted{false};
-static_assert(std::atomic<bool>::is_always_lock_free);
-
-extern "C" void on_interrupt(int) { g_interrupted.store(true); }
 
 struct RunOptions {
   std::filesystem::path config;
@@ -94,17 +87,13 @@ void run_pipeline(RunOptions o, const GlobalOptions& global, bool avatar) {
     pipeline = std::make_unique<StreamingPipeline>(config, run, global.data_root(), hooks, bar.callback());
   }
   if (truth_reader) accuracy = std::make_unique<TrackingAccuracy>(*truth_reader, pipeline->expression_names());
-  struct sigaction sa {};
-  sa.sa_handler = on_interrupt;
-  sigemptyset(&sa.sa_mask);
-  struct sigaction old_int {}, old_term {};
-  sigaction(SIGINT, &sa, &old_int);
-  sigaction(SIGTERM, &sa, &old_term);
-  spdlog::info("run: {} camera(s) from {}; Ctrl-C stops", pipeline->camera_count(), o.config.string());
-  const PipelineSummary summary = pipeline->run(&g_interrupted);
-  sigaction(SIGINT, &old_int, nullptr);
-  sigaction(SIGTERM, &old_term, nullptr);
-  if (g_interrupted.load()) spdlog::info("run: interrupted, stopped cleanly");
+  PipelineSummary summary;
+  {
+    const ScopedStopSignals signals;
+    spdlog::info("run: {} camera(s) from {}; Ctrl-C stops", pipeline->camera_count(), o.config.string());
+    summary = pipeline->run(&signals.flag());
+    if (signals.stop_requested()) spdlog::info("run: interrupted, stopped cleanly");
+  }
   print_summary(summary, pipeline->metrics());
   if (!o.out.empty()) spdlog::info("run: wrote {}", o.out.string());
   nlohmann::json report = pipeline->report();
