@@ -81,7 +81,7 @@ struct SplatRenderer::Impl {
 
   gl::Program splat_visibility, splat_attribute, points, compute_visibility, compute_blend, compute_gather, resolve;
 
-  // Surfel buffers (24 bytes per surfel in all).
+  // Surfel buffers (24 bytes per surfel, + 4 for the compute path's disk list).
   std::size_t count = 0;
   gl::Buffer positions, normals, colors, radii_buffer;
   std::vector<float> radii;
