@@ -20,8 +20,6 @@ namespace facestream::resample_detail {
 
 namespace {
 
-constexpr std::size_t kNoLimit = std::numeric_limits<std::size_t>::max();
-
 // Batch sizes of the speculative parallel pass (see spectral_sampler.cpp,
 // "Parallelism"). They only change speed, never the result.
 constexpr std::size_t kMinBatch = 64;
