@@ -148,10 +148,8 @@ struct ReplaySource::Impl {
   const SequenceReader* reader = nullptr;
   ReplayClock* clock = nullptr;
   Config config;
-  // The first due time, for the decode workers (declared before `cameras`,
-  // whose workers read it, so that it outlives them).
+  // The first due time, for the decode workers.
   std::atomic<std::int64_t> start_ns_shared{std::numeric_limits<std::int64_t>::min()};
-  std::vector<std::unique_ptr<CameraFeed>> cameras;
   std::vector<std::uint64_t> next_index;  // per camera, within the current pass
   std::vector<std::uint64_t> delivered;   // per camera, over all passes (for frame_limit)
   std::int64_t first_capture_ns = 0;      // earliest capture over all cameras
@@ -178,6 +176,12 @@ struct ReplaySource::Impl {
     while (busy_by_instant.size() > 256) busy_by_instant.erase(busy_by_instant.begin());
     return busy;
   }
+
+  // Declared last, so destroyed first: each CameraFeed joins its decode
+  // worker, and the workers use the members above (start_ns_shared, config,
+  // clock, busy_by_instant). Found by ThreadSanitizer (tools/tsan): the map
+  // of busy answers was destroyed while a worker could still be writing it.
+  std::vector<std::unique_ptr<CameraFeed>> cameras;
 
   bool camera_active(std::size_t c) const {
     if (next_index[c] >= reader->frame_count(c)) return false;
