@@ -4,19 +4,27 @@ facestream_test(capture_test
           retry_backoff_test.cpp frame_decoder_test.cpp v4l2_camera_test.cpp capture_config_test.cpp
   LIBS facestream_capture facestream_capture_decode opencv_imgcodecs)
 
-# The driver tests: a fully static gtest binary run inside a qemu VM with the
-# kernel's vivid driver (tools/vivid-vm). Not run on the host (there is no
-# /dev/video* here); ctest runs the VM, and reports SKIPPED where qemu, the
-# helper packages or the kernel package cannot be had.
+# The driver tests, run inside a qemu VM with the kernel's vivid driver
+# (tools/vivid-vm). Not run on the host (there is no /dev/video* here); ctest
+# runs the VM, and reports SKIPPED where qemu, the helper packages or the
+# kernel package cannot be had. A plain build links the test fully static
+# (it runs from the initramfs alone); a sanitizer build cannot (ASan's runtime
+# has no static-glibc form), so there it links the instrumented
+# facestream_capture dynamically and the VM lends it the host's /usr: the
+# V4L2 code then meets the real driver under ASan+UBSan.
+add_executable(capture_vm_test vm/capture_vm_test.cpp)
+target_link_libraries(capture_vm_test PRIVATE GTest::gtest facestream_warnings)
 if(TARGET facestream_capture_static)
-  add_executable(capture_vm_test vm/capture_vm_test.cpp)
-  target_link_libraries(capture_vm_test PRIVATE facestream_capture_static GTest::gtest facestream_warnings)
+  target_link_libraries(capture_vm_test PRIVATE facestream_capture_static)
   target_link_options(capture_vm_test PRIVATE -static)
-  add_test(NAME capture_vm
-           COMMAND ${PROJECT_SOURCE_DIR}/tools/vivid-vm --binary $<TARGET_FILE:capture_vm_test>
-                   --cache ${CMAKE_BINARY_DIR}/vivid-vm --timeout 240)
-  set_tests_properties(capture_vm PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "vm")
+else()
+  target_link_libraries(capture_vm_test PRIVATE facestream_capture)
+  target_link_options(capture_vm_test PRIVATE -Wl,--as-needed)
 endif()
+add_test(NAME capture_vm
+         COMMAND ${PROJECT_SOURCE_DIR}/tools/vivid-vm --binary $<TARGET_FILE:capture_vm_test>
+                 --cache ${CMAKE_BINARY_DIR}/vivid-vm --timeout 240)
+set_tests_properties(capture_vm PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "vm")
 
 facestream_benchmark(capture_decode_benchmark SOURCES frame_decoder_benchmark.cpp
   LIBS facestream_capture_decode opencv_imgcodecs)
@@ -38,17 +46,15 @@ set_tests_properties(record_cli.non_empty_out_is_refused PROPERTIES
 # The recorder against vivid in the VM. Dynamically linked (FFmpeg and OpenCV
 # have no usable static archives), so tools/vivid-vm lends the guest the
 # host's /usr over 9p; the recordings are left in vivid-vm/out/ for a look.
-if(NOT FACESTREAM_SANITIZE)
-  add_executable(record_vm_test vm/record_vm_test.cpp)
-  target_link_libraries(record_vm_test PRIVATE facestream_capture_record GTest::gtest facestream_warnings)
-  # Only the libraries it calls: fewer for the emulated loader to map.
-  target_link_options(record_vm_test PRIVATE -Wl,--as-needed)
-  add_test(NAME record_vm
-           COMMAND ${PROJECT_SOURCE_DIR}/tools/vivid-vm --binary $<TARGET_FILE:record_vm_test>
-                   --file $<TARGET_FILE:facestream> --cache ${CMAKE_BINARY_DIR}/vivid-vm
-                   --out ${CMAKE_BINARY_DIR}/vivid-vm/out --timeout 240)
-  set_tests_properties(record_vm PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "vm")
-endif()
+add_executable(record_vm_test vm/record_vm_test.cpp)
+target_link_libraries(record_vm_test PRIVATE facestream_capture_record GTest::gtest facestream_warnings)
+# Only the libraries it calls: fewer for the emulated loader to map.
+target_link_options(record_vm_test PRIVATE -Wl,--as-needed)
+add_test(NAME record_vm
+         COMMAND ${PROJECT_SOURCE_DIR}/tools/vivid-vm --binary $<TARGET_FILE:record_vm_test>
+                 --file $<TARGET_FILE:facestream> --cache ${CMAKE_BINARY_DIR}/vivid-vm
+                 --out ${CMAKE_BINARY_DIR}/vivid-vm/out --timeout 240)
+set_tests_properties(record_vm PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "vm")
 
 # Rig calibration on renders of the virtual rig's calibration board (known calibration).
 facestream_test(capture_rig_calibration_test SOURCES rig_calibration_test.cpp
