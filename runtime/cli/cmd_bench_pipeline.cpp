@@ -143,16 +143,19 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
                    double soak_s, double soak_window_s, const DataRoot& data) {
   PipelineConfig config = base;
   config.source.sequence = sequence;
+  const bool soak = soak_s > 0;
   PipelineRunOptions options;
   options.realtime = realtime;
-  options.loop = soak_s > 0;
+  options.loop = soak;
   const SequenceReader reader(sequence);
   std::unique_ptr<TrackingAccuracy> accuracy;
   PipelineHooks hooks;
-  hooks.on_frame = [&](const PipelineFrame& f) { accuracy->add(f); };
+  // The soak judges the pipeline's own memory, so the bench's per-frame
+  // accuracy record (which grows with every frame by design) stays off there.
+  if (!soak) hooks.on_frame = [&](const PipelineFrame& f) { accuracy->add(f); };
   RunResult r;
   const std::string label =
-      soak_s > 0 ? fmt::format("soak {} cam", cameras) : fmt::format("{} cam {}", cameras, realtime ? "realtime" : "fast");
+      soak ? fmt::format("soak {} cam", cameras) : fmt::format("{} cam {}", cameras, realtime ? "realtime" : "fast");
   std::vector<std::pair<double, double>> rss;
   StreamingPipeline pipeline(config, options, data, hooks);
   accuracy = std::make_unique<TrackingAccuracy>(reader, pipeline.expression_names());
@@ -163,7 +166,7 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
   std::thread sampler([&] {
     double window_start = 0;
     std::uint64_t frames_before = 0, drops_before = 0;
-    std::size_t samples_before = 0;
+    LatencyHistogram end_to_end_before;
     while (!done.load()) {
       const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       const double rss_now = current_rss_mib();
@@ -171,17 +174,15 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
         std::lock_guard lock(rss_mutex);
         rss.emplace_back(t, rss_now);
       }
-      if (soak_s > 0 && t - window_start >= soak_window_s) {
+      if (soak && t - window_start >= soak_window_s) {
         const PipelineMetrics& m = pipeline.metrics();
         SoakWindow w;
         w.end_s = t;
         w.frames = m.frames_done() - frames_before;
         w.drops = m.total_drops() - drops_before;
         w.fps = static_cast<double>(w.frames) / (t - window_start);
-        std::vector<double> samples = m.end_to_end_samples_ms();
-        w.end_to_end = summarize_latencies(
-            std::vector<double>(samples.begin() + static_cast<std::ptrdiff_t>(std::min(samples_before, samples.size())),
-                                samples.end()));
+        LatencyHistogram end_to_end_now = m.end_to_end_histogram();
+        w.end_to_end = end_to_end_now.since(end_to_end_before).summary();
         w.rss_mib = rss_now;
         spdlog::info("bench pipeline: soak {:6.0f} s  {:5.1f} fps  drops {:4}  e2e p50 {:6.1f} ms p99 {:6.1f} ms  "
                      "RSS {:.1f} MiB",
@@ -192,10 +193,10 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
         }
         frames_before += w.frames;
         drops_before += w.drops;
-        samples_before = samples.size();
+        end_to_end_before = std::move(end_to_end_now);
         window_start = t;
       }
-      if (soak_s > 0 && t >= soak_s) stop.store(true);
+      if (soak && t >= soak_s) stop.store(true);
       std::this_thread::sleep_for(std::chrono::milliseconds(500));
     }
   });
@@ -205,22 +206,26 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
   r.report = pipeline.report();
   r.report["label"] = label;
   r.report["cameras_n"] = cameras;
-  r.report["accuracy"] = accuracy->to_json();
+  if (!soak) r.report["accuracy"] = accuracy->to_json();
   const double rss_last = rss.empty() ? 0 : rss.back().second;
   const double rss_mid = rss.empty() ? 0 : rss[rss.size() / 2].second;
   r.report["rss_mib"] = {{"peak", summary.peak_rss_mib}, {"middle", rss_mid}, {"end", rss_last}};
   r.plot = plot_run_from(label, pipeline.metrics());
-  if (soak_s > 0) {
+  if (soak) {
     r.plot.rss_mib = rss;
     r.report["soak"] = soak_report(windows, soak_window_s);
   }
   const LatencySummary e2e = pipeline.metrics().end_to_end();
-  spdlog::info("bench pipeline: {:<16} {:5.1f} fps  e2e p50 {:6.1f} ms p99 {:6.1f} ms  drops {}  tracked {}/{}  "
-               "landmarks {:.1f} px  pose {:.1f} deg  RSS {:.0f} MiB",
-               label, pipeline.metrics().fps(), e2e.p50_ms, e2e.p99_ms, pipeline.metrics().total_drops(),
-               r.report["accuracy"]["tracked_views"].get<std::size_t>(), r.report["accuracy"]["views"].get<std::size_t>(),
-               r.report["accuracy"]["landmark_error_px_median"].get<double>(),
-               r.report["accuracy"]["head_rotation_error_deg_median"].get<double>(), summary.peak_rss_mib);
+  std::string tracking = "accuracy not recorded (soak)";
+  if (!soak) {
+    const nlohmann::json& a = r.report["accuracy"];
+    tracking = fmt::format("tracked {}/{}  landmarks {:.1f} px  pose {:.1f} deg", a["tracked_views"].get<std::size_t>(),
+                           a["views"].get<std::size_t>(), a["landmark_error_px_median"].get<double>(),
+                           a["head_rotation_error_deg_median"].get<double>());
+  }
+  spdlog::info("bench pipeline: {:<16} {:5.1f} fps  e2e p50 {:6.1f} ms p99 {:6.1f} ms  drops {}  {}  RSS {:.0f} MiB",
+               label, pipeline.metrics().fps(), e2e.p50_ms, e2e.p99_ms, pipeline.metrics().total_drops(), tracking,
+               summary.peak_rss_mib);
   return r;
 }
 

@@ -10,7 +10,7 @@ namespace facestream::cli {
 PipelinePlotRun plot_run_from(std::string label, const PipelineMetrics& metrics) {
   PipelinePlotRun r;
   r.label = std::move(label);
-  r.end_to_end_ms = metrics.end_to_end_samples_ms();
+  r.end_to_end = metrics.end_to_end_histogram();
   r.fps_over_time = metrics.fps_over_time();
   r.stages = metrics.stages();
   return r;
@@ -24,12 +24,14 @@ void write_pipeline_plots(const std::vector<PipelinePlotRun>& runs, const std::f
   hist.x_label = "latency, ms";
   hist.y_label = "frames";
   for (const PipelinePlotRun& r : runs) {
-    if (r.end_to_end_ms.empty()) continue;
-    const double top = *std::max_element(r.end_to_end_ms.begin(), r.end_to_end_ms.end());
+    if (r.end_to_end.count() == 0) continue;
+    const double top = r.end_to_end.summary().max_ms;
     const int bins = std::max(1, static_cast<int>(std::ceil(top / 5.0)));
     PlotSeries s{r.label, {}, {}, PlotStyle::kSteps};
     std::vector<double> counts(static_cast<std::size_t>(bins) + 1, 0.0);
-    for (double v : r.end_to_end_ms) counts[static_cast<std::size_t>(std::min(bins, static_cast<int>(v / 5.0)))] += 1;
+    r.end_to_end.for_each_bucket([&](double v, std::uint64_t n) {
+      counts[static_cast<std::size_t>(std::clamp(static_cast<int>(v / 5.0), 0, bins))] += static_cast<double>(n);
+    });
     for (int b = 0; b <= bins; ++b) {
       s.x.push_back(5.0 * b);
       s.y.push_back(counts[static_cast<std::size_t>(b)]);

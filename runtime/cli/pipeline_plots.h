@@ -16,7 +16,7 @@ namespace facestream::cli {
 /// What one run contributes to the plots.
 struct PipelinePlotRun {
   std::string label;
-  std::vector<double> end_to_end_ms;                 ///< samples after warm-up
+  LatencyHistogram end_to_end;                       ///< after warm-up
   std::vector<double> fps_over_time;                 ///< one value per second
   std::map<std::string, LatencySummary> stages;
   std::vector<std::pair<double, double>> rss_mib;    ///< (seconds, MiB); empty: not plotted

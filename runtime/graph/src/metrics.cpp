@@ -14,40 +14,102 @@ std::int64_t monotonic_now_ns() {
   return std::int64_t{ts.tv_sec} * 1'000'000'000 + ts.tv_nsec;
 }
 
-LatencySummary summarize_latencies(std::vector<double> samples_ms) {
+// Bucket layout: 0..127 exact; from 128 on, octave [2^m, 2^(m+1)) (m >= 7)
+// is split by its top 7 bits: shift = m - 6, sub = v >> shift in [64, 128).
+namespace {
+constexpr int kSubBits = 6;
+constexpr std::uint64_t kExact = std::uint64_t{2} << kSubBits;  // 128
+constexpr std::uint64_t kSub = std::uint64_t{1} << kSubBits;    // 64
+}  // namespace
+
+LatencyHistogram::LatencyHistogram() : counts_(kBuckets, 0) {}
+
+std::size_t LatencyHistogram::bucket_of(std::uint64_t v) noexcept {
+  if (v < kExact) return static_cast<std::size_t>(v);
+  const int msb = 63 - __builtin_clzll(v);
+  const int shift = msb - kSubBits;
+  const std::uint64_t sub = v >> shift;
+  const std::size_t i = kExact + static_cast<std::size_t>(shift - 1) * kSub + static_cast<std::size_t>(sub - kSub);
+  return std::min(i, kBuckets - 1);
+}
+
+double LatencyHistogram::bucket_midpoint_ns(std::size_t i) noexcept {
+  if (i < kExact) return static_cast<double>(i);
+  const std::size_t shift = (i - kExact) / kSub + 1;
+  const double sub = static_cast<double>(kSub + (i - kExact) % kSub);
+  return (sub + 0.5) * std::ldexp(1.0, static_cast<int>(shift));
+}
+
+void LatencyHistogram::record_ns(std::int64_t nanoseconds) {
+  const std::int64_t v = std::max<std::int64_t>(nanoseconds, 0);
+  ++counts_[bucket_of(static_cast<std::uint64_t>(v))];
+  min_ns_ = count_ == 0 ? v : std::min(min_ns_, v);
+  max_ns_ = count_ == 0 ? v : std::max(max_ns_, v);
+  sum_ns_ += static_cast<double>(v);
+  ++count_;
+}
+
+LatencySummary LatencyHistogram::summary() const {
   LatencySummary s;
-  s.count = samples_ms.size();
-  if (samples_ms.empty()) return s;
-  std::sort(samples_ms.begin(), samples_ms.end());
-  // Nearest-rank percentile: the smallest sample with at least p% at or below it.
+  s.count = count_;
+  if (count_ == 0) return s;
+  const double lo = static_cast<double>(min_ns_), hi = static_cast<double>(max_ns_);
+  // Nearest rank: the bucket holding the k-th smallest sample, k = ceil(p n).
   const auto rank = [&](double p) {
-    const auto k = static_cast<std::size_t>(std::ceil(p / 100.0 * static_cast<double>(samples_ms.size())));
-    return samples_ms[std::clamp<std::size_t>(k, 1, samples_ms.size()) - 1];
+    const auto k = std::clamp<std::uint64_t>(
+        static_cast<std::uint64_t>(std::ceil(p / 100.0 * static_cast<double>(count_))), 1, count_);
+    std::uint64_t seen = 0;
+    for (std::size_t i = 0; i < kBuckets; ++i) {
+      seen += counts_[i];
+      if (seen >= k) return std::clamp(bucket_midpoint_ns(i), lo, hi);
+    }
+    return hi;
   };
-  s.min_ms = samples_ms.front();
-  s.max_ms = samples_ms.back();
-  s.p50_ms = rank(50);
-  s.p99_ms = rank(99);
-  double sum = 0;
-  for (double v : samples_ms) sum += v;
-  s.mean_ms = sum / static_cast<double>(samples_ms.size());
+  s.min_ms = lo * 1e-6;
+  s.max_ms = hi * 1e-6;
+  s.p50_ms = rank(50) * 1e-6;
+  s.p99_ms = rank(99) * 1e-6;
+  s.mean_ms = sum_ns_ / static_cast<double>(count_) * 1e-6;
   return s;
+}
+
+LatencyHistogram LatencyHistogram::since(const LatencyHistogram& earlier) const {
+  LatencyHistogram w;
+  w.count_ = count_ >= earlier.count_ ? count_ - earlier.count_ : 0;
+  w.sum_ns_ = std::max(0.0, sum_ns_ - earlier.sum_ns_);
+  std::size_t first = kBuckets, last = 0;
+  for (std::size_t i = 0; i < kBuckets; ++i) {
+    w.counts_[i] = counts_[i] >= earlier.counts_[i] ? counts_[i] - earlier.counts_[i] : 0;
+    if (w.counts_[i]) {
+      first = std::min(first, i);
+      last = i;
+    }
+  }
+  if (first < kBuckets) {
+    // The window's extremes are known to their buckets; clamp to the whole
+    // run's, which are exact.
+    w.min_ns_ = std::max(min_ns_, static_cast<std::int64_t>(bucket_midpoint_ns(first)));
+    w.max_ns_ = std::min(max_ns_, static_cast<std::int64_t>(bucket_midpoint_ns(last)));
+    w.min_ns_ = std::min(w.min_ns_, w.max_ns_);
+  }
+  return w;
 }
 
 void LatencyRecorder::record_ns(std::int64_t nanoseconds) {
   std::lock_guard lock(mutex_);
   if (seen_++ < warmup_) return;
-  samples_ns_.push_back(nanoseconds);
+  histogram_.record_ns(nanoseconds);
 }
 
-std::vector<double> LatencyRecorder::samples_ms() const {
+LatencyHistogram LatencyRecorder::histogram() const {
   std::lock_guard lock(mutex_);
-  std::vector<double> out(samples_ns_.size());
-  for (std::size_t i = 0; i < samples_ns_.size(); ++i) out[i] = static_cast<double>(samples_ns_[i]) * 1e-6;
-  return out;
+  return histogram_;
 }
 
-LatencySummary LatencyRecorder::summary() const { return summarize_latencies(samples_ms()); }
+LatencySummary LatencyRecorder::summary() const {
+  std::lock_guard lock(mutex_);
+  return histogram_.summary();
+}
 
 std::size_t LatencyRecorder::total_count() const {
   std::lock_guard lock(mutex_);
@@ -70,7 +132,15 @@ void PipelineMetrics::record_frame_done(std::int64_t end_to_end_ns, std::int64_t
   ++frames_done_;
   if (frames_done_ <= warmup_) return;
   end_to_end_.record_ns(end_to_end_ns);
-  completions_ns_.push_back(completed_at_ns);
+  if (completions_ == 0) first_completion_ns_ = last_completion_ns_ = completed_at_ns;
+  last_completion_ns_ = std::max(last_completion_ns_, completed_at_ns);
+  ++completions_;
+  // One counter per second of run time (not per frame): bounded by how long
+  // the stream runs, ~14 KB an hour.
+  const auto second =
+      static_cast<std::size_t>(std::max<std::int64_t>(0, completed_at_ns - first_completion_ns_) / 1'000'000'000);
+  if (second >= completions_per_second_.size()) completions_per_second_.resize(second + 1, 0);
+  ++completions_per_second_[second];
 }
 
 void PipelineMetrics::count_drop(std::string_view reason, std::uint64_t n) {
@@ -110,7 +180,7 @@ std::uint64_t PipelineMetrics::total_drops() const {
 
 LatencySummary PipelineMetrics::end_to_end() const { return end_to_end_.summary(); }
 
-std::vector<double> PipelineMetrics::end_to_end_samples_ms() const { return end_to_end_.samples_ms(); }
+LatencyHistogram PipelineMetrics::end_to_end_histogram() const { return end_to_end_.histogram(); }
 
 std::map<std::string, LatencySummary> PipelineMetrics::stages() const {
   std::lock_guard lock(mutex_);
@@ -121,22 +191,14 @@ std::map<std::string, LatencySummary> PipelineMetrics::stages() const {
 
 std::vector<double> PipelineMetrics::fps_over_time() const {
   std::lock_guard lock(mutex_);
-  std::vector<double> buckets;
-  if (completions_ns_.empty()) return buckets;
-  const std::int64_t start = completions_ns_.front();
-  for (std::int64_t t : completions_ns_) {
-    const auto bucket = static_cast<std::size_t>((t - start) / 1'000'000'000);
-    if (bucket >= buckets.size()) buckets.resize(bucket + 1, 0.0);
-    buckets[bucket] += 1.0;
-  }
-  return buckets;
+  return {completions_per_second_.begin(), completions_per_second_.end()};
 }
 
 double PipelineMetrics::fps() const {
   std::lock_guard lock(mutex_);
-  if (completions_ns_.size() < 2) return 0.0;
-  const double seconds = static_cast<double>(completions_ns_.back() - completions_ns_.front()) * 1e-9;
-  return seconds > 0 ? static_cast<double>(completions_ns_.size() - 1) / seconds : 0.0;
+  if (completions_ < 2) return 0.0;
+  const double seconds = static_cast<double>(last_completion_ns_ - first_completion_ns_) * 1e-9;
+  return seconds > 0 ? static_cast<double>(completions_ - 1) / seconds : 0.0;
 }
 
 namespace {
