@@ -4,7 +4,7 @@
 #pragma once
 
 #include <signal.h>
-#include <spawn.h>
+#include <sys/prctl.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -14,8 +14,6 @@
 #include <sstream>
 #include <string>
 #include <vector>
-
-extern char** environ;
 
 namespace facestream::test {
 
@@ -34,6 +32,12 @@ inline std::optional<std::filesystem::path> find_in_path(const std::string& prog
 /// reports through -displayfd; stopped when the object dies. display() is ""
 /// if it failed to start. A private server (rather than $DISPLAY) keeps the
 /// tests independent of the machine's desktop and of each other.
+///
+/// The server gets SIGTERM when the thread that created it ends
+/// (PR_SET_PDEATHSIG), so a test process that dies abruptly (an abort, a
+/// sanitizer halt) takes its Xvfb along instead of leaving an orphan that
+/// holds ctest's output pipe open until the ctest timeout. Create it on the
+/// test's main thread.
 class PrivateXvfb {
  public:
   explicit PrivateXvfb(const std::filesystem::path& binary) {
@@ -45,7 +49,15 @@ class PrivateXvfb {
     std::vector<char*> argv;
     for (auto& a : args) argv.push_back(a.data());
     argv.push_back(nullptr);
-    if (posix_spawn(&pid_, binary.c_str(), nullptr, nullptr, argv.data(), environ) != 0) pid_ = -1;
+    const pid_t parent = getpid();
+    pid_ = fork();
+    if (pid_ == 0) {
+      // Child: only async-signal-safe calls until exec.
+      if (prctl(PR_SET_PDEATHSIG, SIGTERM) != 0 || getppid() != parent) _exit(127);  // parent already gone
+      close(fds[0]);
+      execv(binary.c_str(), argv.data());
+      _exit(127);
+    }
     close(fds[1]);
     std::string number;
     char c;
