@@ -265,6 +265,7 @@ std::optional<ReplayFrame> ReplaySource::next() {
     std::optional<ReplayFrame> frame = next_or_skipped();
     if (!frame || !frame->image.empty()) return frame;
     ++impl_->stats.skipped_late;  // decoded too late to matter: dropped like a camera's overrun frame
+    if (impl_->config.on_skipped) impl_->config.on_skipped(frame->camera);
   }
 }
 

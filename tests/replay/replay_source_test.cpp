@@ -4,6 +4,7 @@
 
 #include <chrono>
 #include <map>
+#include <numeric>
 #include <thread>
 
 #include <gtest/gtest.h>
@@ -120,7 +121,11 @@ TEST_F(ReplaySourceTest, RealtimeSlowConsumerWithSkipLateDropsFramesAndStaysCurr
   {
     // A simulated clock is not thread-safe: decode on the calling thread.
     SimulatedReplayClock clock;
-    const ReplaySource::Config config{.mode = ReplayMode::kRealtime, .prefetch_frames = 0, .skip_late_ns = 40'000'000};
+    std::vector<std::uint64_t> reported(reader_->camera_count(), 0);
+    const ReplaySource::Config config{.mode = ReplayMode::kRealtime,
+                                      .prefetch_frames = 0,
+                                      .skip_late_ns = 40'000'000,
+                                      .on_skipped = [&](std::size_t camera) { ++reported.at(camera); }};
     ReplaySource replay(*reader_, clock, config);
     std::uint64_t count = 0;
     std::int64_t worst = 0;
@@ -134,6 +139,8 @@ TEST_F(ReplaySourceTest, RealtimeSlowConsumerWithSkipLateDropsFramesAndStaysCurr
     EXPECT_EQ(count + replay.stats().skipped_late, 2 * kFrames) << "every frame is delivered or skipped";
     EXPECT_EQ(replay.stats().delivered, count);
     EXPECT_LE(worst, 40'000'000 + 1) << "a delivered frame is at most skip_late_ns late";
+    EXPECT_EQ(std::accumulate(reported.begin(), reported.end(), std::uint64_t{0}), replay.stats().skipped_late)
+        << "on_skipped reports every skipped frame";
   }
   // With a steady clock and decode workers: a consumer slower than the
   // recording keeps up by skipping.

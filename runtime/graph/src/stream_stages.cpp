@@ -35,6 +35,7 @@ class ReplayFrameSource final : public FrameSource {
     rc.skip_late_ns = static_cast<std::int64_t>(config.max_lateness_ms * 1e6);
     rc.stop = &stop;
     rc.consumer_busy = std::move(busy);
+    rc.on_skipped = [&metrics](std::size_t) { metrics.count_drop("source_skipped"); };
     realtime_ = config.realtime;
     source_ = std::make_unique<ReplaySource>(reader_, clock_, rc);
   }
@@ -51,10 +52,6 @@ class ReplayFrameSource final : public FrameSource {
     try {
       while (!stop.load(std::memory_order_relaxed)) {
         std::optional<ReplayFrame> f = source_->next();
-        if (const std::uint64_t skipped = source_->stats().skipped_late; skipped > counted_late_) {
-          metrics_.count_drop("source_skipped", skipped - counted_late_);
-          counted_late_ = skipped;
-        }
         if (!f) break;
         if (!start_ns) {
           start_ns = f->delivered_ns;
@@ -90,7 +87,6 @@ class ReplayFrameSource final : public FrameSource {
   std::unique_ptr<ReplaySource> source_;
   PipelineMetrics& metrics_;
   bool realtime_ = true;
-  std::uint64_t counted_late_ = 0;
 };
 
 class V4l2FrameSource final : public FrameSource {

@@ -135,6 +135,12 @@ class ReplaySource {
     /// with latest-frame semantics avoid decoding frames it would drop.
     /// Called from the decode workers; must be thread-safe.
     std::function<bool()> consumer_busy = {};
+    /// Optional: called once for every frame skipped without decoding (the
+    /// frame's camera index), on the thread calling next() and as the skip
+    /// happens, so a consumer counts drops when they occur rather than when
+    /// the next frame arrives (a long run of skips would otherwise be
+    /// reported late, in one burst).
+    std::function<void(std::size_t camera)> on_skipped = {};
   };
 
   /// Replays `reader` (which must outlive the source) paced by `clock`
