@@ -189,6 +189,8 @@ TimestampStats summarize_timestamps(const std::vector<FrameTimestamp>& timestamp
     if (timestamps[i].device_sequence > expected) {
       ++stats.sequence_gaps;
       stats.frames_lost += timestamps[i].device_sequence - expected;
+    } else if (timestamps[i].device_sequence < expected) {
+      ++stats.stream_restarts;
     }
   }
   for (const FrameTimestamp& t : timestamps)

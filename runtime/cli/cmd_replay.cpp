@@ -51,6 +51,7 @@ void run_replay(const ReplayOptions& options) {
                       {"stddev", ts.period_stddev_ms}};
     j["sequence_gaps"] = ts.sequence_gaps;
     j["frames_lost"] = ts.frames_lost;
+    j["stream_restarts"] = ts.stream_restarts;
     j["device_errors"] = ts.device_errors;
     report["cameras"].push_back(j);
     if (!rec.closed_cleanly || rec.torn_video_tail || rec.torn_timestamp_line)
@@ -91,13 +92,14 @@ void run_replay(const ReplayOptions& options) {
              reader.camera_count(), reader.ground_truth().size());
   for (const auto& j : report["cameras"]) {
     fmt::print("  {:<8} {} {:<5} {:>6} frames{}  {:.3f} s  {:.2f} fps  period {:.2f} ms (min {:.2f}, max {:.2f}, "
-               "sd {:.3f})  gaps {} (lost {})  delivered {}\n",
+               "sd {:.3f})  gaps {} (lost {}, restarts {})  delivered {}\n",
                j["id"].get<std::string>(), j["size"].get<std::string>(), j["pixel_format"].get<std::string>(),
                j["frames"].get<std::uint64_t>(), j["recovered"].get<bool>() ? " (recovered)" : "",
                j["duration_s"].get<double>(), j["fps_measured"].get<double>(), j["period_ms"]["mean"].get<double>(),
                j["period_ms"]["min"].get<double>(), j["period_ms"]["max"].get<double>(),
                j["period_ms"]["stddev"].get<double>(), j["sequence_gaps"].get<std::uint64_t>(),
-               j["frames_lost"].get<std::uint64_t>(), j["delivered"].get<std::uint64_t>());
+               j["frames_lost"].get<std::uint64_t>(), j["stream_restarts"].get<std::uint64_t>(),
+               j["delivered"].get<std::uint64_t>());
   }
   fmt::print("  replay {}: {} frames in {:.3f} s ({:.1f} frames/s), {} late (max {:.2f} ms), {} loop passes\n",
              options.fast ? "fast" : "realtime", stats.delivered, wall_s,

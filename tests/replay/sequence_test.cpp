@@ -116,6 +116,27 @@ TEST(SequenceYaml, RejectsDuplicateIdsAndUnknownKeys) {
 // (1) frames are bit-exact after FFV1 for bgr24 and gray8 cameras; (2)
 // timestamps, device sequence numbers and flags come back exactly; (3) a
 // cleanly closed recording is recognised as such.
+// A recording with a lost run of frames, an error buffer and a reconnect
+// (the device's count restarts at 0 when it is reopened).
+TEST(SequenceTimestamps, SummaryCountsGapsLossesRestartsAndErrors) {
+  const std::uint64_t sequences[] = {0, 1, 2, 5, 6, 0, 1};
+  std::vector<FrameTimestamp> ts;
+  for (std::size_t i = 0; i < std::size(sequences); ++i)
+    ts.push_back({i, static_cast<std::int64_t>(i) * 40'000'000, sequences[i], i == 4 ? kFrameDeviceError : 0u});
+  ts[5].capture_time_ns += 500'000'000;  // the outage: half a second without frames
+  ts[6].capture_time_ns += 500'000'000;
+  const TimestampStats s = summarize_timestamps(ts);
+  EXPECT_EQ(s.frames, 7u);
+  EXPECT_EQ(s.sequence_gaps, 1u);
+  EXPECT_EQ(s.frames_lost, 2u) << "3 and 4 never arrived";
+  EXPECT_EQ(s.stream_restarts, 1u) << "the count went back to 0: a reopened device";
+  EXPECT_EQ(s.device_errors, 1u);
+  EXPECT_DOUBLE_EQ(s.period_min_ms, 40.0);
+  EXPECT_DOUBLE_EQ(s.period_max_ms, 540.0);
+  EXPECT_NEAR(s.duration_s, 0.74, 1e-12);
+  EXPECT_EQ(summarize_timestamps({}).frames, 0u);
+}
+
 TEST(SequenceWriterReader, LosslessRoundTripIsBitExact) {
   const auto dir = test::temp_dir("seq");
   const SequenceDescription d = test::two_camera_description(160, 120);

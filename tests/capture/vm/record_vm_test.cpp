@@ -42,12 +42,13 @@
 #include "facestream/capture/v4l2_controls.h"
 #include "facestream/core/error.h"
 #include "facestream/replay/sequence_reader.h"
+#include "vivid_rig.h"
 
 namespace facestream::capture {
 namespace {
 
-constexpr const char* kFaultyDevice = "/dev/video0";
-constexpr const char* kHealthyDevice = "/dev/video1";
+using vm::kFaultyDevice;
+using vm::kHealthyDevice;
 
 std::filesystem::path out_root() {
   const char* out = std::getenv("FACESTREAM_VM_OUT");
@@ -60,37 +61,15 @@ std::filesystem::path fresh_dir(const std::string& name) {
   return dir;
 }
 
-// 320x180 at 15 fps keeps the emulated FFV1 encoder ahead of two cameras;
-// the back-off (300 ms) is long enough to see camera 1 record during camera
-// 0's outage and short enough to keep the run brief.
+// 15 fps keeps the emulated FFV1 encoder ahead of two cameras.
 V4l2Camera::Config camera_config(const std::string& id, const std::string& device) {
-  V4l2Camera::Config c;
-  c.id = id;
-  c.device = device;
-  c.formats = {PixelFormat::kYuyv};
-  c.width_px = 320;
-  c.height_px = 180;
-  c.fps = 15;
-  c.buffer_count = 4;
-  c.poll_timeout_ms = 100;
-  c.stall_timeout_ms = 3000;
-  c.retry_backoff_min_ms = 300;
-  c.retry_backoff_max_ms = 1200;
-  c.retry_backoff_factor = 2.0;
-  return c;
+  return vm::vivid_camera(id, device, 15);
 }
 
 RecordConfig record_config() {
   RecordConfig r;
   r.queue_frames = 256;  // the emulated encoder may lag; nothing may be dropped by the recorder here
   return r;
-}
-
-void reset_controls() {
-  for (const char* device : {kFaultyDevice, kHealthyDevice}) {
-    set_control_menu(device, "OSD Text Mode", "None");
-    set_control(device, "Percentage of Dropped Buffers", 0);
-  }
 }
 
 struct Jumps {
@@ -119,7 +98,7 @@ Jumps walk(const std::vector<FrameTimestamp>& ts) {
 }
 
 TEST(RecordVm, TwoCamerasThroughInjectedFaultsAndADisconnect) {
-  reset_controls();
+  vm::reset_vivid_controls();
   const std::filesystem::path dir = fresh_dir("record-faults");
   LiveRecorder recorder({camera_config("cam0", kFaultyDevice), camera_config("cam1", kHealthyDevice)}, record_config());
   const std::vector<CameraRecording>& opened = recorder.open();
@@ -186,6 +165,7 @@ TEST(RecordVm, TwoCamerasThroughInjectedFaultsAndADisconnect) {
     EXPECT_EQ(image.cols, 320);
     EXPECT_EQ(image.rows, 180);
     const TimestampStats s = summarize_timestamps(ts);
+    EXPECT_EQ(s.stream_restarts, r.capture.reconnects) << "a reopened device restarts its sequence count";
     std::printf("[vm] %s: %llu frames in %.2f s (%.1f fps), camera drops %llu (error-flag %llu, sequence-gap %llu), "
                 "%llu gap-flagged, %llu device-error-flagged, %llu reconnects, longest outage %.0f ms, encoder queue "
                 "high water %zu\n",
@@ -247,13 +227,13 @@ TEST(RecordVm, TwoCamerasThroughInjectedFaultsAndADisconnect) {
   std::printf("[vm] cam0 outage %.0f ms (last frame before the Disconnect to the first after the reconnect); cam1 recorded "
               "%zu frames in it\n",
               (outage_to - outage_from) * 1e-6, during);
-  reset_controls();
+  vm::reset_vivid_controls();
 }
 
 // A camera that is missing at the start: with `fail` nothing is recorded and
 // the error names the device; with `skip` the other camera is recorded alone.
 TEST(RecordVm, MissingCameraFailsFastOrIsSkipped) {
-  reset_controls();
+  vm::reset_vivid_controls();
   const std::filesystem::path dir = fresh_dir("record-skip");
   {
     LiveRecorder recorder({camera_config("cam0", kFaultyDevice), camera_config("cam9", "/dev/video9")}, record_config());
@@ -325,7 +305,7 @@ TEST(RecordVmCli, SigintStopsCleanly) {
   const std::filesystem::path binary = files ? std::filesystem::path(files) / "facestream" : "";
   if (binary.empty() || !std::filesystem::exists(binary))
     GTEST_SKIP() << "no facestream binary in the guest (tools/vivid-vm --file build/facestream)";
-  reset_controls();
+  vm::reset_vivid_controls();
   const std::filesystem::path config = "/tmp/record-cli.yaml";
   std::ofstream(config) << "capture:\n"
                            "  formats: [yuyv]\n  width_px: 320\n  height_px: 180\n  fps: 5\n"
@@ -361,7 +341,7 @@ TEST(RecordVmCli, SigintStopsCleanly) {
 // 5 fps and the queue holds 3 frames: an encoder that falls behind drops
 // (counted) rather than holding seconds of frames in memory.
 TEST(RecordVm, Kill9KeepsAllButTheLastSecond) {
-  reset_controls();
+  vm::reset_vivid_controls();
   const std::filesystem::path dir = fresh_dir("record-kill9");
   const pid_t victim = start_recording(
       [&] {

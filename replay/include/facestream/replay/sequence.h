@@ -117,6 +117,10 @@ struct TimestampStats {
   double period_stddev_ms = 0;
   std::uint64_t sequence_gaps = 0;   ///< frames whose device sequence skipped (lost frames before them)
   std::uint64_t frames_lost = 0;     ///< sum of the skips
+  /// Frames whose device sequence went backwards: the device was reopened
+  /// (a reconnect restarts V4L2's count), so how many frames the outage cost
+  /// is not in the sequence numbers; the capture times show its length.
+  std::uint64_t stream_restarts = 0;
   std::uint64_t device_errors = 0;   ///< frames flagged kFrameDeviceError
 };
 
