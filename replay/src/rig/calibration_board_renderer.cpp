@@ -19,6 +19,7 @@
 
 #include "facestream/core/error.h"
 #include "facestream/replay/sequence_writer.h"
+#include "rig_preview.h"
 
 namespace facestream {
 namespace {
@@ -340,13 +341,7 @@ RigReport run_board_rig(const BoardRigConfig& config, const std::filesystem::pat
       truth.landmarks_visible.push_back(std::move(visible));
     }
     writer.write_ground_truth(truth);
-    if (f == 0) {
-      cv::Mat preview;
-      cv::hconcat(images, preview);
-      const auto file = out_dir / "preview_frame0000.png";
-      cv::imwrite(file.string(), preview);
-      result.files.push_back(file.string());
-    }
+    if (f == 0) result.files.push_back(rig_detail::write_rig_preview(images, out_dir, 0).string());
     report(progress, static_cast<double>(f + 1) / static_cast<double>(poses.size()), "rendering board views");
   }
   writer.close();

@@ -18,6 +18,7 @@
 #include "facestream/gpu/egl_context.h"
 #include "facestream/gpu/splat_renderer.h"
 #include "facestream/replay/sequence_writer.h"
+#include "rig_preview.h"
 
 namespace facestream {
 namespace {
@@ -373,7 +374,8 @@ RigReport run_virtual_rig(const RigConfig& config, const std::filesystem::path& 
   result.cameras = rig.cameras().size();
   if (!rig.face_texture().empty()) {
     const auto file = out_dir / "face_texture.png";
-    cv::imwrite(file.string(), rig.face_texture());
+    if (!cv::imwrite(file.string(), rig.face_texture()))
+      fail(ErrorCode::kIo, "'{}': cannot write the face texture", file.string());
     result.files.push_back(file.string());
   }
   const std::uint64_t preview_frame = rig.frame_count() / 2;
@@ -382,13 +384,7 @@ RigReport run_virtual_rig(const RigConfig& config, const std::filesystem::path& 
     for (std::size_t c = 0; c < frame.images.size(); ++c)
       writer.write_frame(c, frame.images[c], rig.capture_time_ns(f), f, kFrameSynthetic);
     writer.write_ground_truth(frame.truth);
-    if (f == preview_frame) {
-      cv::Mat preview;
-      cv::hconcat(frame.images, preview);
-      const auto file = out_dir / fmt::format("preview_frame{:04d}.png", f);
-      cv::imwrite(file.string(), preview);
-      result.files.push_back(file.string());
-    }
+    if (f == preview_frame) result.files.push_back(rig_detail::write_rig_preview(frame.images, out_dir, f).string());
     report(progress, static_cast<double>(f + 1) / static_cast<double>(rig.frame_count()), "rendering");
   }
   writer.close();
