@@ -33,30 +33,16 @@
 #include "facestream/capture/v4l2_controls.h"
 #include "facestream/capture/v4l2_device.h"
 #include "facestream/core/error.h"
+#include "vivid_rig.h"
 
 namespace facestream::capture {
 namespace {
 
-constexpr const char* kFaultyDevice = "/dev/video0";
-constexpr const char* kHealthyDevice = "/dev/video1";
+using vm::kFaultyDevice;
+using vm::kHealthyDevice;
 
-// Back-off long enough (300 ms) that the healthy camera provably delivers
-// frames while the faulty one is down, short enough to keep the run brief.
 V4l2Camera::Config camera_config(const std::string& id, const std::string& device) {
-  V4l2Camera::Config c;
-  c.id = id;
-  c.device = device;
-  c.formats = {PixelFormat::kYuyv};
-  c.width_px = 320;
-  c.height_px = 180;
-  c.fps = 30;
-  c.buffer_count = 4;
-  c.poll_timeout_ms = 100;
-  c.stall_timeout_ms = 3000;  // TCG emulation is slow; only a real stall takes this long
-  c.retry_backoff_min_ms = 300;
-  c.retry_backoff_max_ms = 1200;
-  c.retry_backoff_factor = 2.0;
-  return c;
+  return vm::vivid_camera(id, device, 30);
 }
 
 // Grabs until `done()` or `timeout`; returns whether `done()` became true.
@@ -137,10 +123,7 @@ class BackgroundCamera {
 class VividRig : public ::testing::Test {
  protected:
   void SetUp() override {
-    for (const char* device : {kFaultyDevice, kHealthyDevice}) {
-      set_control_menu(device, "OSD Text Mode", "None");  // a picture identical frame to frame
-      set_control(device, "Percentage of Dropped Buffers", 0);
-    }
+    vm::reset_vivid_controls();
     healthy_ = std::make_unique<BackgroundCamera>(camera_config("cam1", kHealthyDevice));
   }
   void TearDown() override {
