@@ -21,6 +21,7 @@ pipeline:
     stall_periods: 3              # a camera this many periods behind is left out until it catches up
   max_in_flight: 2                # synchronised sets inside the graph; more are dropped (latest-frame semantics)
   warmup_frames: 15               # left out of the latency summaries
+  heap_trim_interval_s: 10        # seconds between returns of freed heap pages to the system (malloc_trim); 0 = never
   tracking:
     aam_config: configs/aam.yaml  # detect, aam.fit, aam.tracker
     aam_model: out/aam/dog.model  # facestream aam train --variant dog --out out/aam/dog.model

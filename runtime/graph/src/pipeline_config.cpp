@@ -50,6 +50,8 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
   if (in_flight < 1 || in_flight > 64) p.fail("max_in_flight", "must be in [1, 64]");
   c.max_in_flight = static_cast<std::size_t>(in_flight);
   c.warmup_frames = static_cast<std::size_t>(warmup);
+  p.read("heap_trim_interval_s", c.heap_trim_interval_s);
+  if (!(c.heap_trim_interval_s >= 0)) p.fail("heap_trim_interval_s", "must be >= 0 (0 = never)");
   if (const auto t = p.optional_child("tracking")) {
     t->read("aam_config", c.aam_config);
     t->read("aam_model", c.aam_model);

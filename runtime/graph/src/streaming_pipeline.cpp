@@ -8,6 +8,10 @@
 #include <sstream>
 #include <thread>
 
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
@@ -94,6 +98,12 @@ std::vector<PinholeCamera> v4l2_cameras(const PipelineConfig& config) {
 
 double peak_rss_mib() { return read_status_kib("VmHWM") / 1024.0; }
 double current_rss_mib() { return read_status_kib("VmRSS") / 1024.0; }
+
+void return_free_heap_pages() {
+#if defined(__GLIBC__)
+  malloc_trim(0);
+#endif
+}
 
 struct StreamingPipeline::Impl {
   PipelineConfig config;
@@ -497,19 +507,25 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
       g.release_wait();
     });
   }
+  // Housekeeping beside the graph: forwards an external stop, and returns
+  // freed heap pages to the system every heap_trim_interval_s.
   std::atomic<bool> finished{false};
-  std::thread watcher;
-  if (external_stop)
-    watcher = std::thread([&] {
-      while (!finished.load()) {
-        if (external_stop->load()) stop.store(true);
-        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  std::thread housekeeping([&] {
+    auto last_trim = std::chrono::steady_clock::now();
+    while (!finished.load()) {
+      if (external_stop && external_stop->load()) stop.store(true);
+      if (config.heap_trim_interval_s > 0 &&
+          std::chrono::steady_clock::now() - last_trim >= std::chrono::duration<double>(config.heap_trim_interval_s)) {
+        return_free_heap_pages();
+        last_trim = std::chrono::steady_clock::now();
       }
-    });
+      std::this_thread::sleep_for(std::chrono::milliseconds(10));
+    }
+  });
   g.wait_for_all();
   for (auto& t : threads) t.join();
   finished.store(true);
-  if (watcher.joinable()) watcher.join();
+  housekeeping.join();
   if (video) video->close();
   seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
