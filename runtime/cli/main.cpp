@@ -10,9 +10,20 @@
 
 #include "commands.h"
 #include "facestream/core/error.h"
+#include "facestream/core/heap.h"
+
+namespace {
+// malloc arenas for the whole process. glibc's default (8 per core) lets a
+// long stream open new arenas as its ~16 threads contend, each a few MiB that
+// stay resident: the 30-minute soak stepped up by 2.5 MiB at minute 15 with
+// 14 arenas open. Four keep malloc contention low on these thread counts.
+// MALLOC_ARENA_MAX overrides.
+constexpr int kHeapArenas = 4;
+}  // namespace
 
 int main(int argc, char** argv) {
   using namespace facestream;
+  limit_heap_arenas(kHeapArenas);  // before any thread allocates
   CLI::App app{"facestream: real-time capture-to-display of 3D faces (Kim et al., ETRI J. 2012, as a streaming system)"};
   app.set_version_flag("--version", "facestream 0.1.0");
   app.require_subcommand(1);

@@ -5,7 +5,8 @@ add_library(facestream_core
   src/config.cpp
   src/data_root.cpp
   src/progress.cpp
-  src/plot.cpp)
+  src/plot.cpp
+  src/heap.cpp)
 target_include_directories(facestream_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_core
   PUBLIC fmt::fmt

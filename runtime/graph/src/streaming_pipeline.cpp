@@ -8,10 +8,6 @@
 #include <sstream>
 #include <thread>
 
-#if defined(__GLIBC__)
-#include <malloc.h>
-#endif
-
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
@@ -19,6 +15,7 @@
 
 #include "facestream/aam/aam_settings.h"
 #include "facestream/core/error.h"
+#include "facestream/core/heap.h"
 #include "facestream/avatar/expression_fitter.h"
 #include "facestream/replay/deformable_face.h"
 #include "facestream/replay/sequence.h"
@@ -98,12 +95,6 @@ std::vector<PinholeCamera> v4l2_cameras(const PipelineConfig& config) {
 
 double peak_rss_mib() { return read_status_kib("VmHWM") / 1024.0; }
 double current_rss_mib() { return read_status_kib("VmRSS") / 1024.0; }
-
-void return_free_heap_pages() {
-#if defined(__GLIBC__)
-  malloc_trim(0);
-#endif
-}
 
 struct StreamingPipeline::Impl {
   PipelineConfig config;

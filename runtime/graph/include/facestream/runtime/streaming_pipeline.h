@@ -153,11 +153,4 @@ class StreamingPipeline {
 double peak_rss_mib();
 double current_rss_mib();
 
-/// Returns the heap's free pages to the system (glibc malloc_trim(0): every
-/// arena, not just the top of the main heap), so resident memory follows the
-/// live heap. Takes each arena's lock in turn: call it seldom (the streaming
-/// graph does every heap_trim_interval_s), never per frame. A no-op on other
-/// C libraries.
-void return_free_heap_pages();
-
 }  // namespace facestream
