@@ -15,8 +15,9 @@
 #include <spdlog/spdlog.h>
 
 #include "cli_io.h"
-#include "pipeline_plots.h"
 #include "commands.h"
+#include "pipeline_plots.h"
+#include "stop_signals.h"
 #include "facestream/core/data_root.h"
 #include "facestream/core/error.h"
 #include "facestream/core/progress.h"
@@ -102,16 +103,20 @@ struct SoakWindow {
   std::uint64_t drops = 0;     ///< frames dropped in the window (all reasons)
   LatencySummary end_to_end;   ///< of the frames completed in the window
   double rss_mib = 0;          ///< resident set at the window end
+  double rss_mean_mib = 0;     ///< mean of the resident set sampled every 0.5 s in the window
 };
 
-/// Soak verdict: growth from the first window (after start-up) to the last.
+/// Soak verdict: growth from the first window (after start-up) to the last,
+/// and between the two halves of the run. Resident memory moves by ±1 %
+/// within minutes (the heap trim returns pages in bursts), so besides the
+/// window-end samples the verdict compares window means and half means.
 nlohmann::json soak_report(const std::vector<SoakWindow>& windows, double window_s) {
   nlohmann::json j;
   j["window_s"] = window_s;
   for (const SoakWindow& w : windows)
     j["windows"].push_back({{"end_s", w.end_s}, {"fps", w.fps}, {"frames", w.frames}, {"drops", w.drops},
                             {"e2e_p50_ms", w.end_to_end.p50_ms}, {"e2e_p99_ms", w.end_to_end.p99_ms},
-                            {"rss_mib", w.rss_mib}});
+                            {"rss_mib", w.rss_mib}, {"rss_mean_mib", w.rss_mean_mib}});
   if (windows.size() >= 2) {
     const SoakWindow& a = windows.front();
     const SoakWindow& b = windows.back();
@@ -119,28 +124,33 @@ nlohmann::json soak_report(const std::vector<SoakWindow>& windows, double window
     double rss_max = 0;
     for (const SoakWindow& w : windows) rss_max = std::max(rss_max, w.rss_mib);
     j["rss_max_over_first_pct"] = a.rss_mib > 0 ? 100.0 * (rss_max - a.rss_mib) / a.rss_mib : 0.0;
-    // Drift of drops and latency: first half of the windows against the second half.
+    j["rss_mean_growth_pct"] = a.rss_mean_mib > 0 ? 100.0 * (b.rss_mean_mib - a.rss_mean_mib) / a.rss_mean_mib : 0.0;
+    // Drift of memory, drops and latency: first half of the windows against the second half.
     const std::size_t half = windows.size() / 2;
     auto mean = [&](std::size_t lo, std::size_t hi, auto field) {
       double sum = 0;
       for (std::size_t i = lo; i < hi; ++i) sum += field(windows[i]);
       return hi > lo ? sum / static_cast<double>(hi - lo) : 0.0;
     };
+    auto rss = [](const SoakWindow& w) { return w.rss_mean_mib; };
+    const double rss_first = mean(0, half, rss), rss_second = mean(half, windows.size(), rss);
+    j["rss_halves_growth_pct"] = rss_first > 0 ? 100.0 * (rss_second - rss_first) / rss_first : 0.0;
     auto drops = [](const SoakWindow& w) { return static_cast<double>(w.drops); };
     auto p50 = [](const SoakWindow& w) { return w.end_to_end.p50_ms; };
     auto p99 = [](const SoakWindow& w) { return w.end_to_end.p99_ms; };
     auto fps = [](const SoakWindow& w) { return w.fps; };
     j["first_half"] = {{"drops_per_window", mean(0, half, drops)}, {"e2e_p50_ms", mean(0, half, p50)},
-                       {"e2e_p99_ms", mean(0, half, p99)}, {"fps", mean(0, half, fps)}};
+                       {"e2e_p99_ms", mean(0, half, p99)}, {"fps", mean(0, half, fps)}, {"rss_mib", rss_first}};
     j["second_half"] = {{"drops_per_window", mean(half, windows.size(), drops)},
                         {"e2e_p50_ms", mean(half, windows.size(), p50)},
-                        {"e2e_p99_ms", mean(half, windows.size(), p99)}, {"fps", mean(half, windows.size(), fps)}};
+                        {"e2e_p99_ms", mean(half, windows.size(), p99)}, {"fps", mean(half, windows.size(), fps)},
+                        {"rss_mib", rss_second}};
   }
   return j;
 }
 
 RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequence, int cameras, bool realtime,
-                   double soak_s, double soak_window_s, const DataRoot& data) {
+                   double soak_s, double soak_window_s, const DataRoot& data, const std::atomic<bool>& interrupted) {
   PipelineConfig config = base;
   config.source.sequence = sequence;
   const bool soak = soak_s > 0;
@@ -167,6 +177,8 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
     double window_start = 0;
     std::uint64_t frames_before = 0, drops_before = 0;
     LatencyHistogram end_to_end_before;
+    double rss_sum = 0;
+    std::size_t rss_samples = 0;
     while (!done.load()) {
       const double t = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
       const double rss_now = current_rss_mib();
@@ -174,6 +186,8 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
         std::lock_guard lock(rss_mutex);
         rss.emplace_back(t, rss_now);
       }
+      rss_sum += rss_now;
+      ++rss_samples;
       if (soak && t - window_start >= soak_window_s) {
         const PipelineMetrics& m = pipeline.metrics();
         SoakWindow w;
@@ -184,6 +198,9 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
         LatencyHistogram end_to_end_now = m.end_to_end_histogram();
         w.end_to_end = end_to_end_now.since(end_to_end_before).summary();
         w.rss_mib = rss_now;
+        w.rss_mean_mib = rss_sum / static_cast<double>(rss_samples);
+        rss_sum = 0;
+        rss_samples = 0;
         spdlog::info("bench pipeline: soak {:6.0f} s  {:5.1f} fps  drops {:4}  e2e p50 {:6.1f} ms p99 {:6.1f} ms  "
                      "RSS {:.1f} MiB",
                      t, w.fps, w.drops, w.end_to_end.p50_ms, w.end_to_end.p99_ms, w.rss_mib);
@@ -196,7 +213,7 @@ RunResult run_once(const PipelineConfig& base, const std::filesystem::path& sequ
         end_to_end_before = std::move(end_to_end_now);
         window_start = t;
       }
-      if (soak && t >= soak_s) stop.store(true);
+      if ((soak && t >= soak_s) || interrupted.load()) stop.store(true);
       std::this_thread::sleep_for(std::chrono::milliseconds(500));
     }
   });
@@ -241,12 +258,19 @@ void bench_pipeline(const BenchOptions& o, const GlobalOptions& global) {
   base.warmup_frames = static_cast<std::size_t>(b.warmup_frames);
   const DataRoot data = global.data_root();
   std::vector<RunResult> runs;
+  // Ctrl-C ends the run in progress (a soak included) and skips the rest;
+  // the report and plots still hold everything measured.
+  const ScopedStopSignals signals;
   for (int cams : b.camera_counts) {
     const auto seq = ensure_sequence(b, cams, data);
-    for (const std::string& mode : b.modes) runs.push_back(run_once(base, seq, cams, mode == "realtime", 0.0, 0.0, data));
+    for (const std::string& mode : b.modes)
+      if (!signals.stop_requested())
+        runs.push_back(run_once(base, seq, cams, mode == "realtime", 0.0, 0.0, data, signals.flag()));
   }
-  if (b.soak_s > 0) runs.push_back(run_once(base, ensure_sequence(b, b.soak_cameras, data), b.soak_cameras, true, b.soak_s,
-                            b.soak_window_s, data));
+  if (b.soak_s > 0 && !signals.stop_requested())
+    runs.push_back(run_once(base, ensure_sequence(b, b.soak_cameras, data), b.soak_cameras, true, b.soak_s,
+                            b.soak_window_s, data, signals.flag()));
+  if (signals.stop_requested()) spdlog::warn("bench pipeline: interrupted; the report holds the runs measured so far");
   nlohmann::json report;
   report["bench"] = "pipeline";
   report["config"] = {{"pipeline_config", b.pipeline_config.string()}, {"duration_s", b.duration_s},

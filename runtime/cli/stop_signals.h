@@ -1,6 +1,6 @@
-// Ctrl-C for long-running commands (run, avatar, record, calibrate): SIGINT
-// or SIGTERM sets a stop flag that the command's loops poll, so the work in
-// flight finishes and every file is closed cleanly.
+// Ctrl-C for long-running commands (run, avatar, record, calibrate, bench
+// pipeline): SIGINT or SIGTERM sets a stop flag that the command's loops poll,
+// so the work in flight finishes and every file is closed cleanly.
 #pragma once
 
 #include <atomic>
