@@ -9,6 +9,7 @@
 #include <limits>
 #include <numeric>
 #include <queue>
+#include <utility>
 
 #include <glm/geometric.hpp>
 #include <tbb/blocked_range.h>
@@ -67,6 +68,38 @@ template <>
 constexpr float kJitter<float> = 1e-6f;
 template <>
 constexpr double kJitter<double> = 1e-12;
+
+/// Sorts `keys` ascending, stably, moving `values` along; only the low `bits`
+/// bits of a key may be set. LSD radix sort, 11-bit digits, all digit
+/// histograms from one read of the keys.
+template <typename Key>
+void radix_sort_by_key(HugeVector<Key>& keys, HugeVector<std::uint32_t>& values, std::uint32_t bits) {
+  constexpr std::uint32_t kDigitBits = 11;
+  constexpr std::size_t kBuckets = std::size_t{1} << kDigitBits;
+  const std::size_t n = keys.size();
+  const std::uint32_t passes = (std::max(bits, 1u) + kDigitBits - 1) / kDigitBits;
+  std::vector<std::size_t> histogram(passes * kBuckets, 0);
+  for (const Key k : keys)
+    for (std::uint32_t p = 0; p < passes; ++p) ++histogram[p * kBuckets + ((k >> (p * kDigitBits)) & (kBuckets - 1))];
+  HugeVector<Key> keys_tmp;
+  HugeVector<std::uint32_t> values_tmp;
+  for (std::uint32_t p = 0; p < passes; ++p) {
+    std::size_t* start = histogram.data() + p * kBuckets;
+    if (std::count(start, start + kBuckets, n) == 1) continue;  // one digit value: the pass would not move anything
+    keys_tmp.resize(n);
+    values_tmp.resize(n);
+    std::size_t offset = 0;
+    for (std::size_t b = 0; b < kBuckets; ++b) offset += std::exchange(start[b], offset);
+    const std::uint32_t shift = p * kDigitBits;
+    for (std::size_t i = 0; i < n; ++i) {
+      const std::size_t to = start[(keys[i] >> shift) & (kBuckets - 1)]++;
+      keys_tmp[to] = keys[i];
+      values_tmp[to] = values[i];
+    }
+    keys.swap(keys_tmp);
+    values.swap(values_tmp);
+  }
+}
 
 }  // namespace
 
@@ -144,48 +177,33 @@ SpectralEngine::SpectralEngine(const Surfels& cloud, const SpectralSamplerConfig
   // then by rank, so a cell's points are contiguous and in processing order
   // (incremental re-sampling walks them so), and sorting candidates by local
   // id sorts them in space (phase A of the pass reuses the cache lines of
-  // overlapping neighbourhoods). One sort of 64-bit keys (Morton code above
-  // the rank) when the code fits in 32 bits, i.e. up to 2^10 cells per axis;
-  // pairs otherwise. Keys are unique, so the order is deterministic.
-  std::vector<std::uint32_t> by_local(n);  // local id -> rank
-  std::vector<std::uint64_t> code_of;      // local id -> Morton code (pairs path only)
-  if (3 * bits <= 32) {
-    HugeVector<std::uint64_t> keys(n);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t k = r.begin(); k != r.end(); ++k)
-        keys[k] = morton(cell_coord(cloud.positions[order[k]])) << 32 | static_cast<std::uint64_t>(k);
-    });
-    tbb::parallel_sort(keys.begin(), keys.end());
-    code_of.resize(n);
-    for (std::size_t k = 0; k < n; ++k) {
-      by_local[k] = static_cast<std::uint32_t>(keys[k] & 0xffffffffu);
-      code_of[k] = keys[k] >> 32;
-    }
-  } else {
-    std::vector<std::pair<std::uint64_t, std::uint32_t>> keys(n);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t k = r.begin(); k != r.end(); ++k)
-        keys[k] = {morton(cell_coord(cloud.positions[order[k]])), static_cast<std::uint32_t>(k)};
-    });
-    tbb::parallel_sort(keys.begin(), keys.end());
-    code_of.resize(n);
-    for (std::size_t k = 0; k < n; ++k) {
-      by_local[k] = keys[k].second;
-      code_of[k] = keys[k].first;
-    }
-  }
+  // overlapping neighbourhoods). Codes are generated in rank order, so a
+  // stable sort by code alone gives (code, rank) order: an LSD radix sort,
+  // which took 15 ms where tbb::parallel_sort of (code, rank) keys took ~90
+  // ms on 2 cores for 1M points. Deterministic (no ties left to break).
+  HugeVector<std::uint32_t> by_local(n);  // local id -> rank
+  std::iota(by_local.begin(), by_local.end(), 0u);
   // Cells = runs of equal codes, numbered in Morton order.
   cell_begin_.clear();
   cell_coord_.clear();
-  for (std::size_t k = 0; k < n; ++k)
-    if (k == 0 || code_of[k] != code_of[k - 1]) {
-      cell_begin_.push_back(static_cast<std::uint32_t>(k));
-      cell_coord_.push_back(cell_coord(cloud.positions[order[by_local[k]]]));
-    }
+  const auto sort_into_cells = [&](auto key_zero) {
+    using Key = decltype(key_zero);
+    HugeVector<Key> code_of(n);  // rank, then (after the sort) local id -> Morton code
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t k = r.begin(); k != r.end(); ++k)
+        code_of[k] = static_cast<Key>(morton(cell_coord(cloud.positions[order[k]])));
+    });
+      radix_sort_by_key(code_of, by_local, 3 * bits);
+      for (std::size_t k = 0; k < n; ++k)
+      if (k == 0 || code_of[k] != code_of[k - 1]) {
+        cell_begin_.push_back(static_cast<std::uint32_t>(k));
+        cell_coord_.push_back(cell_coord(cloud.positions[order[by_local[k]]]));
+      }
+  };
+  if (3 * bits <= 32) sort_into_cells(std::uint32_t{0});
+  else sort_into_cells(std::uint64_t{0});
   const std::size_t cells = cell_coord_.size();
   cell_begin_.push_back(static_cast<std::uint32_t>(n));
-  code_of.clear();
-  code_of.shrink_to_fit();
   cell_map_.reset(cells);
   for (std::uint32_t c = 0; c < cells; ++c) cell_map_.insert(pack_cell(cell_coord_[c].x, cell_coord_[c].y, cell_coord_[c].z), c);
 
@@ -197,33 +215,31 @@ SpectralEngine::SpectralEngine(const Surfels& cloud, const SpectralSamplerConfig
   input_of_.resize(n);
   local_of_.resize(n);
   local_order_.resize(n);
-  {
-    std::vector<std::uint32_t> cell_of_local(n);
-    for (std::uint32_t c = 0; c < cells; ++c)
-      std::fill(cell_of_local.begin() + cell_begin_[c], cell_of_local.begin() + cell_begin_[c + 1], c);
-    for (std::uint32_t k = 0; k < n; ++k) {
-      const std::uint32_t rank = by_local[k];
-      local_order_[rank] = k;
-      local_of_[order[rank]] = k;
-    }
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
-      for (std::size_t i = r.begin(); i != r.end(); ++i) {
-        const std::uint32_t k = local_of_[i];
-        KernelPoint& kp = points_[k];
-        const glm::vec3 p = cloud.positions[i] - centre;
-        kp.p[0] = p.x, kp.p[1] = p.y, kp.p[2] = p.z;
-        const glm::vec3 nn = cloud.has_normals() ? cloud.normals[i] * inv_n : glm::vec3(0.0f);
-        kp.n[0] = nn.x, kp.n[1] = nn.y, kp.n[2] = nn.z;
-        const glm::vec3 col = cloud.has_colors() ? glm::vec3(cloud.colors[i]) * inv_c : glm::vec3(0.0f);
-        kp.c[0] = col.x, kp.c[1] = col.y, kp.c[2] = col.z;
-        kp.alpha = 0.0f;
-        kp.rank = by_local[k];
-        kp.cell = cell_of_local[k];
-        weights_[k] = weight_at(cloud, i);
-        input_of_[k] = static_cast<std::uint32_t>(i);
-      }
-    });
+  for (std::uint32_t k = 0; k < n; ++k) {
+    const std::uint32_t rank = by_local[k];
+    local_order_[rank] = k;
+    local_of_[order[rank]] = k;
   }
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+      const std::uint32_t k = local_of_[i];
+      KernelPoint& kp = points_[k];
+      const glm::vec3 p = cloud.positions[i] - centre;
+      kp.p[0] = p.x, kp.p[1] = p.y, kp.p[2] = p.z;
+      const glm::vec3 nn = cloud.has_normals() ? cloud.normals[i] * inv_n : glm::vec3(0.0f);
+      kp.n[0] = nn.x, kp.n[1] = nn.y, kp.n[2] = nn.z;
+      const glm::vec3 col = cloud.has_colors() ? glm::vec3(cloud.colors[i]) * inv_c : glm::vec3(0.0f);
+      kp.c[0] = col.x, kp.c[1] = col.y, kp.c[2] = col.z;
+      kp.alpha = 0.0f;
+      kp.rank = by_local[k];
+      weights_[k] = weight_at(cloud, i);
+      input_of_[k] = static_cast<std::uint32_t>(i);
+    }
+  });
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 256), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t c = r.begin(); c != r.end(); ++c)
+      for (std::uint32_t k = cell_begin_[c]; k < cell_begin_[c + 1]; ++k) points_[k].cell = static_cast<std::uint32_t>(c);
+  });
   build_grid();
   rescale(sigma_p_m);
 }

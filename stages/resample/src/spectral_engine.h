@@ -167,7 +167,7 @@ class SpectralEngine {
   /// Input indices of the current samples, ascending.
   std::vector<std::uint32_t> sample_indices() const;
   /// Local ids of all points in processing order.
-  const std::vector<std::uint32_t>& local_order() const { return local_order_; }
+  std::span<const std::uint32_t> local_order() const { return local_order_; }
   std::uint32_t local_of(std::uint32_t input_index) const { return local_of_[input_index]; }
   std::uint32_t input_of(std::uint32_t local) const { return input_of_[local]; }
   bool is_sample(std::uint32_t local) const { return is_sample_[local] != 0; }

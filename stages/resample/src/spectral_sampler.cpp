@@ -117,6 +117,8 @@
 #include <unordered_map>
 
 #include <glm/geometric.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
 
 #include "facestream/core/error.h"
 #include "spectral_engine.h"
@@ -194,16 +196,23 @@ double density_per_sigma2(double tau) {
 /// at a voxel size holding ~8 points each. A cube cut by a randomly oriented
 /// plane of area A is hit 1.5 A / s^2 times on average (Cauchy: mean
 /// projected area of a cube = 1.5 s^2), hence A ~ occupied * s^2 / 1.5.
-double effective_area_m2(const Surfels& cloud) {
+/// Only the first kAreaSubsample points of the processing `order` (a uniform
+/// random subsample, as the order is a seeded shuffle) are binned: the
+/// estimate only seeds the sigma_p search, and binning all of a 1M-point
+/// cloud twice took 0.11 s of one core, a tenth of the whole simplification.
+constexpr std::size_t kAreaSubsample = 131072;
+
+double effective_area_m2(const Surfels& cloud, std::span<const std::uint32_t> order) {
+  const std::span<const std::uint32_t> subset = order.first(std::min(order.size(), kAreaSubsample));
   const Bounds b = bounds_of(cloud.positions);
   const double diag = std::max<double>(b.diagonal(), 1e-9);
-  double s = diag * std::sqrt(5.3 / static_cast<double>(cloud.size()));
+  double s = diag * std::sqrt(5.3 / static_cast<double>(subset.size()));
   double area = 0.0;
   for (int round = 0; round < 2; ++round) {
     resample_detail::FlatCellMap ids;
-    ids.reset(cloud.size() / 8 + 16);
+    ids.reset(subset.size() / 8 + 16);
     std::vector<std::pair<std::uint32_t, double>> voxels;  // count, sum 1/w^2
-    for (std::size_t i = 0; i < cloud.size(); ++i) {
+    for (const std::uint32_t i : subset) {
       const glm::vec3 p = cloud.positions[i] - b.min;
       const auto key = resample_detail::pack_cell(static_cast<std::int64_t>(p.x / s), static_cast<std::int64_t>(p.y / s),
                                                   static_cast<std::int64_t>(p.z / s));
@@ -219,14 +228,14 @@ double effective_area_m2(const Surfels& cloud) {
     }
     area = 0.0;
     for (const auto& v : voxels) area += s * s / 1.5 * v.second / v.first;
-    const double per_voxel = static_cast<double>(cloud.size()) / static_cast<double>(voxels.size());
+    const double per_voxel = static_cast<double>(subset.size()) / static_cast<double>(voxels.size());
     s *= std::sqrt(8.0 / std::max(per_voxel, 0.5));
     s = std::max(s, diag / static_cast<double>(1 << 19));
   }
   return area;
 }
 
-std::vector<std::uint32_t> all_candidates(const SpectralEngine& engine) { return engine.local_order(); }
+std::span<const std::uint32_t> all_candidates(const SpectralEngine& engine) { return engine.local_order(); }
 
 // Pilot of the sigma_p search (A5). One block in pilot_block_stride of a grid
 // of cubic blocks kPilotBlockRadii neighbourhood radii wide takes part;
@@ -260,17 +269,24 @@ PilotSubset pilot_subset(const Surfels& cloud, std::span<const std::uint32_t> or
   // along block faces where no point would count as interior.
   pilot.origin = glm::dvec3(bounds_of(cloud.positions).min) - 0.5 * block_m;
   const double inv = 1.0 / block_m;
+  // Block membership in parallel (a hash per point), compaction in order.
+  std::vector<std::uint8_t> keep(cloud.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cloud.size(), 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t i = r.begin(); i != r.end(); ++i) {
+      const glm::dvec3 b = glm::floor((glm::dvec3(cloud.positions[i]) - pilot.origin) * inv);
+      std::uint64_t h = resample_detail::pack_cell(static_cast<std::int64_t>(b.x), static_cast<std::int64_t>(b.y),
+                                                   static_cast<std::int64_t>(b.z));
+      // splitmix64 finaliser: neighbouring blocks get unrelated hashes.
+      h = (h ^ (h >> 30)) * 0xbf58476d1ce4e5b9ull;
+      h = (h ^ (h >> 27)) * 0x94d049bb133111ebull;
+      h ^= h >> 31;
+      keep[i] = h % stride == 0;
+    }
+  });
   std::vector<std::uint32_t> chosen;
   std::vector<std::int32_t> pilot_index(cloud.size(), -1);
   for (std::uint32_t i = 0; i < cloud.size(); ++i) {
-    const glm::dvec3 b = glm::floor((glm::dvec3(cloud.positions[i]) - pilot.origin) * inv);
-    std::uint64_t h = resample_detail::pack_cell(static_cast<std::int64_t>(b.x), static_cast<std::int64_t>(b.y),
-                                                 static_cast<std::int64_t>(b.z));
-    // splitmix64 finaliser: neighbouring blocks get unrelated hashes.
-    h = (h ^ (h >> 30)) * 0xbf58476d1ce4e5b9ull;
-    h = (h ^ (h >> 27)) * 0x94d049bb133111ebull;
-    h ^= h >> 31;
-    if (h % stride != 0) continue;
+    if (!keep[i]) continue;
     pilot_index[i] = static_cast<std::int32_t>(chosen.size());
     chosen.push_back(i);
   }
@@ -447,7 +463,7 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
   const std::size_t wanted = std::min(cloud.size(), static_cast<std::size_t>(std::llround(
                                                         static_cast<double>(final_count) * (1.0 + config_.oversample_rel))));
   // Initial sigma_p from the flat-region density (design note 2.3, 4.5).
-  double sigma = std::sqrt(density_per_sigma2(config_.tau) * effective_area_m2(cloud) / static_cast<double>(wanted));
+  double sigma = std::sqrt(density_per_sigma2(config_.tau) * effective_area_m2(cloud, order) / static_cast<double>(wanted));
   phases.record("area", nullptr);
   const double tolerance = config_.target_tolerance_rel * static_cast<double>(wanted);
   double prev_log_sigma = 0.0, prev_log_count = 0.0;
