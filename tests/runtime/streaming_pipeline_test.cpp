@@ -190,6 +190,23 @@ TEST(StreamingPipeline, AThrowingStageDropsOnlyItsSet) {
   EXPECT_EQ(s.stage_errors, 2u);
 }
 
+// Not derived from std::exception, so no stage's handler takes it: it
+// escapes a node body, cancels the graph and leaves through run().
+struct ForeignException {};
+
+TEST(StreamingPipeline, AnExceptionEscapingTheGraphLeavesRunInsteadOfTerminating) {
+  REQUIRE_FIXTURE();
+  PipelineHooks hooks;
+  hooks.on_frame = [](const PipelineFrame& f) {
+    if (f.set_index == 2) throw ForeignException{};
+  };
+  PipelineRunOptions o = fast();
+  o.frames = 10;
+  StreamingPipeline p(fx.config, o, test::data_root(), hooks);
+  // Before the fix the joinable source threads called std::terminate here.
+  EXPECT_THROW(p.run(), ForeignException);
+}
+
 TEST(StreamingPipeline, StopEndsARealtimeLoopWithinOneSecond) {
   REQUIRE_FIXTURE();
   PipelineRunOptions o;

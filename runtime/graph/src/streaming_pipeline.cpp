@@ -12,6 +12,7 @@
 #include <nlohmann/json.hpp>
 #include <spdlog/spdlog.h>
 #include <tbb/flow_graph.h>
+#include <tbb/task_group.h>
 
 #include "facestream/aam/aam_settings.h"
 #include "facestream/core/error.h"
@@ -235,7 +236,11 @@ const std::vector<std::string>& StreamingPipeline::expression_names() const noex
 
 void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_stop) {
   using namespace tbb::flow;
-  graph g;
+  // The graph runs in a context of our own, so the housekeeping thread can
+  // see a cancellation while wait_for_all() is still waiting
+  // (graph::is_cancelled() is only set once it returns).
+  tbb::task_group_context graph_context;
+  graph g(graph_context);
   const std::size_t n = cameras.size();
   const auto period_ns = static_cast<std::int64_t>(1e9 / fps);
   FrameSync<PipelineCameraFrame> sync(n, std::max<std::int64_t>(1, static_cast<std::int64_t>(config.sync_tolerance_periods * period_ns)),
@@ -473,50 +478,81 @@ void StreamingPipeline::Impl::build_and_run(const std::atomic<bool>* external_st
   make_edge(render_node, sink_node);
 
   // Sources: one thread each, outside the TBB arena (they block on cameras
-  // or on the replay clock, never on the graph).
+  // or on the replay clock, never on the graph). Housekeeping runs beside
+  // the graph: it forwards an external stop or a cancelled graph to the
+  // sources, and returns freed heap pages to the system every
+  // heap_trim_interval_s.
   const auto start = std::chrono::steady_clock::now();
   std::vector<std::thread> threads;
-  const bool throttle = config.source.kind == PipelineConfig::Source::Kind::kReplay && !config.source.realtime;
-  for (auto& source : sources) {
-    g.reserve_wait();
-    threads.emplace_back([this, &g, &sync_node, throttle, src = source.get()] {
-      src->run(
-          [&](stream::SourceEvent ev) {
-            // A recording replayed fast is a source that can wait: it hands
-            // over the next frame only when the sync has taken the last one
-            // and a slot is free, so fast mode measures throughput without
-            // drops. Live cameras and realtime replay never wait.
-            if (throttle)
-              while (!stop.load(std::memory_order_relaxed) &&
-                     (events_pending.load(std::memory_order_acquire) > 0 ||
-                      in_flight.load(std::memory_order_acquire) >= config.max_in_flight))
-                std::this_thread::sleep_for(std::chrono::microseconds(200));
-            events_pending.fetch_add(1, std::memory_order_acq_rel);
-            sync_node.try_put(ev);
-          },
-          stop);
-      g.release_wait();
-    });
-  }
-  // Housekeeping beside the graph: forwards an external stop, and returns
-  // freed heap pages to the system every heap_trim_interval_s.
   std::atomic<bool> finished{false};
-  std::thread housekeeping([&] {
-    auto last_trim = std::chrono::steady_clock::now();
-    while (!finished.load()) {
-      if (external_stop && external_stop->load()) stop.store(true);
-      if (config.heap_trim_interval_s > 0 &&
-          std::chrono::steady_clock::now() - last_trim >= std::chrono::duration<double>(config.heap_trim_interval_s)) {
-        return_free_heap_pages();
-        last_trim = std::chrono::steady_clock::now();
+  std::thread housekeeping;
+  const auto join_threads = [&] {
+    for (auto& t : threads)
+      if (t.joinable()) t.join();
+    finished.store(true);
+    if (housekeeping.joinable()) housekeeping.join();
+  };
+  const bool throttle = config.source.kind == PipelineConfig::Source::Kind::kReplay && !config.source.realtime;
+  try {
+    for (auto& source : sources) {
+      g.reserve_wait();
+      try {
+        threads.emplace_back([this, &g, &sync_node, throttle, src = source.get()] {
+          src->run(
+              [&](stream::SourceEvent ev) {
+                // A recording replayed fast is a source that can wait: it hands
+                // over the next frame only when the sync has taken the last one
+                // and a slot is free, so fast mode measures throughput without
+                // drops. Live cameras and realtime replay never wait.
+                if (throttle)
+                  while (!stop.load(std::memory_order_relaxed) &&
+                         (events_pending.load(std::memory_order_acquire) > 0 ||
+                          in_flight.load(std::memory_order_acquire) >= config.max_in_flight))
+                    std::this_thread::sleep_for(std::chrono::microseconds(200));
+                events_pending.fetch_add(1, std::memory_order_acq_rel);
+                sync_node.try_put(ev);
+              },
+              stop);
+          g.release_wait();
+        });
+      } catch (...) {
+        g.release_wait();  // this source never started
+        throw;
       }
-      std::this_thread::sleep_for(std::chrono::milliseconds(10));
     }
-  });
-  g.wait_for_all();
-  for (auto& t : threads) t.join();
-  finished.store(true);
-  housekeeping.join();
+    housekeeping = std::thread([&] {
+      auto last_trim = std::chrono::steady_clock::now();
+      while (!finished.load()) {
+        // A node body that let an exception escape cancelled the graph; the
+        // sources must end too, or wait_for_all() waits for them forever
+        // (a throttled replay source waits for sets the graph will never take).
+        if ((external_stop && external_stop->load()) || graph_context.is_group_execution_cancelled()) stop.store(true);
+        if (config.heap_trim_interval_s > 0 &&
+            std::chrono::steady_clock::now() - last_trim >= std::chrono::duration<double>(config.heap_trim_interval_s)) {
+          return_free_heap_pages();
+          last_trim = std::chrono::steady_clock::now();
+        }
+        std::this_thread::sleep_for(std::chrono::milliseconds(10));
+      }
+    });
+    g.wait_for_all();
+  } catch (...) {
+    // A node body let a non-std exception escape (wait_for_all rethrows it
+    // and the graph is cancelled) or a thread could not start. Stop the
+    // sources, join every thread (a joinable std::thread would terminate the
+    // process on unwinding), let the nodes still running finish (they use
+    // this object), then pass the error on.
+    stop.store(true);
+    join_threads();
+    try {
+      g.wait_for_all();
+    } catch (...) {
+      // already reporting the first error
+    }
+    if (video) video->close();
+    throw;
+  }
+  join_threads();
   if (video) video->close();
   seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
 }
