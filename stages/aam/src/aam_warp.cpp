@@ -3,6 +3,7 @@
 // coordinates once; a warp is then 6 multiply-adds and one bilinear sample
 // per pixel, with no per-fit rebuild.
 #include "aam_warp.h"
+#include "dot.h"
 
 #include <algorithm>
 #include <cmath>
@@ -152,10 +153,8 @@ void warp_to_frame(const cv::Mat& feature, const AamLevel& level, const std::vec
 
 bool normalise_appearance(float* v, std::size_t n) {
   if (n == 0) return false;
-  double sum = 0, sum2 = 0;
-  for (std::size_t i = 0; i < n; ++i) sum += v[i], sum2 += static_cast<double>(v[i]) * v[i];
-  const double mean = sum / n;
-  const double var = sum2 / n - mean * mean;
+  const double mean = sum<double>(v, n) / n;
+  const double var = dot<double>(v, v, n) / n - mean * mean;
   if (!(var > 1e-10)) return false;
   const float inv = static_cast<float>(1.0 / std::sqrt(var));
   const float m = static_cast<float>(mean);

@@ -9,6 +9,7 @@
 #include <fmt/format.h>
 
 #include "aam_warp.h"
+#include "dot.h"
 #include "facestream/core/error.h"
 
 namespace facestream {
@@ -155,14 +156,12 @@ AamFitResult IcAamFitter::fit_gray(const cv::Mat& gray, std::vector<float> shape
     for (std::size_t q = 0; q < pc; ++q) appearance[q] -= level.mean_appearance[q];
     const std::size_t ma = level.appearance_components();
     if (lambda) lambda->assign(ma, 0.0f);
-    double e2 = 0;
-    for (std::size_t q = 0; q < pc; ++q) e2 += static_cast<double>(appearance[q]) * appearance[q];
+    double e2 = aam_detail::dot<double>(appearance.data(), appearance.data(), pc);
     for (std::size_t a = 0; a < ma + 2; ++a) {
       // The A_i, then the bias and gain directions: all orthonormal, so
       // |e − QQᵀe|² = |e|² − |Qᵀe|².
       const float* qa = a < ma ? level.appearance_basis.data() + a * pc : level.normalisation_basis.data() + (a - ma) * pc;
-      double d = 0;
-      for (std::size_t q = 0; q < pc; ++q) d += qa[q] * appearance[q];
+      const double d = aam_detail::dot<double>(qa, appearance.data(), pc);
       if (lambda && a < ma) (*lambda)[a] = static_cast<float>(d);
       e2 -= d * d;
     }
@@ -193,13 +192,8 @@ AamFitResult IcAamFitter::fit_gray(const cv::Mat& gray, std::vector<float> shape
       if (!aam_detail::normalise_appearance(appearance.data(), pc)) return result;  // flat: nothing to fit
       // Δp = H⁻¹ SD'ᵀ (I(W(x;p)) − A0): the projected-out SD images make the
       // appearance variation drop out of the update (M&B eq. 44).
-      for (std::size_t j = 0; j < k; ++j) {
-        const float* r = level.update_matrix.data() + j * pc;
-        const float* a0 = level.mean_appearance.data();
-        float acc = 0;
-        for (std::size_t q = 0; q < pc; ++q) acc += r[q] * (appearance[q] - a0[q]);
-        dp[j] = acc;
-      }
+      for (std::size_t q = 0; q < pc; ++q) appearance[q] -= level.mean_appearance[q];
+      for (std::size_t j = 0; j < k; ++j) dp[j] = aam_detail::dot(level.update_matrix.data() + j * pc, appearance.data(), pc);
       // Shape prior: + M·σ²Λ⁻¹·p with p in frame pixels (frame_scale × model units).
       for (std::size_t j = 0; j < k; ++j) {
         const float* g = level.prior_matrix.data() + j * k;
