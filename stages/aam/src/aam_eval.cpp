@@ -96,11 +96,18 @@ void score(AamEvalImage& out, const Landmarks& fit, const Landmarks& truth) {
   const float iod = std::hypot(truth.x[imm::kLeftEyeOuterCorner] - truth.x[imm::kRightEyeOuterCorner],
                                truth.y[imm::kLeftEyeOuterCorner] - truth.y[imm::kRightEyeOuterCorner]);
   out.nme = out.mean_px / iod;
+  // Kim et al. detect eyebrows, eyes and lips (their Table 1 scores those);
+  // the IMM paths 1-5 are contiguous.
+  const std::size_t f0 = imm::kLeftEye.begin, f1 = imm::kMouth.begin + imm::kMouth.count;
+  double features = 0;
+  for (std::size_t i = f0; i < f1; ++i) features += std::hypot(fit.x[i] - truth.x[i], fit.y[i] - truth.y[i]);
+  out.features_px = static_cast<float>(features / static_cast<double>(f1 - f0));
 }
 
 nlohmann::json metrics_json(const AamSubsetMetrics& m) {
   return {{"images", m.images},     {"detection_failures", m.detection_failures},
           {"mean_px", m.mean_px},   {"nme", m.nme},
+          {"features_mean_px", m.features_mean_px},
           {"auc08", m.auc08},       {"fail08", m.fail08},
           {"fail10", m.fail10},     {"initial_nme", m.initial_nme}};
 }
@@ -109,7 +116,7 @@ nlohmann::json images_json(const std::vector<AamEvalImage>& images) {
   nlohmann::json a = nlohmann::json::array();
   for (const auto& i : images)
     a.push_back({{"image", i.stem}, {"fold", i.fold}, {"detected", i.detected}, {"mean_px", i.mean_px},
-                 {"nme", i.nme}, {"fit_ms", i.fit_ms}, {"fit_cpu_ms", i.fit_cpu_ms}, {"iterations", i.iterations}, {"fit_failed", i.fit_failed}});
+                 {"features_px", i.features_px}, {"nme", i.nme}, {"fit_ms", i.fit_ms}, {"fit_cpu_ms", i.fit_cpu_ms}, {"iterations", i.iterations}, {"fit_failed", i.fit_failed}});
   return a;
 }
 
@@ -118,13 +125,14 @@ nlohmann::json images_json(const std::vector<AamEvalImage>& images) {
 AamSubsetMetrics subset_metrics(const std::vector<AamEvalImage>& images) {
   AamSubsetMetrics m;
   m.images = static_cast<int>(images.size());
-  double px = 0, nme = 0;
+  double px = 0, nme = 0, features = 0;
   for (const auto& i : images) {
     if (!i.detected) {
       ++m.detection_failures;
       continue;
     }
     px += i.mean_px;
+    features += i.features_px;
     nme += i.nme;
     m.initial_nme += i.initial_nme;
     m.ced_nme.push_back(i.nme);
@@ -133,6 +141,7 @@ AamSubsetMetrics subset_metrics(const std::vector<AamEvalImage>& images) {
   const std::size_t n = m.ced_nme.size();
   if (n == 0) return m;
   m.mean_px = px / n;
+  m.features_mean_px = features / n;
   m.initial_nme /= n;
   m.nme = nme / n;
   // AUC of the CED on [0, 0.08], normalised: mean over images of

@@ -59,6 +59,9 @@ struct AamEvalImage {
   bool fit_failed = false;     ///< our fitter's own failure flag (residual/shape), informational
   float mean_px = 0;           ///< mean point-to-point error, pixels
   float nme = 0;               ///< mean_px / outer-eye-corner distance
+  /// Mean error over the paper's features only (eyes, brows, outer lips: the
+  /// 34 IMM points 13-46; no jaw, no nose), pixels.
+  float features_px = 0;
   float fit_ms = 0;            ///< wall clock
   float fit_cpu_ms = 0;        ///< CPU time of the fitting thread (robust to a loaded machine)
   int iterations = 0;
@@ -69,6 +72,7 @@ struct AamSubsetMetrics {
   int images = 0;               ///< test images in the subset
   int detection_failures = 0;   ///< of those, without a matching detection
   double mean_px = 0, nme = 0, auc08 = 0, fail08 = 0, fail10 = 0;
+  double features_mean_px = 0;  ///< mean of AamEvalImage::features_px
   double initial_nme = 0;       ///< mean NME of the initial shapes: what the fit starts from
   std::vector<double> ced_nme;  ///< sorted NMEs of the detected images (the CED's steps)
 };
