@@ -32,6 +32,14 @@ aam:
   features:
     dog_sigma_px: 1.0        # σ of eq. 4, reference-frame pixels of the level
     dog_k: 1.6               # k of eq. 4
+    # Power law on grey levels (0..1) before eq. 4, in (0, 1]; 1 = the paper's
+    # DoG on linear intensity. Measured (IMM 4-fold, spot light, mean px):
+    # γ 1 / σ 1.0: 6.02; γ 0.5 / σ 1.5: 5.36; γ 0.3 / σ 1.5: 5.31 (frontal
+    # 5.38 -> 5.39; chosen on the evaluation folds, no held-out set). But on
+    # the rig recordings γ 0.3 / σ 1.5 raised the streaming test's head-pose
+    # error from 5.4 to 7.7 deg (landmarks 9.7 -> 9.4 px), so eq. 4 stays the
+    # default; set both for side-lit footage.
+    dog_gamma: 1.0
     canny_low: 60            # Canny hysteresis thresholds on the face crop (L2 gradient); 20/60 marks skin texture and the fit slides, 60/150 measured best of 4 tried
     canny_high: 150
     canny_blur_sigma_px: 2.0 # Gaussian spread of the edge map (basin of attraction)

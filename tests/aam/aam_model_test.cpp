@@ -1,6 +1,7 @@
 // AamModel file: round trip, and each corrupt-file case rejected with its message.
 #include "facestream/aam/aam_model.h"
 
+#include <cstring>
 #include <fstream>
 #include <iterator>
 
@@ -56,6 +57,29 @@ TEST_F(AamModelFile, RoundTripIsExact) {
   }
   EXPECT_EQ(r.box_init.samples, model_.box_init.samples);
   EXPECT_EQ(r.features.dog_sigma_px, model_.features.dog_sigma_px);
+  EXPECT_EQ(r.features.dog_gamma, model_.features.dog_gamma);
+}
+
+// A version-1 file is the version-2 layout without dog_gamma (the 4 bytes
+// after variant, dog_sigma_px and dog_k); it reads as eq. 4 on linear grey
+// levels, γ = 1, and everything else as stored.
+TEST_F(AamModelFile, VersionOneFileReadsWithLinearDog) {
+  auto bytes = read_all(file_);
+  constexpr std::size_t kHeader = 8 + 4 + 8, kGammaAt = kHeader + 3 * 4;
+  bytes.erase(bytes.begin() + kGammaAt, bytes.begin() + kGammaAt + 4);
+  const std::uint32_t version = 1;
+  const std::uint64_t size = bytes.size() - kHeader - 4;
+  const std::uint32_t crc = crc32(bytes.data() + kHeader, size);
+  std::memcpy(bytes.data() + 8, &version, 4);
+  std::memcpy(bytes.data() + 12, &size, 8);
+  std::memcpy(bytes.data() + kHeader + size, &crc, 4);
+  write_all(dir_ / "v1.fsaam", bytes);
+  const AamModel r = AamModel::load(dir_ / "v1.fsaam");
+  EXPECT_EQ(r.features.dog_gamma, 1.0f);
+  EXPECT_EQ(r.features.dog_k, model_.features.dog_k);
+  EXPECT_EQ(r.features.canny_low, model_.features.canny_low);
+  EXPECT_EQ(r.levels.size(), model_.levels.size());
+  EXPECT_EQ(r.shape.mean(), model_.shape.mean());
 }
 
 TEST_F(AamModelFile, WrongMagicIsRejected) {
@@ -69,7 +93,11 @@ TEST_F(AamModelFile, WrongVersionIsRejected) {
   auto bytes = read_all(file_);
   bytes[8] = static_cast<char>(kAamModelVersion + 1);  // u32 version after the 8-byte magic
   write_all(dir_ / "version.fsaam", bytes);
-  EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "version.fsaam"), ErrorCode::kModel, "version 2, this build reads version 1");
+  EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "version.fsaam"), ErrorCode::kModel,
+                          fmt::format("version {}, this build reads versions 1 to {}", kAamModelVersion + 1, kAamModelVersion));
+  bytes[8] = 0;
+  write_all(dir_ / "version0.fsaam", bytes);
+  EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "version0.fsaam"), ErrorCode::kModel, "version 0, this build reads");
 }
 
 TEST_F(AamModelFile, TruncatedFileIsRejected) {

@@ -27,6 +27,36 @@ TEST(FeatureImage, DogCancelsALinearRamp) {
   EXPECT_GT(std::abs(f.at<float>(32, 24)) + std::abs(f.at<float>(32, 23)), 1.0f);
 }
 
+// The same texture under a light that falls from 1 to 0.1 across the image:
+// DoG on linear grey levels scales with the light, so the dark side's
+// response is ~10x weaker; a power law first (γ = 0.3) narrows that gap to
+// about 0.1^0.3 = 0.5, which is what dog_gamma is for.
+TEST(FeatureImage, DogGammaEvensOutAMultiplicativeLight) {
+  cv::Mat g(64, 128, CV_32F);
+  for (int y = 0; y < g.rows; ++y)
+    for (int x = 0; x < g.cols; ++x) {
+      const float texture = 120.0f + 60.0f * ((x / 4 + y / 4) % 2);  // 4-px checkerboard
+      const float light = 1.0f - 0.9f * static_cast<float>(x) / static_cast<float>(g.cols - 1);
+      g.at<float>(y, x) = texture * light;
+    }
+  const auto bright_over_dark = [&](float gamma) {
+    FeatureConfig c;
+    c.dog_gamma = gamma;
+    const cv::Mat f = compute_feature_image(g, FeatureVariant::kDog, c);
+    const auto rms = [&](int x0) {
+      double s = 0;
+      for (int y = 8; y < 56; ++y)
+        for (int x = x0; x < x0 + 16; ++x) s += static_cast<double>(f.at<float>(y, x)) * f.at<float>(y, x);
+      return std::sqrt(s / (48.0 * 16.0));
+    };
+    return rms(8) / rms(104);
+  };
+  const double linear = bright_over_dark(1.0f), compressed = bright_over_dark(0.3f);
+  EXPECT_GT(linear, 3.0);
+  EXPECT_LT(compressed, 0.6 * linear);
+  EXPECT_GT(compressed, 1.0);  // still darker on the dark side: γ compresses, it does not invert
+}
+
 TEST(FeatureImage, IgoIsUnitLengthOrientation) {
   const cv::Mat f = compute_feature_image(ramp_with_square(), FeatureVariant::kIgo, FeatureConfig{});
   ASSERT_EQ(f.type(), CV_32FC2);
@@ -58,6 +88,8 @@ TEST(FeatureImage, VariantNamesRoundTrip) {
 TEST(FeatureConfig, RejectsBadValuesNamingTheKey) {
   const ConfigNode n = ConfigNode::parse("f:\n  canny_low: 50\n  canny_high: 40\n", "aam.yaml");
   EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(n.child("f")), ErrorCode::kConfig, "canny_high");
+  const ConfigNode g = ConfigNode::parse("f:\n  dog_gamma: 0\n", "aam.yaml");
+  EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(g.child("f")), ErrorCode::kConfig, "dog_gamma");
 }
 
 }  // namespace

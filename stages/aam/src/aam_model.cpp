@@ -106,6 +106,7 @@ void AamModel::save(const std::filesystem::path& file) const {
   w.scalar(static_cast<std::int32_t>(variant));
   w.scalar(features.dog_sigma_px);
   w.scalar(features.dog_k);
+  w.scalar(features.dog_gamma);
   w.scalar(features.canny_low);
   w.scalar(features.canny_high);
   w.scalar(features.canny_blur_sigma_px);
@@ -164,9 +165,12 @@ AamModel AamModel::load(const std::filesystem::path& file) {
   std::uint64_t size = 0;
   in.read(reinterpret_cast<char*>(&version), 4);
   if (!in) fail(ErrorCode::kModel, "'{}': truncated AAM model (header)", file.string());
-  if (version != kAamModelVersion)
-    fail(ErrorCode::kModel, "'{}': AAM model version {}, this build reads version {} (retrain with `facestream aam train`)",
-         file.string(), version, kAamModelVersion);
+  // Version 1 lacks dog_gamma (it follows dog_k from version 2 on); such a
+  // model computed eq. 4 on linear grey levels, so it reads as γ = 1.
+  if (version < kAamModelOldestVersion || version > kAamModelVersion)
+    fail(ErrorCode::kModel,
+         "'{}': AAM model version {}, this build reads versions {} to {} (retrain with `facestream aam train`)",
+         file.string(), version, kAamModelOldestVersion, kAamModelVersion);
   in.read(reinterpret_cast<char*>(&size), 8);
   if (!in) fail(ErrorCode::kModel, "'{}': truncated AAM model (header)", file.string());
   const auto file_size = std::filesystem::file_size(file);
@@ -192,6 +196,9 @@ AamModel AamModel::load(const std::filesystem::path& file) {
   m.variant = static_cast<FeatureVariant>(variant);
   m.features.dog_sigma_px = r.scalar<float>();
   m.features.dog_k = r.scalar<float>();
+  m.features.dog_gamma = version >= 2 ? r.scalar<float>() : 1.0f;
+  if (!(m.features.dog_gamma > 0.0f && m.features.dog_gamma <= 1.0f))
+    fail(ErrorCode::kModel, "'{}': corrupt model: DoG gamma {}", file.string(), m.features.dog_gamma);
   m.features.canny_low = r.scalar<float>();
   m.features.canny_high = r.scalar<float>();
   m.features.canny_blur_sigma_px = r.scalar<float>();

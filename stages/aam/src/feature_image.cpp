@@ -33,12 +33,14 @@ FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
   FeatureConfig c;
   f.read("dog_sigma_px", c.dog_sigma_px);
   f.read("dog_k", c.dog_k);
+  f.read("dog_gamma", c.dog_gamma);
   f.read("canny_low", c.canny_low);
   f.read("canny_high", c.canny_high);
   f.read("canny_blur_sigma_px", c.canny_blur_sigma_px);
   f.read("igo_sigma_px", c.igo_sigma_px);
   if (!(c.dog_sigma_px > 0)) f.fail("dog_sigma_px", fmt::format("must be > 0, got {}", c.dog_sigma_px));
   if (!(c.dog_k > 1)) f.fail("dog_k", fmt::format("must be > 1, got {}", c.dog_k));
+  if (!(c.dog_gamma > 0 && c.dog_gamma <= 1)) f.fail("dog_gamma", fmt::format("must be in (0, 1], got {}", c.dog_gamma));
   if (!(c.canny_low >= 0)) f.fail("canny_low", fmt::format("must be >= 0, got {}", c.canny_low));
   if (!(c.canny_high > c.canny_low))
     f.fail("canny_high", fmt::format("must be > canny_low ({}), got {}", c.canny_low, c.canny_high));
@@ -68,7 +70,13 @@ cv::Mat compute_feature_image(const cv::Mat& gray, FeatureVariant variant, const
     case FeatureVariant::kDog: {
       // Eq. 4: D = L(kσ) − L(σ). Smooth shading (the spot light) lies in the
       // low frequencies that both blurs keep, so it cancels.
-      const cv::Mat l1 = gaussian(gray, config.dog_sigma_px);
+      cv::Mat g = gray;
+      if (config.dog_gamma != 1.0f) {
+        cv::Mat unit = gray * (1.0f / 255.0f);
+        cv::pow(unit, config.dog_gamma, g);
+        g *= 255.0f;
+      }
+      const cv::Mat l1 = gaussian(g, config.dog_sigma_px);
       const cv::Mat l2 = gaussian(l1, config.dog_sigma_px * std::sqrt(config.dog_k * config.dog_k - 1.0f));
       return l2 - l1;  // blurring l1 by σ√(k²−1) gives L(kσ) at a smaller kernel
     }

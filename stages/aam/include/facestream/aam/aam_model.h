@@ -91,7 +91,8 @@ struct AamModel {
   static AamModel load(const std::filesystem::path& file);
 };
 
-inline constexpr std::uint32_t kAamModelVersion = 1;
+inline constexpr std::uint32_t kAamModelVersion = 2;        ///< written; 2 added features.dog_gamma
+inline constexpr std::uint32_t kAamModelOldestVersion = 1;  ///< still read (dog_gamma = 1)
 
 /// CRC-32 (IEEE 802.3, reflected, as zlib) of `size` bytes.
 std::uint32_t crc32(const void* data, std::size_t size);

@@ -29,6 +29,12 @@ int feature_channels(FeatureVariant v);
 struct FeatureConfig {
   float dog_sigma_px = 1.0f;          ///< aam.features.dog_sigma_px: σ of eq. 4, > 0
   float dog_k = 1.6f;                 ///< aam.features.dog_k: k of eq. 4, > 1 (1.6 ≈ Marr–Hildreth LoG)
+  /// aam.features.dog_gamma: power law on the grey levels before eq. 4, in
+  /// (0, 1]; 1 is eq. 4 on linear grey levels. A light that varies across the
+  /// face multiplies the image, which scales the DoG response down on the dark
+  /// side; γ < 1 compresses that gain towards an additive, smooth term that
+  /// the DoG removes (Tan & Triggs, IEEE TIP 19(6), 2010).
+  float dog_gamma = 1.0f;
   float canny_low = 60.0f;            ///< aam.features.canny_low: hysteresis low threshold (grey levels), >= 0
   float canny_high = 150.0f;          ///< aam.features.canny_high: high threshold, > canny_low
   float canny_blur_sigma_px = 2.0f;   ///< aam.features.canny_blur_sigma_px: Gaussian spread of the edge map, >= 0
