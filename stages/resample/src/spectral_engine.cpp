@@ -179,8 +179,8 @@ SpectralEngine::SpectralEngine(const Surfels& cloud, const SpectralSamplerConfig
   // id sorts them in space (phase A of the pass reuses the cache lines of
   // overlapping neighbourhoods). Codes are generated in rank order, so a
   // stable sort by code alone gives (code, rank) order: an LSD radix sort,
-  // which took 15 ms where tbb::parallel_sort of (code, rank) keys took ~90
-  // ms on 2 cores for 1M points. Deterministic (no ties left to break).
+  // ~30 ms with the codes for 1M points where tbb::parallel_sort of 64-bit
+  // (code, rank) keys took ~90 ms on 2 cores. Deterministic (no ties).
   HugeVector<std::uint32_t> by_local(n);  // local id -> rank
   std::iota(by_local.begin(), by_local.end(), 0u);
   // Cells = runs of equal codes, numbered in Morton order.
@@ -193,8 +193,8 @@ SpectralEngine::SpectralEngine(const Surfels& cloud, const SpectralSamplerConfig
       for (std::size_t k = r.begin(); k != r.end(); ++k)
         code_of[k] = static_cast<Key>(morton(cell_coord(cloud.positions[order[k]])));
     });
-      radix_sort_by_key(code_of, by_local, 3 * bits);
-      for (std::size_t k = 0; k < n; ++k)
+    radix_sort_by_key(code_of, by_local, 3 * bits);
+    for (std::size_t k = 0; k < n; ++k)
       if (k == 0 || code_of[k] != code_of[k - 1]) {
         cell_begin_.push_back(static_cast<std::uint32_t>(k));
         cell_coord_.push_back(cell_coord(cloud.positions[order[by_local[k]]]));
