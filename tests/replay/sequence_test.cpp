@@ -113,9 +113,6 @@ TEST(SequenceYaml, RejectsDuplicateIdsAndUnknownKeys) {
       ErrorCode::kConfig, "exposure_us");
 }
 
-// (1) frames are bit-exact after FFV1 for bgr24 and gray8 cameras; (2)
-// timestamps, device sequence numbers and flags come back exactly; (3) a
-// cleanly closed recording is recognised as such.
 // A recording with a lost run of frames, an error buffer and a reconnect
 // (the device's count restarts at 0 when it is reopened).
 TEST(SequenceTimestamps, SummaryCountsGapsLossesRestartsAndErrors) {
@@ -137,6 +134,9 @@ TEST(SequenceTimestamps, SummaryCountsGapsLossesRestartsAndErrors) {
   EXPECT_EQ(summarize_timestamps({}).frames, 0u);
 }
 
+// (1) frames are bit-exact after FFV1 for bgr24 and gray8 cameras; (2)
+// timestamps, device sequence numbers and flags come back exactly; (3) a
+// cleanly closed recording is recognised as such.
 TEST(SequenceWriterReader, LosslessRoundTripIsBitExact) {
   const auto dir = test::temp_dir("seq");
   const SequenceDescription d = test::two_camera_description(160, 120);

@@ -35,7 +35,7 @@ class ReplayFrameSource final : public FrameSource {
     rc.skip_late_ns = static_cast<std::int64_t>(config.max_lateness_ms * 1e6);
     rc.stop = &stop;
     rc.consumer_busy = std::move(busy);
-    rc.on_skipped = [&metrics](std::size_t) { metrics.count_drop("source_skipped"); };
+    rc.on_skipped = [m = &metrics](std::size_t) { m->count_drop("source_skipped"); };
     realtime_ = config.realtime;
     source_ = std::make_unique<ReplaySource>(reader_, clock_, rc);
   }

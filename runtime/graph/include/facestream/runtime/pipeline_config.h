@@ -48,10 +48,10 @@ struct PipelineConfig {
   /// pipeline.heap_trim_interval_s: seconds between two returns of freed heap
   /// pages to the system (glibc malloc_trim), ≥ 0, 0 = never. The renderer's
   /// driver (Mesa llvmpipe: tens of thousands of short-lived allocations a
-  /// frame) and the
-  /// kNN searches churn the per-thread malloc arenas, which keep freed pages
-  /// resident: without trimming, resident memory creeps up by ~0.2 MiB a
-  /// minute while the live heap stays flat (measured with heaptrack).
+  /// frame) and the kNN searches churn the per-thread malloc arenas, which
+  /// keep freed pages resident: without trimming, resident memory creeps up
+  /// by ~0.2 MiB a minute while the live heap stays flat (measured with
+  /// heaptrack).
   double heap_trim_interval_s = 10.0;
   /// pipeline.tracking
   std::filesystem::path aam_config = "configs/aam.yaml";    ///< detect + aam.fit + aam.tracker
