@@ -15,7 +15,8 @@
 #include <tbb/blocked_range.h>
 #include <tbb/enumerable_thread_specific.h>
 #include <tbb/parallel_for.h>
-#include <tbb/parallel_sort.h>
+
+#include "radix_sort.h"
 
 namespace facestream::resample_detail {
 
@@ -68,38 +69,6 @@ template <>
 constexpr float kJitter<float> = 1e-6f;
 template <>
 constexpr double kJitter<double> = 1e-12;
-
-/// Sorts `keys` ascending, stably, moving `values` along; only the low `bits`
-/// bits of a key may be set. LSD radix sort, 11-bit digits, all digit
-/// histograms from one read of the keys.
-template <typename Key>
-void radix_sort_by_key(HugeVector<Key>& keys, HugeVector<std::uint32_t>& values, std::uint32_t bits) {
-  constexpr std::uint32_t kDigitBits = 11;
-  constexpr std::size_t kBuckets = std::size_t{1} << kDigitBits;
-  const std::size_t n = keys.size();
-  const std::uint32_t passes = (std::max(bits, 1u) + kDigitBits - 1) / kDigitBits;
-  std::vector<std::size_t> histogram(passes * kBuckets, 0);
-  for (const Key k : keys)
-    for (std::uint32_t p = 0; p < passes; ++p) ++histogram[p * kBuckets + ((k >> (p * kDigitBits)) & (kBuckets - 1))];
-  HugeVector<Key> keys_tmp;
-  HugeVector<std::uint32_t> values_tmp;
-  for (std::uint32_t p = 0; p < passes; ++p) {
-    std::size_t* start = histogram.data() + p * kBuckets;
-    if (std::count(start, start + kBuckets, n) == 1) continue;  // one digit value: the pass would not move anything
-    keys_tmp.resize(n);
-    values_tmp.resize(n);
-    std::size_t offset = 0;
-    for (std::size_t b = 0; b < kBuckets; ++b) offset += std::exchange(start[b], offset);
-    const std::uint32_t shift = p * kDigitBits;
-    for (std::size_t i = 0; i < n; ++i) {
-      const std::size_t to = start[(keys[i] >> shift) & (kBuckets - 1)]++;
-      keys_tmp[to] = keys[i];
-      values_tmp[to] = values[i];
-    }
-    keys.swap(keys_tmp);
-    values.swap(values_tmp);
-  }
-}
 
 }  // namespace
 
@@ -268,9 +237,9 @@ void SpectralEngine::build_grid() {
           offsets.push_back({dx, dy, dz, static_cast<std::uint32_t>(std::max({std::abs(dx), std::abs(dy), std::abs(dz)}))});
     std::stable_sort(offsets.begin(), offsets.end(), [](const Offset& a, const Offset& b) { return a.ring < b.ring; });
   }
-  std::vector<std::vector<std::uint32_t>> lists(cells);
+  std::vector<std::vector<NeighbourCell>> lists(cells);
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, cells, 256), [&](const tbb::blocked_range<std::size_t>& r) {
-    std::vector<std::uint32_t> found;
+    std::vector<NeighbourCell> found;
     for (std::size_t c = r.begin(); c != r.end(); ++c) {
       const CellCoord cc = cell_coord_[c];
       found.clear();
@@ -278,7 +247,8 @@ void SpectralEngine::build_grid() {
       for (const Offset& o : offsets) {
         while (ring < o.ring) nbr_ring_end_[c * stride + ring++] = static_cast<std::uint32_t>(found.size());
         const std::uint32_t id = cell_map_.find(pack_cell(cc.x + o.dx, cc.y + o.dy, cc.z + o.dz));
-        if (id != FlatCellMap::kMissing) found.push_back(id);
+        if (id != FlatCellMap::kMissing)
+          found.push_back({id, {static_cast<std::int8_t>(o.dx), static_cast<std::int8_t>(o.dy), static_cast<std::int8_t>(o.dz)}});
       }
       while (ring <= max_rings_) nbr_ring_end_[c * stride + ring++] = static_cast<std::uint32_t>(found.size());
       lists[c].assign(found.begin(), found.end());  // ring ends relative for now
@@ -298,7 +268,10 @@ void SpectralEngine::build_grid() {
                   static_cast<float>(cc.z) * cell_size_},
                  cell_begin_[c], 0, 0};
   }
-  slots_.assign(n, SampleSlot{});
+  batch_first_.assign(cells, 0);
+  dilate_mark_.assign(cells, 0);
+  slot_positions_.assign(n, SamplePosition{});
+  slot_attributes_.assign(n, SampleAttributes{});
   is_sample_.assign(n, 0);
   delta_.assign(n, 0.0f);
   sample_count_ = 0;
@@ -347,39 +320,61 @@ float SpectralEngine::gather(std::uint32_t q, Visibility visibility, std::vector
   const std::uint32_t c = qp.cell;
   const std::uint32_t end = nbr_ring_end_[c * (max_rings_ + 1) + rings_for(alpha)];
   const float h = cell_size_;
+  // q relative to its own cell's corner (the first list entry): the box of
+  // the neighbour at offset d then needs no load of that cell's record.
+  float u[3];
+  for (int a = 0; a < 3; ++a) u[a] = qp.p[a] - cells_[c].lo[a];
+  // Skips only boxes clearly outside the ball: u carries the rounding of
+  // two coordinates, so the margin keeps the test conservative.
+  const float skip_m2 = radius_m2 * (1.0f + 1e-4f);
+  const bool earlier_only = visibility == Visibility::kEarlierRank;
+  // Locals: the sweeps write through a Neighbour*, which could alias members.
+  const float qx = qp.p[0], qy = qp.p[1], qz = qp.p[2];
+  const std::uint32_t q_rank = qp.rank;
+  const float r2 = radius2_;
   for (std::uint32_t k = nbr_begin_[c]; k < end; ++k) {
-    const CellInfo& cell = cells_[nbr_cells_[k]];
-    // The next cell's record and first slot while this one is tested.
-    if (k + 1 < end) {
-      const CellInfo& next = cells_[nbr_cells_[k + 1]];
-      __builtin_prefetch(slots_.data() + next.begin);
-    }
-    const std::uint32_t count = cell.count;
-    if (count == 0) continue;
-    // Skip cells whose box lies outside the query ball.
+    const NeighbourCell nb = nbr_cells_[k];
     float box2 = 0.0f;
     for (int a = 0; a < 3; ++a) {
-      const float lo = cell.lo[a];
-      const float v = qp.p[a] < lo ? lo - qp.p[a] : (qp.p[a] > lo + h ? qp.p[a] - lo - h : 0.0f);
-      box2 += v * v;
+      const int d = nb.offset[a];
+      const float v = d < 0 ? u[a] + static_cast<float>(-d - 1) * h : (d > 0 ? static_cast<float>(d) * h - u[a] : 0.0f);
+      box2 += v > 0.0f ? v * v : 0.0f;
     }
-    if (box2 >= radius_m2) continue;
-    const SampleSlot* slot = slots_.data() + cell.begin;
+    if (box2 >= skip_m2) continue;
+    const CellInfo& cell = cells_[nb.cell];
+    const std::uint32_t count = cell.count;
+    if (count == 0) continue;
+    // Two sweeps per cell. The first is branch-free over every sample (the
+    // positional test fails for most of them, and unpredictable branches
+    // were most of the gather's time) and appends the passing ones; the
+    // second reads only their normals and colours and keeps those inside the
+    // full kernel ball.
+    const SamplePosition* pos = slot_positions_.data() + cell.begin;
+    const std::size_t first = out.size();
+    out.resize(first + count);
+    Neighbour* o = out.data();
+    std::size_t n = first;
     for (std::uint32_t s = 0; s < count; ++s) {
-      const SampleSlot& sp = slot[s];
-      const std::uint32_t id = sp.id;
-      if (id == q) continue;
-      if (visibility == Visibility::kEarlierRank && sp.rank >= qp.rank) continue;
-      const float dx = sp.p[0] - qp.p[0], dy = sp.p[1] - qp.p[1], dz = sp.p[2] - qp.p[2];
+      const SamplePosition& sp = pos[s];
+      const float dx = sp.p[0] - qx, dy = sp.p[1] - qy, dz = sp.p[2] - qz;
       const float dp2 = alpha * (dx * dx + dy * dy + dz * dz);
-      if (dp2 >= radius2_) continue;
-      const float nx = sp.n[0] - qp.n[0], ny = sp.n[1] - qp.n[1], nz = sp.n[2] - qp.n[2];
-      const float cr = sp.c[0] - qp.c[0], cg = sp.c[1] - qp.c[1], cb = sp.c[2] - qp.c[2];
-      const float d2 = dp2 + nx * nx + ny * ny + nz * nz + cr * cr + cg * cg + cb * cb;
-      if (d2 >= radius2_) continue;
-      if (d2 <= reject_d2) return d2;
-      out.push_back({d2, sp.rank, id, static_cast<std::uint32_t>(&sp - slots_.data())});
+      // sp.rank == q_rank: q itself.
+      const bool visible = earlier_only ? sp.rank < q_rank : sp.rank != q_rank;
+      o[n] = {dp2, sp.rank, cell.begin + s};
+      n += static_cast<std::size_t>(visible & (dp2 < r2));
     }
+    std::size_t kept = first;
+    for (std::size_t t = first; t < n; ++t) {
+      const Neighbour e = o[t];
+      const SampleAttributes& sa = slot_attributes_[e.slot];
+      const float nx = sa.n[0] - qp.n[0], ny = sa.n[1] - qp.n[1], nz = sa.n[2] - qp.n[2];
+      const float cr = sa.c[0] - qp.c[0], cg = sa.c[1] - qp.c[1], cb = sa.c[2] - qp.c[2];
+      const float d2 = e.d2 + nx * nx + ny * ny + nz * nz + cr * cr + cg * cg + cb * cb;
+      if (d2 >= r2) continue;
+      if (d2 <= reject_d2) return d2;
+      o[kept++] = {d2, e.rank, e.slot};
+    }
+    out.resize(kept);
   }
   // Nearest first (ties by rank), so the early exit below sees the largest
   // kernel values first and the order never depends on the grid layout.
@@ -412,11 +407,12 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
   const KernelPoint& qp = points_[q];
   const Real sa = std::sqrt(static_cast<Real>(qp.alpha));
   for (std::size_t j = 0; j < m; ++j) {
-    const SampleSlot& sp = slots_[s.neighbours[j].slot];
+    const SamplePosition& sp = slot_positions_[s.neighbours[j].slot];
+    const SampleAttributes& st = slot_attributes_[s.neighbours[j].slot];
     for (int a = 0; a < 3; ++a) {
       s.coords[a][j] = (static_cast<Real>(sp.p[a]) - static_cast<Real>(qp.p[a])) * sa;
-      s.coords[3 + a][j] = static_cast<Real>(sp.n[a]) - static_cast<Real>(qp.n[a]);
-      s.coords[6 + a][j] = static_cast<Real>(sp.c[a]) - static_cast<Real>(qp.c[a]);
+      s.coords[3 + a][j] = static_cast<Real>(st.n[a]) - static_cast<Real>(qp.n[a]);
+      s.coords[6 + a][j] = static_cast<Real>(st.c[a]) - static_cast<Real>(qp.c[a]);
     }
   }
   Real d = Real(1);
@@ -462,22 +458,50 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
 }
 
 bool SpectralEngine::touched_in_batch(std::uint32_t q) const {
+  // Exact, not per cell: a sample accepted in this batch changes q's Delta
+  // only if q's gather would collect it, i.e. it lies inside q's kernel ball.
+  // Testing cells instead flagged every survivor near any new sample, and in
+  // w = 0.5 regions (query balls half a cell wide, 4x the sample density) the
+  // conflict rate then kept the batches at ~80 candidates.
   const KernelPoint& qp = points_[q];
+  const float alpha = qp.alpha;
+  // Conservative by a relative 1e-5: gather() evaluates the same expression,
+  // but a borderline sample must never be missed to rounding.
+  const float limit = radius2_ * (1.0f + 1e-5f);
   const std::uint32_t c = qp.cell;
-  const std::uint32_t end = nbr_ring_end_[c * (max_rings_ + 1) + rings_for(qp.alpha)];
-  for (std::uint32_t k = nbr_begin_[c]; k < end; ++k)
-    if (cells_[nbr_cells_[k]].stamp == batch_stamp_) return true;
+  const std::uint32_t end = nbr_ring_end_[c * (max_rings_ + 1) + rings_for(alpha)];
+  for (std::uint32_t k = nbr_begin_[c]; k < end; ++k) {
+    const std::uint32_t nc = nbr_cells_[k].cell;
+    const CellInfo& cell = cells_[nc];
+    if (cell.stamp != batch_stamp_) continue;
+    // This batch's samples are the tail of the cell's slots: insert_sample
+    // appends and nothing is removed during a pass.
+    for (std::uint32_t slot = cell.begin + batch_first_[nc]; slot < cell.begin + cell.count; ++slot) {
+      const SamplePosition& sp = slot_positions_[slot];
+      const float dx = sp.p[0] - qp.p[0], dy = sp.p[1] - qp.p[1], dz = sp.p[2] - qp.p[2];
+      const float dp2 = alpha * (dx * dx + dy * dy + dz * dz);
+      if (dp2 >= limit) continue;
+      const SampleAttributes& sa = slot_attributes_[slot];
+      const float nx = sa.n[0] - qp.n[0], ny = sa.n[1] - qp.n[1], nz = sa.n[2] - qp.n[2];
+      const float cr = sa.c[0] - qp.c[0], cg = sa.c[1] - qp.c[1], cb = sa.c[2] - qp.c[2];
+      if (dp2 + nx * nx + ny * ny + nz * nz + cr * cr + cg * cg + cb * cb < limit) return true;
+    }
+  }
   return false;
 }
 
 void SpectralEngine::insert_sample(std::uint32_t local, float delta) {
   const KernelPoint& kp = points_[local];
   CellInfo& cell = cells_[kp.cell];
-  SampleSlot& slot = slots_[cell.begin + cell.count++];
-  for (int a = 0; a < 3; ++a) slot.p[a] = kp.p[a], slot.n[a] = kp.n[a], slot.c[a] = kp.c[a];
-  slot.rank = kp.rank;
-  slot.id = local;
-  cell.stamp = batch_stamp_;
+  if (cell.stamp != batch_stamp_) {
+    cell.stamp = batch_stamp_;
+    batch_first_[kp.cell] = cell.count;
+  }
+  const std::uint32_t slot = cell.begin + cell.count++;
+  SamplePosition& sp = slot_positions_[slot];
+  SampleAttributes& sa = slot_attributes_[slot];
+  for (int a = 0; a < 3; ++a) sp.p[a] = kp.p[a], sa.n[a] = kp.n[a], sa.c[a] = kp.c[a];
+  sp.rank = kp.rank;
   is_sample_[local] = 1;
   delta_[local] = delta;
   ++sample_count_;
@@ -485,11 +509,13 @@ void SpectralEngine::insert_sample(std::uint32_t local, float delta) {
 
 void SpectralEngine::remove_sample(std::uint32_t local) {
   if (!is_sample_[local]) return;
-  CellInfo& cell = cells_[points_[local].cell];
-  SampleSlot* slot = slots_.data() + cell.begin;
-  for (std::uint32_t k = 0; k < cell.count; ++k)
-    if (slot[k].id == local) {
-      slot[k] = slot[cell.count - 1];
+  const KernelPoint& kp = points_[local];
+  CellInfo& cell = cells_[kp.cell];
+  const std::uint32_t last = cell.begin + cell.count - 1;
+  for (std::uint32_t slot = cell.begin; slot <= last; ++slot)
+    if (slot_positions_[slot].rank == kp.rank) {
+      slot_positions_[slot] = slot_positions_[last];
+      slot_attributes_[slot] = slot_attributes_[last];
       --cell.count;
       break;
     }
@@ -647,22 +673,36 @@ std::vector<std::uint32_t> SpectralEngine::sample_indices() const {
   return out;
 }
 
-std::vector<std::uint32_t> SpectralEngine::dilate(std::span<const std::uint32_t> cells, std::uint32_t rings) const {
-  // Sort + unique instead of a per-cell mask: the cost follows the region,
-  // not the cloud (incremental updates must not touch every cell).
+std::vector<std::uint32_t> SpectralEngine::dilate(std::span<const std::uint32_t> cells, std::uint32_t rings) {
+  // Per-cell stamps allocated once with the grid, so an update's cost follows
+  // the region, not the cloud; the neighbour lists answer up to max_rings_
+  // without a hash lookup.
+  if (++dilate_stamp_ == 0) {
+    std::fill(dilate_mark_.begin(), dilate_mark_.end(), 0u);
+    dilate_stamp_ = 1;
+  }
   std::vector<std::uint32_t> out;
-  const int e = static_cast<int>(rings);
-  for (const std::uint32_t c : cells) {
-    const CellCoord cc = cell_coord_[c];
-    for (int dx = -e; dx <= e; ++dx)
-      for (int dy = -e; dy <= e; ++dy)
-        for (int dz = -e; dz <= e; ++dz) {
-          const std::uint32_t id = cell_map_.find(pack_cell(cc.x + dx, cc.y + dy, cc.z + dz));
-          if (id != FlatCellMap::kMissing) out.push_back(id);
-        }
+  const auto add = [&](std::uint32_t id) {
+    if (dilate_mark_[id] == dilate_stamp_) return;
+    dilate_mark_[id] = dilate_stamp_;
+    out.push_back(id);
+  };
+  if (rings <= max_rings_) {
+    for (const std::uint32_t c : cells)
+      for (std::uint32_t k = nbr_begin_[c]; k < nbr_ring_end_[c * (max_rings_ + 1) + rings]; ++k) add(nbr_cells_[k].cell);
+  } else {
+    const int e = static_cast<int>(rings);
+    for (const std::uint32_t c : cells) {
+      const CellCoord cc = cell_coord_[c];
+      for (int dx = -e; dx <= e; ++dx)
+        for (int dy = -e; dy <= e; ++dy)
+          for (int dz = -e; dz <= e; ++dz) {
+            const std::uint32_t id = cell_map_.find(pack_cell(cc.x + dx, cc.y + dy, cc.z + dz));
+            if (id != FlatCellMap::kMissing) add(id);
+          }
+    }
   }
   std::sort(out.begin(), out.end());
-  out.erase(std::unique(out.begin(), out.end()), out.end());
   return out;
 }
 

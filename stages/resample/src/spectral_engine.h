@@ -46,13 +46,16 @@ struct alignas(16) KernelPoint {
 /// A sample as stored in its cell's slot range: a copy of the point's kernel
 /// coordinates, so a gather streams through a few contiguous slots instead of
 /// chasing ids into the 48-byte-per-point array (the pass is memory bound).
-struct alignas(16) SampleSlot {
+/// Split hot/cold: the distance test of a gather reads the position and rank
+/// of every sample in a visited cell (16 bytes, four per cache line), the
+/// normal and colour only of those inside the query's positional ball.
+struct alignas(16) SamplePosition {
   float p[3];
+  std::uint32_t rank;  ///< unique per point, so it also identifies the sample
+};
+struct SampleAttributes {
   float n[3];
   float c[3];
-  std::uint32_t rank;
-  std::uint32_t id;  ///< local id
-  float pad;
 };
 
 /// Hot per-cell data in one cache-friendly record.
@@ -63,11 +66,17 @@ struct CellInfo {
   std::uint32_t stamp;  ///< batch that last inserted into the cell
 };
 
+/// An entry of a cell's neighbour list: the neighbour and its offset in
+/// cells, from which a query computes the neighbour's box without loading it.
+struct NeighbourCell {
+  std::uint32_t cell;
+  std::int8_t offset[3];  ///< per axis, within +-max_rings (<= 127, see the grid build)
+};
+
 struct Neighbour {
   float d2;  ///< squared scaled distance to the query
   std::uint32_t rank;
-  std::uint32_t id;    ///< local id
-  std::uint32_t slot;  ///< where its data sits in slots_ (hot in cache after the gather)
+  std::uint32_t slot;  ///< where its data sits in slot_positions_ / slot_attributes_ (hot after the gather)
 };
 
 template <typename Real>
@@ -178,8 +187,9 @@ class SpectralEngine {
   float cell_size_m() const { return cell_size_; }
   std::uint32_t cell_of(std::uint32_t local) const { return points_[local].cell; }
   std::uint32_t rank_of(std::uint32_t local) const { return points_[local].rank; }
-  /// Cells within Chebyshev distance `rings` of any of `cells` (including them).
-  std::vector<std::uint32_t> dilate(std::span<const std::uint32_t> cells, std::uint32_t rings) const;
+  /// Cells within Chebyshev distance `rings` of any of `cells` (including
+  /// them), ascending, each once. Not thread-safe (per-cell stamps).
+  std::vector<std::uint32_t> dilate(std::span<const std::uint32_t> cells, std::uint32_t rings);
   /// Local ids of the points in `cell` (contiguous, sorted by rank).
   std::pair<std::uint32_t, std::uint32_t> cell_points(std::uint32_t cell) const {
     return {cell_begin_[cell], cell_begin_[cell + 1]};
@@ -202,6 +212,8 @@ class SpectralEngine {
   /// and returns its squared distance instead (a certain rejection, see A3b);
   /// returns a negative value otherwise.
   float gather(std::uint32_t q, Visibility visibility, std::vector<Neighbour>& out, float reject_d2) const;
+  /// True if a sample accepted in the current batch lies inside q's kernel
+  /// ball (so the Delta that phase A computed for q may be stale).
   bool touched_in_batch(std::uint32_t q) const;
   void insert_sample(std::uint32_t local, float delta);
   std::uint32_t rings_for(float alpha) const;
@@ -227,14 +239,18 @@ class SpectralEngine {
   std::vector<CellCoord> cell_coord_;
   std::vector<std::uint32_t> cell_begin_;
   std::vector<std::uint32_t> nbr_begin_;     ///< per cell: offset into nbr_cells_
-  std::vector<std::uint32_t> nbr_cells_;     ///< neighbour cells, by ring
+  std::vector<NeighbourCell> nbr_cells_;     ///< neighbour cells, by ring
   std::vector<std::uint32_t> nbr_ring_end_;  ///< per cell and ring 0..max_rings_: end offset
   FlatCellMap cell_map_;
 
-  // Samples: the samples of cell c are slots_[cells_[c].begin + k], k < cells_[c].count.
+  // Samples: the samples of cell c are slots cells_[c].begin + k, k < cells_[c].count.
   std::vector<CellInfo> cells_;
-  HugeVector<SampleSlot> slots_;
+  HugeVector<SamplePosition> slot_positions_;
+  HugeVector<SampleAttributes> slot_attributes_;
   std::uint32_t batch_stamp_ = 0;
+  std::vector<std::uint32_t> dilate_mark_;  ///< per cell: dilate_stamp_ when added to the current dilation
+  std::uint32_t dilate_stamp_ = 0;
+  std::vector<std::uint32_t> batch_first_;  ///< per cell: its sample count when this batch first inserted into it
   std::vector<std::uint8_t> is_sample_;
   std::vector<float> delta_;  ///< Delta at acceptance (or last evaluation)
   std::size_t sample_count_ = 0;

@@ -107,6 +107,7 @@
 #include "facestream/resample/spectral_sampler.h"
 
 #include <algorithm>
+#include <bit>
 #include <time.h>
 
 #include <chrono>
@@ -121,6 +122,7 @@
 #include <tbb/parallel_for.h>
 
 #include "facestream/core/error.h"
+#include "radix_sort.h"
 #include "spectral_engine.h"
 
 namespace facestream {
@@ -578,6 +580,8 @@ struct IncrementalSpectralSampler::Impl {
   std::vector<std::uint8_t> last_region;       ///< input-indexed mask of the last region
   std::vector<std::uint32_t> region_inputs;    ///< input indices set in last_region
   std::vector<std::uint32_t> samples;          ///< current selection, input indices ascending
+  std::vector<std::uint32_t> cell_seen;        ///< per grid cell: the update that last marked it dirty
+  std::uint32_t update_stamp = 0;
 };
 
 IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, SpectralSamplerConfig config,
@@ -601,6 +605,7 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
                                 0.0, 0.0);
   impl_->last_region.assign(cloud.size(), 0);
   impl_->samples = impl_->engine->sample_indices();
+  impl_->cell_seen.assign(impl_->engine->cell_count(), 0);
 }
 
 IncrementalSpectralSampler::~IncrementalSpectralSampler() = default;
@@ -630,16 +635,21 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   IncrementalUpdate stats;
   stats.changed_points = indices.size();
   // Only the changed points' own acceptance depends on their weight (per-query
-  // scale, A2), so the dirty cells are theirs.
+  // scale, A2), so the dirty cells are theirs; each once, by a per-cell stamp.
+  if (++impl_->update_stamp == 0) {
+    std::fill(impl_->cell_seen.begin(), impl_->cell_seen.end(), 0u);
+    impl_->update_stamp = 1;
+  }
   std::vector<std::uint32_t> dirty;
-  dirty.reserve(indices.size());
   for (std::size_t k = 0; k < indices.size(); ++k) {
     const std::uint32_t local = engine.local_of(indices[k]);
     engine.set_weight(local, weights[k]);
-    dirty.push_back(engine.cell_of(local));
+    const std::uint32_t cell = engine.cell_of(local);
+    if (impl_->cell_seen[cell] != impl_->update_stamp) {
+      impl_->cell_seen[cell] = impl_->update_stamp;
+      dirty.push_back(cell);
+    }
   }
-  std::sort(dirty.begin(), dirty.end());
-  dirty.erase(std::unique(dirty.begin(), dirty.end()), dirty.end());
   const std::vector<std::uint32_t> region = engine.dilate(dirty, impl_->halo_cells);
   std::vector<std::uint32_t> candidates;
   // Everything below is proportional to the region (and one merge over the
@@ -661,13 +671,12 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
     }
   }
   // Processing order = rank order; local ids are not in rank order across
-  // cells. One sort of rank|local keys (no indirection in the comparisons).
+  // cells. Radix sort by rank (a comparison sort of these 10^4-10^5 keys was
+  // a tenth of an update, mostly mispredicted branches).
   {
-    std::vector<std::uint64_t> keyed(candidates.size());
-    for (std::size_t k = 0; k < candidates.size(); ++k)
-      keyed[k] = static_cast<std::uint64_t>(engine.rank_of(candidates[k])) << 32 | candidates[k];
-    std::sort(keyed.begin(), keyed.end());
-    for (std::size_t k = 0; k < keyed.size(); ++k) candidates[k] = static_cast<std::uint32_t>(keyed[k] & 0xffffffffu);
+    std::vector<std::uint32_t> ranks(candidates.size());
+    for (std::size_t k = 0; k < candidates.size(); ++k) ranks[k] = engine.rank_of(candidates[k]);
+    resample_detail::radix_sort_by_key(ranks, candidates, static_cast<std::uint32_t>(std::bit_width(engine.size())));
   }
   stats.region_cells = region.size();
   stats.region_points = candidates.size();
