@@ -44,7 +44,10 @@ constexpr std::size_t kPrefetchAhead = 4;
 // a degree-6 Taylor polynomial: relative error < 2e-7 for x >= -87, which is
 // below the float rounding of the kernel arguments themselves.
 inline float exp_neg(float x) {
-  x = x < -87.0f ? -87.0f : x;
+  // Clamp at -87 on the bit patterns: for x <= 0 (sign bit set) a larger
+  // magnitude is a larger unsigned pattern. A float select here is not
+  // if-converted (trapping compares), which kept the rows scalar.
+  x = std::bit_cast<float>(std::min(std::bit_cast<std::uint32_t>(x), std::bit_cast<std::uint32_t>(-87.0f)));
   const float t = x * 1.44269504088896341f - 0.5f;
   const int n = static_cast<int>(t);  // round(x log2 e) for x <= 0 (truncation towards zero of t)
   const float fn = static_cast<float>(n);
@@ -82,15 +85,15 @@ struct LocalSystem {
   void reserve(std::size_t cap) {
     if (cap <= capacity) return;
     capacity = cap;
-    for (auto& y : coords) y.assign(cap, Real(0));
+    coords.assign(9 * cap, Real(0));
     upper.assign(cap * cap, Real(0));
     inv_diag.assign(cap, Real(0));
     z.assign(cap, Real(0));
     row.assign(cap, Real(0));
   }
   std::size_t capacity = 0;
-  std::vector<Neighbour> neighbours;
-  std::vector<Real> coords[9];
+  NeighbourBuffer neighbours;
+  std::vector<Real> coords;  ///< 9 x capacity, coordinate-major: coordinate a of neighbour j at a * capacity + j
   std::vector<Real> upper;
   std::vector<Real> inv_diag, z, row;
   EngineCounters counters;
@@ -311,7 +314,69 @@ std::uint32_t SpectralEngine::rings_for(float alpha) const {
   return rings;
 }
 
-float SpectralEngine::gather(std::uint32_t q, Visibility visibility, std::vector<Neighbour>& out,
+namespace {
+
+/// Orders n neighbours by (d2, rank) ascending. Keys are unique (ranks are)
+/// and d2 >= 0, so its bit pattern orders like the float. Up to 16 entries,
+/// each one's place is the count of smaller keys over a fixed 16-wide row:
+/// no data-dependent branch (an insertion sort mispredicted about once per
+/// entry, and most lists are this short).
+void sort_nearest_first(Neighbour* v, std::size_t n) {
+  const auto key = [](const Neighbour& e) {
+    return (static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(e.d2)) << 32) | e.rank;
+  };
+  constexpr std::size_t kSmall = 16;
+  if (n > kSmall) {
+    std::sort(v, v + n, [&](const Neighbour& a, const Neighbour& b) { return key(a) < key(b); });
+    return;
+  }
+  std::uint64_t keys[kSmall];
+  Neighbour sorted[kSmall];
+  for (std::size_t i = 0; i < kSmall; ++i) keys[i] = i < n ? key(v[i]) : ~std::uint64_t{0};
+  for (std::size_t i = 0; i < n; ++i) {
+    std::size_t place = 0;
+    for (std::size_t j = 0; j < kSmall; ++j) place += keys[j] < keys[i];
+    sorted[place] = v[i];
+  }
+  std::copy(sorted, sorted + n, v);
+}
+
+}  // namespace
+
+/// A query's positional ball against the boxes of its cell's neighbours.
+/// The box of the neighbour at offset d follows from q's position inside its
+/// own cell (the first list entry), so no neighbour record is loaded for a
+/// cell the ball cannot reach.
+struct SpectralEngine::BallAgainstCells {
+  BallAgainstCells(const SpectralEngine& e, const KernelPoint& qp, float radius_m2)
+      : h(e.cell_size_),
+        // Skips only boxes clearly outside the ball: u carries the rounding of
+        // two coordinates, so the margin keeps the test conservative.
+        skip_m2(radius_m2 * (1.0f + 1e-4f)) {
+    for (int a = 0; a < 3; ++a) u[a] = qp.p[a] - e.cells_[qp.cell].lo[a];
+  }
+  bool misses(const NeighbourCell& nb) const {
+    // Per axis, the gap to the box at offset d is d h - u above (d > 0),
+    // u + (-d - 1) h below (d < 0) and 0 for d = 0: base h - sign u, in
+    // integer arithmetic so no branch depends on the offset (they were a
+    // third of the gather's mispredictions). u outside [0, h) by rounding
+    // only makes a gap of -epsilon, whose square is negligible.
+    float box2 = 0.0f;
+    for (int a = 0; a < 3; ++a) {
+      const int d = nb.offset[a];
+      const int sign = (d > 0) - (d < 0);
+      const int base = (sign * d - 1 + (d > 0)) * (d != 0);
+      const float v = static_cast<float>(base) * h - static_cast<float>(sign) * u[a];
+      box2 += v * v;
+    }
+    return box2 >= skip_m2;
+  }
+  float u[3];  ///< q relative to its own cell's corner (metres)
+  float h;
+  float skip_m2;
+};
+
+float SpectralEngine::gather(std::uint32_t q, Visibility visibility, NeighbourBuffer& out,
                             float reject_d2) const {
   out.clear();
   const KernelPoint& qp = points_[q];
@@ -319,14 +384,7 @@ float SpectralEngine::gather(std::uint32_t q, Visibility visibility, std::vector
   const float radius_m2 = radius2_ / alpha;  // (r sigma_p w)^2, metres^2
   const std::uint32_t c = qp.cell;
   const std::uint32_t end = nbr_ring_end_[c * (max_rings_ + 1) + rings_for(alpha)];
-  const float h = cell_size_;
-  // q relative to its own cell's corner (the first list entry): the box of
-  // the neighbour at offset d then needs no load of that cell's record.
-  float u[3];
-  for (int a = 0; a < 3; ++a) u[a] = qp.p[a] - cells_[c].lo[a];
-  // Skips only boxes clearly outside the ball: u carries the rounding of
-  // two coordinates, so the margin keeps the test conservative.
-  const float skip_m2 = radius_m2 * (1.0f + 1e-4f);
+  const BallAgainstCells ball(*this, qp, radius_m2);
   const bool earlier_only = visibility == Visibility::kEarlierRank;
   // Locals: the sweeps write through a Neighbour*, which could alias members.
   const float qx = qp.p[0], qy = qp.p[1], qz = qp.p[2];
@@ -334,13 +392,7 @@ float SpectralEngine::gather(std::uint32_t q, Visibility visibility, std::vector
   const float r2 = radius2_;
   for (std::uint32_t k = nbr_begin_[c]; k < end; ++k) {
     const NeighbourCell nb = nbr_cells_[k];
-    float box2 = 0.0f;
-    for (int a = 0; a < 3; ++a) {
-      const int d = nb.offset[a];
-      const float v = d < 0 ? u[a] + static_cast<float>(-d - 1) * h : (d > 0 ? static_cast<float>(d) * h - u[a] : 0.0f);
-      box2 += v > 0.0f ? v * v : 0.0f;
-    }
-    if (box2 >= skip_m2) continue;
+    if (ball.misses(nb)) continue;
     const CellInfo& cell = cells_[nb.cell];
     const std::uint32_t count = cell.count;
     if (count == 0) continue;
@@ -351,8 +403,7 @@ float SpectralEngine::gather(std::uint32_t q, Visibility visibility, std::vector
     // full kernel ball.
     const SamplePosition* pos = slot_positions_.data() + cell.begin;
     const std::size_t first = out.size();
-    out.resize(first + count);
-    Neighbour* o = out.data();
+    Neighbour* o = out.reserve_tail(count);
     std::size_t n = first;
     for (std::uint32_t s = 0; s < count; ++s) {
       const SamplePosition& sp = pos[s];
@@ -374,14 +425,12 @@ float SpectralEngine::gather(std::uint32_t q, Visibility visibility, std::vector
       if (d2 <= reject_d2) return d2;
       o[kept++] = {d2, e.rank, e.slot};
     }
-    out.resize(kept);
+    out.set_size(kept);
   }
   // Nearest first (ties by rank), so the early exit below sees the largest
   // kernel values first and the order never depends on the grid layout.
-  std::sort(out.begin(), out.end(), [](const Neighbour& a, const Neighbour& b) {
-    return a.d2 < b.d2 || (a.d2 == b.d2 && a.rank < b.rank);
-  });
-  if (config_.max_neighbours > 0 && out.size() > config_.max_neighbours) out.resize(config_.max_neighbours);
+  sort_nearest_first(out.data(), out.size());
+  if (config_.max_neighbours > 0 && out.size() > config_.max_neighbours) out.set_size(config_.max_neighbours);
   return -1.0f;
 }
 
@@ -410,9 +459,9 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
     const SamplePosition& sp = slot_positions_[s.neighbours[j].slot];
     const SampleAttributes& st = slot_attributes_[s.neighbours[j].slot];
     for (int a = 0; a < 3; ++a) {
-      s.coords[a][j] = (static_cast<Real>(sp.p[a]) - static_cast<Real>(qp.p[a])) * sa;
-      s.coords[3 + a][j] = static_cast<Real>(st.n[a]) - static_cast<Real>(qp.n[a]);
-      s.coords[6 + a][j] = static_cast<Real>(st.c[a]) - static_cast<Real>(qp.c[a]);
+      s.coords[a * cap + j] = (static_cast<Real>(sp.p[a]) - static_cast<Real>(qp.p[a])) * sa;
+      s.coords[(3 + a) * cap + j] = static_cast<Real>(st.n[a]) - static_cast<Real>(qp.n[a]);
+      s.coords[(6 + a) * cap + j] = static_cast<Real>(st.c[a]) - static_cast<Real>(qp.c[a]);
     }
   }
   Real d = Real(1);
@@ -420,18 +469,26 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
   for (std::size_t j = 0; j < m; ++j) {
     // Kernel row k(x_i, x_j), i < j, at the query's scale (section 2.4 fix).
     Real qq = 0;
-    for (int a = 0; a < 9; ++a) qq += s.coords[a][j] * s.coords[a][j];
+    for (int a = 0; a < 9; ++a) qq += s.coords[a * cap + j] * s.coords[a * cap + j];
     const Real kq = exp_neg(-qq);
-    for (std::size_t i = 0; i < j; ++i) row[i] = 0;
-    for (int a = 0; a < 9; ++a) {
-      const Real* y = s.coords[a].data();
-      const Real yj = y[j];
-      for (std::size_t i = 0; i < j; ++i) {
-        const Real t = y[i] - yj;
-        row[i] += t * t;
-      }
+    // One fused loop over i (was one loop per coordinate, then one for the
+    // exponentials): rows are short (a few to tens of entries), so loop
+    // overhead dominated. Same summation order, same results.
+    // __restrict: lets GCC vectorise over i without alias versioning.
+    const Real* __restrict y = s.coords.data();
+    Real* __restrict out_row = row;
+    Real yj[9];
+    for (int a = 0; a < 9; ++a) yj[a] = y[a * cap + j];
+    const Real *y0 = y, *y1 = y + cap, *y2 = y + 2 * cap, *y3 = y + 3 * cap, *y4 = y + 4 * cap, *y5 = y + 5 * cap,
+               *y6 = y + 6 * cap, *y7 = y + 7 * cap, *y8 = y + 8 * cap;
+    for (std::size_t i = 0; i < j; ++i) {
+      // Written out: the vectoriser does not see through an inner loop here.
+      const Real t0 = y0[i] - yj[0], t1 = y1[i] - yj[1], t2 = y2[i] - yj[2], t3 = y3[i] - yj[3], t4 = y4[i] - yj[4],
+                 t5 = y5[i] - yj[5], t6 = y6[i] - yj[6], t7 = y7[i] - yj[7], t8 = y8[i] - yj[8];
+      const Real r = ((((((((Real(0) + t0 * t0) + t1 * t1) + t2 * t2) + t3 * t3) + t4 * t4) + t5 * t5) + t6 * t6) + t7 * t7) +
+                     t8 * t8;
+      out_row[i] = exp_neg(-r);
     }
-    for (std::size_t i = 0; i < j; ++i) row[i] = exp_neg(-row[i]);
     // Forward substitution L l = row, column-oriented on U = L^T: after step
     // i, row[t] for t > i holds the residual. l_i goes to U[i][j].
     Real ss = 0, zz = kq;
@@ -468,12 +525,14 @@ bool SpectralEngine::touched_in_batch(std::uint32_t q) const {
   // Conservative by a relative 1e-5: gather() evaluates the same expression,
   // but a borderline sample must never be missed to rounding.
   const float limit = radius2_ * (1.0f + 1e-5f);
+  const BallAgainstCells ball(*this, qp, limit / alpha);
   const std::uint32_t c = qp.cell;
   const std::uint32_t end = nbr_ring_end_[c * (max_rings_ + 1) + rings_for(alpha)];
   for (std::uint32_t k = nbr_begin_[c]; k < end; ++k) {
+    // The stamp first: most neighbour cells received nothing in this batch.
     const std::uint32_t nc = nbr_cells_[k].cell;
     const CellInfo& cell = cells_[nc];
-    if (cell.stamp != batch_stamp_) continue;
+    if (cell.stamp != batch_stamp_ || ball.misses(nbr_cells_[k])) continue;
     // This batch's samples are the tail of the cell's slots: insert_sample
     // appends and nothing is removed during a pass.
     for (std::uint32_t slot = cell.begin + batch_first_[nc]; slot < cell.begin + cell.count; ++slot) {

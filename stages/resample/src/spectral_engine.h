@@ -3,9 +3,11 @@
 // the parallel scheme are described at the top of spectral_sampler.cpp.
 #pragma once
 
+#include <algorithm>
 #include <cstddef>
 #include <cstdint>
 #include <cstdlib>
+#include <memory>
 #include <new>
 #include <span>
 #include <string_view>
@@ -77,6 +79,36 @@ struct Neighbour {
   float d2;  ///< squared scaled distance to the query
   std::uint32_t rank;
   std::uint32_t slot;  ///< where its data sits in slot_positions_ / slot_attributes_ (hot after the gather)
+};
+
+/// Growable scratch of gathered neighbours. Unlike std::vector, making room
+/// leaves the new tail uninitialised: the gather writes every sample of a
+/// cell there speculatively and keeps a prefix (zero-filling that tail was a
+/// tenth of the gather's instructions).
+class NeighbourBuffer {
+ public:
+  std::size_t size() const { return size_; }
+  bool empty() const { return size_ == 0; }
+  Neighbour* data() { return data_.get(); }
+  const Neighbour& operator[](std::size_t i) const { return data_[i]; }
+  void clear() { size_ = 0; }
+  /// Room for `extra` entries past size(), contents kept; returns data().
+  Neighbour* reserve_tail(std::size_t extra) {
+    if (size_ + extra > capacity_) {
+      const std::size_t cap = std::max(size_ + extra, 2 * capacity_);
+      std::unique_ptr<Neighbour[]> grown(new Neighbour[cap]);
+      std::copy(data_.get(), data_.get() + size_, grown.get());
+      data_ = std::move(grown);
+      capacity_ = cap;
+    }
+    return data_.get();
+  }
+  /// Sets the size to `n` <= size() + the last reserve_tail's room.
+  void set_size(std::size_t n) { size_ = n; }
+
+ private:
+  std::unique_ptr<Neighbour[]> data_;
+  std::size_t size_ = 0, capacity_ = 0;
 };
 
 template <typename Real>
@@ -199,6 +231,7 @@ class SpectralEngine {
  private:
   template <typename Real>
   friend struct LocalSystem;
+  struct BallAgainstCells;
   template <typename Real>
   std::size_t threshold_pass_impl(std::span<const std::uint32_t> candidates, float tau, Visibility visibility,
                                   std::size_t stop_at_count, const ProgressFn& progress, std::string_view phase,
@@ -211,7 +244,7 @@ class SpectralEngine {
   /// nearest first. If one lies within sqrt(reject_d2) (kernel units), stops
   /// and returns its squared distance instead (a certain rejection, see A3b);
   /// returns a negative value otherwise.
-  float gather(std::uint32_t q, Visibility visibility, std::vector<Neighbour>& out, float reject_d2) const;
+  float gather(std::uint32_t q, Visibility visibility, NeighbourBuffer& out, float reject_d2) const;
   /// True if a sample accepted in the current batch lies inside q's kernel
   /// ball (so the Delta that phase A computed for q may be stale).
   bool touched_in_batch(std::uint32_t q) const;
