@@ -96,6 +96,8 @@ struct LocalSystem {
   std::vector<Real> coords;  ///< 9 x capacity, coordinate-major: coordinate a of neighbour j at a * capacity + j
   std::vector<Real> upper;
   std::vector<Real> inv_diag, z, row;
+  Real reject_for = std::numeric_limits<Real>::quiet_NaN();  ///< stop_below that reject_d2 belongs to
+  float reject_d2 = -1.0f;
   EngineCounters counters;
 };
 
@@ -318,27 +320,32 @@ namespace {
 
 /// Orders n neighbours by (d2, rank) ascending. Keys are unique (ranks are)
 /// and d2 >= 0, so its bit pattern orders like the float. Up to 16 entries,
-/// each one's place is the count of smaller keys over a fixed 16-wide row:
-/// no data-dependent branch (an insertion sort mispredicted about once per
-/// entry, and most lists are this short).
+/// each one's place is the count of smaller keys over a fixed 8- or 16-wide
+/// row: no data-dependent branch (an insertion sort mispredicted about once
+/// per entry, and most lists are this short).
 void sort_nearest_first(Neighbour* v, std::size_t n) {
   const auto key = [](const Neighbour& e) {
     return (static_cast<std::uint64_t>(std::bit_cast<std::uint32_t>(e.d2)) << 32) | e.rank;
   };
-  constexpr std::size_t kSmall = 16;
-  if (n > kSmall) {
+  if (n > 16) {
     std::sort(v, v + n, [&](const Neighbour& a, const Neighbour& b) { return key(a) < key(b); });
     return;
   }
-  std::uint64_t keys[kSmall];
-  Neighbour sorted[kSmall];
-  for (std::size_t i = 0; i < kSmall; ++i) keys[i] = i < n ? key(v[i]) : ~std::uint64_t{0};
-  for (std::size_t i = 0; i < n; ++i) {
-    std::size_t place = 0;
-    for (std::size_t j = 0; j < kSmall; ++j) place += keys[j] < keys[i];
-    sorted[place] = v[i];
-  }
-  std::copy(sorted, sorted + n, v);
+  // Row width 8 or 16: the fixed-length inner loop unrolls, padding keys
+  // (all ones) are never smaller.
+  const auto place_all = [&]<std::size_t kWidth>() {
+    std::uint64_t keys[kWidth];
+    Neighbour sorted[kWidth];
+    for (std::size_t i = 0; i < kWidth; ++i) keys[i] = i < n ? key(v[i]) : ~std::uint64_t{0};
+    for (std::size_t i = 0; i < n; ++i) {
+      std::size_t place = 0;
+      for (std::size_t j = 0; j < kWidth; ++j) place += keys[j] < keys[i];
+      sorted[place] = v[i];
+    }
+    std::copy(sorted, sorted + n, v);
+  };
+  if (n <= 8) place_all.template operator()<8>();
+  else place_all.template operator()<16>();
 }
 
 }  // namespace
@@ -441,9 +448,13 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
   // usually before the rest of the neighbourhood is even scanned; the own
   // cell comes first). The incremental solve would reach the same verdict at
   // its first neighbour.
-  const float reject_d2 = stop_below > Real(0) && stop_below < Real(1)
-                              ? static_cast<float>(-std::log(1.0 - static_cast<double>(stop_below)) / 2.0)
-                              : -1.0f;
+  if (stop_below != s.reject_for) {  // one log per pass, not per query
+    s.reject_for = stop_below;
+    s.reject_d2 = stop_below > Real(0) && stop_below < Real(1)
+                      ? static_cast<float>(-std::log(1.0 - static_cast<double>(stop_below)) / 2.0)
+                      : -1.0f;
+  }
+  const float reject_d2 = s.reject_d2;
   const float hit = gather(q, visibility, s.neighbours, reject_d2);
   ++s.counters.evaluations;
   if (hit >= 0.0f) ++s.counters.hard_rejections;
@@ -502,8 +513,7 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
     }
     Real pivot = Real(1) + kJitter<Real> - ss;
     if (pivot < kJitter<Real> + std::numeric_limits<Real>::min()) pivot = kJitter<Real> + std::numeric_limits<Real>::min();
-    s.inv_diag[j] = Real(1) / std::sqrt(pivot);
-    s.upper[j * cap + j] = Real(1) / s.inv_diag[j];
+    s.inv_diag[j] = Real(1) / std::sqrt(pivot);  // U's diagonal is never read back: only its inverse
     s.z[j] = zz * s.inv_diag[j];
     d -= s.z[j] * s.z[j];
     ++s.counters.solved_rows;
@@ -602,7 +612,10 @@ std::size_t SpectralEngine::threshold_pass_impl(std::span<const std::uint32_t> c
   LocalSystem<Real> sequential(cap);
   std::vector<Real> value(kMaxBatch);
   std::vector<std::uint8_t> survives(kMaxBatch);
-  std::vector<std::uint64_t> spatial;
+  // Phase A's evaluation order: local ids (Morton order, for cache reuse)
+  // with each one's place in the batch.
+  std::vector<std::uint32_t> spatial_ids, spatial_slots;
+  const auto id_bits = static_cast<std::uint32_t>(std::bit_width(points_.size()));
   const std::size_t before = sample_count_;
   std::size_t batch = kMinBatch;
   std::size_t pos = 0;
@@ -614,22 +627,23 @@ std::size_t SpectralEngine::threshold_pass_impl(std::span<const std::uint32_t> c
     // samples accepted later in the batch can only lower Delta.
     // Evaluated in local-id (Morton) order for cache reuse; the order of
     // independent evaluations cannot change their results.
-    spatial.resize(end - pos);
-    for (std::size_t k = pos; k < end; ++k)
-      spatial[k - pos] = (static_cast<std::uint64_t>(candidates[k]) << 32) | static_cast<std::uint64_t>(k - pos);
-    std::sort(spatial.begin(), spatial.end());
+    spatial_ids.assign(candidates.begin() + static_cast<std::ptrdiff_t>(pos),
+                       candidates.begin() + static_cast<std::ptrdiff_t>(end));
+    spatial_slots.resize(end - pos);
+    std::iota(spatial_slots.begin(), spatial_slots.end(), 0u);
+    radix_sort_by_key(spatial_ids, spatial_slots, id_bits);
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, end - pos, 8), [&](const tbb::blocked_range<std::size_t>& r) {
       LocalSystem<Real>& system = systems.local();
       for (std::size_t k = r.begin(); k != r.end(); ++k) {
         // The candidates of a batch are sparse in the point array (one in
         // tens), so the hardware prefetcher misses their records; ask early.
         if (k + kPrefetchAhead < r.end()) {
-          const KernelPoint& ahead = points_[spatial[k + kPrefetchAhead] >> 32];
+          const KernelPoint& ahead = points_[spatial_ids[k + kPrefetchAhead]];
           __builtin_prefetch(&ahead);
           __builtin_prefetch(&nbr_begin_[ahead.cell]);
         }
-        const auto slot = static_cast<std::uint32_t>(spatial[k] & 0xffffffffu);
-        const Real d = delta<Real>(static_cast<std::uint32_t>(spatial[k] >> 32), tau, visibility, system);
+        const std::uint32_t slot = spatial_slots[k];
+        const Real d = delta<Real>(spatial_ids[k], tau, visibility, system);
         value[slot] = d;
         survives[slot] = d > tau;
       }
