@@ -46,4 +46,20 @@ void radix_sort_by_key(KeyVec& keys, ValueVec& values, std::uint32_t bits) {
   }
 }
 
+/// A payload that is not there, for sorting keys alone.
+struct NoPayload {
+  using value_type = std::uint32_t;
+  void resize(std::size_t) {}
+  void swap(NoPayload&) {}
+  std::uint32_t& operator[](std::size_t) { return sink; }
+  std::uint32_t sink = 0;
+};
+
+/// radix_sort_by_key without a payload.
+template <typename KeyVec>
+void radix_sort(KeyVec& keys, std::uint32_t bits) {
+  NoPayload none;
+  radix_sort_by_key(keys, none, bits);
+}
+
 }  // namespace facestream::resample_detail

@@ -686,7 +686,7 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   fresh.reserve(stats.added);
   for (const std::uint32_t local : candidates)
     if (engine.is_sample(local)) fresh.push_back(engine.input_of(local));
-  std::sort(fresh.begin(), fresh.end());
+  resample_detail::radix_sort(fresh, static_cast<std::uint32_t>(std::bit_width(engine.size())));
   std::vector<std::uint32_t> kept;
   kept.reserve(impl_->samples.size() - stats.removed + fresh.size());
   for (const std::uint32_t i : impl_->samples)
