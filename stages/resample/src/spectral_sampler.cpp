@@ -85,9 +85,10 @@
 // consecutive candidates: phase A solves every candidate of the batch in
 // parallel against the samples accepted before the batch; a rejection there is
 // final (later samples only lower Delta). Phase B walks the survivors in order:
-// one with no sample accepted earlier in the same batch within its grid
-// stencil saw exactly the sample set the sequential pass shows it and is
-// accepted; the others are re-solved then and there. The output is therefore
+// one with no sample accepted earlier in the same batch inside its kernel ball
+// (the neighbourhood its solve gathers; tested exactly, with a 1e-5 relative
+// margin against rounding) saw exactly the sample set the sequential pass
+// shows it and is accepted; the others are re-solved then and there. The output is therefore
 // the sequential one (up to the float ties of A4, where the batch and the
 // sequential solve may stop after different numbers of neighbours), for any
 // thread count and any batch size; batch sizes adapt to the measured conflict
