@@ -384,6 +384,68 @@ TEST(IncrementalSpectralSampler, ReSamplingEveryCellReproducesTheFullRerun) {
   EXPECT_EQ(inc.samples(), SpectralSampler(config).at_scale(cloud, sigma_mm).indices);
 }
 
+TEST(IncrementalSpectralSampler, RestoringTheWeightsRestoresTheSamplesExactly) {
+  // The region is re-run in rank order against the untouched outside, so with
+  // the old weights back it must make exactly the old decisions (and the
+  // per-update stamps must not leak from one update into the next).
+  const Surfels cloud = test::plane_patch(60000, 0.15f, 8);
+  SpectralSamplerConfig config;
+  config.sigma_n = 0.0f;
+  IncrementalSpectralSampler inc(cloud, config, 2.0f, 1);
+  const std::vector<std::uint32_t> before = inc.samples();
+  std::vector<std::uint32_t> changed;
+  for (std::uint32_t i = 0; i < cloud.size(); ++i)
+    if (glm::length(glm::vec2(cloud.positions[i]) - glm::vec2(0.07f, 0.08f)) < 0.02f) changed.push_back(i);
+  for (int round = 0; round < 2; ++round) {
+    const IncrementalUpdate there = inc.update_weights(changed, std::vector<float>(changed.size(), 0.5f));
+    EXPECT_GT(there.added, there.removed);
+    EXPECT_NE(inc.samples(), before);
+    const IncrementalUpdate back = inc.update_weights(changed, std::vector<float>(changed.size(), 1.0f));
+    EXPECT_EQ(back.region_points, there.region_points);
+    EXPECT_EQ(inc.samples(), before) << "round " << round;
+  }
+}
+
+TEST(IncrementalSpectralSampler, AWiderHaloReachesTwoCellsAndStillFreezesTheOutside) {
+  // halo_cells beyond the neighbour lists' ring count takes the hash lookup
+  // path of the dilation.
+  const Surfels cloud = test::plane_patch(60000, 0.15f, 9);
+  SpectralSamplerConfig config;
+  config.sigma_n = 0.0f;
+  const glm::vec2 centre(0.07f, 0.07f);
+  const float radius = 0.015f;
+  std::vector<std::uint32_t> changed;
+  for (std::uint32_t i = 0; i < cloud.size(); ++i)
+    if (glm::length(glm::vec2(cloud.positions[i]) - centre) < radius) changed.push_back(i);
+  const std::vector<float> w(changed.size(), 0.5f);
+  IncrementalSpectralSampler one(cloud, config, 2.0f, 1), two(cloud, config, 2.0f, 2);
+  const std::vector<std::uint32_t> before = two.samples();
+  const IncrementalUpdate s1 = one.update_weights(changed, w);
+  const IncrementalUpdate s2 = two.update_weights(changed, w);
+  EXPECT_GT(s2.region_points, s1.region_points);
+  const std::vector<std::uint8_t> r1 = one.last_region_mask(), r2 = two.last_region_mask();
+  const float h = two.cell_size_m();
+  // A point within k cell edges of a changed point lies in a cell at
+  // Chebyshev distance <= k of that point's cell. Changed points are dense
+  // (spacing ~0.6 mm against h of several mm), hence the 1 mm slack.
+  for (std::size_t i = 0; i < cloud.size(); ++i) {
+    const float d = glm::length(glm::vec2(cloud.positions[i]) - centre);
+    if (r1[i]) {
+      ASSERT_TRUE(r2[i]) << "point " << i << " in the 1-ring region but not the 2-ring one";
+    }
+    if (d < radius + 2.0f * h - 1e-3f) {
+      ASSERT_TRUE(r2[i]) << "point " << i << " at " << d << " m not re-sampled";
+    }
+  }
+  std::vector<std::uint8_t> was(cloud.size(), 0), is(cloud.size(), 0);
+  for (const auto i : before) was[i] = 1;
+  for (const auto i : two.samples()) is[i] = 1;
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+    if (!r2[i]) {
+      ASSERT_EQ(was[i], is[i]) << "point " << i << " outside the region changed";
+    }
+}
+
 // ---------------------------------------------------------------------------
 // Bad input.
 
