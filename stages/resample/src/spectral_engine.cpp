@@ -485,7 +485,7 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
     // One fused loop over i (was one loop per coordinate, then one for the
     // exponentials): rows are short (a few to tens of entries), so loop
     // overhead dominated. Same summation order, same results.
-    // __restrict: lets GCC vectorise over i without alias versioning.
+    // __restrict and the written-out sum below let GCC vectorise over i.
     const Real* __restrict y = s.coords.data();
     Real* __restrict out_row = row;
     Real yj[9];

@@ -47,7 +47,7 @@ struct alignas(16) KernelPoint {
 
 /// A sample as stored in its cell's slot range: a copy of the point's kernel
 /// coordinates, so a gather streams through a few contiguous slots instead of
-/// chasing ids into the 48-byte-per-point array (the pass is memory bound).
+/// chasing ids into the 48-byte-per-point array.
 /// Split hot/cold: the distance test of a gather reads the position and rank
 /// of every sample in a visited cell (16 bytes, four per cache line), the
 /// normal and colour only of those inside the query's positional ball.
