@@ -274,7 +274,7 @@ void SpectralEngine::build_grid() {
                  cell_begin_[c], 0, 0};
   }
   batch_first_.assign(cells, 0);
-  dilate_mark_.assign(cells, 0);
+  dilated_ = StampSet(cells);
   slot_positions_.assign(n, SamplePosition{});
   slot_attributes_.assign(n, SampleAttributes{});
   is_sample_.assign(n, 0);
@@ -350,6 +350,15 @@ void sort_nearest_first(Neighbour* v, std::size_t n) {
 
 }  // namespace
 
+/// dp2 (the positional term, already scaled) plus the normal and colour
+/// terms of the squared kernel distance between a sample and query qp, summed
+/// in that order. The gather and the conflict test must agree to the bit.
+inline float add_attribute_d2(float dp2, const SampleAttributes& sa, const KernelPoint& qp) {
+  const float nx = sa.n[0] - qp.n[0], ny = sa.n[1] - qp.n[1], nz = sa.n[2] - qp.n[2];
+  const float cr = sa.c[0] - qp.c[0], cg = sa.c[1] - qp.c[1], cb = sa.c[2] - qp.c[2];
+  return dp2 + nx * nx + ny * ny + nz * nz + cr * cr + cg * cg + cb * cb;
+}
+
 /// A query's positional ball against the boxes of its cell's neighbours.
 /// The box of the neighbour at offset d follows from q's position inside its
 /// own cell (the first list entry), so no neighbour record is loaded for a
@@ -424,10 +433,7 @@ float SpectralEngine::gather(std::uint32_t q, Visibility visibility, NeighbourBu
     std::size_t kept = first;
     for (std::size_t t = first; t < n; ++t) {
       const Neighbour e = o[t];
-      const SampleAttributes& sa = slot_attributes_[e.slot];
-      const float nx = sa.n[0] - qp.n[0], ny = sa.n[1] - qp.n[1], nz = sa.n[2] - qp.n[2];
-      const float cr = sa.c[0] - qp.c[0], cg = sa.c[1] - qp.c[1], cb = sa.c[2] - qp.c[2];
-      const float d2 = e.d2 + nx * nx + ny * ny + nz * nz + cr * cr + cg * cg + cb * cb;
+      const float d2 = add_attribute_d2(e.d2, slot_attributes_[e.slot], qp);
       if (d2 >= r2) continue;
       if (d2 <= reject_d2) return d2;
       o[kept++] = {d2, e.rank, e.slot};
@@ -550,10 +556,7 @@ bool SpectralEngine::touched_in_batch(std::uint32_t q) const {
       const float dx = sp.p[0] - qp.p[0], dy = sp.p[1] - qp.p[1], dz = sp.p[2] - qp.p[2];
       const float dp2 = alpha * (dx * dx + dy * dy + dz * dz);
       if (dp2 >= limit) continue;
-      const SampleAttributes& sa = slot_attributes_[slot];
-      const float nx = sa.n[0] - qp.n[0], ny = sa.n[1] - qp.n[1], nz = sa.n[2] - qp.n[2];
-      const float cr = sa.c[0] - qp.c[0], cg = sa.c[1] - qp.c[1], cb = sa.c[2] - qp.c[2];
-      if (dp2 + nx * nx + ny * ny + nz * nz + cr * cr + cg * cg + cb * cb < limit) return true;
+      if (add_attribute_d2(dp2, slot_attributes_[slot], qp) < limit) return true;
     }
   }
   return false;
@@ -750,15 +753,10 @@ std::vector<std::uint32_t> SpectralEngine::dilate(std::span<const std::uint32_t>
   // Per-cell stamps allocated once with the grid, so an update's cost follows
   // the region, not the cloud; the neighbour lists answer up to max_rings_
   // without a hash lookup.
-  if (++dilate_stamp_ == 0) {
-    std::fill(dilate_mark_.begin(), dilate_mark_.end(), 0u);
-    dilate_stamp_ = 1;
-  }
+  dilated_.clear();
   std::vector<std::uint32_t> out;
   const auto add = [&](std::uint32_t id) {
-    if (dilate_mark_[id] == dilate_stamp_) return;
-    dilate_mark_[id] = dilate_stamp_;
-    out.push_back(id);
+    if (dilated_.insert(id)) out.push_back(id);
   };
   if (rings <= max_rings_) {
     for (const std::uint32_t c : cells)

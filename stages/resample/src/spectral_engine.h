@@ -88,7 +88,6 @@ struct Neighbour {
 class NeighbourBuffer {
  public:
   std::size_t size() const { return size_; }
-  bool empty() const { return size_ == 0; }
   Neighbour* data() { return data_.get(); }
   const Neighbour& operator[](std::size_t i) const { return data_[i]; }
   void clear() { size_ = 0; }
@@ -109,6 +108,30 @@ class NeighbourBuffer {
  private:
   std::unique_ptr<Neighbour[]> data_;
   std::size_t size_ = 0, capacity_ = 0;
+};
+
+/// A set of small integer ids (grid cells) that empties in O(1): one stamp
+/// per id, and clear() moves to the next stamp (refilling only when the
+/// stamp wraps around), so a region-sized operation never touches every id.
+class StampSet {
+ public:
+  explicit StampSet(std::size_t ids = 0) : stamps_(ids, 0u) {}
+  void clear() {
+    if (++stamp_ == 0) {
+      std::fill(stamps_.begin(), stamps_.end(), 0u);
+      stamp_ = 1;
+    }
+  }
+  /// Adds `id` (< ids); true if it was not in the set.
+  bool insert(std::uint32_t id) {
+    if (stamps_[id] == stamp_) return false;
+    stamps_[id] = stamp_;
+    return true;
+  }
+
+ private:
+  std::vector<std::uint32_t> stamps_;
+  std::uint32_t stamp_ = 1;
 };
 
 template <typename Real>
@@ -220,7 +243,7 @@ class SpectralEngine {
   std::uint32_t cell_of(std::uint32_t local) const { return points_[local].cell; }
   std::uint32_t rank_of(std::uint32_t local) const { return points_[local].rank; }
   /// Cells within Chebyshev distance `rings` of any of `cells` (including
-  /// them), ascending, each once. Not thread-safe (per-cell stamps).
+  /// them), ascending, each once. Not thread-safe (one StampSet).
   std::vector<std::uint32_t> dilate(std::span<const std::uint32_t> cells, std::uint32_t rings);
   /// Local ids of the points in `cell` (contiguous, sorted by rank).
   std::pair<std::uint32_t, std::uint32_t> cell_points(std::uint32_t cell) const {
@@ -281,8 +304,7 @@ class SpectralEngine {
   HugeVector<SamplePosition> slot_positions_;
   HugeVector<SampleAttributes> slot_attributes_;
   std::uint32_t batch_stamp_ = 0;
-  std::vector<std::uint32_t> dilate_mark_;  ///< per cell: dilate_stamp_ when added to the current dilation
-  std::uint32_t dilate_stamp_ = 0;
+  StampSet dilated_;  ///< cells of the current dilation
   std::vector<std::uint32_t> batch_first_;  ///< per cell: its sample count when this batch first inserted into it
   std::vector<std::uint8_t> is_sample_;
   std::vector<float> delta_;  ///< Delta at acceptance (or last evaluation)

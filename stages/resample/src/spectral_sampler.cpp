@@ -88,14 +88,15 @@
 // one with no sample accepted earlier in the same batch inside its kernel ball
 // (the neighbourhood its solve gathers; tested exactly, with a 1e-5 relative
 // margin against rounding) saw exactly the sample set the sequential pass
-// shows it and is accepted; the others are re-solved then and there. The output is therefore
-// the sequential one (up to the float ties of A4, where the batch and the
-// sequential solve may stop after different numbers of neighbours), for any
-// thread count and any batch size; batch sizes adapt to the measured conflict
-// rate from counts only, so even the schedule is reproducible. Neighbours are
-// sorted by (distance, rank) before the solve, so no result depends on the
-// grid layout or on which thread ran what. The processing order depends on the
-// seed and the input size alone (a Mersenne-Twister shuffle of the indices).
+// shows it and is accepted; the others are re-solved then and there. The
+// output is therefore the sequential one (up to the float ties of A4, where
+// the batch and the sequential solve may stop after different numbers of
+// neighbours), for any thread count and any batch size; batch sizes adapt to
+// the measured conflict rate from counts only, so even the schedule is
+// reproducible. Neighbours are sorted by (distance, rank) before the solve,
+// so no result depends on the grid layout or on which thread ran what. The
+// processing order depends on the seed and the input size alone (a
+// Mersenne-Twister shuffle of the indices).
 //
 // Incremental re-sampling: the samples of the grid cells that hold changed
 // points and of `halo_cells` rings around them are dropped and the cells'
@@ -581,8 +582,7 @@ struct IncrementalSpectralSampler::Impl {
   std::vector<std::uint8_t> last_region;       ///< input-indexed mask of the last region
   std::vector<std::uint32_t> region_inputs;    ///< input indices set in last_region
   std::vector<std::uint32_t> samples;          ///< current selection, input indices ascending
-  std::vector<std::uint32_t> cell_seen;        ///< per grid cell: the update that last marked it dirty
-  std::uint32_t update_stamp = 0;
+  resample_detail::StampSet dirty_cells;       ///< grid cells holding points of the current update
 };
 
 IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, SpectralSamplerConfig config,
@@ -606,7 +606,7 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
                                 0.0, 0.0);
   impl_->last_region.assign(cloud.size(), 0);
   impl_->samples = impl_->engine->sample_indices();
-  impl_->cell_seen.assign(impl_->engine->cell_count(), 0);
+  impl_->dirty_cells = resample_detail::StampSet(impl_->engine->cell_count());
 }
 
 IncrementalSpectralSampler::~IncrementalSpectralSampler() = default;
@@ -636,20 +636,14 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   IncrementalUpdate stats;
   stats.changed_points = indices.size();
   // Only the changed points' own acceptance depends on their weight (per-query
-  // scale, A2), so the dirty cells are theirs; each once, by a per-cell stamp.
-  if (++impl_->update_stamp == 0) {
-    std::fill(impl_->cell_seen.begin(), impl_->cell_seen.end(), 0u);
-    impl_->update_stamp = 1;
-  }
+  // scale, A2), so the dirty cells are theirs, each listed once.
+  impl_->dirty_cells.clear();
   std::vector<std::uint32_t> dirty;
   for (std::size_t k = 0; k < indices.size(); ++k) {
     const std::uint32_t local = engine.local_of(indices[k]);
     engine.set_weight(local, weights[k]);
     const std::uint32_t cell = engine.cell_of(local);
-    if (impl_->cell_seen[cell] != impl_->update_stamp) {
-      impl_->cell_seen[cell] = impl_->update_stamp;
-      dirty.push_back(cell);
-    }
+    if (impl_->dirty_cells.insert(cell)) dirty.push_back(cell);
   }
   const std::vector<std::uint32_t> region = engine.dilate(dirty, impl_->halo_cells);
   std::vector<std::uint32_t> candidates;
