@@ -4,8 +4,10 @@
 #include "spectral_engine.h"
 
 #include <algorithm>
+#include <atomic>
 #include <bit>
 #include <cmath>
+#include <cstring>
 #include <limits>
 #include <numeric>
 #include <queue>
@@ -81,9 +83,13 @@ constexpr double kJitter<double> = 1e-12;
 /// the forward substitution is a sequence of contiguous axpys.
 template <typename Real>
 struct LocalSystem {
+  /// Lane width of the blocked residual update in delta(); the capacity is
+  /// a multiple of it, so a block never runs past a row.
+  static constexpr std::size_t kLane = 8;
   explicit LocalSystem(std::size_t cap = 64) { reserve(cap); }
   void reserve(std::size_t cap) {
     if (cap <= capacity) return;
+    cap = (cap + kLane - 1) / kLane * kLane;
     capacity = cap;
     coords.assign(9 * cap, Real(0));
     upper.assign(cap * cap, Real(0));
@@ -364,31 +370,34 @@ inline float add_attribute_d2(float dp2, const SampleAttributes& sa, const Kerne
 /// own cell (the first list entry), so no neighbour record is loaded for a
 /// cell the ball cannot reach.
 struct SpectralEngine::BallAgainstCells {
+  static constexpr int kMaxOffset = 2;  ///< offsets of the neighbour lists are within +-max_rings_ <= 2
+
   BallAgainstCells(const SpectralEngine& e, const KernelPoint& qp, float radius_m2)
-      : h(e.cell_size_),
-        // Skips only boxes clearly outside the ball: u carries the rounding of
-        // two coordinates, so the margin keeps the test conservative.
-        skip_m2(radius_m2 * (1.0f + 1e-4f)) {
-    for (int a = 0; a < 3; ++a) u[a] = qp.p[a] - e.cells_[qp.cell].lo[a];
+      // Skips only boxes clearly outside the ball: u carries the rounding of
+      // two coordinates, so the margin keeps the test conservative.
+      : skip_m2(radius_m2 * (1.0f + 1e-4f)) {
+    const float h = e.cell_size_;
+    // Per axis, the gap from q to the slab at offset d is d h - u above
+    // (d > 0), u + (-d - 1) h below (d < 0) and 0 for d = 0, u being q's
+    // coordinate inside its own cell. The squared gaps of the few offsets
+    // are tabulated once per query, so a box test is three loads and two
+    // adds (computing them per neighbour was a fifth of the gather's
+    // instructions). u outside [0, h) by rounding only makes a gap of
+    // -epsilon, whose square is negligible.
+    for (int a = 0; a < 3; ++a) {
+      const float u = qp.p[a] - e.cells_[qp.cell].lo[a];
+      for (int d = -kMaxOffset; d <= kMaxOffset; ++d) {
+        const float v = d > 0 ? static_cast<float>(d) * h - u : d < 0 ? u + static_cast<float>(-d - 1) * h : 0.0f;
+        gap2[a][d + kMaxOffset] = v * v;
+      }
+    }
   }
   bool misses(const NeighbourCell& nb) const {
-    // Per axis, the gap to the box at offset d is d h - u above (d > 0),
-    // u + (-d - 1) h below (d < 0) and 0 for d = 0: base h - sign u, in
-    // integer arithmetic so no branch depends on the offset (they were a
-    // third of the gather's mispredictions). u outside [0, h) by rounding
-    // only makes a gap of -epsilon, whose square is negligible.
-    float box2 = 0.0f;
-    for (int a = 0; a < 3; ++a) {
-      const int d = nb.offset[a];
-      const int sign = (d > 0) - (d < 0);
-      const int base = (sign * d - 1 + (d > 0)) * (d != 0);
-      const float v = static_cast<float>(base) * h - static_cast<float>(sign) * u[a];
-      box2 += v * v;
-    }
+    const float box2 = gap2[0][nb.offset[0] + kMaxOffset] + gap2[1][nb.offset[1] + kMaxOffset] +
+                       gap2[2][nb.offset[2] + kMaxOffset];
     return box2 >= skip_m2;
   }
-  float u[3];  ///< q relative to its own cell's corner (metres)
-  float h;
+  float gap2[3][2 * kMaxOffset + 1];  ///< squared gap per axis and offset (metres^2)
   float skip_m2;
 };
 
@@ -406,21 +415,18 @@ float SpectralEngine::gather(std::uint32_t q, Visibility visibility, NeighbourBu
   const float qx = qp.p[0], qy = qp.p[1], qz = qp.p[2];
   const std::uint32_t q_rank = qp.rank;
   const float r2 = radius2_;
-  for (std::uint32_t k = nbr_begin_[c]; k < end; ++k) {
-    const NeighbourCell nb = nbr_cells_[k];
-    if (ball.misses(nb)) continue;
-    const CellInfo& cell = cells_[nb.cell];
-    const std::uint32_t count = cell.count;
-    if (count == 0) continue;
-    // Two sweeps per cell. The first is branch-free over every sample (the
-    // positional test fails for most of them, and unpredictable branches
-    // were most of the gather's time) and appends the passing ones; the
-    // second reads only their normals and colours and keeps those inside the
-    // full kernel ball.
+  // Per cell, a branch-free positional sweep over every sample (the test
+  // fails for most of them, and unpredictable branches were most of the
+  // gather's time) appends the passing ones; a second sweep then reads only
+  // their normals and colours and keeps those inside the full kernel ball.
+  // The own cell (the first list entry) is finished first, since it settles
+  // most hard rejections; the other cells' second sweeps are one loop (a
+  // loop exit per visited cell was a sixth of the gather's mispredictions).
+  std::size_t n = 0;
+  const auto sweep_positions = [&](const CellInfo& cell) {
     const SamplePosition* pos = slot_positions_.data() + cell.begin;
-    const std::size_t first = out.size();
+    const std::uint32_t count = cell.count;
     Neighbour* o = out.reserve_tail(count);
-    std::size_t n = first;
     for (std::uint32_t s = 0; s < count; ++s) {
       const SamplePosition& sp = pos[s];
       const float dx = sp.p[0] - qx, dy = sp.p[1] - qy, dz = sp.p[2] - qz;
@@ -430,16 +436,32 @@ float SpectralEngine::gather(std::uint32_t q, Visibility visibility, NeighbourBu
       o[n] = {dp2, sp.rank, cell.begin + s};
       n += static_cast<std::size_t>(visible & (dp2 < r2));
     }
-    std::size_t kept = first;
-    for (std::size_t t = first; t < n; ++t) {
+    out.set_size(n);
+  };
+  // Completes [kept, n) to full kernel distances, keeping those inside the
+  // ball; returns a hit within the hard-rejection radius, or -1.
+  std::size_t kept = 0;
+  const auto sweep_attributes = [&]() {
+    Neighbour* o = out.data();
+    for (std::size_t t = kept; t < n; ++t) {
       const Neighbour e = o[t];
       const float d2 = add_attribute_d2(e.d2, slot_attributes_[e.slot], qp);
       if (d2 >= r2) continue;
       if (d2 <= reject_d2) return d2;
       o[kept++] = {d2, e.rank, e.slot};
     }
+    n = kept;
     out.set_size(kept);
+    return -1.0f;
+  };
+  const std::uint32_t own = nbr_begin_[c];  // offset (0, 0, 0): inside the ball
+  sweep_positions(cells_[nbr_cells_[own].cell]);
+  if (const float hit = sweep_attributes(); hit >= 0.0f) return hit;
+  for (std::uint32_t k = own + 1; k < end; ++k) {
+    const NeighbourCell nb = nbr_cells_[k];
+    if (!ball.misses(nb)) sweep_positions(cells_[nb.cell]);
   }
+  if (const float hit = sweep_attributes(); hit >= 0.0f) return hit;
   // Nearest first (ties by rank), so the early exit below sees the largest
   // kernel values first and the order never depends on the grid layout.
   sort_nearest_first(out.data(), out.size());
@@ -508,14 +530,23 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
     }
     // Forward substitution L l = row, column-oriented on U = L^T: after step
     // i, row[t] for t > i holds the residual. l_i goes to U[i][j].
+    // The update of the residual runs over whole blocks of kLane entries
+    // (from the block holding i + 1 to the one holding j - 1): the entries
+    // it touches outside (i, j) are ones no later step reads (row[t <= i] is
+    // consumed, row[t >= j] is rebuilt for the next column), and fixed-length
+    // blocks vectorise without the short, varying tails whose loop exits
+    // were a fifth of all mispredicted branches.
     Real ss = 0, zz = kq;
+    constexpr std::size_t kLane = LocalSystem<Real>::kLane;
+    const std::size_t t_end = (j + kLane - 1) / kLane * kLane;  // <= cap, a multiple of kLane
     for (std::size_t i = 0; i < j; ++i) {
       Real* ui = s.upper.data() + i * cap;
       const Real li = row[i] * s.inv_diag[i];
       ui[j] = li;
       ss += li * li;
       zz -= li * s.z[i];
-      for (std::size_t t = i + 1; t < j; ++t) row[t] -= ui[t] * li;
+      for (std::size_t t0 = (i + 1) / kLane * kLane; t0 < t_end; t0 += kLane)
+        for (std::size_t t = t0; t < t0 + kLane; ++t) row[t] -= ui[t] * li;
     }
     Real pivot = Real(1) + kJitter<Real> - ss;
     if (pivot < kJitter<Real> + std::numeric_limits<Real>::min()) pivot = kJitter<Real> + std::numeric_limits<Real>::min();
@@ -530,7 +561,7 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
   return d;
 }
 
-bool SpectralEngine::touched_in_batch(std::uint32_t q) const {
+bool SpectralEngine::touched_in_batch(std::uint32_t q, bool earlier_rank_only) const {
   // Exact, not per cell: a sample accepted in this batch changes q's Delta
   // only if q's gather would collect it, i.e. it lies inside q's kernel ball.
   // Testing cells instead flagged every survivor near any new sample, and in
@@ -550,9 +581,11 @@ bool SpectralEngine::touched_in_batch(std::uint32_t q) const {
     const CellInfo& cell = cells_[nc];
     if (cell.stamp != batch_stamp_ || ball.misses(nbr_cells_[k])) continue;
     // This batch's samples are the tail of the cell's slots: insert_sample
-    // appends and nothing is removed during a pass.
+    // appends, and the only removal during a pass (a rejected survivor of
+    // this batch) fills its slot with the last one, also of this batch.
     for (std::uint32_t slot = cell.begin + batch_first_[nc]; slot < cell.begin + cell.count; ++slot) {
       const SamplePosition& sp = slot_positions_[slot];
+      if (earlier_rank_only && sp.rank >= qp.rank) continue;
       const float dx = sp.p[0] - qp.p[0], dy = sp.p[1] - qp.p[1], dz = sp.p[2] - qp.p[2];
       const float dp2 = alpha * (dx * dx + dy * dy + dz * dz);
       if (dp2 >= limit) continue;
@@ -562,7 +595,28 @@ bool SpectralEngine::touched_in_batch(std::uint32_t q) const {
   return false;
 }
 
+bool SpectralEngine::near_any(std::uint32_t q, std::span<const std::uint32_t> locals) const {
+  // The same conservative kernel-ball test as touched_in_batch, against the
+  // points' own records (the slots held copies of exactly these values).
+  const KernelPoint& qp = points_[q];
+  const float limit = radius2_ * (1.0f + 1e-5f);
+  for (const std::uint32_t local : locals) {
+    const KernelPoint& kp = points_[local];
+    const float dx = kp.p[0] - qp.p[0], dy = kp.p[1] - qp.p[1], dz = kp.p[2] - qp.p[2];
+    const float dp2 = qp.alpha * (dx * dx + dy * dy + dz * dz);
+    if (dp2 >= limit) continue;
+    const SampleAttributes attributes{{kp.n[0], kp.n[1], kp.n[2]}, {kp.c[0], kp.c[1], kp.c[2]}};
+    if (add_attribute_d2(dp2, attributes, qp) < limit) return true;
+  }
+  return false;
+}
+
 void SpectralEngine::insert_sample(std::uint32_t local, float delta) {
+  place_sample(local, delta);
+  ++sample_count_;
+}
+
+void SpectralEngine::place_sample(std::uint32_t local, float delta) {
   const KernelPoint& kp = points_[local];
   CellInfo& cell = cells_[kp.cell];
   if (cell.stamp != batch_stamp_) {
@@ -576,7 +630,6 @@ void SpectralEngine::insert_sample(std::uint32_t local, float delta) {
   sp.rank = kp.rank;
   is_sample_[local] = 1;
   delta_[local] = delta;
-  ++sample_count_;
 }
 
 void SpectralEngine::remove_sample(std::uint32_t local) {
@@ -593,6 +646,17 @@ void SpectralEngine::remove_sample(std::uint32_t local) {
     }
   is_sample_[local] = 0;
   --sample_count_;
+}
+
+std::size_t SpectralEngine::clear_cell(std::uint32_t cell) {
+  std::size_t removed = 0;
+  for (std::uint32_t local = cell_begin_[cell]; local < cell_begin_[cell + 1]; ++local) {
+    removed += is_sample_[local];
+    is_sample_[local] = 0;
+  }
+  cells_[cell].count = 0;
+  sample_count_ -= removed;
+  return removed;
 }
 
 std::size_t SpectralEngine::threshold_pass(std::span<const std::uint32_t> candidates, float tau,
@@ -613,17 +677,25 @@ std::size_t SpectralEngine::threshold_pass_impl(std::span<const std::uint32_t> c
   const std::size_t cap = std::max<std::size_t>(config_.max_neighbours, 16);
   tbb::enumerable_thread_specific<LocalSystem<Real>> systems([cap] { return LocalSystem<Real>(cap); });
   LocalSystem<Real> sequential(cap);
+  // Per batch, indexed by the Morton-order position k (so each thread writes
+  // one contiguous range: scattering to processing-order places put
+  // neighbouring entries on different cores, and the shared cache lines
+  // bounced between them).
   std::vector<Real> value(kMaxBatch);
-  std::vector<std::uint8_t> survives(kMaxBatch);
+  std::vector<std::uint8_t> survives(kMaxBatch), flagged(kMaxBatch);
+  std::vector<std::uint64_t> settle;    // (place in the batch, k) of the flagged survivors
+  std::vector<std::uint32_t> rejected;  // survivors rejected in phase B of the current batch
   // Phase A's evaluation order: local ids (Morton order, for cache reuse)
   // with each one's place in the batch.
   std::vector<std::uint32_t> spatial_ids, spatial_slots;
+  std::vector<std::uint32_t> k_of_place;  // inverse of spatial_slots (sequential phase B)
   const auto id_bits = static_cast<std::uint32_t>(std::bit_width(points_.size()));
   const std::size_t before = sample_count_;
   std::size_t batch = kMinBatch;
   std::size_t pos = 0;
   while (pos < candidates.size() && sample_count_ < stop_at_count) {
     const std::size_t end = std::min(candidates.size(), pos + batch);
+    const std::size_t size = end - pos;
     ++batch_stamp_;
     // Phase A (parallel, read-only): Delta of every candidate against the
     // samples accepted before this batch. Rejections here are final, because
@@ -632,10 +704,10 @@ std::size_t SpectralEngine::threshold_pass_impl(std::span<const std::uint32_t> c
     // independent evaluations cannot change their results.
     spatial_ids.assign(candidates.begin() + static_cast<std::ptrdiff_t>(pos),
                        candidates.begin() + static_cast<std::ptrdiff_t>(end));
-    spatial_slots.resize(end - pos);
+    spatial_slots.resize(size);
     std::iota(spatial_slots.begin(), spatial_slots.end(), 0u);
     radix_sort_by_key(spatial_ids, spatial_slots, id_bits);
-    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, end - pos, 8), [&](const tbb::blocked_range<std::size_t>& r) {
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, size, 8), [&](const tbb::blocked_range<std::size_t>& r) {
       LocalSystem<Real>& system = systems.local();
       for (std::size_t k = r.begin(); k != r.end(); ++k) {
         // The candidates of a batch are sparse in the point array (one in
@@ -645,27 +717,99 @@ std::size_t SpectralEngine::threshold_pass_impl(std::span<const std::uint32_t> c
           __builtin_prefetch(&ahead);
           __builtin_prefetch(&nbr_begin_[ahead.cell]);
         }
-        const std::uint32_t slot = spatial_slots[k];
         const Real d = delta<Real>(spatial_ids[k], tau, visibility, system);
-        value[slot] = d;
-        survives[slot] = d > tau;
+        value[k] = d;
+        survives[k] = d > tau;
       }
     });
-    // Phase B (sequential, in processing order): a survivor with no sample
-    // accepted earlier in this batch near it saw exactly the sample set the
-    // sequential algorithm would show it; otherwise it is re-solved now.
     std::size_t survivors = 0, conflicts = 0;
-    for (std::size_t k = pos; k < end && sample_count_ < stop_at_count; ++k) {
-      if (!survives[k - pos]) continue;
-      ++survivors;
-      const std::uint32_t q = candidates[k];
-      Real d = value[k - pos];
-      if (touched_in_batch(q)) {
-        ++conflicts;
-        ++counters_.resolves;
-        d = delta<Real>(q, tau, visibility, sequential);
+    if (visibility == Visibility::kEarlierRank && stop_at_count - sample_count_ >= size) {
+      // Phase B of the threshold pass proper, mostly parallel. A survivor
+      // with no earlier survivor of this batch inside its kernel ball saw
+      // exactly the sample set the sequential pass shows it: accepted.
+      // Every survivor is inserted first (in Morton order: the slot order
+      // never changes a result, as neighbours are sorted by distance and
+      // rank), so the others ("flagged") are re-solved in parallel against
+      // all earlier survivors. That re-solve is exact unless an earlier
+      // survivor inside the ball is itself rejected in the end; the flagged
+      // ones are therefore settled in processing order, each re-solved once
+      // more, sequentially, only if a survivor rejected so far in this batch
+      // lies inside its ball (they are removed as they are rejected, so the
+      // state it then sees is the sequential one). Queries see only earlier
+      // ranks, so the later survivors inserted early are invisible to them.
+      // The insertions run in parallel too, each cell's by one thread: a
+      // chunk takes the cells whose first candidate of the batch lies in it
+      // (spatial_ids ascend, so a cell's candidates are consecutive). Done
+      // serially they cost several times their single-core time, as the
+      // slots they write were just read by the other core.
+      std::atomic<std::size_t> inserted{0};
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, size, 32), [&](const tbb::blocked_range<std::size_t>& r) {
+        const auto cell_starts_at = [&](std::size_t k) {
+          return k == 0 || k >= size || points_[spatial_ids[k]].cell != points_[spatial_ids[k - 1]].cell;
+        };
+        std::size_t k = r.begin(), stop = r.end();
+        while (k < stop && !cell_starts_at(k)) ++k;
+        while (!cell_starts_at(stop)) ++stop;
+        std::size_t count = 0;
+        for (; k < stop; ++k)
+          if (survives[k]) {
+            ++count;
+            place_sample(spatial_ids[k], static_cast<float>(value[k]));
+          }
+        inserted.fetch_add(count, std::memory_order_relaxed);
+      });
+      survivors = inserted.load();
+      sample_count_ += survivors;
+      tbb::parallel_for(tbb::blocked_range<std::size_t>(0, size, 8), [&](const tbb::blocked_range<std::size_t>& r) {
+        LocalSystem<Real>& system = systems.local();
+        for (std::size_t k = r.begin(); k != r.end(); ++k) {
+          const bool flag = survives[k] && touched_in_batch(spatial_ids[k], /*earlier_rank_only=*/true);
+          flagged[k] = flag;
+          if (flag) value[k] = delta<Real>(spatial_ids[k], tau, visibility, system);
+        }
+      });
+      settle.clear();
+      for (std::size_t k = 0; k < size; ++k)
+        if (flagged[k]) settle.push_back(static_cast<std::uint64_t>(spatial_slots[k]) << 32 | k);
+      std::sort(settle.begin(), settle.end());  // processing order
+      rejected.clear();
+      for (const std::uint64_t entry : settle) {
+        const auto k = static_cast<std::uint32_t>(entry);
+        const std::uint32_t q = spatial_ids[k];
+        Real d = value[k];
+        if (!rejected.empty() && near_any(q, rejected)) {
+          ++counters_.resolves;
+          d = delta<Real>(q, tau, visibility, sequential);
+        }
+        if (d > tau) {
+          delta_[q] = static_cast<float>(d);
+        } else {
+          remove_sample(q);
+          rejected.push_back(q);
+        }
       }
-      if (d > tau) insert_sample(q, static_cast<float>(d));
+      conflicts = settle.size();
+      counters_.resolves += conflicts;
+    } else {
+      // Phase B, sequential in processing order (passes that see every
+      // sample, or stop at a count): a survivor with no sample accepted
+      // earlier in this batch near it saw exactly the sample set the
+      // sequential algorithm would show it; otherwise it is re-solved now.
+      k_of_place.resize(size);
+      for (std::uint32_t k = 0; k < size; ++k) k_of_place[spatial_slots[k]] = k;
+      for (std::size_t place = 0; place < size && sample_count_ < stop_at_count; ++place) {
+        const std::uint32_t k = k_of_place[place];
+        if (!survives[k]) continue;
+        ++survivors;
+        const std::uint32_t q = spatial_ids[k];
+        Real d = value[k];
+        if (touched_in_batch(q, /*earlier_rank_only=*/false)) {
+          ++conflicts;
+          ++counters_.resolves;
+          d = delta<Real>(q, tau, visibility, sequential);
+        }
+        if (d > tau) insert_sample(q, static_cast<float>(d));
+      }
     }
     if (survivors > 0) {
       const double rate = static_cast<double>(conflicts) / static_cast<double>(survivors);

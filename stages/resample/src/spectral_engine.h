@@ -72,7 +72,7 @@ struct CellInfo {
 /// cells, from which a query computes the neighbour's box without loading it.
 struct NeighbourCell {
   std::uint32_t cell;
-  std::int8_t offset[3];  ///< per axis, within +-max_rings (<= 127, see the grid build)
+  std::int8_t offset[3];  ///< per axis, within +-max_rings_ (<= BallAgainstCells::kMaxOffset)
 };
 
 struct Neighbour {
@@ -250,6 +250,9 @@ class SpectralEngine {
     return {cell_begin_[cell], cell_begin_[cell + 1]};
   }
   void remove_sample(std::uint32_t local);
+  /// Removes every sample of `cell` at once (O(points in the cell), no slot
+  /// search); returns how many there were.
+  std::size_t clear_cell(std::uint32_t cell);
 
  private:
   template <typename Real>
@@ -268,10 +271,17 @@ class SpectralEngine {
   /// and returns its squared distance instead (a certain rejection, see A3b);
   /// returns a negative value otherwise.
   float gather(std::uint32_t q, Visibility visibility, NeighbourBuffer& out, float reject_d2) const;
-  /// True if a sample accepted in the current batch lies inside q's kernel
-  /// ball (so the Delta that phase A computed for q may be stale).
-  bool touched_in_batch(std::uint32_t q) const;
+  /// True if a sample inserted in the current batch (of rank below q's, if
+  /// `earlier_rank_only`) lies inside q's kernel ball, so the Delta that
+  /// phase A computed for q may be stale. Conservative by a relative 1e-5.
+  bool touched_in_batch(std::uint32_t q, bool earlier_rank_only) const;
+  /// True if one of the points `locals` lies inside q's kernel ball (the
+  /// same conservative test).
+  bool near_any(std::uint32_t q, std::span<const std::uint32_t> locals) const;
   void insert_sample(std::uint32_t local, float delta);
+  /// insert_sample without the count: touches only the sample's cell and
+  /// its own point, so different cells may be filled concurrently.
+  void place_sample(std::uint32_t local, float delta);
   std::uint32_t rings_for(float alpha) const;
   void build_grid();
 

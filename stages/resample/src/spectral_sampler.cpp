@@ -653,12 +653,9 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   for (const std::uint32_t i : impl_->region_inputs) impl_->last_region[i] = 0;
   impl_->region_inputs.clear();
   for (const std::uint32_t cell : region) {
+    stats.removed += engine.clear_cell(cell);
     const auto [begin, end] = engine.cell_points(cell);
     for (std::uint32_t local = begin; local < end; ++local) {
-      if (engine.is_sample(local)) {
-        engine.remove_sample(local);
-        ++stats.removed;
-      }
       candidates.push_back(local);
       const std::uint32_t input = engine.input_of(local);
       impl_->last_region[input] = 1;
