@@ -84,14 +84,21 @@
 // The pass is defined sequentially, in processing order. It runs in batches of
 // consecutive candidates: phase A solves every candidate of the batch in
 // parallel against the samples accepted before the batch; a rejection there is
-// final (later samples only lower Delta). Phase B walks the survivors in order:
-// one with no sample accepted earlier in the same batch inside its kernel ball
-// (the neighbourhood its solve gathers; tested exactly, with a 1e-5 relative
+// final (later samples only lower Delta). Phase B settles the survivors: one
+// with no earlier survivor of the same batch inside its kernel ball (the
+// neighbourhood its solve gathers; tested exactly, with a 1e-5 relative
 // margin against rounding) saw exactly the sample set the sequential pass
-// shows it and is accepted; the others are re-solved then and there. The
-// output is therefore the sequential one (up to the float ties of A4, where
-// the batch and the sequential solve may stop after different numbers of
-// neighbours), for any thread count and any batch size; batch sizes adapt to
+// shows it and is accepted. The others are re-solved, in parallel, against
+// all earlier survivors (each query sees only earlier ranks), which is exact
+// unless one of those survivors is itself rejected; walking them in order,
+// the few with a rejected survivor inside their ball are re-solved once more
+// against the then sequential state. (Passes that see every sample, or stop
+// at a count, walk the survivors in order and re-solve the touched ones
+// serially.) The output is therefore the sequential one (up to the float
+// ties of A4, where the batch and the sequential solve may stop after
+// different numbers of neighbours), for any thread count and any batch size;
+// and the slot order in which samples are stored changes nothing either (the
+// solve sorts its neighbours). Batch sizes adapt to
 // the measured conflict rate from counts only, so even the schedule is
 // reproducible. Neighbours are sorted by (distance, rank) before the solve,
 // so no result depends on the grid layout or on which thread ran what. The
