@@ -238,6 +238,11 @@ class SpectralEngine {
 
   // Incremental support.
   void set_weight(std::uint32_t local, float w);
+  /// Hints that set_weight / cell_of of `local` come soon.
+  void prefetch_point(std::uint32_t local) const {
+    __builtin_prefetch(&points_[local], 1);
+    __builtin_prefetch(&weights_[local], 1);
+  }
   std::size_t cell_count() const { return cell_begin_.size() - 1; }
   float cell_size_m() const { return cell_size_; }
   std::uint32_t cell_of(std::uint32_t local) const { return points_[local].cell; }

@@ -644,12 +644,18 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   stats.changed_points = indices.size();
   // Only the changed points' own acceptance depends on their weight (per-query
   // scale, A2), so the dirty cells are theirs, each listed once.
+  // The points' records are scattered over the cloud's arrays: their local
+  // ids are looked up first (independent loads), and each record is asked
+  // for a few iterations ahead of its write.
   impl_->dirty_cells.clear();
   std::vector<std::uint32_t> dirty;
-  for (std::size_t k = 0; k < indices.size(); ++k) {
-    const std::uint32_t local = engine.local_of(indices[k]);
-    engine.set_weight(local, weights[k]);
-    const std::uint32_t cell = engine.cell_of(local);
+  std::vector<std::uint32_t> locals(indices.size());
+  for (std::size_t k = 0; k < indices.size(); ++k) locals[k] = engine.local_of(indices[k]);
+  constexpr std::size_t kAhead = 8;
+  for (std::size_t k = 0; k < locals.size(); ++k) {
+    if (k + kAhead < locals.size()) engine.prefetch_point(locals[k + kAhead]);
+    engine.set_weight(locals[k], weights[k]);
+    const std::uint32_t cell = engine.cell_of(locals[k]);
     if (impl_->dirty_cells.insert(cell)) dirty.push_back(cell);
   }
   const std::vector<std::uint32_t> region = engine.dilate(dirty, impl_->halo_cells);
