@@ -179,7 +179,7 @@ struct EngineCounters {
   std::size_t hard_rejections = 0;  ///< settled by the hard-disk test (A3b) during the gather
   std::size_t gathered = 0;         ///< neighbours collected by completed gathers
   std::size_t solved_rows = 0;      ///< Cholesky rows computed
-  std::size_t resolves = 0;         ///< phase-B re-solves (conflicts)
+  std::size_t resolves = 0;         ///< phase-B re-solves (conflicts), parallel and serial
   EngineCounters& operator+=(const EngineCounters& o) {
     evaluations += o.evaluations, hard_rejections += o.hard_rejections, gathered += o.gathered;
     solved_rows += o.solved_rows, resolves += o.resolves;

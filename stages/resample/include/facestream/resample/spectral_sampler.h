@@ -118,7 +118,7 @@ struct SpectralPhase {
   std::size_t hard_rejections = 0;  ///< evaluations settled by the hard-disk test before any solve
   std::size_t gathered = 0;         ///< neighbours collected by the other evaluations
   std::size_t solved_rows = 0;      ///< rows of the local Cholesky factors computed
-  std::size_t resolves = 0;         ///< candidates re-solved sequentially after a batch conflict
+  std::size_t resolves = 0;         ///< survivors re-solved after a batch conflict (most in parallel, see spectral_sampler.cpp)
 };
 
 /// Result of a spectral simplification.
