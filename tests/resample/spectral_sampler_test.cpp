@@ -126,15 +126,18 @@ std::size_t first_tie(const Reference& ref, const std::vector<std::uint32_t>& or
   return order.size();
 }
 
-TEST(SpectralSampler, LocalSelectionEqualsBruteForceGlobalGreedy) {
-  const Surfels cloud = rich_surface(2000, 3);
+/// The exact-config selection at `sigma_mm` against the brute-force global
+/// greedy: identical except ties (design note 8.3), and the reference's
+/// invariant that every rejected point ends with Delta <= tau.
+void expect_matches_brute_force(const Surfels& cloud, float sigma_mm, std::size_t min_samples) {
   const SpectralSamplerConfig config = exact_config();
   const SpectralSampler sampler(config);
   const auto order = sampler.processing_order(cloud.size());
-  const Reference ref = brute_force_threshold(cloud, config, kRichSigmaMm * 1e-3, order);
-  const SpectralSampling got = sampler.at_scale(cloud, kRichSigmaMm);
-  ASSERT_GT(ref.samples.size(), 100u);
-  ASSERT_LT(ref.samples.size(), 1500u);
+  const Reference ref = brute_force_threshold(cloud, config, sigma_mm * 1e-3, order);
+  const SpectralSampling got = sampler.at_scale(cloud, sigma_mm);
+  EXPECT_EQ(got.threshold_count, got.indices.size()) << "the engine counted samples it does not hold";
+  ASSERT_GT(ref.samples.size(), min_samples);
+  ASSERT_LT(ref.samples.size(), cloud.size() * 3 / 4);
   // Design note 8.3: identical except ties |Delta - tau| < 1e-9.
   const std::size_t tie = first_tie(ref, order, config.tau, 1e-9);
   std::vector<std::uint8_t> mine(cloud.size(), 0);
@@ -152,6 +155,19 @@ TEST(SpectralSampler, LocalSelectionEqualsBruteForceGlobalGreedy) {
     if (!ref.accepted[q]) {
       EXPECT_LE(ref.final_delta[q], config.tau + 1e-9) << q;
     }
+}
+
+TEST(SpectralSampler, LocalSelectionEqualsBruteForceGlobalGreedy) {
+  expect_matches_brute_force(rich_surface(2000, 3), kRichSigmaMm, 100);
+}
+
+TEST(SpectralSampler, DenseGridCellsStillMatchBruteForce) {
+  // A 3 cm square at sigma_p 2 mm: the grid's cells (5 sigma_p wide in the
+  // exact config) hold ~200 points each, so late batches put tens of
+  // candidates into one cell, and the parallel insertion of a batch's
+  // survivors (one thread per cell) gets chunks that begin and end inside a
+  // cell. No sample may be inserted twice or missed.
+  expect_matches_brute_force(test::plane_patch(2000, 0.03f, 9), 2.0f, 100);
 }
 
 TEST(SpectralSampler, FloatArithmeticMatchesReferenceUpToItsTieTolerance) {

@@ -749,6 +749,7 @@ std::size_t SpectralEngine::threshold_pass_impl(std::span<const std::uint32_t> c
         };
         std::size_t k = r.begin(), stop = r.end();
         while (k < stop && !cell_starts_at(k)) ++k;
+        if (k == stop) return;  // no cell starts here: its entries belong to an earlier chunk's cell
         while (!cell_starts_at(stop)) ++stop;
         std::size_t count = 0;
         for (; k < stop; ++k)

@@ -448,7 +448,7 @@ SpectralSampling SpectralSampler::at_scale(const Surfels& cloud_in, float sigma_
   out.indices = engine.sample_indices();
   out.sigma_p_mm = sigma_p_mm;
   out.threshold_passes = 1;
-  out.threshold_count = out.indices.size();
+  out.threshold_count = engine.sample_count();  // the engine's own count (== indices.size(), tested)
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }
