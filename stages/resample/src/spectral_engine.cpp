@@ -727,21 +727,22 @@ std::size_t SpectralEngine::threshold_pass_impl(std::span<const std::uint32_t> c
       // Phase B of the threshold pass proper, mostly parallel. A survivor
       // with no earlier survivor of this batch inside its kernel ball saw
       // exactly the sample set the sequential pass shows it: accepted.
-      // Every survivor is inserted first (in Morton order: the slot order
-      // never changes a result, as neighbours are sorted by distance and
-      // rank), so the others ("flagged") are re-solved in parallel against
-      // all earlier survivors. That re-solve is exact unless an earlier
-      // survivor inside the ball is itself rejected in the end; the flagged
-      // ones are therefore settled in processing order, each re-solved once
-      // more, sequentially, only if a survivor rejected so far in this batch
-      // lies inside its ball (they are removed as they are rejected, so the
-      // state it then sees is the sequential one). Queries see only earlier
-      // ranks, so the later survivors inserted early are invisible to them.
-      // The insertions run in parallel too, each cell's by one thread: a
-      // chunk takes the cells whose first candidate of the batch lies in it
-      // (spatial_ids ascend, so a cell's candidates are consecutive). Done
-      // serially they cost several times their single-core time, as the
-      // slots they write were just read by the other core.
+      // Every survivor is inserted first (cell by cell, in parallel: the
+      // slot order never changes a result, as neighbours are sorted by
+      // distance and rank), so the others ("flagged") are re-solved in
+      // parallel against all earlier survivors. That re-solve is exact
+      // unless an earlier survivor inside the ball is itself rejected in the
+      // end; the flagged ones are therefore settled in processing order,
+      // each re-solved once more, sequentially, only if a survivor rejected
+      // so far in this batch lies inside its ball (they are removed as they
+      // are rejected, so the state it then sees is the sequential one).
+      // Queries see only earlier ranks, so the later survivors inserted
+      // early are invisible to them.
+      // Insertion: a chunk takes the cells whose first candidate of the
+      // batch lies in it (spatial_ids ascend, so a cell's candidates are
+      // consecutive). Done serially on two cores, the insertions took 2.5
+      // times their single-core time, as the slots they write had just been
+      // read by the other core.
       std::atomic<std::size_t> inserted{0};
       tbb::parallel_for(tbb::blocked_range<std::size_t>(0, size, 32), [&](const tbb::blocked_range<std::size_t>& r) {
         const auto cell_starts_at = [&](std::size_t k) {
