@@ -7,7 +7,6 @@
 #include <atomic>
 #include <bit>
 #include <cmath>
-#include <cstring>
 #include <limits>
 #include <numeric>
 #include <queue>
@@ -532,8 +531,9 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
     // i, row[t] for t > i holds the residual. l_i goes to U[i][j].
     // The update of the residual runs over whole blocks of kLane entries
     // (from the block holding i + 1 to the one holding j - 1): the entries
-    // it touches outside (i, j) are ones no later step reads (row[t <= i] is
-    // consumed, row[t >= j] is rebuilt for the next column), and fixed-length
+    // it touches outside (i, j) are ones no later step reads before
+    // rewriting them (row[t <= i] is consumed; row[t >= j] is written afresh
+    // by the kernel row of a later column), and fixed-length
     // blocks vectorise without the short, varying tails whose loop exits
     // were a fifth of all mispredicted branches.
     Real ss = 0, zz = kq;
@@ -561,6 +561,13 @@ Real SpectralEngine::delta(std::uint32_t q, Real stop_below, Visibility visibili
   return d;
 }
 
+bool SpectralEngine::in_conflict_ball(const KernelPoint& qp, const float (&p)[3], const SampleAttributes& a) const {
+  const float limit = conflict_limit();
+  const float dx = p[0] - qp.p[0], dy = p[1] - qp.p[1], dz = p[2] - qp.p[2];
+  const float dp2 = qp.alpha * (dx * dx + dy * dy + dz * dz);
+  return dp2 < limit && add_attribute_d2(dp2, a, qp) < limit;
+}
+
 bool SpectralEngine::touched_in_batch(std::uint32_t q, bool earlier_rank_only) const {
   // Exact, not per cell: a sample accepted in this batch changes q's Delta
   // only if q's gather would collect it, i.e. it lies inside q's kernel ball.
@@ -569,10 +576,7 @@ bool SpectralEngine::touched_in_batch(std::uint32_t q, bool earlier_rank_only) c
   // conflict rate then kept the batches at ~80 candidates.
   const KernelPoint& qp = points_[q];
   const float alpha = qp.alpha;
-  // Conservative by a relative 1e-5: gather() evaluates the same expression,
-  // but a borderline sample must never be missed to rounding.
-  const float limit = radius2_ * (1.0f + 1e-5f);
-  const BallAgainstCells ball(*this, qp, limit / alpha);
+  const BallAgainstCells ball(*this, qp, conflict_limit() / alpha);
   const std::uint32_t c = qp.cell;
   const std::uint32_t end = nbr_ring_end_[c * (max_rings_ + 1) + rings_for(alpha)];
   for (std::uint32_t k = nbr_begin_[c]; k < end; ++k) {
@@ -586,27 +590,20 @@ bool SpectralEngine::touched_in_batch(std::uint32_t q, bool earlier_rank_only) c
     for (std::uint32_t slot = cell.begin + batch_first_[nc]; slot < cell.begin + cell.count; ++slot) {
       const SamplePosition& sp = slot_positions_[slot];
       if (earlier_rank_only && sp.rank >= qp.rank) continue;
-      const float dx = sp.p[0] - qp.p[0], dy = sp.p[1] - qp.p[1], dz = sp.p[2] - qp.p[2];
-      const float dp2 = alpha * (dx * dx + dy * dy + dz * dz);
-      if (dp2 >= limit) continue;
-      if (add_attribute_d2(dp2, slot_attributes_[slot], qp) < limit) return true;
+      if (in_conflict_ball(qp, sp.p, slot_attributes_[slot])) return true;
     }
   }
   return false;
 }
 
 bool SpectralEngine::near_any(std::uint32_t q, std::span<const std::uint32_t> locals) const {
-  // The same conservative kernel-ball test as touched_in_batch, against the
-  // points' own records (the slots held copies of exactly these values).
+  // Against the points' own records: the slots held copies of exactly
+  // these values.
   const KernelPoint& qp = points_[q];
-  const float limit = radius2_ * (1.0f + 1e-5f);
   for (const std::uint32_t local : locals) {
     const KernelPoint& kp = points_[local];
-    const float dx = kp.p[0] - qp.p[0], dy = kp.p[1] - qp.p[1], dz = kp.p[2] - qp.p[2];
-    const float dp2 = qp.alpha * (dx * dx + dy * dy + dz * dz);
-    if (dp2 >= limit) continue;
     const SampleAttributes attributes{{kp.n[0], kp.n[1], kp.n[2]}, {kp.c[0], kp.c[1], kp.c[2]}};
-    if (add_attribute_d2(dp2, attributes, qp) < limit) return true;
+    if (in_conflict_ball(qp, kp.p, attributes)) return true;
   }
   return false;
 }

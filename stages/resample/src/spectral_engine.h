@@ -283,6 +283,12 @@ class SpectralEngine {
   /// True if one of the points `locals` lies inside q's kernel ball (the
   /// same conservative test).
   bool near_any(std::uint32_t q, std::span<const std::uint32_t> locals) const;
+  /// The conflict tests' kernel-ball test of a sample at `p` with attributes
+  /// `a` against query `qp`: the gather's distance, compared with a limit
+  /// larger by a relative 1e-5, so a borderline sample is never missed to
+  /// rounding.
+  bool in_conflict_ball(const KernelPoint& qp, const float (&p)[3], const SampleAttributes& a) const;
+  float conflict_limit() const { return radius2_ * (1.0f + 1e-5f); }
   void insert_sample(std::uint32_t local, float delta);
   /// insert_sample without the count: touches only the sample's cell and
   /// its own point, so different cells may be filled concurrently.

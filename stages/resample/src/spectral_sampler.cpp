@@ -97,13 +97,12 @@
 // serially.) The output is therefore the sequential one (up to the float
 // ties of A4, where the batch and the sequential solve may stop after
 // different numbers of neighbours), for any thread count and any batch size;
-// and the slot order in which samples are stored changes nothing either (the
-// solve sorts its neighbours). Batch sizes adapt to
-// the measured conflict rate from counts only, so even the schedule is
-// reproducible. Neighbours are sorted by (distance, rank) before the solve,
-// so no result depends on the grid layout or on which thread ran what. The
-// processing order depends on the seed and the input size alone (a
-// Mersenne-Twister shuffle of the indices).
+// batch sizes adapt to the measured conflict rate from counts only, so even
+// the schedule is reproducible. Neighbours are sorted by (distance, rank)
+// before the solve, so no result depends on the grid layout, on the order of
+// a cell's sample slots or on which thread ran what. The processing order
+// depends on the seed and the input size alone (a Mersenne-Twister shuffle of
+// the indices).
 //
 // Incremental re-sampling: the samples of the grid cells that hold changed
 // points and of `halo_cells` rings around them are dropped and the cells'
