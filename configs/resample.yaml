@@ -8,7 +8,7 @@ resample:
     sigma_n: 0.5                 # normal bandwidth, unitless (|n_a - n_b|^2 = 2 - 2 cos angle); <= 0: off
     sigma_c_rgb: 0.15            # colour bandwidth, sRGB units on [0, 1] per channel; <= 0: off
     tau: 0.7                     # acceptance threshold on Delta = 1 - k^T K^-1 k, unitless in (0, 1)
-    neighbourhood_radius: 3.0    # local system radius, kernel units (k < exp(-9) = 1.2e-4 beyond)
+    neighbourhood_radius: 2.5    # local system radius, kernel units (k < exp(-6.25) = 1.9e-3 beyond)
     max_neighbours: 64           # cap on samples per local system, count (0 = none)
     arithmetic: float            # float | double (double: exact to the brute-force reference)
     seed: 1                      # processing order

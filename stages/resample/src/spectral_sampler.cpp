@@ -38,11 +38,17 @@
 //
 // Approximations, each with its bound:
 //  A1 Locality. Only samples within `neighbourhood_radius` r of x in the
-//     scaled space enter (1): beyond it k < exp(-r^2) (1.2e-4 for r = 3), and a
-//     sample at kernel value k lowers Delta by at most about k^2 (1.5e-8). The
-//     local system therefore has m ~ rho(tau) pi r^2 ~ 24 samples (tau = 0.5,
-//     r = 3), solved by Cholesky: cost O(m^3) per accepted point, linear in
-//     the input. `max_neighbours` caps m (nearest kept) for degenerate input.
+//     scaled space enter (1): beyond it k < exp(-r^2), and a sample at kernel
+//     value k lowers Delta by about k^2 at most (r = 3: 1.2e-4 and 1.5e-8;
+//     the default r = 2.5: 1.9e-3 and 3.7e-6, the order of A4's rounding).
+//     The local system therefore has m ~ rho(tau) pi r^2 samples (~24 for
+//     tau = 0.5, r = 3), solved by Cholesky: cost O(m^3) per accepted point,
+//     linear in the input. `max_neighbours` caps m (nearest kept) for
+//     degenerate input. Measured on the 1,004k head at the 15 % bandwidth
+//     against r = 5 in double (exact to 1e-11): r = 3 changes 0.17 % of the
+//     samples, r = 2.5 0.51 %, r = 2 2.6 % (float and double alike), while
+//     r = 2.5 made the incremental update of the benchmark a third faster
+//     than r = 3 (23.5 against 34.6 ms median, same run).
 //  A2 Per-query scale (design note 2.4). Taken literally, p / (sigma_p w) with
 //     a different w per point is not translation invariant (shifting the cloud
 //     changes |p_a / w_a - p_b / w_b|). We take differences first and scale by

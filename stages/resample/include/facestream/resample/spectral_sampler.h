@@ -58,9 +58,12 @@ struct SpectralSamplerConfig {
   /// (design note: 0.5) keeps the closest pair above 0.7 of the mean spacing.
   float tau = 0.7f;
   /// Neighbourhood radius in kernel units (|x - y| in the scaled space): the
-  /// samples farther away than this are ignored (k < exp(-r^2)). 3 is a safe
-  /// default (k < 1.3e-4); 5 makes the local solve exact to 1e-11.
-  float neighbourhood_radius = 3.0f;
+  /// samples farther away than this are ignored (k < exp(-r^2)). 2.5 (k <
+  /// 1.9e-3, so an ignored sample lowers Delta by ~k^2 < 4e-6, the order of
+  /// the float solve's own rounding) changes 0.5 % of the samples of the
+  /// exact selection on the 1,004k head (3: 0.17 %) for a local system and
+  /// grid cells 0.7 times the size; 5 makes the local solve exact to 1e-11.
+  float neighbourhood_radius = 2.5f;
   /// Cap on the samples in one local system (nearest kept). 0 = no cap.
   std::uint32_t max_neighbours = 64;
   /// Local solves in float or double ("float" | "double").
