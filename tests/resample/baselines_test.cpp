@@ -35,14 +35,20 @@ TEST(Baselines, EveryMethodReturnsExactlyTheCount) {
   }
 }
 
+// Whatever count is asked for, no random top-up: a short last pass gives way
+// to the first `count` darts of a pass that overshot, so every pair keeps the
+// reported radius.
 TEST(Baselines, PoissonDiskKeepsItsRadius) {
   const Surfels cloud = test::plane_patch(30000, 0.1f, 2);
-  const BaselineSampling got = poisson_disk_simplify(cloud, 1000, {});
-  const float r = got.parameter_mm * 1e-3f;
-  if (got.adjusted == 0) {
+  for (const std::size_t count : {300u, 700u, 1000u, 1500u, 2300u}) {
+    const BaselineSampling got = poisson_disk_simplify(cloud, count, {});
+    ASSERT_EQ(got.indices.size(), count);
+    EXPECT_EQ(got.adjusted, 0u) << count;
+    const float r = got.parameter_mm * 1e-3f;
     for (std::size_t a = 0; a < got.indices.size(); ++a)
       for (std::size_t b = a + 1; b < got.indices.size(); ++b)
-        ASSERT_GE(glm::length(cloud.positions[got.indices[a]] - cloud.positions[got.indices[b]]), r * 0.999f);
+        ASSERT_GE(glm::length(cloud.positions[got.indices[a]] - cloud.positions[got.indices[b]]), r * 0.999f)
+            << count;
   }
 }
 

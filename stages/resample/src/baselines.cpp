@@ -6,6 +6,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <numeric>
 #include <random>
 #include <unordered_map>
@@ -195,13 +196,24 @@ BaselineSampling poisson_disk_simplify(const Surfels& cloud, std::size_t count, 
     }
     ++out.search_passes;
   };
+  // The radius of the pass that came closest above the count: its first
+  // `count` darts keep the full disk radius, where topping a short pass up
+  // with random points would put some of them almost on top of others.
+  double over_radius = 0.0;
+  std::size_t over_count = std::numeric_limits<std::size_t>::max();
   for (std::uint32_t pass = 0; pass < config.max_search_passes; ++pass) {
     dart_pass(radius, cloud.size());
+    if (picked.size() >= count && picked.size() < over_count) over_count = picked.size(), over_radius = radius;
     const double got = static_cast<double>(picked.size());
     if (std::abs(got - static_cast<double>(count)) <= config.target_tolerance_rel * static_cast<double>(count)) break;
     if (pass + 1 < config.max_search_passes) radius = search.next(radius, got, static_cast<double>(count));
   }
-  if (picked.size() > count) dart_pass(radius, count);  // the first `count` darts of the same pass
+  if (picked.size() < count && over_radius > 0.0) {
+    radius = over_radius;
+    dart_pass(radius, count);
+  } else if (picked.size() > count) {
+    dart_pass(radius, count);  // the first `count` darts of the same pass
+  }
   out.parameter_mm = static_cast<float>(radius * 1e3);
   out.adjusted = adjust_to_count(picked, cloud.size(), count, config.seed);
   out.indices = std::move(picked);

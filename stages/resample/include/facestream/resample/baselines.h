@@ -46,7 +46,10 @@ BaselineSampling voxel_grid_simplify(const Surfels& cloud, std::size_t count, co
 /// Poisson-disk dart throwing: points in random order, each accepted when no
 /// accepted point lies within the disk radius (Euclidean, metres); the radius
 /// is searched so the maximal set is within tolerance of `count`, and the pass
-/// stops at `count`. Errors as above.
+/// stops at `count`. If the last pass falls short, the first `count` darts of
+/// the pass closest above the count are taken instead (every pair keeps that
+/// pass's radius); only when no pass reached the count is it topped up with
+/// random points (`adjusted`). Errors as above.
 BaselineSampling poisson_disk_simplify(const Surfels& cloud, std::size_t count, const BaselineConfig& config);
 
 }  // namespace facestream
