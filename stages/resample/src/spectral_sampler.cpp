@@ -47,8 +47,9 @@
 //     degenerate input. Measured on the 1,004k head at the 15 % bandwidth
 //     against r = 5 in double (exact to 1e-11): r = 3 changes 0.17 % of the
 //     samples, r = 2.5 0.51 %, r = 2 2.6 % (float and double alike), while
-//     r = 2.5 made the incremental update of the benchmark a third faster
-//     than r = 3 (23.5 against 34.6 ms median, same run).
+//     r = 2.5 made the incremental update of the benchmark a fifth to a
+//     third faster than r = 3 (medians 27.6 against 34.9 ms and 23.5
+//     against 34.6 ms in two interleaved sittings).
 //  A2 Per-query scale (design note 2.4). Taken literally, p / (sigma_p w) with
 //     a different w per point is not translation invariant (shifting the cloud
 //     changes |p_a / w_a - p_b / w_b|). We take differences first and scale by
