@@ -4,6 +4,7 @@
 #include <cstring>
 #include <fstream>
 #include <iterator>
+#include <limits>
 
 #include <gtest/gtest.h>
 
@@ -115,6 +116,20 @@ TEST_F(AamModelFile, ChecksumMismatchIsRejected) {
   bytes[bytes.size() / 2] ^= 0x10;  // one flipped bit inside the payload
   write_all(dir_ / "crc.fsaam", bytes);
   EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "crc.fsaam"), ErrorCode::kModel, "checksum mismatch");
+}
+
+// A NaN passes every range and orthonormality check (comparisons with NaN
+// are false), so the loader rejects any non-finite float, even in a file
+// whose checksum is intact.
+TEST_F(AamModelFile, NonFiniteValuesAreRejected) {
+  AamModel nan_basis = model_;
+  nan_basis.levels[1].appearance_basis[7] = std::numeric_limits<float>::quiet_NaN();
+  nan_basis.save(dir_ / "nan.fsaam");
+  EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "nan.fsaam"), ErrorCode::kModel, "non-finite value nan at payload byte");
+  AamModel inf_scale = model_;
+  inf_scale.levels[0].frame_scale = std::numeric_limits<float>::infinity();
+  inf_scale.save(dir_ / "inf.fsaam");
+  EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "inf.fsaam"), ErrorCode::kModel, "non-finite value inf");
 }
 
 TEST_F(AamModelFile, MissingFileIsAnIoError) {

@@ -2,9 +2,11 @@
 #include "facestream/aam/aam_model.h"
 
 #include <array>
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <string>
+#include <type_traits>
 
 #include "facestream/core/error.h"
 
@@ -54,6 +56,7 @@ class Reader {
     need(4);
     T v;
     std::memcpy(&v, bytes_.data() + pos_, 4);
+    if constexpr (std::is_same_v<T, float>) require_finite(&v, 1);
     pos_ += 4;
     return v;
   }
@@ -67,12 +70,23 @@ class Reader {
     // An empty vector's data() may be null, and memcpy from or to null is
     // undefined even for 0 bytes (found by fuzz_aam_model).
     if (n > 0) std::memcpy(v.data(), bytes_.data() + pos_, 4ull * n);
+    if constexpr (std::is_same_v<T, float>) require_finite(v.data(), n);
     pos_ += 4ull * n;
     return v;
   }
   bool done() const { return pos_ == bytes_.size(); }
 
  private:
+  // Every float the trainer writes is finite. A NaN would slip through the
+  // range and orthonormality checks (comparisons with NaN are false) and
+  // reach the fitter, so the file is rejected here, naming where it is.
+  void require_finite(const float* v, std::size_t n) const {
+    for (std::size_t i = 0; i < n; ++i)
+      if (!std::isfinite(v[i]))
+        fail(ErrorCode::kModel,
+             "'{}': corrupt model: non-finite value {} at payload byte {} (retrain with `facestream aam train`)",
+             file_.string(), v[i], pos_ + 4 * i);
+  }
   void need(std::size_t n) const {
     if (pos_ + n > bytes_.size())
       fail(ErrorCode::kModel, "'{}': corrupt model: payload ends inside a field", file_.string());
