@@ -275,7 +275,12 @@ std::optional<ReplayFrame> ReplaySource::next_or_skipped() {
   std::optional<std::size_t> camera = s.pick_camera();
   if (!camera) {
     if (s.config.loop == ReplayLoop::kOnce) return std::nullopt;
-    // Every camera reached its end: start the next pass.
+    // Every camera reached its end: start the next pass. Shifted capture
+    // times stay below 2^62 + 2^61 (capture times are at most 2^62), so
+    // they and the due times derived from them cannot overflow; a loop
+    // ends there, after 2^61 ns (73 years) of sequence time.
+    if (s.loop_period_ns > 0 && static_cast<std::int64_t>(s.pass + 1) > (kMaxCaptureTimeNs / 2) / s.loop_period_ns)
+      return std::nullopt;
     ++s.pass;
     ++s.stats.loop_passes;
     for (std::size_t c = 0; c < s.cameras.size(); ++c) {

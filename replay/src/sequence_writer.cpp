@@ -279,6 +279,9 @@ void SequenceWriter::Impl::open_camera(const SequenceCamera& cam) {
 
 void SequenceWriter::Impl::check_order(const CameraStreamWriter& w, std::size_t camera, std::int64_t capture_ns) const {
   if (closed) precondition_failed("SequenceWriter: write after close()");
+  if (capture_ns < 0 || capture_ns > kMaxCaptureTimeNs)
+    precondition_failed("SequenceWriter: camera {} ('{}') frame {}: capture_time_ns {} is outside [0, {}]", camera,
+                        w.camera.camera.id, w.frames, capture_ns, kMaxCaptureTimeNs);
   if (w.frames > 0 && capture_ns <= w.last_capture_ns)
     precondition_failed("SequenceWriter: camera {} ('{}') frame {}: capture_time_ns {} is not after the previous {}",
                         camera, w.camera.camera.id, w.frames, capture_ns, w.last_capture_ns);

@@ -85,6 +85,9 @@ Contents read(const std::filesystem::path& path) {
     if (field != 4 || !parse_integer(fields[0], r.frame_index) || !parse_integer(fields[1], r.capture_time_ns) ||
         !parse_integer(fields[2], r.device_sequence) || !parse_integer(fields[3], r.flags))
       fail(ErrorCode::kFormat, "{}:{}: expected four integers '{}', got '{}'", file, line_number, kHeaderLine, line);
+    if (r.capture_time_ns < 0 || r.capture_time_ns > kMaxCaptureTimeNs)
+      fail(ErrorCode::kFormat, "{}:{}: frame {}: capture_time_ns {} is outside [0, {}]", file, line_number,
+           r.frame_index, r.capture_time_ns, kMaxCaptureTimeNs);
     const std::uint64_t expected_index = contents.records.size();
     if (r.frame_index != expected_index)
       fail(ErrorCode::kFormat, "{}:{}: frame index {} where {} was expected (indices must be 0, 1, 2, ...)", file,

@@ -193,6 +193,28 @@ TEST_F(ReplaySourceTest, LoopWithFrameLimit) {
   EXPECT_EQ(replay.stats().loop_passes, 2u);
 }
 
+// Capture times may span [0, 2^62]; a loop over such a sequence ends once
+// the shifted times would pass 2^62 + 2^61, instead of overflowing int64
+// (undefined behaviour, and a due time in the past for realtime replay).
+TEST(ReplaySource, LoopOverTheWholeTimeRangeEndsInsteadOfOverflowing) {
+  const auto dir = test::temp_dir("seq_range");
+  {
+    SequenceWriter writer(dir, test::two_camera_description());
+    writer.write_frame(0, cv::Mat(64, 96, CV_8UC3, cv::Scalar::all(9)), 0, 0);
+    writer.write_frame(1, cv::Mat(64, 96, CV_8UC1, cv::Scalar::all(9)), 1, 0);
+    writer.write_frame(0, cv::Mat(64, 96, CV_8UC3, cv::Scalar::all(9)), kMaxCaptureTimeNs, 1);
+    writer.write_frame(1, cv::Mat(64, 96, CV_8UC1, cv::Scalar::all(9)), kMaxCaptureTimeNs, 1);
+    writer.close();
+  }
+  const SequenceReader reader(dir);
+  SimulatedReplayClock clock;
+  ReplaySource replay(reader, clock, {.mode = ReplayMode::kFast, .loop = ReplayLoop::kLoop, .frame_limit = 50});
+  std::uint64_t delivered = 0;
+  while (replay.next()) ++delivered;
+  EXPECT_EQ(delivered, 4u);  // one pass; the second would shift 2^62 by 2^62
+  EXPECT_EQ(replay.stats().loop_passes, 0u);
+}
+
 TEST_F(ReplaySourceTest, FrameLimitWithoutLoop) {
   SimulatedReplayClock clock;
   ReplaySource replay(*reader_, clock, {.mode = ReplayMode::kFast, .frame_limit = 5});

@@ -266,6 +266,8 @@ TEST(SequenceWriter, RejectsWrongImagesAndOrder) {
   EXPECT_THROW(writer.write_frame(2, cv::Mat(64, 96, CV_8UC3), 1000, 0), std::invalid_argument);
   writer.write_frame(0, cv::Mat(64, 96, CV_8UC3, cv::Scalar::all(7)), 1000, 0);
   EXPECT_THROW(writer.write_frame(0, cv::Mat(64, 96, CV_8UC3), 1000, 1), std::invalid_argument);
+  EXPECT_THROW(writer.write_frame(1, cv::Mat(64, 96, CV_8UC1), -1, 0), std::invalid_argument);
+  EXPECT_THROW(writer.write_frame(1, cv::Mat(64, 96, CV_8UC1), kMaxCaptureTimeNs + 1, 0), std::invalid_argument);
   EXPECT_THROW(SequenceWriter(dir, test::two_camera_description()), std::invalid_argument);  // not empty
 }
 
@@ -367,6 +369,20 @@ TEST_F(CorruptSequence, TimestampsOutOfOrder) {
   replace_once(dir_ / "left.timestamps.csv", "\n4," + t4, "\n4," + t2);
   EXPECT_FACESTREAM_ERROR(SequenceReader{dir_}, ErrorCode::kFormat,
                           "left.timestamps.csv:6: frame 4: timestamps out of order");
+}
+
+// Capture times lie in [0, 2^62], so the replay's differences and loop
+// shifts of them cannot overflow int64.
+TEST_F(CorruptSequence, TimestampOutOfRange) {
+  const std::string t0 = std::to_string(test::synthetic_capture_ns(0, 0, 30.0));
+  replace_once(dir_ / "left.timestamps.csv", "\n0," + t0, "\n0,-5");
+  EXPECT_FACESTREAM_ERROR(SequenceReader{dir_}, ErrorCode::kFormat,
+                          "left.timestamps.csv:2: frame 0: capture_time_ns -5 is outside [0, 4611686018427387904]");
+  const std::string t7 = std::to_string(test::synthetic_capture_ns(1, 7, 30.0));
+  replace_once(dir_ / "right.timestamps.csv", "\n7," + t7, "\n7,9223372036854775807");
+  replace_once(dir_ / "left.timestamps.csv", "\n0,-5", "\n0," + t0);
+  EXPECT_FACESTREAM_ERROR(SequenceReader{dir_}, ErrorCode::kFormat,
+                          "right.timestamps.csv:9: frame 7: capture_time_ns 9223372036854775807 is outside");
 }
 
 TEST_F(CorruptSequence, TimestampIndexGap) {

@@ -52,10 +52,16 @@ enum FrameFlags : std::uint32_t {
   kKnownFrameFlags = kFrameSequenceGap | kFrameDeviceError | kFrameSynthetic,
 };
 
+/// Largest capture time a sequence may hold, nanoseconds (2^62, about 146
+/// years of CLOCK_MONOTONIC or CLOCK_REALTIME). Capture times lie in
+/// [0, kMaxCaptureTimeNs], so differences, loop shifts and clock offsets of
+/// them stay far from int64 overflow.
+inline constexpr std::int64_t kMaxCaptureTimeNs = std::int64_t{1} << 62;
+
 /// One line of a camera's timestamp file.
 struct FrameTimestamp {
   std::uint64_t frame_index = 0;      ///< 0, 1, 2, ... per camera, no gaps
-  std::int64_t capture_time_ns = 0;   ///< CLOCK_MONOTONIC at exposure (or the driver's buffer time), strictly increasing
+  std::int64_t capture_time_ns = 0;   ///< CLOCK_MONOTONIC at exposure (or the driver's buffer time), strictly increasing, in [0, kMaxCaptureTimeNs]
   std::uint64_t device_sequence = 0;  ///< the device's own frame counter (V4L2 sequence); may skip
   std::uint32_t flags = 0;            ///< FrameFlags bits
   bool operator==(const FrameTimestamp&) const = default;
