@@ -125,7 +125,8 @@ TEST_F(AamModelFile, NonFiniteValuesAreRejected) {
   AamModel nan_basis = model_;
   nan_basis.levels[1].appearance_basis[7] = std::numeric_limits<float>::quiet_NaN();
   nan_basis.save(dir_ / "nan.fsaam");
-  EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "nan.fsaam"), ErrorCode::kModel, "non-finite value nan at payload byte");
+  EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "nan.fsaam"), ErrorCode::kModel,
+                          "non-finite value nan at payload byte");
   AamModel inf_scale = model_;
   inf_scale.levels[0].frame_scale = std::numeric_limits<float>::infinity();
   inf_scale.save(dir_ / "inf.fsaam");

@@ -61,7 +61,9 @@ inline constexpr std::int64_t kMaxCaptureTimeNs = std::int64_t{1} << 62;
 /// One line of a camera's timestamp file.
 struct FrameTimestamp {
   std::uint64_t frame_index = 0;      ///< 0, 1, 2, ... per camera, no gaps
-  std::int64_t capture_time_ns = 0;   ///< CLOCK_MONOTONIC at exposure (or the driver's buffer time), strictly increasing, in [0, kMaxCaptureTimeNs]
+  /// CLOCK_MONOTONIC at exposure (or the driver's buffer time), strictly
+  /// increasing, in [0, kMaxCaptureTimeNs].
+  std::int64_t capture_time_ns = 0;
   std::uint64_t device_sequence = 0;  ///< the device's own frame counter (V4L2 sequence); may skip
   std::uint32_t flags = 0;            ///< FrameFlags bits
   bool operator==(const FrameTimestamp&) const = default;
