@@ -229,7 +229,8 @@ struct SplatRenderer::Impl {
     accumulation = gl::make_buffer(pixels * static_cast<GLsizeiptr>(kAccumulationInts * sizeof(std::int32_t)), nullptr);
     tiles_x = (w + kTilePx - 1) / kTilePx;
     tiles_y = (h + kTilePx - 1) / kTilePx;
-    tile_flags = gl::make_buffer(static_cast<GLsizeiptr>(tiles_x) * tiles_y * 4, nullptr);
+    // Two flags per tile: a disk surfel reaches it, a point surfel's gather window does.
+    tile_flags = gl::make_buffer(static_cast<GLsizeiptr>(tiles_x) * tiles_y * 2 * 4, nullptr);
     gl::check(fmt::format("creating {}x{} render targets", w, h));
   }
 
@@ -520,7 +521,7 @@ std::size_t SplatRenderer::gpu_bytes_per_pixel(SplatMethod method) const noexcep
   // depth 4 + index 4 + colour·w 16 + normal·w,depth·w 16 + resolved colour 4, depth 4, index 4.
   const std::size_t targets = 4 + 4 + 16 + 16 + 4 + 4 + 4;
   if (method != SplatMethod::kCompute) return targets;
-  // + keys + fixed-point sums (+ mipmaps of Σ colour·w, ~16/3 bytes, and 4 bytes per 8×8 tile)
+  // + keys + fixed-point sums (+ mipmaps of Σ colour·w, ~16/3 bytes, and 2 × 4 bytes per 8×8 tile)
   return targets + (impl_->keys64 ? 8 : 4) + kAccumulationInts * 4;
 }
 

@@ -66,11 +66,24 @@ float key_quantum() { return 0.0; }
 void main() {
   ivec2 uv = ivec2(gl_GlobalInvocationID.xy);
   if (any(greaterThanEqual(uv, u_size_px))) return;
-  if (tile_flags[(uv.y >> 3) * u_tiles_x + (uv.x >> 3)] == 0u) return;  // nothing reaches this tile
+  // Disk flags, then point-surfel flags (compute_splat.comp flag_tiles).
+  uint tile = uint((uv.y >> 3) * u_tiles_x + (uv.x >> 3));
+  bool point_taps = tile_flags[uint(u_tiles_x * ((u_size_px.y + 7) >> 3)) + tile] != 0u;
+  if (!point_taps && tile_flags[tile] == 0u) return;  // nothing reaches this tile
   uint pixel = uint(uv.y * u_size_px.x + uv.x);
   float front = 1e30;
   uint index = NO_SAMPLE;
   float key_front = 1e30;
+#if PACK64
+  uint64_t own_key = depth_index[pixel];
+#else
+  uint own_key = depth_index[pixel];
+#endif
+  if (own_key != NO_KEY) {
+    key_front = key_depth(own_key);
+    front = key_front;
+    index = key_index(own_key);
+  }
 
   // Point surfels visible in the 3×3 neighbourhood, each once, with the
   // depth and kernel weight of its disk at this pixel. Loops have constant
@@ -85,56 +98,55 @@ void main() {
   uint tap_index[9];
   vec3 tap_normal[9];
   float tap_depth[9], tap_w[9];
-  for (int t = 0; t < 9; ++t) {
-    ivec2 q = uv + ivec2(t % 3 - 1, t / 3 - 1);
-    tap_index[t] = NO_SAMPLE;
-    if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, u_size_px))) continue;
-#if PACK64
-    uint64_t key = depth_index[uint(q.y * u_size_px.x + q.x)];
-#else
-    uint key = depth_index[uint(q.y * u_size_px.x + q.x)];
-#endif
-    if (key == NO_KEY) continue;
-    tap_index[t] = key_index(key);
-    if (t == 4) {
-      key_front = key_depth(key);
-      front = key_front;
-      index = tap_index[t];
+  // Tiles that only disk surfels reach (sparse clouds) skip the taps: no
+  // point surfel is visible within one pixel of theirs.
+  if (point_taps) {
+    for (int t = 0; t < 9; ++t) {
+      ivec2 q = uv + ivec2(t % 3 - 1, t / 3 - 1);
+      tap_index[t] = NO_SAMPLE;
+      if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, u_size_px))) continue;
+  #if PACK64
+      uint64_t key = depth_index[uint(q.y * u_size_px.x + q.x)];
+  #else
+      uint key = depth_index[uint(q.y * u_size_px.x + q.x)];
+  #endif
+      if (key == NO_KEY) continue;
+      tap_index[t] = key_index(key);
     }
-  }
-  for (int t = 0; t < 9; ++t) {
-    tap_w[t] = 0.0;
-    tap_depth[t] = 1e30;
-    tap_normal[t] = vec3(0.0);
-    uint j = tap_index[t];
-    bool seen = j == NO_SAMPLE;
-    for (int u = 0; u < t; ++u) seen = seen || tap_index[u] == j;
-    if (seen) continue;
-    vec3 c = (u_world_to_camera * vec4(positions[3 * j], positions[3 * j + 1], positions[3 * j + 2], 1.0)).xyz;
-    float radius = radii[j];
-    if (radius * max(fxy.x, fxy.y) / max(c.z - radius, u_near_m) > u_point_splat_max_px) continue;  // a disk surfel
-    vec3 nj = mat3(u_world_to_camera) * unpack_snorm_10_10_10(normals[j]);
-    nj = dot(nj, nj) < 0.25 ? -normalize(c) : normalize(nj);
-    if (dot(nj, c) > 0.0) nj = -nj;  // towards the camera, as the scatter orients it
-    float denom = dot(nj, ray);
-    float depth = c.z, r2 = 1.0;
-    if (abs(denom) > 1e-6) {
-      depth = dot(nj, c) / denom;
-      vec3 d = depth * ray - c;
-      r2 = dot(d, d) / max(radius * radius, 1e-20);
-    }
-    bool own = t == 4;
-    if (r2 > 1.0 || depth <= u_near_m) {
-      if (!own) continue;
-      depth = c.z;  // a surfel always lands on its own pixel (as in the scatter)
-      r2 = 1.0;
-    }
-    tap_w[t] = max(splat_kernel(r2), own ? 1.0 / 255.0 : 0.0);
-    tap_depth[t] = depth;
-    tap_normal[t] = nj;
-    if (tap_w[t] > 0.0 && depth < front) {
-      front = depth;
-      index = j;
+    for (int t = 0; t < 9; ++t) {
+      tap_w[t] = 0.0;
+      tap_depth[t] = 1e30;
+      tap_normal[t] = vec3(0.0);
+      uint j = tap_index[t];
+      bool seen = j == NO_SAMPLE;
+      for (int u = 0; u < t; ++u) seen = seen || tap_index[u] == j;
+      if (seen) continue;
+      vec3 c = (u_world_to_camera * vec4(positions[3 * j], positions[3 * j + 1], positions[3 * j + 2], 1.0)).xyz;
+      float radius = radii[j];
+      if (radius * max(fxy.x, fxy.y) / max(c.z - radius, u_near_m) > u_point_splat_max_px) continue;  // a disk surfel
+      vec3 nj = mat3(u_world_to_camera) * unpack_snorm_10_10_10(normals[j]);
+      nj = dot(nj, nj) < 0.25 ? -normalize(c) : normalize(nj);
+      if (dot(nj, c) > 0.0) nj = -nj;  // towards the camera, as the scatter orients it
+      float denom = dot(nj, ray);
+      float depth = c.z, r2 = 1.0;
+      if (abs(denom) > 1e-6) {
+        depth = dot(nj, c) / denom;
+        vec3 d = depth * ray - c;
+        r2 = dot(d, d) / max(radius * radius, 1e-20);
+      }
+      bool own = t == 4;
+      if (r2 > 1.0 || depth <= u_near_m) {
+        if (!own) continue;
+        depth = c.z;  // a surfel always lands on its own pixel (as in the scatter)
+        r2 = 1.0;
+      }
+      tap_w[t] = max(splat_kernel(r2), own ? 1.0 / 255.0 : 0.0);
+      tap_depth[t] = depth;
+      tap_normal[t] = nj;
+      if (tap_w[t] > 0.0 && depth < front) {
+        front = depth;
+        index = j;
+      }
     }
   }
 
@@ -151,11 +163,13 @@ void main() {
       normal = vec3(accumulation[base + 4u], accumulation[base + 5u], accumulation[base + 6u]) / (511.0 * 255.0);
     }
   }
-  for (int t = 0; t < 9; ++t) {
-    if (tap_w[t] <= 0.0 || tap_depth[t] > front + tolerance) continue;
-    color += tap_w[t] * srgb_to_linear(unpackUnorm4x8(colors[tap_index[t]]).rgb);
-    normal += tap_w[t] * tap_normal[t];
-    weight += tap_w[t];
+  if (point_taps) {
+    for (int t = 0; t < 9; ++t) {
+      if (tap_w[t] <= 0.0 || tap_depth[t] > front + tolerance) continue;
+      color += tap_w[t] * srgb_to_linear(unpackUnorm4x8(colors[tap_index[t]]).rgb);
+      normal += tap_w[t] * tap_normal[t];
+      weight += tap_w[t];
+    }
   }
   if (weight <= 0.0) return;
   ivec2 texel = ivec2(uv.x, u_size_px.y - 1 - uv.y);

@@ -20,8 +20,10 @@
 //                       (Taking the winning surfel's normal instead saves
 //                       three of the seven atomics but shows the per-surfel
 //                       normal noise of the scan as mottled skin.)
-// PASS_VISIBILITY also flags the 8×8 tiles a surfel can reach (its footprint
-// grown by the gather's 1-pixel window), so the gather skips empty tiles.
+// PASS_VISIBILITY also flags the 8×8 tiles a surfel can reach, so the gather
+// skips empty tiles, and runs its 3×3 point-surfel taps only where a point
+// surfel is in reach: disk surfels flag their footprint's tiles, point
+// surfels (in a second array) the tiles of their pixel's 3×3 window.
 //
 // Packing: with 64-bit atomics (GL_NV_shader_atomic_int64) the key is
 // floatBitsToUint(depth) << 32 | index, exact. Without them (llvmpipe) it is
@@ -42,7 +44,8 @@ layout(std430, binding = 4) buffer DepthIndex { uint depth_index[]; };
 // Per pixel 8 ints: Σ r·w, Σ g·w, Σ b·w (linear, ×1023), Σ w (×255),
 // Σ nx·w, Σ ny·w, Σ nz·w (×511), unused. Disk surfels only.
 layout(std430, binding = 5) buffer Accumulation { int accumulation[]; };
-// 1 per 8×8 tile that some surfel may reach, else 0.
+// Per 8×8 tile, 1 if a disk surfel's footprint reaches it, else 0; then per
+// tile, 1 if a point surfel's 3×3 gather window reaches it, else 0.
 layout(std430, binding = 6) buffer TileFlags { uint tile_flags[]; };
 // The disk list: glDispatchComputeIndirect arguments (groups of 128 disks),
 // the number of disks, then their surfel indices.
@@ -81,12 +84,14 @@ float key_depth(uint64_t key) { return uintBitsToFloat(uint(key >> 32)); }
 float key_quantum() { return 0.0; }
 #endif
 
-// Flags the tiles of pixel box [lo, hi] (clamped to the image).
-void flag_tiles(ivec2 lo, ivec2 hi) {
+// Flags the tiles of pixel box [lo, hi] (clamped to the image) in the disk
+// (point_surfel false) or the point-surfel flags.
+void flag_tiles(ivec2 lo, ivec2 hi, bool point_surfel) {
+  uint offset = point_surfel ? uint(u_tiles_x * ((u_size_px.y + 7) >> 3)) : 0u;
   ivec2 t_lo = max(lo, ivec2(0)) >> 3, t_hi = min(hi, u_size_px - 1) >> 3;
   for (int ty = t_lo.y; ty <= t_hi.y; ++ty)
     for (int tx = t_lo.x; tx <= t_hi.x; ++tx) {
-      uint t = uint(ty * u_tiles_x + tx);
+      uint t = offset + uint(ty * u_tiles_x + tx);
       if (tile_flags[t] == 0u) tile_flags[t] = 1u;  // benign race: every writer writes 1
     }
 }
@@ -111,7 +116,7 @@ void main() {
 #if PASS_VISIBILITY
   if (rho <= u_point_splat_max_px) {
     if (any(lessThan(nearest, ivec2(-1))) || any(greaterThan(nearest, u_size_px))) return;
-    flag_tiles(nearest - 1, nearest + 1);
+    flag_tiles(nearest - 1, nearest + 1, true);
     if (any(lessThan(nearest, ivec2(0))) || any(greaterThanEqual(nearest, u_size_px))) return;
     atomicMin(depth_index[uint(nearest.y * u_size_px.x + nearest.x)], pack_key(p.z, i));
     return;
@@ -134,7 +139,7 @@ void main() {
     hi = max(hi, nearest);
   }
 #if PASS_VISIBILITY
-  flag_tiles(lo - 1, hi + 1);
+  flag_tiles(lo, hi, false);
   uint slot = atomicAdd(disk_count, 1u);
   disks[slot] = i;
   if ((slot & 127u) == 0u) atomicAdd(disk_groups_x, 1u);  // one more group of 128 for PASS_BLEND
