@@ -193,11 +193,19 @@ struct SplatRenderer::Impl {
     // Coarsest level whose blocks (2^level px) still span the hole-filling
     // search window of a whole 8×8 resolve tile, 8 + 2·max_hole_px pixels,
     // so one test skips a background tile; only levels up to it are made
-    // (and regenerated each frame).
-    const int levels = static_cast<int>(std::bit_width(static_cast<unsigned>(std::max(w, h))));
+    // (and regenerated each frame). The texture is padded to whole blocks
+    // (the padding stays 0: uncovered), so every level halves an even size
+    // and each block averages exactly its own pixels. Unpadded, an odd
+    // level (720 rows: 45 at level 4) is downsampled by a filtering blit
+    // that gives some rows no weight, and a thin strip within them
+    // vanished from the image.
     const int window = kTilePx + 2 * config.hole_fill.max_hole_px;
-    coverage_level = std::min(static_cast<int>(std::bit_width(static_cast<unsigned>(window - 1))), levels - 1);
-    color_weight = gl::make_texture_2d(GL_RGBA32F, w, h, coverage_level + 1);
+    coverage_level = static_cast<int>(std::bit_width(static_cast<unsigned>(window - 1)));
+    const int block = 1 << coverage_level;
+    color_weight = gl::make_texture_2d(GL_RGBA32F, (w + block - 1) / block * block, (h + block - 1) / block * block,
+                                       coverage_level + 1);
+    const GLfloat zero4[4] = {0, 0, 0, 0};
+    glClearTexImage(color_weight.id(), 0, GL_RGBA, GL_FLOAT, zero4);  // raster clears stop at w × h
     normal_depth_weight = gl::make_texture_2d(GL_RGBA32F, w, h);
     out_color = gl::make_texture_2d(GL_RGBA8, w, h);
     out_depth = gl::make_texture_2d(GL_R32F, w, h);

@@ -257,6 +257,45 @@ TEST(SplatRenderer, FillsSmallHolesAndKeepsLargeOnes) {
   }
 }
 
+// (4b) Hole filling only ever adds coverage, at every image row. Its early
+// outs read block coverage from a mip level of Σw; at a size whose mip
+// chain passes an odd level (200 px: 25 rows at level 3), a downsampling
+// blit may give some rows no weight, and a thin strip lying in them must
+// not vanish. An 8-px strip swept over the middle rows of a 200×200
+// image: every pixel covered without hole filling stays covered with it.
+TEST(SplatRenderer, HoleFillingKeepsThinStripsAtEveryRow) {
+  const Surfels plane = test::plane_grid(181, 0.001f, 0.0f);
+  const PinholeCamera camera = test::camera_on_z_axis(0.5, 200, 500.0);  // 1 px per mm in the plane
+  RenderConfig config = unlit_config();
+  config.points.point_size_px = 3.0f;
+  config.hole_fill.max_hole_px = 0;
+  Gpu without(config);
+  config.hole_fill.max_hole_px = 8;
+  Gpu with(config);
+  for (int offset_mm = -24; offset_mm <= 24; ++offset_mm) {
+    std::vector<std::uint32_t> keep;
+    for (std::uint32_t i = 0; i < plane.size(); ++i)
+      if (std::abs(plane.positions[i].y - 0.001f * static_cast<float>(offset_mm)) < 0.0031f) keep.push_back(i);
+    Surfels strip = plane.select(keep);
+    strip.radii.assign(strip.size(), 0.0015f);
+    without.renderer.upload(strip);
+    with.renderer.upload(strip);
+    for (SplatMethod method : kAllMethods) {
+      without.renderer.render(camera, method);
+      with.renderer.render(camera, method);
+      const RenderImages plain = without.renderer.read_images();
+      const RenderImages filled = with.renderer.read_images();
+      std::size_t lost = 0, covered = 0;
+      for (std::size_t p = 0; p < plain.color.size(); ++p) {
+        covered += plain.color[p].a != 0 ? 1 : 0;
+        lost += plain.color[p].a != 0 && filled.color[p].a == 0 ? 1 : 0;
+      }
+      ASSERT_GT(covered, 1000u) << to_string(method) << " at " << offset_mm << " mm";
+      EXPECT_EQ(lost, 0u) << to_string(method) << ": strip at " << offset_mm << " mm";
+    }
+  }
+}
+
 // (5) The index image names the visible sample: two parallel planes, the
 // front one (z = +0.05 m) covering only the left half. Wherever a pixel is
 // covered its index must be a front-plane sample on the left and a back-plane

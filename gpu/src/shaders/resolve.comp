@@ -17,7 +17,8 @@
 //
 // Cost: most pixels are background far from any surface. Level
 // u_coverage_level of t_color_weight's mipmaps averages Σw over blocks of
-// 2^level ≥ 2·u_max_hole_px + 1 pixels, so the 2×2 blocks around a pixel
+// 2^level ≥ 8 + 2·u_max_hole_px pixels (the texture is padded with zeros to
+// whole blocks, so the averages are exact), so the 2×2 blocks around a pixel
 // cover its whole search window: if they are all 0 there is nothing to find
 // and the walks are skipped. The same test over a whole tile's window lets
 // background tiles return after four fetches.
@@ -74,7 +75,7 @@ bool coverage_near(ivec2 p_lo, ivec2 p_hi) {
 // the number of steps to the first covered pixel in front of `depth_limit`
 // (0 if none) and that pixel's surface.
 int walk(ivec2 origin, ivec2 step, float depth_limit, out Surface found) {
-  ivec2 size = textureSize(t_color_weight, 0);
+  ivec2 size = textureSize(t_normal_depth_weight, 0);  // t_color_weight is padded to whole blocks
   for (int k = 1; k <= u_max_hole_px; ++k) {
     ivec2 p = origin + k * step;
     if (any(lessThan(p, ivec2(0))) || any(greaterThanEqual(p, size))) break;
@@ -89,7 +90,7 @@ int walk(ivec2 origin, ivec2 step, float depth_limit, out Surface found) {
 
 void main() {
   ivec2 p = ivec2(gl_GlobalInvocationID.xy);
-  ivec2 size = textureSize(t_color_weight, 0);
+  ivec2 size = textureSize(t_normal_depth_weight, 0);  // t_color_weight is padded to whole blocks
   if (any(greaterThanEqual(p, size))) return;
   // The tile's own 8×8 box grown by the walk length spans at most two
   // coverage blocks per axis (SplatRenderer picks 2^level ≥ 8 + 2·max_hole_px),
