@@ -197,8 +197,8 @@ struct SplatRenderer::Impl {
     // (the padding stays 0: uncovered), so every level halves an even size
     // and each block averages exactly its own pixels. Unpadded, an odd
     // level (720 rows: 45 at level 4) is downsampled by a filtering blit
-    // that gives some rows no weight, and a thin strip within them
-    // vanished from the image.
+    // that may give some rows no weight, and a thin strip lying in them
+    // would vanish from the image.
     const int window = kTilePx + 2 * config.hole_fill.max_hole_px;
     coverage_level = static_cast<int>(std::bit_width(static_cast<unsigned>(window - 1)));
     const int block = 1 << coverage_level;

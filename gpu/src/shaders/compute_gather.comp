@@ -105,11 +105,11 @@ void main() {
       ivec2 q = uv + ivec2(t % 3 - 1, t / 3 - 1);
       tap_index[t] = NO_SAMPLE;
       if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, u_size_px))) continue;
-  #if PACK64
+#if PACK64
       uint64_t key = depth_index[uint(q.y * u_size_px.x + q.x)];
-  #else
+#else
       uint key = depth_index[uint(q.y * u_size_px.x + q.x)];
-  #endif
+#endif
       if (key == NO_KEY) continue;
       tap_index[t] = key_index(key);
     }
