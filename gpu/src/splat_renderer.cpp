@@ -29,7 +29,8 @@ namespace {
 namespace loc {
 constexpr GLint kView = 0, kProjection = 1, kDepthOffset = 2, kPointSize = 3;
 constexpr GLint kWorldToCamera = 0, kIntrinsics = 1, kSizePx = 2, kCount = 3, kComputeDepthOffset = 4,
-                kFootprintMax = 5, kDepthRange = 6, kNear = 7, kIndexBits = 8, kPointSplatMax = 9, kTilesX = 10;
+                kFootprintMax = 5, kDepthRange = 6, kNear = 7, kIndexBits = 8, kPointSplatMax = 9, kTilesX = 10,
+                kPointTileFlags = 11;
 constexpr GLint kMaxHole = 0, kHoleDepthTolerance = 1, kLight = 2, kPhong = 3, kResolveIntrinsics = 5, kHeight = 6,
                 kCoverageLevel = 7;
 }  // namespace loc
@@ -237,7 +238,8 @@ struct SplatRenderer::Impl {
     accumulation = gl::make_buffer(pixels * static_cast<GLsizeiptr>(kAccumulationInts * sizeof(std::int32_t)), nullptr);
     tiles_x = (w + kTilePx - 1) / kTilePx;
     tiles_y = (h + kTilePx - 1) / kTilePx;
-    // Two flags per tile: a disk surfel reaches it, a point surfel's gather window does.
+    // Two flags per tile: a disk surfel reaches it; from tiles_x·tiles_y on, a
+    // point surfel's gather window does (u_point_tile_flags in the shaders).
     tile_flags = gl::make_buffer(static_cast<GLsizeiptr>(tiles_x) * tiles_y * 2 * 4, nullptr);
     gl::check(fmt::format("creating {}x{} render targets", w, h));
   }
@@ -358,6 +360,7 @@ struct SplatRenderer::Impl {
       glProgramUniform1f(id, loc::kNear, near_m);
       glProgramUniform1f(id, loc::kPointSplatMax, config.compute.point_splat_max_px);
       glProgramUniform1i(id, loc::kTilesX, tiles_x);
+      glProgramUniform1ui(id, loc::kPointTileFlags, static_cast<GLuint>(tiles_x * tiles_y));
       if (!keys64) glProgramUniform1ui(id, loc::kIndexBits, index_bits);
       if (program != &compute_gather) {
         glProgramUniform1ui(id, loc::kCount, static_cast<GLuint>(count));

@@ -48,6 +48,7 @@ layout(location = 6) uniform vec2 u_depth_range_m;
 layout(location = 7) uniform float u_near_m;
 layout(location = 9) uniform float u_point_splat_max_px;
 layout(location = 10) uniform int u_tiles_x;
+layout(location = 11) uniform uint u_point_tile_flags;  // index of the first point-surfel tile flag
 
 #if !PACK64
 layout(location = 8) uniform uint u_index_bits;  // ceil(log2(surfel count)), ≤ 24
@@ -68,7 +69,7 @@ void main() {
   if (any(greaterThanEqual(uv, u_size_px))) return;
   // Disk flags, then point-surfel flags (compute_splat.comp flag_tiles).
   uint tile = uint((uv.y >> 3) * u_tiles_x + (uv.x >> 3));
-  bool point_taps = tile_flags[uint(u_tiles_x * ((u_size_px.y + 7) >> 3)) + tile] != 0u;
+  bool point_taps = tile_flags[u_point_tile_flags + tile] != 0u;
   if (!point_taps && tile_flags[tile] == 0u) return;  // nothing reaches this tile
   uint pixel = uint(uv.y * u_size_px.x + uv.x);
   float front = 1e30;
@@ -104,6 +105,10 @@ void main() {
     for (int t = 0; t < 9; ++t) {
       ivec2 q = uv + ivec2(t % 3 - 1, t / 3 - 1);
       tap_index[t] = NO_SAMPLE;
+      if (t == 4) {  // this pixel's key, loaded above
+        if (own_key != NO_KEY) tap_index[t] = index;
+        continue;
+      }
       if (any(lessThan(q, ivec2(0))) || any(greaterThanEqual(q, u_size_px))) continue;
 #if PACK64
       uint64_t key = depth_index[uint(q.y * u_size_px.x + q.x)];

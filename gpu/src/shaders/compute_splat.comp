@@ -65,6 +65,7 @@ layout(location = 6) uniform vec2 u_depth_range_m;     // 32-bit packing: depth 
 layout(location = 7) uniform float u_near_m;
 layout(location = 9) uniform float u_point_splat_max_px;  // point surfels: projected radius up to this
 layout(location = 10) uniform int u_tiles_x;              // 8×8 tiles per image row
+layout(location = 11) uniform uint u_point_tile_flags;    // index of the first point-surfel tile flag
 
 #if !PACK64
 layout(location = 8) uniform uint u_index_bits;  // ceil(log2(surfel count)), ≤ 24
@@ -87,7 +88,7 @@ float key_quantum() { return 0.0; }
 // Flags the tiles of pixel box [lo, hi] (clamped to the image) in the disk
 // (point_surfel false) or the point-surfel flags.
 void flag_tiles(ivec2 lo, ivec2 hi, bool point_surfel) {
-  uint offset = point_surfel ? uint(u_tiles_x * ((u_size_px.y + 7) >> 3)) : 0u;
+  uint offset = point_surfel ? u_point_tile_flags : 0u;
   ivec2 t_lo = max(lo, ivec2(0)) >> 3, t_hi = min(hi, u_size_px - 1) >> 3;
   for (int ty = t_lo.y; ty <= t_hi.y; ++ty)
     for (int tx = t_lo.x; tx <= t_hi.x; ++tx) {
