@@ -330,6 +330,102 @@ TEST(ExpressionFitter, Fit2dRecoversPoseAndObservableWeights) {
   }
 }
 
+// (2b) Two calibrated, distorted cameras 12 cm apart, noise-free pixels,
+// cold start: one pose and one set of weights explain both views, and the
+// second view makes every shape observable that either view sees: the pose
+// comes back within 0.05°, 0.1 mm, and the weights within 0.01.
+TEST(ExpressionFitter, FitViewsRecoversPoseAndWeightsFromTwoDistortedCameras) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  const MonoRig rig;
+  MonoCamera second = rig.camera;
+  second.distortion = {-0.08, 0.02, -0.0004, 0.0006, 0.0};
+  // 12 cm to the first camera's right, turned 12° back towards the head.
+  second.R = axis_angle({0, 1, 0}, -12 * kDeg) * rig.camera.R;
+  second.t = axis_angle({0, 1, 0}, -12 * kDeg) * (rig.camera.t - glm::dvec3(0.12, 0, 0));
+  const std::vector<MonoCamera> cameras{rig.camera, second};
+  std::mt19937 rng(5);
+  for (const double yaw : {0.0, 25.0, -40.0}) {
+    const std::vector<float> truth = random_weights(53, rng);
+    const Pose pose = rig.head(yaw, 8, -4);
+    std::vector<Landmarks2d> observed;
+    for (const MonoCamera& c : cameras) observed.push_back(observe_2d(model, truth, pose, c, 0, rng));
+    ExpressionFitter fitter(model, exact_config());
+    const ExpressionFit fit = fitter.fit_views(observed, cameras);
+    double w_err = 0;
+    int observable = 0;
+    for (std::size_t k = 0; k < truth.size(); ++k) {
+      if (std::max(shape_image_motion(model, k, truth, pose, cameras[0]), shape_image_motion(model, k, truth, pose, cameras[1])) < 3.0)
+        continue;
+      ++observable;
+      w_err = std::max(w_err, std::abs(static_cast<double>(fit.weights[k]) - truth[k]));
+      EXPECT_NEAR(fit.weights[k], truth[k], 0.01) << model.names[k] << " at yaw " << yaw;
+    }
+    const double r_err = rotation_error_deg(fit.head_R, pose.R);
+    std::printf("2 views exact, yaw %+.0f: %d/53 observable shapes, max |w error| %.2e, rotation error %.2e deg, "
+                "translation error %.2e m, rms %.2e px, %d LM iterations\n",
+                yaw, observable, w_err, r_err, glm::length(fit.head_t - pose.t), fit.rms_residual, fit.iterations);
+    EXPECT_GT(observable, 40);
+    EXPECT_LT(r_err, 0.05);
+    EXPECT_LT(glm::length(fit.head_t - pose.t), 1e-4);
+    EXPECT_LT(fit.rms_residual, 1e-3);
+    expect_in_bounds(fit);
+  }
+}
+
+// (2c) The staged fit's parts: pose_only keeps the weights where they
+// start, weights_only keeps the pose, a shape that is not free stays 0, and
+// a view without landmarks adds nothing.
+TEST(ExpressionFitter, FitViewsOptionsHoldWhatTheySay) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  const MonoRig rig;
+  std::mt19937 rng(6);
+  const std::vector<float> truth = random_weights(53, rng);
+  const Pose pose = rig.head(10, -5, 3);
+  const std::vector<Landmarks2d> observed{observe_2d(model, truth, pose, rig.camera, 0, rng)};
+  const std::vector<MonoCamera> cameras{rig.camera};
+
+  ExpressionFitter fitter(model, exact_config());
+  ExpressionFitter::PoseGuess off{pose.R * axis_angle({0, 1, 0}, 3 * kDeg), pose.t + glm::dvec3(0.004, 0, 0)};
+  ExpressionFit remembered;
+  remembered.weights = truth;
+  fitter.set_previous(remembered);  // the rigid pass starts at the right weights and must keep them
+  ExpressionFitter::ViewFitOptions rigid;
+  rigid.start = &off;
+  rigid.pose_only = true;
+  const ExpressionFit r = fitter.fit_views(observed, cameras, rigid);
+  EXPECT_EQ(r.weights, truth) << "pose_only moved a weight";
+  EXPECT_LT(rotation_error_deg(r.head_R, pose.R), 0.01) << "with the right weights the rigid fit finds the pose";
+  EXPECT_LT(glm::length(r.head_t - pose.t), 1e-5);
+
+  ExpressionFitter::ViewFitOptions weights;
+  weights.start = &off;
+  weights.weights_only = true;
+  std::vector<std::uint8_t> free(53, 1);
+  free[0] = 0;
+  weights.free_shapes = free;
+  fitter.reset();
+  const ExpressionFit w = fitter.fit_views(observed, cameras, weights);
+  EXPECT_LT(rotation_error_deg(w.head_R, off.R), 1e-4) << "weights_only moved the pose";  // acos's floor near 1: ~2e-6°
+  EXPECT_LT(glm::length(w.head_t - off.t), 1e-12);
+  EXPECT_EQ(w.weights[0], 0.0f) << "a shape that is not free stays 0";
+
+  // A second camera that sees nothing changes nothing.
+  Landmarks2d empty;
+  empty.pixels.assign(model.landmark_count(), glm::dvec2(std::numeric_limits<double>::quiet_NaN()));
+  empty.weights.assign(model.landmark_count(), 0.0f);
+  ExpressionFitter one(model, exact_config()), two(model, exact_config());
+  const ExpressionFit a = one.fit_views(observed, cameras);
+  const std::vector<Landmarks2d> observed2{observed[0], empty};
+  const std::vector<MonoCamera> cameras2{rig.camera, rig.camera};
+  const ExpressionFit b = two.fit_views(observed2, cameras2);
+  EXPECT_LT(rotation_error_deg(a.head_R, b.head_R), 1e-4);
+  EXPECT_LT(max_abs_error(a.weights, b.weights), 1e-6);
+
+  EXPECT_FACESTREAM_ERROR(fitter.fit_views(observed, cameras2), ErrorCode::kInput, "1 landmark sets for 2 cameras");
+  const std::vector<Landmarks2d> none{empty};
+  EXPECT_FACESTREAM_ERROR(fitter.fit_views(none, cameras), ErrorCode::kInput, "landmarks have weight > 0");
+}
+
 // (3) 0.5 mm Gaussian noise on every 3D coordinate: mean absolute weight
 // error ≤ 0.05 over 20 independent frames (the default, light regularisation).
 TEST(ExpressionFitter, Fit3dWithNoiseStaysAccurate) {

@@ -55,6 +55,14 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
     t->read("aam_model", c.aam_model);
     t->read("fit_failure_residual_rms", c.fit_failure_residual_rms);
     t->read("max_gap_frames", c.max_gap_frames);
+    if (t->has("method")) {
+      std::string method;
+      t->read("method", method);
+      if (method == "multiview") c.tracking_method = PipelineConfig::TrackingMethod::kMultiView;
+      else if (method == "per_camera") c.tracking_method = PipelineConfig::TrackingMethod::kPerCamera;
+      else t->fail("method", "must be multiview or per_camera");
+    }
+    if (const auto m = t->optional_child("multiview")) c.multiview = MultiViewTrackerConfig::from_config(*m);
     if (c.max_gap_frames < 1) t->fail("max_gap_frames", "must be >= 1");
     if (!(c.fit_failure_residual_rms > 0)) t->fail("fit_failure_residual_rms", "must be > 0");
   }

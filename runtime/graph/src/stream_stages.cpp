@@ -164,6 +164,48 @@ TrackingStage::TrackingStage(std::shared_ptr<const AamModel> model, const IcAamF
     trackers_.push_back(std::make_unique<AamTracker>(model, fit, FaceDetector(detect), tracker));
 }
 
+TrackingStage::TrackingStage(std::unique_ptr<MultiViewFaceTracker> tracker, PipelineMetrics* metrics)
+    : multiview_(std::move(tracker)),
+      last_frame_(multiview_->camera_count()),
+      tracked_(multiview_->camera_count()),
+      max_gap_frames_(0),
+      metrics_(metrics) {}
+
+void TrackingStage::process(Packet& set) {
+  if (multiview_) track_multiview(set.frame);
+  else set.frame.landmarks = track(set.frame.cameras);
+}
+
+void TrackingStage::track_multiview(PipelineFrame& frame) {
+  const std::size_t n = multiview_->camera_count();
+  images_.assign(n, cv::Mat());
+  std::uint64_t at = 0;
+  for (std::size_t c = 0; c < n && c < frame.cameras.size(); ++c) {
+    if (!frame.cameras[c]) continue;
+    images_[c] = frame.cameras[c]->image;
+    at = std::max(at, frame.cameras[c]->frame_index + (frame.cameras[c]->loop_pass << 32));
+  }
+  const MultiViewFrame r = multiview_->track(images_, at);
+  frame.landmarks.assign(n, ViewLandmarks{});
+  for (std::size_t c = 0; c < n; ++c) {
+    const MultiViewView& v = r.views[c];
+    if (v.detector_ran) detector_runs_.fetch_add(1, std::memory_order_relaxed);
+    if (metrics_ && v.outcome != MultiViewView::Outcome::kNoFrame) metrics_->record_stage_cpu_ns("track_camera", v.cpu_ns);
+    frame.landmarks[c].model_px = v.model_px;
+    if (v.outcome != MultiViewView::Outcome::kUsed || !r.fitted()) continue;
+    frame.landmarks[c].tracked = true;
+    frame.landmarks[c].points = v.fit.landmarks;
+    tracked_[c].fetch_add(1, std::memory_order_relaxed);
+  }
+  if (metrics_) metrics_->record_stage_cpu_ns("track_3d", r.fit_3d_cpu_ns);
+  frame.head.valid = r.state != MultiViewFrame::State::kLost;
+  frame.head.fitted = r.fitted();
+  frame.head.R = r.head_R;
+  frame.head.t = r.head_t;
+  frame.head.weights = r.weights;
+  frame.head.views_used = r.views_used;
+}
+
 std::vector<ViewLandmarks> TrackingStage::track(const std::vector<std::optional<PipelineCameraFrame>>& frames) {
   std::vector<ViewLandmarks> out(trackers_.size());
   tbb::parallel_for(std::size_t{0}, std::min(frames.size(), trackers_.size()), [&](std::size_t c) {
@@ -202,6 +244,10 @@ HeadStage::HeadStage(std::unique_ptr<LandmarkFusion> fusion, std::unique_ptr<Exp
 }
 
 void HeadStage::process(Packet& p) {
+  if (p.frame.head.valid) {
+    process_tracked_head(p);
+    return;
+  }
   p.frame.fused = fusion_->fuse(p.frame.landmarks);
   const bool found = p.frame.fused.source != FusedLandmarks::Source::kLost;
   if (found) last_pose_ = RigidTransform{p.frame.fused.head_R, p.frame.fused.head_t};
@@ -219,6 +265,34 @@ void HeadStage::process(Packet& p) {
     p.frame.expression_weights = last_expression_;
   }
   // A lost face freezes the model at its last pose (and expression).
+  if (last_pose_) {
+    p.pose_valid = true;
+    p.pose_R = last_pose_->R;
+    p.pose_t = last_pose_->t;
+    p.frame.avatar_R = last_pose_->R;
+    p.frame.avatar_t = last_pose_->t;
+  }
+}
+
+// The multi-view tracker fitted the pose and weights already: the fusion
+// only places the landmarks in the model frame at that pose (for the
+// feature weights), and a coasting tracker's prediction is drawn but not
+// counted as a fit.
+void HeadStage::process_tracked_head(Packet& p) {
+  const TrackedHead& head = p.frame.head;
+  const RigidTransform pose{head.R, head.t};
+  if (head.fitted) {
+    p.frame.fused = fusion_->fuse(p.frame.landmarks, &pose);
+    last_pose_ = pose;
+    if (expression_ && head.weights.size() == last_expression_.size()) {
+      last_expression_ = head.weights;
+      p.frame.expression_fitted = true;
+    }
+  }
+  if (expression_) {
+    p.expression = last_expression_;
+    p.frame.expression_weights = last_expression_;
+  }
   if (last_pose_) {
     p.pose_valid = true;
     p.pose_R = last_pose_->R;

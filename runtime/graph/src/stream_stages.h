@@ -41,6 +41,7 @@
 #include "facestream/runtime/sync_stage.h"
 #include "facestream/runtime/streaming_pipeline.h"
 #include "facestream/track/landmark_fusion.h"
+#include "facestream/track/multiview_face_tracker.h"
 
 namespace facestream::stream {
 
@@ -56,17 +57,25 @@ std::unique_ptr<FrameSource> make_replay_source(const std::filesystem::path& seq
 std::unique_ptr<FrameSource> make_v4l2_source(const std::filesystem::path& capture_config, std::size_t camera,
                                               std::uint64_t frame_limit, PipelineMetrics& metrics);
 
-/// Per camera AAM tracking (detection only when not tracking), cameras in parallel.
-/// Input: the set's camera frames. Output: frame.landmarks, one per camera.
+/// Face tracking, in one of two ways:
+///  * per camera: a 2D AAM tracker per camera (detection only when not
+///    tracking), cameras in parallel;
+///  * multi-view: one 3D face fitted in every camera at once
+///    (MultiViewFaceTracker), which also gives the head pose and weights.
+/// Input: the set's camera frames. Output: frame.landmarks, one per camera
+/// (with the projected 3D face in the multi-view case) and frame.head.
 class TrackingStage final : public SetStage {
  public:
+  /// Multi-view: `tracker` fits all cameras. `metrics` (may be null) gets
+  /// each camera's CPU time as "track_camera" and the 3D fits' as "track_3d".
+  TrackingStage(std::unique_ptr<MultiViewFaceTracker> tracker, PipelineMetrics* metrics = nullptr);
   /// `max_gap_frames`: a camera whose previous tracked frame is more than
   /// this many frames back is re-detected (tracking assumes small motion).
   /// `metrics` (may be null) gets each camera frame's CPU time as "track_camera".
   TrackingStage(std::shared_ptr<const AamModel> model, const IcAamFitter::Config& fit, const FaceDetector::Config& detect,
                 const AamTracker::Config& tracker, std::size_t cameras, std::uint64_t max_gap_frames,
                 PipelineMetrics* metrics = nullptr);
-  void process(Packet& set) override { set.frame.landmarks = track(set.frame.cameras); }
+  void process(Packet& set) override;
   /// One result per camera; an absent frame gives an untracked view.
   std::vector<ViewLandmarks> track(const std::vector<std::optional<PipelineCameraFrame>>& frames);
   std::uint64_t detector_runs() const noexcept { return detector_runs_.load(); }
@@ -74,7 +83,11 @@ class TrackingStage final : public SetStage {
   std::uint64_t tracked(std::size_t c) const { return tracked_[c].load(); }
 
  private:
+  void track_multiview(PipelineFrame& frame);
+
   std::vector<std::unique_ptr<AamTracker>> trackers_;
+  std::unique_ptr<MultiViewFaceTracker> multiview_;
+  std::vector<cv::Mat> images_;  // multi-view: this set's images, one per camera
   std::vector<std::optional<std::uint64_t>> last_frame_;  // per camera: frame_index + loop_pass·2^32 of the last frame tracked
   std::vector<std::atomic<std::uint64_t>> tracked_;
   std::uint64_t max_gap_frames_;
@@ -98,6 +111,7 @@ class HeadStage final : public SetStage {
 
  private:
   std::optional<ExpressionFit> fit_expression(const PipelineFrame& frame);
+  void process_tracked_head(Packet& p);
 
   std::unique_ptr<LandmarkFusion> fusion_;
   std::unique_ptr<ExpressionFitter> expression_;

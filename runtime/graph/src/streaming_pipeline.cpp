@@ -165,8 +165,9 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
   auto model = std::make_shared<const AamModel>(AamModel::load(s.config.aam_model));
   IcAamFitter::Config fit = aam.fit;
   fit.failure_residual_rms = s.config.fit_failure_residual_rms;
-  s.tracking = std::make_unique<stream::TrackingStage>(model, fit, aam.detect, aam.tracker, n, s.config.max_gap_frames,
-                                                       &s.metrics);
+  if (s.config.tracking_method == PipelineConfig::TrackingMethod::kPerCamera)
+    s.tracking = std::make_unique<stream::TrackingStage>(model, fit, aam.detect, aam.tracker, n, s.config.max_gap_frames,
+                                                         &s.metrics);
 
   // The head: the head-frame model, the fusion anchors and the avatar fit.
   facestream::report(progress, 0.3, "loading the face model");
@@ -175,6 +176,12 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
   s.face = std::make_unique<DeformableFaceModel>(s.config.face, s.config.face_seed, identity, data, progress);
   s.face_model = s.face->description();
   const LandmarkBlendshapeModel landmark_model = s.face->landmark_model();
+  if (s.config.tracking_method == PipelineConfig::TrackingMethod::kMultiView)
+    s.tracking = std::make_unique<stream::TrackingStage>(
+        std::make_unique<MultiViewFaceTracker>(model, fit, aam.detect, landmark_model, s.config.avatar.fit, s.cameras,
+                                               s.config.avatar.ignore_ibug, s.config.multiview,
+                                               s.config.aam_model.string()),
+        &s.metrics);
   std::unique_ptr<ExpressionFitter> expression;
   if (s.config.avatar.enabled) expression = std::make_unique<ExpressionFitter>(landmark_model, s.config.avatar.fit);
   std::vector<PoseAnchor> anchors;

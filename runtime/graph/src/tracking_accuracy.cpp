@@ -49,15 +49,22 @@ void TrackingAccuracy::add(const PipelineFrame& f) {
   for (std::size_t c = 0; c < f.landmarks.size() && c < gt->landmarks_px.size(); ++c) {
     if (!f.cameras[c]) continue;
     ++views_;
-    if (!f.landmarks[c].tracked) continue;
+    // The multi-view tracker places the fitted 3D face in every view with a
+    // frame, the views whose own AAM fit it did not use included.
+    const std::vector<glm::dvec2>& model_px = f.landmarks[c].model_px;
+    const bool from_model = f.head.fitted && model_px.size() == gt->landmarks_px[c].size();
+    if (!f.landmarks[c].tracked && !from_model) continue;
     ++tracked_;
     double sum = 0;
     int n = 0;
+    // The same 46 iBUG points for either tracker: those with IMM partners.
     for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
       const auto ib = static_cast<std::size_t>(k.ibug);
       if (!gt->landmarks_visible[c][ib]) continue;
       const Landmarks& tracked = f.landmarks[c].points;
-      const glm::dvec2 m = ibug_from_imm(k, [&](std::size_t i) { return glm::dvec2(tracked.x[i], tracked.y[i]); });
+      const glm::dvec2 m = from_model ? model_px[ib]
+                                      : ibug_from_imm(k, [&](std::size_t i) { return glm::dvec2(tracked.x[i], tracked.y[i]); });
+      if (!std::isfinite(m.x) || !std::isfinite(m.y)) continue;
       sum += glm::length(m - gt->landmarks_px[c][ib]);
       ++n;
     }

@@ -75,12 +75,17 @@ Landmarks IcAamFitter::initial_shape(const cv::Rect2f& box) const {
   return Landmarks::from_interleaved(model_->shape.synthesize(pose, p));
 }
 
-AamFitResult IcAamFitter::fit(const cv::Mat& image, const Landmarks& initial, int start_level) const {
-  if (initial.size() != model_->shape.point_count() || initial.y.size() != initial.x.size())
-    precondition_failed("IcAamFitter::fit: initial shape has {} points, the model {}", initial.size(),
-                        model_->shape.point_count());
+AamFitResult IcAamFitter::fit(const cv::Mat& image, const Landmarks& initial, int start_level,
+                              const AamShapeConstraint* constraint) const {
+  const std::size_t points = model_->shape.point_count();
+  if (initial.size() != points || initial.y.size() != initial.x.size())
+    precondition_failed("IcAamFitter::fit: initial shape has {} points, the model {}", initial.size(), points);
+  if (constraint && (constraint->target.size() != points || constraint->target.y.size() != points ||
+                     constraint->weight.size() != points))
+    precondition_failed("IcAamFitter::fit: the constraint has {} targets and {} weights, the model {} points",
+                        constraint->target.size(), constraint->weight.size(), points);
   if (image.empty()) return {};
-  return fit_gray(aam_detail::to_gray_u8(image), initial.interleaved(), start_level);
+  return fit_gray(aam_detail::to_gray_u8(image), initial.interleaved(), start_level, constraint);
 }
 
 AamFitResult IcAamFitter::fit_from_box(const cv::Mat& image, const cv::Rect2f& box) const {
@@ -114,7 +119,8 @@ AamFitResult IcAamFitter::fit_from_box(const cv::Mat& image, const cv::Rect2f& b
   return best;
 }
 
-AamFitResult IcAamFitter::fit_gray(const cv::Mat& gray, std::vector<float> shape_xy, int start_level) const {
+AamFitResult IcAamFitter::fit_gray(const cv::Mat& gray, std::vector<float> shape_xy, int start_level,
+                                   const AamShapeConstraint* constraint) const {
   const AamModel& m = *model_;
   const ShapeModel& sm = m.shape;
   const auto& tris = sm.triangles();
@@ -229,8 +235,30 @@ AamFitResult IcAamFitter::fit_gray(const cv::Mat& gray, std::vector<float> shape
       }
       aam_detail::crop_to_image(crop, next_crop, shape_xy);
       ++result.iterations;
+      if (constraint) {
+        // The constraint's proximal step, vertex by vertex, in image pixels.
+        for (std::size_t v = 0; v < dim / 2; ++v) {
+          const float kv = constraint->weight[v];
+          if (!(kv > 0.0f)) continue;
+          shape_xy[2 * v] = (shape_xy[2 * v] + kv * constraint->target.x[v]) / (1.0f + kv);
+          shape_xy[2 * v + 1] = (shape_xy[2 * v + 1] + kv * constraint->target.y[v]) / (1.0f + kv);
+        }
+      }
       if (!project_onto_model(shape_xy)) return result;
-      aam_detail::image_to_crop(crop, shape_xy, crop_xy);
+      if (constraint) {
+        // The appearance step alone never vanishes while the constraint
+        // pulls against it: converged means the constrained shape stopped.
+        max_move = 0;
+        for (std::size_t c = 0; c + 1 < dim; c += 2) {
+          next_crop[c] = crop_xy[c];
+          next_crop[c + 1] = crop_xy[c + 1];
+        }
+        aam_detail::image_to_crop(crop, shape_xy, crop_xy);
+        for (std::size_t v = 0; v < dim / 2; ++v)
+          max_move = std::max(max_move, std::hypot(crop_xy[2 * v] - next_crop[2 * v], crop_xy[2 * v + 1] - next_crop[2 * v + 1]));
+      } else {
+        aam_detail::image_to_crop(crop, shape_xy, crop_xy);
+      }
       if (max_move < config_.convergence_px) {
         converged = true;
         break;

@@ -46,7 +46,8 @@ bool finite(const glm::dvec2& v) { return std::isfinite(v.x) && std::isfinite(v.
 /// The per-landmark weights c_l as doubles, checked. `what` names the call.
 template <typename Point>
 std::vector<double> checked_landmark_weights(const char* what, const std::vector<Point>& points,
-                                             const std::vector<float>& weights, std::size_t landmarks) {
+                                             const std::vector<float>& weights, std::size_t landmarks,
+                                             bool allow_too_few = false) {
   if (points.size() != landmarks)
     fail(ErrorCode::kInput, "{}: {} observed landmarks for a model with {}", what, points.size(), landmarks);
   if (!weights.empty() && weights.size() != landmarks)
@@ -64,7 +65,7 @@ std::vector<double> checked_landmark_weights(const char* what, const std::vector
     if (!finite(points[l])) fail(ErrorCode::kInput, "{}: landmark {} has weight {} but is not finite", what, l, c[l]);
     ++valid;
   }
-  if (valid < kMinValidLandmarks)
+  if (valid < kMinValidLandmarks && !allow_too_few)
     fail(ErrorCode::kInput, "{}: {} landmarks have weight > 0, need at least {} to determine the head pose", what,
          valid, kMinValidLandmarks);
   return c;
@@ -357,9 +358,37 @@ std::optional<glm::dvec2> project(const MonoCamera& camera, const glm::dvec3& wo
 }
 
 ExpressionFit ExpressionFitter::fit_2d(const Landmarks2d& observed, const MonoCamera& camera) {
+  return fit_views(std::span<const Landmarks2d>(&observed, 1), std::span<const MonoCamera>(&camera, 1));
+}
+
+ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed, std::span<const MonoCamera> cameras,
+                                          const ViewFitOptions& options) {
   const std::size_t L = model_.landmark_count(), K = model_.shape_count();
-  const std::vector<double> c = checked_landmark_weights("fit_2d", observed.pixels, observed.weights, L);
-  check_camera(camera);
+  const PoseGuess* start = options.start;
+  if (options.pose_only && options.weights_only) fail(ErrorCode::kInput, "fit_views: pose_only and weights_only leave nothing to fit");
+  if (!options.free_shapes.empty() && options.free_shapes.size() != K)
+    fail(ErrorCode::kInput, "fit_views: {} free-shape flags for {} shapes", options.free_shapes.size(), K);
+  // A weight that may not move: pose_only keeps every weight where it
+  // starts, a shape that is not free stays at 0.
+  const auto fixed = [&](std::size_t k) { return options.pose_only || (!options.free_shapes.empty() && !options.free_shapes[k]); };
+  if (observed.empty() || observed.size() != cameras.size())
+    fail(ErrorCode::kInput, "fit_views: {} landmark sets for {} cameras (need one per camera, at least one)",
+         observed.size(), cameras.size());
+  const std::size_t V = observed.size();
+  // c[v·L + l]: the weight of landmark l in view v.
+  std::vector<double> c;
+  c.reserve(V * L);
+  std::size_t used_views = 0;
+  for (std::size_t v = 0; v < V; ++v) {
+    check_camera(cameras[v]);
+    const std::vector<double> cv = checked_landmark_weights("fit_views", observed[v].pixels, observed[v].weights, L,
+                                                            /*allow_too_few=*/V > 1);
+    bool any = false;
+    for (double x : cv) any = any || x > 0.0;
+    used_views += any ? 1 : 0;
+    c.insert(c.end(), cv.begin(), cv.end());
+  }
+  if (used_views == 0) fail(ErrorCode::kInput, "fit_views: no view has a landmark with weight > 0");
   const std::size_t n = 6 + K;  // δ = (rotation 3, translation 3, weights K)
 
   // State: x_w = R·x(w) + t. Steps rotate about the head origin,
@@ -379,28 +408,44 @@ ExpressionFit ExpressionFitter::fit_2d(const Landmarks2d& observed, const MonoCa
     }
   };
   const auto in_front = [&](const glm::dmat3& rot, const glm::dvec3& trans) {
-    for (std::size_t l = 0; l < L; ++l)
-      if (c[l] > 0.0 && !((camera.R * (rot * x[l] + trans) + camera.t).z > kMinDepth)) return false;
+    for (std::size_t v = 0; v < V; ++v)
+      for (std::size_t l = 0; l < L; ++l)
+        if (c[v * L + l] > 0.0 && !((cameras[v].R * (rot * x[l] + trans) + cameras[v].t).z > kMinDepth)) return false;
     return true;
   };
 
   bool initialised = false;
-  if (previous_) {
-    R = previous_->head_R;
-    t = previous_->head_t;
+  if (start || previous_) {
+    R = start ? start->R : previous_->head_R;
+    t = start ? start->t : previous_->head_t;
     w = w_prev;
+    for (std::size_t k = 0; k < K; ++k)
+      if (!options.pose_only && fixed(k)) w[k] = 0.0;
     evaluate_model(w);
     initialised = in_front(R, t);
   }
   if (!initialised) {
-    // Cold start: PnP on the neutral face. SQPnP is globally optimal and
-    // works from 3 points (ITERATIVE's DLT would need 6).
+    // Cold start: PnP on the neutral face in the view with the most
+    // landmarks. SQPnP is globally optimal and works from 3 points
+    // (ITERATIVE's DLT would need 6).
+    std::size_t best = 0, best_count = 0;
+    for (std::size_t v = 0; v < V; ++v) {
+      std::size_t count = 0;
+      for (std::size_t l = 0; l < L; ++l) count += c[v * L + l] > 0.0 ? 1 : 0;
+      if (count > best_count) {
+        best = v;
+        best_count = count;
+      }
+    }
+    if (best_count < 4)
+      fail(ErrorCode::kInput, "fit_views: no view has 4 landmarks with weight > 0 for a first pose (best: {})", best_count);
+    const MonoCamera& camera = cameras[best];
     std::vector<cv::Point3d> object;
     std::vector<cv::Point2d> image;
     for (std::size_t l = 0; l < L; ++l) {
-      if (c[l] == 0.0) continue;
+      if (c[best * L + l] == 0.0) continue;
       object.emplace_back(model_.neutral[l].x, model_.neutral[l].y, model_.neutral[l].z);
-      image.emplace_back(observed.pixels[l].x, observed.pixels[l].y);
+      image.emplace_back(observed[best].pixels[l].x, observed[best].pixels[l].y);
     }
     cv::Vec3d rvec, tvec;
     bool ok = false;
@@ -423,41 +468,46 @@ ExpressionFit ExpressionFitter::fit_2d(const Landmarks2d& observed, const MonoCa
     if (!in_front(R, t)) fail(ErrorCode::kFit, "fit_2d: no head pose puts the observed landmarks in front of the camera");
   }
 
-  // Residuals r (2 per landmark) and, optionally, the Jacobian (2L × n) at
-  // (rot, trans) with the model evaluated into x. Returns the data cost
-  // Σ c‖r‖², +∞ if a landmark is behind the camera.
-  std::vector<double> r(2 * L), jac(2 * L * n);
+  // Residuals r (2 per landmark and view) and, optionally, the Jacobian
+  // (2VL × n) at (rot, trans) with the model evaluated into x. Returns the
+  // data cost Σ c‖r‖², +∞ if a landmark is behind a camera.
+  const std::size_t rows = 2 * V * L;
+  std::vector<double> r(rows), jac(rows * n);
   const auto linearise = [&](const glm::dmat3& rot, const glm::dvec3& trans, bool with_jacobian) {
     double cost = 0.0;
-    for (std::size_t l = 0; l < L; ++l) {
-      if (c[l] == 0.0) continue;
-      const glm::dvec3 q = rot * x[l];
-      const glm::dvec3 pc = camera.R * (q + trans) + camera.t;
-      if (!(pc.z > kMinDepth)) return kInf;
-      double jp[6];
-      const glm::dvec2 uv = project_camera_point(camera, pc, with_jacobian ? jp : nullptr);
-      r[2 * l] = uv.x - observed.pixels[l].x;
-      r[2 * l + 1] = uv.y - observed.pixels[l].y;
-      cost += c[l] * (r[2 * l] * r[2 * l] + r[2 * l + 1] * r[2 * l + 1]);
-      if (!with_jacobian) continue;
-      // m = ∂pixel/∂x_w = Jp·R_c (2 × 3); mr = m·R maps model-frame offsets.
-      double m[2][3], mr[2][3];
-      for (int i = 0; i < 2; ++i)
-        for (int j = 0; j < 3; ++j) m[i][j] = jp[3 * i] * camera.R[j][0] + jp[3 * i + 1] * camera.R[j][1] + jp[3 * i + 2] * camera.R[j][2];
-      for (int i = 0; i < 2; ++i)
-        for (int j = 0; j < 3; ++j) mr[i][j] = m[i][0] * rot[j][0] + m[i][1] * rot[j][1] + m[i][2] * rot[j][2];
-      for (int i = 0; i < 2; ++i) {
-        double* row = &jac[(2 * l + i) * n];
-        // ∂x_w/∂δr_j = e_j × q.
-        row[0] = m[i][1] * (-q.z) + m[i][2] * q.y;
-        row[1] = m[i][0] * q.z + m[i][2] * (-q.x);
-        row[2] = m[i][0] * (-q.y) + m[i][1] * q.x;
-        row[3] = m[i][0];
-        row[4] = m[i][1];
-        row[5] = m[i][2];
-        for (std::size_t k = 0; k < K; ++k) {
-          const double* d = &basis_[(3 * l) * K + k];
-          row[6 + k] = mr[i][0] * d[0] + mr[i][1] * d[K] + mr[i][2] * d[2 * K];
+    for (std::size_t v = 0; v < V; ++v) {
+      const MonoCamera& camera = cameras[v];
+      for (std::size_t l = 0; l < L; ++l) {
+        const std::size_t vl = v * L + l;
+        if (c[vl] == 0.0) continue;
+        const glm::dvec3 q = rot * x[l];
+        const glm::dvec3 pc = camera.R * (q + trans) + camera.t;
+        if (!(pc.z > kMinDepth)) return kInf;
+        double jp[6];
+        const glm::dvec2 uv = project_camera_point(camera, pc, with_jacobian ? jp : nullptr);
+        r[2 * vl] = uv.x - observed[v].pixels[l].x;
+        r[2 * vl + 1] = uv.y - observed[v].pixels[l].y;
+        cost += c[vl] * (r[2 * vl] * r[2 * vl] + r[2 * vl + 1] * r[2 * vl + 1]);
+        if (!with_jacobian) continue;
+        // m = ∂pixel/∂x_w = Jp·R_c (2 × 3); mr = m·R maps model-frame offsets.
+        double m[2][3], mr[2][3];
+        for (int i = 0; i < 2; ++i)
+          for (int j = 0; j < 3; ++j) m[i][j] = jp[3 * i] * camera.R[j][0] + jp[3 * i + 1] * camera.R[j][1] + jp[3 * i + 2] * camera.R[j][2];
+        for (int i = 0; i < 2; ++i)
+          for (int j = 0; j < 3; ++j) mr[i][j] = m[i][0] * rot[j][0] + m[i][1] * rot[j][1] + m[i][2] * rot[j][2];
+        for (int i = 0; i < 2; ++i) {
+          double* row = &jac[(2 * vl + i) * n];
+          // ∂x_w/∂δr_j = e_j × q.
+          row[0] = m[i][1] * (-q.z) + m[i][2] * q.y;
+          row[1] = m[i][0] * q.z + m[i][2] * (-q.x);
+          row[2] = m[i][0] * (-q.y) + m[i][1] * q.x;
+          row[3] = m[i][0];
+          row[4] = m[i][1];
+          row[5] = m[i][2];
+          for (std::size_t k = 0; k < K; ++k) {
+            const double* d = &basis_[(3 * l) * K + k];
+            row[6 + k] = mr[i][0] * d[0] + mr[i][1] * d[K] + mr[i][2] * d[2 * K];
+          }
         }
       }
     }
@@ -466,7 +516,7 @@ ExpressionFit ExpressionFitter::fit_2d(const Landmarks2d& observed, const MonoCa
 
   double data_cost = linearise(R, t, true);
   double s2 = 0.0;  // data term's scale at the starting point, held for the frame
-  for (std::size_t row = 0; row < 2 * L; ++row) {
+  for (std::size_t row = 0; row < rows; ++row) {
     if (c[row / 2] == 0.0) continue;
     for (std::size_t k = 0; k < K; ++k) s2 += c[row / 2] * jac[row * n + 6 + k] * jac[row * n + 6 + k];
   }
@@ -492,7 +542,7 @@ ExpressionFit ExpressionFitter::fit_2d(const Landmarks2d& observed, const MonoCa
     // Gauss–Newton model: ½δᵀHδ + gᵀδ with H = JᵀCJ + penalties' curvature.
     std::fill(hessian.begin(), hessian.end(), 0.0);
     std::fill(gradient.begin(), gradient.end(), 0.0);
-    for (std::size_t row = 0; row < 2 * L; ++row) {
+    for (std::size_t row = 0; row < rows; ++row) {
       const double cl = c[row / 2];
       if (cl == 0.0) continue;
       const double* j = &jac[row * n];
@@ -520,8 +570,12 @@ ExpressionFit ExpressionFitter::fit_2d(const Landmarks2d& observed, const MonoCa
       damped = hessian;
       for (std::size_t a = 0; a < n; ++a) damped[a * n + a] += mu * std::max(hessian[a * n + a], 1e-12 * max_diag);
       for (std::size_t k = 0; k < K; ++k) {
-        lo[6 + k] = -w[k];
-        hi[6 + k] = 1.0 - w[k];
+        lo[6 + k] = fixed(k) ? 0.0 : -w[k];
+        hi[6 + k] = fixed(k) ? 0.0 : 1.0 - w[k];
+      }
+      for (std::size_t a = 0; a < 6; ++a) {
+        lo[a] = options.weights_only ? 0.0 : -kInf;
+        hi[a] = options.weights_only ? 0.0 : kInf;
       }
       for (std::size_t a = 0; a < n; ++a) neg_gradient[a] = -gradient[a];  // b of ½δᵀAδ − bᵀδ
       std::fill(delta.begin(), delta.end(), 0.0);
@@ -535,7 +589,7 @@ ExpressionFit ExpressionFitter::fit_2d(const Landmarks2d& observed, const MonoCa
       evaluate_model(w_try);
       const double cost_try = linearise(R_try, t_try, false) + penalty(w_try);
       if (cost_try < cost) {
-        const double depth = glm::length(camera.R * t + camera.t);
+        const double depth = glm::length(cameras.front().R * t + cameras.front().t);
         double weight_step = 0.0;
         for (std::size_t k = 0; k < K; ++k) weight_step = std::max(weight_step, std::abs(w_try[k] - w[k]));
         R = R_try;

@@ -288,7 +288,34 @@ RigidTransform LandmarkFusion::refine_pose(const RigidTransform& start, std::spa
   return T;
 }
 
-FusedLandmarks LandmarkFusion::fuse(std::span<const ViewLandmarks> views) const {
+// PnP in each view, the best one refined over every view's anchors; nullopt
+// if no view gives a pose or the refined one is too far off (pose_rms_m).
+std::optional<RigidTransform> LandmarkFusion::estimate_pose(std::span<const ViewLandmarks> views,
+                                                           std::span<const std::size_t> tracked,
+                                                           FusedLandmarks& out) const {
+  std::optional<RigidTransform> start;
+  double best = std::numeric_limits<double>::infinity();
+  for (std::size_t v : tracked) {
+    double rms = 0;
+    const auto T = pose_from_view(v, views[v].points, &rms);
+    if (T && rms < best) {
+      best = rms;
+      start = T;
+    }
+  }
+  if (!start) return std::nullopt;
+  RigidTransform pose = *start;
+  out.pose_rms_m = best;  // PnP's residual, already in metres at the head's depth
+  if (tracked.size() > 1) {
+    double rms_px = 0;
+    pose = refine_pose(*start, views, tracked, &rms_px);
+    out.pose_rms_m = rms_px * cameras_[tracked[0]].to_camera(pose.t).z / cameras_[tracked[0]].fx;
+  }
+  if (out.pose_rms_m > config_.max_pose_rms_m) return std::nullopt;
+  return pose;
+}
+
+FusedLandmarks LandmarkFusion::fuse(std::span<const ViewLandmarks> views, const RigidTransform* known_pose) const {
   if (views.size() != cameras_.size())
     throw std::invalid_argument("LandmarkFusion::fuse: " + std::to_string(views.size()) + " views for " +
                                 std::to_string(cameras_.size()) + " cameras");
@@ -304,26 +331,10 @@ FusedLandmarks LandmarkFusion::fuse(std::span<const ViewLandmarks> views) const 
   out.views = static_cast<int>(tracked.size());
   if (tracked.empty()) return out;
 
-  // 1. Pose: PnP in each view, the best one refined over every view's anchors.
-  std::optional<RigidTransform> start;
-  double best = std::numeric_limits<double>::infinity();
-  for (std::size_t v : tracked) {
-    double rms = 0;
-    const auto T = pose_from_view(v, views[v].points, &rms);
-    if (T && rms < best) {
-      best = rms;
-      start = T;
-    }
-  }
-  if (!start) return out;
-  RigidTransform pose = *start;
-  out.pose_rms_m = best;  // PnP's residual, already in metres at the head's depth
-  if (tracked.size() > 1) {
-    double rms_px = 0;
-    pose = refine_pose(*start, views, tracked, &rms_px);
-    out.pose_rms_m = rms_px * cameras_[tracked[0]].to_camera(pose.t).z / cameras_[tracked[0]].fx;
-  }
-  if (out.pose_rms_m > config_.max_pose_rms_m) return out;
+  // 1. Pose, unless the caller knows it.
+  const std::optional<RigidTransform> estimated = known_pose ? std::nullopt : estimate_pose(views, tracked, out);
+  if (!known_pose && !estimated) return out;
+  const RigidTransform pose = known_pose ? *known_pose : *estimated;
   out.source = tracked.size() > 1 ? FusedLandmarks::Source::kTriangulated : FusedLandmarks::Source::kMono;
   out.head_R = pose.R;
   out.head_t = pose.t;

@@ -16,6 +16,7 @@
 #include "facestream/features/model_labels.h"
 #include "facestream/gpu/render_config.h"
 #include "facestream/track/landmark_fusion.h"
+#include "facestream/track/multiview_face_tracker.h"
 
 namespace facestream {
 
@@ -61,6 +62,13 @@ struct PipelineConfig {
   /// further back than this (frames dropped in between) is re-detected, ≥ 1.
   std::uint64_t max_gap_frames = 3;
   float fit_failure_residual_rms = 1.0f;  ///< replaces aam.fit.failure_residual_rms, > 0: above it a tracked frame is re-detected
+  /// pipeline.tracking.method: multiview (one 3D face fitted in every
+  /// camera at once, facestream/track/multiview_face_tracker.h; its
+  /// expression weights drive the avatar) | per_camera (a 2D AAM tracker per
+  /// camera, then fusion and, for the avatar, a fit to the fused landmarks).
+  enum class TrackingMethod { kMultiView, kPerCamera };
+  TrackingMethod tracking_method = TrackingMethod::kPerCamera;
+  MultiViewTrackerConfig multiview;  ///< pipeline.tracking.multiview
   /// pipeline.model: the head-frame point model that is labelled, simplified
   /// and rendered (facestream/avatar/deformable_face.h): FaceModelConfig's
   /// keys (model, points, imm_image, texture_px) and the sampling seed. For a

@@ -40,10 +40,22 @@ struct PipelineCameraFrame {
 };
 
 /// What the sink sees for every set that made it through the graph.
+/// The head as the multi-view 3D tracker (pipeline.tracking.method:
+/// multiview) sees it in one set.
+struct TrackedHead {
+  bool valid = false;         ///< a pose: fitted, or carried by the prediction (coasting)
+  bool fitted = false;        ///< fitted to this set's images
+  glm::dmat3 R{1.0};          ///< model → world
+  glm::dvec3 t{0.0};
+  std::vector<float> weights; ///< the face model's expression weights
+  std::size_t views_used = 0; ///< cameras in the fit
+};
+
 struct PipelineFrame {
   std::uint64_t set_index = 0;                       ///< order of the set out of the sync, 0, 1, ...
   std::vector<std::optional<PipelineCameraFrame>> cameras;
   std::vector<ViewLandmarks> landmarks;              ///< per camera (tracked or not)
+  TrackedHead head;                                  ///< the multi-view tracker's head (invalid with the per-camera tracker)
   FusedLandmarks fused;
   /// Avatar mode: the fitted expression weights (in the face model's
   /// expression order) and head pose drawn for this set; `expression_fitted`

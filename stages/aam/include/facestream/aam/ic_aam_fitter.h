@@ -57,6 +57,23 @@ struct AamFitResult {
   bool failed = true;
 };
 
+/// A soft constraint on the fitted shape: the 2D+3D AAM's K·‖s − P(s₃D)‖²
+/// (Xiao, Baker, Matthews & Kanade, CVPR 2004), with P(s₃D) the projection
+/// of a 3D face into this image. Each iteration, after the appearance's
+/// Gauss–Newton update and its composition, vertex v moves to the minimiser
+/// of ‖s_v − s̃_v‖² + K_v·‖s_v − target_v‖² (s̃: the composed shape), then
+/// the shape is projected onto the shape model: an alternating proximal
+/// step on the constrained objective, which leaves the precomputed
+/// project-out update untouched (the exact 2D+3D Gauss–Newton would need
+/// the constraint's Hessian in every update).
+struct AamShapeConstraint {
+  Landmarks target;           ///< image pixels, the model's point count
+  /// Per vertex K_v ≥ 0, dimensionless (the model's point count): 0 leaves
+  /// the vertex free; K weighs the pull against the vertex's own update,
+  /// so K = 1 meets halfway.
+  std::vector<float> weight;
+};
+
 class IcAamFitter {
  public:
   struct Config {
@@ -76,9 +93,12 @@ class IcAamFitter {
   IcAamFitter(std::shared_ptr<const AamModel> model, Config config);
 
   /// Fits from `initial` (image pixels, the model's point count) over levels
-  /// `start_level` (clamped to the coarsest) down to 0. Returns the result;
-  /// throws std::invalid_argument only for a wrong point count.
-  AamFitResult fit(const cv::Mat& image, const Landmarks& initial, int start_level = -1) const;
+  /// `start_level` (clamped to the coarsest) down to 0, under `constraint`
+  /// if given (then convergence is judged on the constrained shape's motion).
+  /// Returns the result; throws std::invalid_argument only for a wrong point
+  /// count (of `initial` or the constraint's target and weights).
+  AamFitResult fit(const cv::Mat& image, const Landmarks& initial, int start_level = -1,
+                   const AamShapeConstraint* constraint = nullptr) const;
 
   /// Fits from a detection box via the model's box initialisation, trying
   /// config.init_hypotheses starts and keeping the lowest residual.
@@ -91,7 +111,8 @@ class IcAamFitter {
   const Config& config() const { return config_; }
 
  private:
-  AamFitResult fit_gray(const cv::Mat& gray, std::vector<float> shape_xy, int start_level) const;
+  AamFitResult fit_gray(const cv::Mat& gray, std::vector<float> shape_xy, int start_level,
+                        const AamShapeConstraint* constraint = nullptr) const;
 
   std::shared_ptr<const AamModel> model_;
   Config config_;

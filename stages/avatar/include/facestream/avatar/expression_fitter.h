@@ -51,6 +51,7 @@
 // from one thread at a time; distinct fitters share nothing.
 #pragma once
 
+#include <cstdint>
 #include <optional>
 #include <span>
 #include <string>
@@ -194,6 +195,44 @@ class ExpressionFitter {
   /// no pose puts the observed landmarks in front of the camera or the
   /// normal equations are singular.
   ExpressionFit fit_2d(const Landmarks2d& observed, const MonoCamera& camera);
+
+  /// A head pose to start from (model → world), e.g. predicted by a tracker.
+  struct PoseGuess {
+    glm::dmat3 R{1.0};
+    glm::dvec3 t{0.0};
+  };
+
+  /// What fit_views may change.
+  struct ViewFitOptions {
+    const PoseGuess* start = nullptr;  ///< start pose (with the previous weights), if in front of the cameras
+    bool pose_only = false;            ///< keep the weights at the start's (the rigid stage of a staged fit)
+    bool weights_only = false;         ///< keep the pose at the start's (needs a start or a previous fit)
+    /// Per shape (K values, or empty for all): 0 keeps that weight at 0.
+    /// Fewer free shapes keep a 2D fit stable (shapes that mimic a small
+    /// head motion trade off against the pose).
+    std::span<const std::uint8_t> free_shapes;
+  };
+
+  /// Fits one frame of pixels seen by several calibrated cameras at once:
+  /// fit_2d's Levenberg–Marquardt with the residuals of every view stacked
+  /// (one pose and one set of weights explain all views; rms in pixels over
+  /// all views). `observed[v]` is seen by `cameras[v]`; a view may hold no
+  /// landmark with weight > 0 (it then adds nothing), but some view must.
+  /// Starts at options.start (with the previous weights) if given and in
+  /// front of the cameras, else at the previous fit, else by SQPnP on the
+  /// neutral face in the view with the most landmarks. Remembers the fit.
+  /// Throws as fit_2d, and Error(kInput) if the spans differ in size or are
+  /// empty, or free_shapes is neither empty nor K long.
+  ExpressionFit fit_views(std::span<const Landmarks2d> observed, std::span<const MonoCamera> cameras,
+                          const ViewFitOptions& options);
+  ExpressionFit fit_views(std::span<const Landmarks2d> observed, std::span<const MonoCamera> cameras) {
+    return fit_views(observed, cameras, ViewFitOptions{});
+  }
+
+  /// Replaces the remembered previous frame (a tracker that fits a frame in
+  /// several passes restores the previous frame's fit before each pass, so
+  /// the temporal prior is always to the last frame, not the last pass).
+  void set_previous(std::optional<ExpressionFit> fit) { previous_ = std::move(fit); }
 
   /// Forgets the previous frame (call when the face was lost): the next fit
   /// starts from the neutral face without temporal smoothing.

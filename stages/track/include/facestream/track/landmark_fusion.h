@@ -47,6 +47,10 @@ namespace facestream {
 struct ViewLandmarks {
   bool tracked = false;  ///< false: no face in this camera (points ignored)
   Landmarks points;      ///< IMM-58, pixels of the recorded (distorted) image
+  /// The multi-view 3D tracker's fitted face at its 68 iBUG landmarks,
+  /// projected into this image (pixels; NaN where behind the camera); empty
+  /// without that tracker.
+  std::vector<glm::dvec2> model_px;
 };
 
 /// A model point and the IMM landmarks whose mean is that point.
@@ -117,13 +121,17 @@ class LandmarkFusion {
 
   /// Fuses one synchronised set. `views.size()` must equal the camera count
   /// (std::invalid_argument otherwise); a tracked view must hold 58 points.
-  FusedLandmarks fuse(std::span<const ViewLandmarks> views) const;
+  /// With `known_pose` (e.g. the multi-view 3D tracker's), the pose is taken
+  /// as given (never rejected) and only the landmarks are estimated.
+  FusedLandmarks fuse(std::span<const ViewLandmarks> views, const RigidTransform* known_pose = nullptr) const;
 
   const std::vector<PinholeCamera>& cameras() const noexcept { return cameras_; }
   /// Model-frame depth used for the ray–plane estimate of each IMM landmark.
   const std::vector<double>& reference_depth() const noexcept { return z_ref_; }
 
  private:
+  std::optional<RigidTransform> estimate_pose(std::span<const ViewLandmarks> views, std::span<const std::size_t> tracked,
+                                              FusedLandmarks& out) const;
   std::optional<RigidTransform> pose_from_view(std::size_t view, const Landmarks& points, double* rms_m) const;
   RigidTransform refine_pose(const RigidTransform& start, std::span<const ViewLandmarks> views,
                              std::span<const std::size_t> tracked, double* rms_px) const;

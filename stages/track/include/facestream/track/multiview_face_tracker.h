@@ -1,0 +1,236 @@
+// MultiViewFaceTracker: one 3D face (head pose and expression weights)
+// fitted in every calibrated camera at once: a multi-view 2D+3D AAM.
+//
+//   Xiao, Baker, Matthews & Kanade, "Real-time combined 2D+3D active
+//   appearance models", CVPR 2004: a 2D AAM per view, tied by a soft
+//   constraint K·‖s₂D − P(s₃D)‖² to the projection of a 3D shape.
+//   Koterba et al., "Multi-view AAM fitting and camera calibration", ICCV
+//   2005: one 3D shape and head pose shared by N calibrated views.
+//
+// The 3D shape is the avatar's own model at its 68 landmarks
+// (LandmarkBlendshapeModel: the ICT FaceKit landmark vertices and their 53
+// ARKit expression shapes), so the expression coefficients of the fit are
+// the avatar's weights and no second fit is needed. Per frame:
+//   1. Predict the head pose from the last two fits (constant velocity,
+//      scaled by the frames since the last fit): a dropped frame costs
+//      nothing, and a turned head starts where it was going.
+//   2. In every view, start the 2D AAM at the projection of the 3D face
+//      (through the camera's calibration, distortion included; the AAM's
+//      vertices without a 3D partner are completed by the shape model) and
+//      fit it under the constraint towards that projection.
+//   3. Fit the pose and weights to the AAM shapes of all accepted views at
+//      once (ExpressionFitter::fit_views: Levenberg–Marquardt on the
+//      reprojection error, bounded weights), then repeat 2–3 with the new
+//      projection (`passes`).
+// A view is not used when its fit fails by appearance residual or shape
+// (IcAamFitter's tests), or when its shape disagrees with the 3D face's
+// projection by more than max_disagreement_rel_iod: one camera losing the
+// face (occlusion, out of frame) never pulls the others off. With no view
+// accepted the face coasts on the prediction for up to coast_frames frames,
+// re-acquired from the 3D model in every view; only then is it lost, and the
+// cascade searches each view again.
+//
+// Markup: the AAM's vertices are tied to the model's 68 landmarks by
+// AamModelLinks: an IMM-58 AAM through imm_to_ibug68() (its jaw and the
+// landmarks in `ignore_model_landmarks` left free), a 68-point (iBUG) AAM
+// one to one.
+//
+// Inputs: one image per camera per frame (empty: no frame from that camera).
+// Output: MultiViewFrame. Thread safety: none (one tracker per stream, one
+// thread at a time; views are fitted in parallel inside track()).
+// YAML: `pipeline.tracking.multiview` (MultiViewTrackerConfig).
+#pragma once
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <vector>
+
+#include <glm/mat3x3.hpp>
+#include <glm/vec2.hpp>
+#include <glm/vec3.hpp>
+#include <opencv2/core/mat.hpp>
+
+#include "facestream/aam/aam_model.h"
+#include "facestream/aam/ic_aam_fitter.h"
+#include "facestream/avatar/expression_fitter.h"
+#include "facestream/core/config.h"
+#include "facestream/detect/face_detector.h"
+#include "facestream/geometry/camera.h"
+
+namespace facestream {
+
+/// How an AAM's vertices meet the 3D model's landmarks.
+struct AamModelLinks {
+  /// Per AAM vertex: the model landmark it coincides with, or −1 (free:
+  /// no partner, or its partner is the mean of several vertices).
+  std::vector<int> vertex_landmark;
+  /// Per model landmark: the AAM vertices whose mean observes it (empty:
+  /// not observed).
+  std::vector<std::vector<int>> landmark_vertices;
+  /// Two model landmarks whose distance is the face's scale in pixels (the
+  /// outer eye corners).
+  int scale_landmarks[2] = {36, 45};
+};
+
+/// The links for an AAM of `aam_points` vertices against the 68 iBUG model
+/// landmarks: 58 (IMM) through imm_to_ibug68(), 68 one to one. Landmarks in
+/// `ignore_model_landmarks` are neither constrained nor observed. Throws
+/// Error(kModel) naming `model_name` for any other markup.
+AamModelLinks aam_model_links(std::size_t aam_points, std::span<const int> ignore_model_landmarks,
+                              std::string_view model_name);
+
+/// The camera in MonoCamera's (OpenCV) form.
+MonoCamera mono_camera(const PinholeCamera& camera);
+
+struct MultiViewTrackerConfig {
+  /// multiview.constraint_weight: K of the 2D+3D constraint, dimensionless,
+  /// ≥ 0 (AamShapeConstraint): 0 fits each view freely from the
+  /// projection; 1 meets the projection halfway every iteration.
+  double constraint_weight = 1.0;
+  /// multiview.passes: AAM + 3D fit rounds per frame, [1, 4]: the first
+  /// fits the head pose alone (weights held) to the rigid landmarks, the
+  /// others pose and weights jointly to all.
+  int passes = 2;
+  /// multiview.rigid_landmarks: iBUG-68 landmarks that do not move with the
+  /// expression (eye corners, nose); the rigid pass fits the pose to them.
+  std::vector<int> rigid_landmarks{27, 33, 36, 39, 42, 45, 48, 54};
+  /// multiview.joint_pose: the joint passes also move the pose (true), or
+  /// fit the weights at the rigid pass's pose (false: landmarks a 2D AAM
+  /// places with a bias, brows and jaw, then cannot tilt the head).
+  bool joint_pose = true;
+  /// multiview.free_shapes: expression shapes the fit may use (names of the
+  /// face model's shapes); empty = all. Shapes that mimic a small head
+  /// motion trade off against the pose in a 2D fit.
+  std::vector<std::string> free_shapes;
+  /// multiview.max_disagreement_rel_iod: a view whose AAM shape is further
+  /// from the 3D face's projection than this (RMS over the tied vertices,
+  /// relative to the projected outer-eye-corner distance) is not used, > 0.
+  double max_disagreement_rel_iod = 0.12;
+  /// multiview.max_step_deg, max_step_m: a fit whose head pose is further
+  /// than this from the prediction, per frame since the last fit (degrees;
+  /// metres), is a failed fit: a head does not turn 10° or move 3 cm in a
+  /// thirtieth of a second, but a 2D fit slipping off the face does. > 0.
+  double max_step_deg = 6.0;
+  double max_step_m = 0.02;
+  /// multiview.coast_frames: frames the prediction carries the face with no
+  /// view accepted before it counts as lost, ≥ 0.
+  int coast_frames = 8;
+  /// multiview.velocity_damping: fraction of the last frame-to-frame motion
+  /// the prediction extrapolates, [0, 1] (0: the last pose).
+  double velocity_damping = 0.8;
+  /// multiview.reacquire_start_level: AAM level a view starts at when the
+  /// face was not accepted in the previous frame (coarser converges from
+  /// further), ≥ 0 (clamped to the model's coarsest).
+  int reacquire_start_level = 1;
+  /// Reads `pipeline.tracking.multiview` (every key optional; unknown keys
+  /// and out-of-range values are Error(kConfig) naming file, line and key).
+  static MultiViewTrackerConfig from_config(const ConfigNode& multiview);
+};
+
+/// One camera's part of a frame.
+struct MultiViewView {
+  enum class Outcome {
+    kNoFrame,       ///< no image from this camera
+    kOutside,       ///< the 3D face does not project into the image
+    kFitFailed,     ///< the AAM failed (residual or shape)
+    kDisagrees,     ///< the AAM shape is too far from the 3D face's projection
+    kUsed,          ///< the view is in the 3D fit
+  };
+  Outcome outcome = Outcome::kNoFrame;
+  AamFitResult fit;                      ///< the view's last AAM fit (image pixels)
+  std::vector<glm::dvec2> model_px;      ///< the fitted 3D face's 68 landmarks in this image (empty: not projected)
+  double disagreement_px = 0.0;          ///< RMS AAM − projection over the tied vertices
+  bool detector_ran = false;
+  std::int64_t cpu_ns = 0;               ///< thread CPU time of this view's AAM work
+};
+
+struct MultiViewFrame {
+  enum class State {
+    kTracking,   ///< fitted from the prediction
+    kAcquired,   ///< fitted from fresh detections
+    kCoasting,   ///< no view accepted: the pose is the prediction
+    kLost,       ///< no face
+  };
+  State state = State::kLost;
+  std::vector<MultiViewView> views;      ///< one per camera
+  std::size_t views_used = 0;
+  glm::dmat3 head_R{1.0};                ///< model → world (kTracking, kAcquired, kCoasting)
+  glm::dvec3 head_t{0.0};
+  std::vector<float> weights;            ///< K expression weights (the last fitted ones while coasting)
+  double rms_px = 0.0;                   ///< reprojection RMS of the 3D fit over the used views
+  std::int64_t fit_3d_cpu_ns = 0;        ///< thread CPU time of the 3D fits
+  bool fitted() const { return state == State::kTracking || state == State::kAcquired; }
+};
+
+class MultiViewFaceTracker {
+ public:
+  /// `cameras`: the calibration, one per view in track() order (≥ 1).
+  /// `face`: the 3D model at its 68 landmarks. The AAM is shared; each view
+  /// gets its own detector. Throws Error(kModel) if the AAM's markup has no
+  /// links (aam_model_links), std::invalid_argument for no cameras or a
+  /// face without 68 landmarks.
+  MultiViewFaceTracker(std::shared_ptr<const AamModel> aam, const IcAamFitter::Config& fit,
+                       const FaceDetector::Config& detect, LandmarkBlendshapeModel face,
+                       const ExpressionFitter::Config& expression, std::vector<PinholeCamera> cameras,
+                       std::span<const int> ignore_model_landmarks, MultiViewTrackerConfig config,
+                       std::string_view aam_name = "the AAM");
+  ~MultiViewFaceTracker();
+
+  /// Tracks one synchronised set: `frames[v]` from camera v (empty: none),
+  /// `frame_index` its frame number (a gap of several frames scales the
+  /// prediction; a step backwards resets the tracker).
+  MultiViewFrame track(std::span<const cv::Mat> frames, std::uint64_t frame_index);
+
+  /// Forgets the face: the next frame searches every view with the cascade.
+  void reset();
+
+  std::size_t camera_count() const noexcept { return cameras_.size(); }
+  const AamModelLinks& links() const noexcept { return links_; }
+
+ private:
+  struct Pose {
+    glm::dmat3 R{1.0};
+    glm::dvec3 t{0.0};
+  };
+  /// The 68 landmarks of the face at `pose`, `weights` in camera `v`
+  /// (NaN where behind the camera).
+  std::vector<glm::dvec2> project_face(std::size_t v, const Pose& pose, std::span<const float> weights) const;
+  /// A full AAM shape whose tied vertices are `model_px`'s landmarks; false
+  /// if too few tied landmarks project into the image.
+  bool shape_from_projection(std::size_t v, std::span<const glm::dvec2> model_px, Landmarks& shape) const;
+  double disagreement(const Landmarks& aam, std::span<const glm::dvec2> model_px) const;
+  double face_scale_px(std::span<const glm::dvec2> model_px) const;
+  /// Fits pose and weights to the used views (`rigid`: the pose alone, to
+  /// the rigid landmarks); false if the fit throws.
+  bool fit_3d(MultiViewFrame& out, const Pose* start, bool rigid);
+  void fit_views_from_projection(std::span<const cv::Mat> frames, MultiViewFrame& out, const Pose& pose,
+                                 std::span<const float> weights, int start_level, bool from_previous_fit);
+  bool acquire(std::span<const cv::Mat> frames, MultiViewFrame& out);
+  std::optional<Pose> predict(std::uint64_t frames_ahead) const;
+
+  std::shared_ptr<const AamModel> aam_;
+  IcAamFitter fitter_;
+  std::vector<std::unique_ptr<FaceDetector>> detectors_;
+  LandmarkBlendshapeModel face_;
+  ExpressionFitter expression_;
+  std::vector<PinholeCamera> cameras_;
+  std::vector<MonoCamera> mono_;
+  AamModelLinks links_;
+  MultiViewTrackerConfig config_;
+  std::vector<std::uint8_t> rigid_;        ///< per model landmark: in config.rigid_landmarks
+  std::vector<std::uint8_t> free_shapes_;  ///< per shape: in config.free_shapes (empty: all)
+
+  // Track state.
+  std::optional<Pose> last_;         ///< the last fitted pose
+  std::optional<Pose> before_last_;  ///< the one before (for the velocity)
+  std::uint64_t last_index_ = 0;     ///< frame of last_
+  std::uint64_t last_step_ = 1;      ///< frames between before_last_ and last_
+  std::optional<std::uint64_t> previous_index_;
+  std::vector<float> weights_;       ///< the last fitted weights
+  int coasted_ = 0;                  ///< frames since the last accepted fit
+};
+
+}  // namespace facestream

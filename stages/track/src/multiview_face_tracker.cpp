@@ -1,0 +1,479 @@
+#include "facestream/track/multiview_face_tracker.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <glm/geometric.hpp>
+#include <opencv2/calib3d.hpp>
+#include <tbb/parallel_for.h>
+
+#include "facestream/aam/landmarks.h"
+#include "facestream/core/clock.h"
+#include "facestream/core/error.h"
+
+namespace facestream {
+namespace {
+
+constexpr std::size_t kModelLandmarks = 68;
+const double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+bool finite(glm::dvec2 p) { return std::isfinite(p.x) && std::isfinite(p.y); }
+
+glm::dmat3 rotation_exp(const glm::dvec3& w) {
+  cv::Matx33d r;
+  cv::Rodrigues(cv::Vec3d(w.x, w.y, w.z), r);
+  glm::dmat3 out;
+  for (int row = 0; row < 3; ++row)
+    for (int col = 0; col < 3; ++col) out[col][row] = r(row, col);
+  return out;
+}
+
+glm::dvec3 rotation_log(const glm::dmat3& R) {
+  cv::Matx33d r;
+  for (int row = 0; row < 3; ++row)
+    for (int col = 0; col < 3; ++col) r(row, col) = R[col][row];
+  cv::Vec3d w;
+  cv::Rodrigues(r, w);
+  return {w[0], w[1], w[2]};
+}
+
+}  // namespace
+
+AamModelLinks aam_model_links(std::size_t aam_points, std::span<const int> ignore_model_landmarks,
+                              std::string_view model_name) {
+  const auto ignored = [&](int l) {
+    return std::find(ignore_model_landmarks.begin(), ignore_model_landmarks.end(), l) != ignore_model_landmarks.end();
+  };
+  AamModelLinks links;
+  links.vertex_landmark.assign(aam_points, -1);
+  links.landmark_vertices.assign(kModelLandmarks, {});
+  if (aam_points == imm::kPointCount) {
+    for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
+      if (ignored(k.ibug)) continue;
+      links.landmark_vertices[static_cast<std::size_t>(k.ibug)] = k.imm;
+      if (k.imm.size() == 1) links.vertex_landmark[static_cast<std::size_t>(k.imm.front())] = k.ibug;
+    }
+  } else if (aam_points == kModelLandmarks) {
+    for (int l = 0; l < static_cast<int>(kModelLandmarks); ++l) {
+      if (ignored(l)) continue;
+      links.vertex_landmark[static_cast<std::size_t>(l)] = l;
+      links.landmark_vertices[static_cast<std::size_t>(l)] = {l};
+    }
+  } else {
+    fail(ErrorCode::kModel,
+         "{} has {} landmarks per face; the multi-view tracker knows the IMM-58 and iBUG-68 markups (train the AAM on "
+         "one of them)",
+         model_name, aam_points);
+  }
+  return links;
+}
+
+MonoCamera mono_camera(const PinholeCamera& c) {
+  MonoCamera m;
+  m.K = cv::Matx33d(c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
+  m.distortion.assign(c.distortion.begin(), c.distortion.end());
+  m.R = c.R;
+  m.t = c.t;
+  return m;
+}
+
+MultiViewTrackerConfig MultiViewTrackerConfig::from_config(const ConfigNode& node) {
+  MultiViewTrackerConfig c;
+  node.read_in_range("constraint_weight", c.constraint_weight, ValueRange::at_least(0.0));
+  node.read_in_range("passes", c.passes, ValueRange::closed(1, 4));
+  node.read_in_range("max_disagreement_rel_iod", c.max_disagreement_rel_iod, ValueRange::above(0.0));
+  node.read_in_range("coast_frames", c.coast_frames, ValueRange::at_least(0));
+  node.read_in_range("velocity_damping", c.velocity_damping, ValueRange::closed(0.0, 1.0));
+  node.read_in_range("reacquire_start_level", c.reacquire_start_level, ValueRange::at_least(0));
+  node.read("rigid_landmarks", c.rigid_landmarks);
+  for (int l : c.rigid_landmarks)
+    if (l < 0 || l >= static_cast<int>(kModelLandmarks)) node.fail("rigid_landmarks", "iBUG indices are 0 ... 67");
+  if (c.rigid_landmarks.size() < 4) node.fail("rigid_landmarks", "need at least 4 for a pose");
+  node.read("free_shapes", c.free_shapes);
+  node.read("joint_pose", c.joint_pose);
+  node.read_in_range("max_step_deg", c.max_step_deg, ValueRange::above(0.0));
+  node.read_in_range("max_step_m", c.max_step_m, ValueRange::above(0.0));
+  node.reject_unknown_keys();
+  return c;
+}
+
+MultiViewFaceTracker::MultiViewFaceTracker(std::shared_ptr<const AamModel> aam, const IcAamFitter::Config& fit,
+                                           const FaceDetector::Config& detect, LandmarkBlendshapeModel face,
+                                           const ExpressionFitter::Config& expression,
+                                           std::vector<PinholeCamera> cameras,
+                                           std::span<const int> ignore_model_landmarks, MultiViewTrackerConfig config,
+                                           std::string_view aam_name)
+    : aam_(aam),
+      fitter_(aam, fit),
+      face_(face),
+      expression_(std::move(face), expression),
+      cameras_(std::move(cameras)),
+      links_(aam_model_links(aam_->shape.point_count(), ignore_model_landmarks, aam_name)),
+      config_(config) {
+  if (cameras_.empty()) throw std::invalid_argument("MultiViewFaceTracker: no cameras");
+  if (face_.landmark_count() != kModelLandmarks)
+    throw std::invalid_argument("MultiViewFaceTracker: the face model must have the 68 iBUG landmarks");
+  rigid_.assign(kModelLandmarks, 0);
+  for (int l : config_.rigid_landmarks) rigid_.at(static_cast<std::size_t>(l)) = 1;
+  if (!config_.free_shapes.empty()) {
+    free_shapes_.assign(face_.shape_count(), 0);
+    for (const std::string& name : config_.free_shapes) {
+      const auto it = std::find(face_.names.begin(), face_.names.end(), name);
+      if (it == face_.names.end())
+        fail(ErrorCode::kConfig, "pipeline.tracking.multiview.free_shapes: the face model has no shape '{}'", name);
+      free_shapes_[static_cast<std::size_t>(it - face_.names.begin())] = 1;
+    }
+  }
+  for (const PinholeCamera& c : cameras_) {
+    mono_.push_back(mono_camera(c));
+    detectors_.push_back(std::make_unique<FaceDetector>(detect));
+  }
+}
+
+MultiViewFaceTracker::~MultiViewFaceTracker() = default;
+
+void MultiViewFaceTracker::reset() {
+  last_.reset();
+  before_last_.reset();
+  previous_index_.reset();
+  weights_.clear();
+  coasted_ = 0;
+  expression_.reset();
+}
+
+std::vector<glm::dvec2> MultiViewFaceTracker::project_face(std::size_t v, const Pose& pose,
+                                                           std::span<const float> weights) const {
+  const std::vector<glm::dvec3> model =
+      weights.empty() ? face_.neutral : face_.landmarks(weights);
+  std::vector<glm::dvec2> px(model.size(), glm::dvec2(kNaN));
+  for (std::size_t l = 0; l < model.size(); ++l)
+    if (const auto p = project(mono_[v], pose.R * model[l] + pose.t)) px[l] = *p;
+  return px;
+}
+
+double MultiViewFaceTracker::face_scale_px(std::span<const glm::dvec2> model_px) const {
+  const glm::dvec2 a = model_px[static_cast<std::size_t>(links_.scale_landmarks[0])];
+  const glm::dvec2 b = model_px[static_cast<std::size_t>(links_.scale_landmarks[1])];
+  return finite(a) && finite(b) ? glm::length(a - b) : 0.0;
+}
+
+bool MultiViewFaceTracker::shape_from_projection(std::size_t v, std::span<const glm::dvec2> model_px,
+                                                 Landmarks& shape) const {
+  const ShapeModel& sm = aam_->shape;
+  const std::size_t N = sm.point_count(), n = sm.component_count();
+  const std::vector<float>& s0 = sm.mean();
+  const std::vector<float>& basis = sm.basis();
+  const PinholeCamera& cam = cameras_[v];
+  // The tied vertices whose partners land in the image.
+  std::vector<std::size_t> tied;
+  std::vector<glm::dvec2> target;
+  for (std::size_t i = 0; i < N; ++i) {
+    const int l = links_.vertex_landmark[i];
+    if (l < 0) continue;
+    const glm::dvec2 p = model_px[static_cast<std::size_t>(l)];
+    if (!finite(p) || p.x < 0 || p.y < 0 || p.x > cam.width - 1 || p.y > cam.height - 1) continue;
+    tied.push_back(i);
+    target.push_back(p);
+  }
+  if (tied.size() < 8) return false;
+
+  // Alternate: the similarity taking the current model-frame shape onto
+  // the targets (closed form), then the shape parameters explaining the
+  // targets mapped back into the model frame (ridge on p²/λ: a weak prior
+  // that fills the free vertices plausibly).
+  std::vector<double> p(n, 0.0);
+  Similarity T;
+  std::vector<double> cur(2 * N);
+  for (int round = 0; round < 3; ++round) {
+    for (std::size_t c = 0; c < 2 * N; ++c) {
+      double x = s0[c];
+      for (std::size_t i = 0; i < n; ++i) x += p[i] * basis[(4 + i) * 2 * N + c];
+      cur[c] = x;
+    }
+    glm::dvec2 mx(0.0), mt(0.0);
+    for (std::size_t k = 0; k < tied.size(); ++k) {
+      mx += glm::dvec2(cur[2 * tied[k]], cur[2 * tied[k] + 1]);
+      mt += target[k];
+    }
+    mx /= static_cast<double>(tied.size());
+    mt /= static_cast<double>(tied.size());
+    double sxx = 0, sa = 0, sb = 0;
+    for (std::size_t k = 0; k < tied.size(); ++k) {
+      const glm::dvec2 x = glm::dvec2(cur[2 * tied[k]], cur[2 * tied[k] + 1]) - mx;
+      const glm::dvec2 y = target[k] - mt;
+      sxx += glm::dot(x, x);
+      sa += x.x * y.x + x.y * y.y;
+      sb += x.x * y.y - x.y * y.x;
+    }
+    if (!(sxx > 0)) return false;
+    const double a = sa / sxx, b = sb / sxx;
+    T.a = static_cast<float>(a);
+    T.b = static_cast<float>(b);
+    T.tx = static_cast<float>(mt.x - (a * mx.x - b * mx.y));
+    T.ty = static_cast<float>(mt.y - (b * mx.x + a * mx.y));
+    if (!(T.scale() > 1e-3f)) return false;
+    if (n == 0) break;
+    // Targets in the model frame: u = T⁻¹(target).
+    const Similarity Ti = T.inverse();
+    std::vector<float> u(2 * tied.size());
+    for (std::size_t k = 0; k < tied.size(); ++k) {
+      u[2 * k] = static_cast<float>(target[k].x);
+      u[2 * k + 1] = static_cast<float>(target[k].y);
+    }
+    Ti.apply(u);
+    // Normal equations (BᵀB + ρΛ⁻¹)p = Bᵀ(u − s0) over the tied coordinates.
+    constexpr double kRidge = 1e-4;  // model units²: a 1σ mode costs like ~1 px over 40 points
+    cv::Mat A = cv::Mat::zeros(static_cast<int>(n), static_cast<int>(n), CV_64F);
+    cv::Mat rhs = cv::Mat::zeros(static_cast<int>(n), 1, CV_64F);
+    for (std::size_t k = 0; k < tied.size(); ++k)
+      for (int d = 0; d < 2; ++d) {
+        const std::size_t c = 2 * tied[k] + static_cast<std::size_t>(d);
+        const double r = u[2 * k + static_cast<std::size_t>(d)] - s0[c];
+        for (std::size_t i = 0; i < n; ++i) {
+          const double bi = basis[(4 + i) * 2 * N + c];
+          rhs.at<double>(static_cast<int>(i)) += bi * r;
+          for (std::size_t j = 0; j <= i; ++j) A.at<double>(static_cast<int>(i), static_cast<int>(j)) += bi * basis[(4 + j) * 2 * N + c];
+        }
+      }
+    for (std::size_t i = 0; i < n; ++i) {
+      for (std::size_t j = 0; j < i; ++j) A.at<double>(static_cast<int>(j), static_cast<int>(i)) = A.at<double>(static_cast<int>(i), static_cast<int>(j));
+      A.at<double>(static_cast<int>(i), static_cast<int>(i)) += kRidge / std::max(1e-12, static_cast<double>(sm.eigenvalues()[i]));
+    }
+    cv::Mat sol;
+    if (!cv::solve(A, rhs, sol, cv::DECOMP_CHOLESKY)) return false;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double limit = fitter_.config().shape_clamp_sigma * std::sqrt(sm.eigenvalues()[i]);
+      p[i] = std::clamp(sol.at<double>(static_cast<int>(i)), -limit, limit);
+    }
+  }
+  std::vector<float> pf(p.begin(), p.end());
+  shape = Landmarks::from_interleaved(sm.synthesize(T, pf));
+  return true;
+}
+
+double MultiViewFaceTracker::disagreement(const Landmarks& aam, std::span<const glm::dvec2> model_px) const {
+  double sum = 0;
+  int count = 0;
+  for (std::size_t i = 0; i < links_.vertex_landmark.size() && i < aam.size(); ++i) {
+    const int l = links_.vertex_landmark[i];
+    if (l < 0 || !finite(model_px[static_cast<std::size_t>(l)])) continue;
+    const glm::dvec2 d = glm::dvec2(aam.x[i], aam.y[i]) - model_px[static_cast<std::size_t>(l)];
+    sum += glm::dot(d, d);
+    ++count;
+  }
+  return count ? std::sqrt(sum / count) : std::numeric_limits<double>::infinity();
+}
+
+void MultiViewFaceTracker::fit_views_from_projection(std::span<const cv::Mat> frames, MultiViewFrame& out,
+                                                     const Pose& pose, std::span<const float> weights,
+                                                     int start_level, bool from_previous_fit) {
+  tbb::parallel_for(std::size_t{0}, cameras_.size(), [&](std::size_t v) {
+    MultiViewView& view = out.views[v];
+    if (v >= frames.size() || frames[v].empty()) {
+      view.outcome = MultiViewView::Outcome::kNoFrame;
+      return;
+    }
+    const std::int64_t cpu0 = thread_cpu_now_ns();
+    view.model_px = project_face(v, pose, weights);
+    Landmarks projected;
+    if (!shape_from_projection(v, view.model_px, projected)) {
+      view.outcome = MultiViewView::Outcome::kOutside;
+      view.cpu_ns += thread_cpu_now_ns() - cpu0;
+      return;
+    }
+    AamShapeConstraint constraint;
+    constraint.target = projected;
+    constraint.weight.assign(projected.size(), 0.0f);
+    for (std::size_t i = 0; i < projected.size(); ++i) {
+      const int l = links_.vertex_landmark[i];
+      if (l < 0) continue;
+      const glm::dvec2 p = view.model_px[static_cast<std::size_t>(l)];
+      constraint.target.x[i] = static_cast<float>(p.x);
+      constraint.target.y[i] = static_cast<float>(p.y);
+      constraint.weight[i] = static_cast<float>(config_.constraint_weight);
+    }
+    const bool resume = from_previous_fit && !view.fit.landmarks.empty() && view.outcome != MultiViewView::Outcome::kNoFrame &&
+                        view.outcome != MultiViewView::Outcome::kOutside;
+    const Landmarks& init = resume ? view.fit.landmarks : projected;
+    view.fit = fitter_.fit(frames[v], init, start_level, config_.constraint_weight > 0 ? &constraint : nullptr);
+    if (view.fit.failed || view.fit.landmarks.empty()) {
+      view.outcome = MultiViewView::Outcome::kFitFailed;
+    } else {
+      view.disagreement_px = disagreement(view.fit.landmarks, view.model_px);
+      const double scale = face_scale_px(view.model_px);
+      view.outcome = scale > 0 && view.disagreement_px <= config_.max_disagreement_rel_iod * scale
+                         ? MultiViewView::Outcome::kUsed
+                         : MultiViewView::Outcome::kDisagrees;
+    }
+    view.cpu_ns += thread_cpu_now_ns() - cpu0;
+  });
+}
+
+bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool rigid) {
+  const std::int64_t cpu0 = thread_cpu_now_ns();
+  std::vector<Landmarks2d> observed(cameras_.size());
+  std::size_t used = 0;
+  for (std::size_t v = 0; v < cameras_.size(); ++v) {
+    Landmarks2d& o = observed[v];
+    o.pixels.assign(kModelLandmarks, glm::dvec2(kNaN));
+    o.weights.assign(kModelLandmarks, 0.0f);
+    const MultiViewView& view = out.views[v];
+    if (view.outcome != MultiViewView::Outcome::kUsed) continue;
+    ++used;
+    for (std::size_t l = 0; l < kModelLandmarks; ++l) {
+      const std::vector<int>& vs = links_.landmark_vertices[l];
+      if (vs.empty() || (rigid && !rigid_[l])) continue;
+      glm::dvec2 m(0.0);
+      for (int i : vs) m += glm::dvec2(view.fit.landmarks.x[static_cast<std::size_t>(i)], view.fit.landmarks.y[static_cast<std::size_t>(i)]);
+      o.pixels[l] = m / static_cast<double>(vs.size());
+      o.weights[l] = 1.0f;
+    }
+  }
+  out.views_used = used;
+  bool ok = false;
+  if (used > 0) {
+    try {
+      ExpressionFitter::PoseGuess guess;
+      ExpressionFitter::ViewFitOptions options;
+      if (start) {
+        guess = {start->R, start->t};
+        options.start = &guess;
+      }
+      options.pose_only = rigid;
+      options.weights_only = !rigid && !config_.joint_pose && start != nullptr;
+      options.free_shapes = free_shapes_;
+      const ExpressionFit fit = expression_.fit_views(observed, mono_, options);
+      out.head_R = fit.head_R;
+      out.head_t = fit.head_t;
+      out.weights = fit.weights;
+      out.rms_px = fit.rms_residual;
+      ok = true;
+    } catch (const Error&) {
+      ok = false;
+    }
+  }
+  out.fit_3d_cpu_ns += thread_cpu_now_ns() - cpu0;
+  return ok;
+}
+
+std::optional<MultiViewFaceTracker::Pose> MultiViewFaceTracker::predict(std::uint64_t frames_ahead) const {
+  if (!last_) return std::nullopt;
+  if (!before_last_ || last_step_ == 0) return last_;
+  const double f = config_.velocity_damping * static_cast<double>(frames_ahead) / static_cast<double>(last_step_);
+  Pose p;
+  p.R = rotation_exp(f * rotation_log(last_->R * glm::transpose(before_last_->R))) * last_->R;
+  p.t = last_->t + f * (last_->t - before_last_->t);
+  return p;
+}
+
+bool MultiViewFaceTracker::acquire(std::span<const cv::Mat> frames, MultiViewFrame& out) {
+  tbb::parallel_for(std::size_t{0}, cameras_.size(), [&](std::size_t v) {
+    MultiViewView& view = out.views[v];
+    if (v >= frames.size() || frames[v].empty()) {
+      view.outcome = MultiViewView::Outcome::kNoFrame;
+      return;
+    }
+    const std::int64_t cpu0 = thread_cpu_now_ns();
+    view.detector_ran = true;
+    const std::vector<cv::Rect2f> boxes = detectors_[v]->detect(frames[v]);
+    view.outcome = MultiViewView::Outcome::kFitFailed;
+    if (!boxes.empty()) {
+      view.fit = fitter_.fit_from_box(frames[v], boxes.front());
+      if (!view.fit.failed && !view.fit.landmarks.empty()) view.outcome = MultiViewView::Outcome::kUsed;
+    }
+    view.cpu_ns += thread_cpu_now_ns() - cpu0;
+  });
+  expression_.reset();
+  if (!fit_3d(out, nullptr, true)) return false;
+  // The cold fit trusted every detected view: check each against the 3D
+  // face, then refine under the constraint (which drops the disagreeing).
+  const Pose pose{out.head_R, out.head_t};
+  const std::vector<float> weights = out.weights;
+  const std::optional<ExpressionFit> cold = expression_.previous();
+  fit_views_from_projection(frames, out, pose, weights, 0, true);
+  expression_.set_previous(cold);
+  return fit_3d(out, &pose, false);
+}
+
+MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std::uint64_t frame_index) {
+  MultiViewFrame out;
+  out.views.resize(cameras_.size());
+  if (previous_index_ && frame_index <= *previous_index_) reset();  // a step back (a loop): start again
+  previous_index_ = frame_index;
+
+  bool fitted = false;
+  if (last_) {
+    const std::uint64_t ahead = frame_index - last_index_;
+    const Pose predicted = *predict(ahead);
+    const int level = coasted_ > 0 ? config_.reacquire_start_level : 0;
+    const std::optional<ExpressionFit> previous_frame = expression_.previous();
+    Pose pose = predicted;
+    std::vector<float> weights = weights_;
+    for (int pass = 0; pass < config_.passes; ++pass) {
+      fit_views_from_projection(frames, out, pose, weights, pass == 0 ? level : 0, pass > 0);
+      expression_.set_previous(previous_frame);
+      if (!fit_3d(out, &pose, pass == 0 && config_.passes > 1)) {
+        fitted = pass > 0;  // a later pass that loses every view keeps the earlier fit
+        break;
+      }
+      fitted = true;
+      pose = {out.head_R, out.head_t};
+      weights = out.weights;
+    }
+    // A fit that jumped away from the prediction slipped off the face.
+    if (fitted) {
+      const double steps = static_cast<double>(std::max<std::uint64_t>(1, ahead));
+      const double turn_deg = glm::length(rotation_log(pose.R * glm::transpose(predicted.R))) * 57.29577951308232;
+      if (turn_deg > config_.max_step_deg * steps || glm::length(pose.t - predicted.t) > config_.max_step_m * steps)
+        fitted = false;
+    }
+    if (fitted) {
+      out.head_R = pose.R;
+      out.head_t = pose.t;
+      out.weights = weights;
+      out.state = MultiViewFrame::State::kTracking;
+    } else {
+      expression_.set_previous(previous_frame);
+      if (++coasted_ <= config_.coast_frames) {
+        out.state = MultiViewFrame::State::kCoasting;
+        out.head_R = predicted.R;
+        out.head_t = predicted.t;
+        out.weights = weights_;
+        for (std::size_t v = 0; v < cameras_.size(); ++v)
+          if (out.views[v].outcome != MultiViewView::Outcome::kNoFrame) out.views[v].model_px = project_face(v, predicted, weights_);
+        return out;
+      }
+      reset();  // truly lost: search every view again, now
+      previous_index_ = frame_index;
+      out = MultiViewFrame{};
+      out.views.resize(cameras_.size());
+    }
+  }
+  if (!fitted) {
+    if (!acquire(frames, out)) {
+      expression_.reset();
+      out.state = MultiViewFrame::State::kLost;
+      out.weights.clear();
+      return out;
+    }
+    out.state = MultiViewFrame::State::kAcquired;
+    before_last_.reset();
+    last_.reset();
+  }
+  // Remember the fit and project it into every view with a frame.
+  if (last_) {
+    before_last_ = last_;
+    last_step_ = std::max<std::uint64_t>(1, frame_index - last_index_);
+  }
+  last_ = Pose{out.head_R, out.head_t};
+  last_index_ = frame_index;
+  weights_ = out.weights;
+  coasted_ = 0;
+  for (std::size_t v = 0; v < cameras_.size(); ++v)
+    if (out.views[v].outcome != MultiViewView::Outcome::kNoFrame) out.views[v].model_px = project_face(v, *last_, weights_);
+  return out;
+}
+
+}  // namespace facestream
