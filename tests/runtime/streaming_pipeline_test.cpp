@@ -8,6 +8,8 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <functional>
+#include <limits>
 #include <map>
 #include <mutex>
 #include <set>
@@ -22,6 +24,7 @@
 #include "facestream/features/model_labels.h"
 #include "facestream/avatar/deformable_face.h"
 #include "facestream/runtime/tracking_accuracy.h"
+#include "facestream/track/multiview_face_tracker.h"
 #include "../gpu/private_xvfb.h"
 #include "facestream/replay/sequence_reader.h"
 #include "facestream/replay/virtual_rig.h"
@@ -463,6 +466,174 @@ TEST(StreamingPipeline, AvatarWindowShowsAFace) {
     }
   std::printf("window screenshot: %d skin-coloured pixels of %d in the avatar half\n", skin, right.rows * right.cols);
   EXPECT_GT(skin, right.rows * right.cols / 20) << "the avatar half shows a face";
+}
+
+
+// ---------------------------------------------------------------- the multi-view 3D tracker on the same recording
+
+// All frames of the recording, decoded once.
+const std::vector<std::vector<cv::Mat>>& recording_frames() {
+  static const std::vector<std::vector<cv::Mat>> frames = [] {
+    std::vector<std::vector<cv::Mat>> out;
+    const SequenceReader& reader = *fixture().reader;
+    std::vector<CameraFrameReader> cams;
+    for (std::size_t c = 0; c < reader.camera_count(); ++c) cams.push_back(reader.open_camera(c));
+    for (std::uint64_t f = 0; f < fixture().frames; ++f) {
+      std::vector<cv::Mat> set(cams.size());
+      for (std::size_t c = 0; c < cams.size(); ++c) EXPECT_TRUE(cams[c].read(set[c]));
+      out.push_back(std::move(set));
+    }
+    return out;
+  }();
+  return frames;
+}
+
+std::unique_ptr<MultiViewFaceTracker> make_multiview_tracker() {
+  const PipelineFixture& fx = fixture();
+  const AamSettings aam = AamSettings::load(fx.avatar.aam_config);
+  IcAamFitter::Config fit = aam.fit;
+  fit.failure_residual_rms = fx.avatar.fit_failure_residual_rms;
+  const DeformableFaceModel face(fx.avatar.face, fx.avatar.face_seed, std::nullopt, test::data_root());
+  std::vector<PinholeCamera> cameras;
+  for (const SequenceCamera& c : fx.reader->description().cameras) cameras.push_back(c.camera);
+  return std::make_unique<MultiViewFaceTracker>(std::make_shared<const AamModel>(AamModel::load(fx.avatar.aam_model)),
+                                                fit, aam.detect, face.landmark_model(), fx.avatar.avatar.fit, cameras,
+                                                fx.avatar.avatar.ignore_ibug, fx.avatar.multiview);
+}
+
+// Median over frames of the mean distance (px) between the tracker's
+// projected 68 landmarks and the ground truth in camera `c`, over the
+// visible landmarks with IMM partners (what the pipeline reports).
+struct TrackedError {
+  std::vector<double> per_frame;  // NaN where camera c was not placed
+  double median() const {
+    std::vector<double> v;
+    for (double e : per_frame)
+      if (std::isfinite(e)) v.push_back(e);
+    if (v.empty()) return std::numeric_limits<double>::infinity();
+    std::sort(v.begin(), v.end());
+    return v[v.size() / 2];
+  }
+};
+
+double frame_error(const MultiViewFrame& r, const FrameGroundTruth& gt, std::size_t c) {
+  if (!r.fitted() || r.views[c].model_px.size() != 68) return std::numeric_limits<double>::quiet_NaN();
+  double sum = 0;
+  int n = 0;
+  for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
+    const auto ib = static_cast<std::size_t>(k.ibug);
+    if (!gt.landmarks_visible[c][ib]) continue;
+    sum += glm::length(r.views[c].model_px[ib] - gt.landmarks_px[c][ib]);
+    ++n;
+  }
+  return n ? sum / n : std::numeric_limits<double>::quiet_NaN();
+}
+
+// Runs the tracker over the recording; `image_for(frame, camera)` may blank
+// or skip (return false) a camera's frame.
+std::vector<TrackedError> run_multiview(MultiViewFaceTracker& tracker, std::vector<MultiViewFrame>* frames_out,
+                                        const std::function<bool(std::uint64_t, std::size_t, cv::Mat&)>& image_for = {}) {
+  const auto& frames = recording_frames();
+  std::vector<TrackedError> errors(2);
+  for (std::uint64_t f = 0; f < frames.size(); ++f) {
+    std::vector<cv::Mat> set = frames[f];
+    bool any = false;
+    for (std::size_t c = 0; c < set.size(); ++c) {
+      if (image_for && !image_for(f, c, set[c])) set[c] = cv::Mat();
+      any = any || !set[c].empty();
+    }
+    if (!any) continue;  // a dropped set
+    const MultiViewFrame r = tracker.track(set, f);
+    const FrameGroundTruth* gt = fixture().reader->ground_truth_for(f);
+    for (std::size_t c = 0; c < errors.size(); ++c) errors[c].per_frame.push_back(gt ? frame_error(r, *gt, c) : NAN);
+    if (frames_out) frames_out->push_back(r);
+  }
+  return errors;
+}
+
+// The 3D face fitted in both views at once follows the recording: every
+// view is placed, and within a few pixels of the truth.
+TEST(MultiViewTracker, FollowsTheRecordingInBothViews) {
+  REQUIRE_FIXTURE();
+  const auto tracker = make_multiview_tracker();
+  std::vector<MultiViewFrame> frames;
+  const std::vector<TrackedError> e = run_multiview(*tracker, &frames);
+  std::size_t fitted = 0, detections = 0;
+  for (const MultiViewFrame& r : frames) {
+    fitted += r.fitted() ? 1 : 0;
+    for (const MultiViewView& v : r.views) detections += v.detector_ran ? 1 : 0;
+  }
+  std::printf("multi-view: %zu of %zu sets fitted, %zu detector runs; landmark error median %.2f / %.2f px\n", fitted,
+              frames.size(), detections, e[0].median(), e[1].median());
+  EXPECT_EQ(fitted, frames.size());
+  EXPECT_EQ(detections, 2u) << "the cascade runs once per camera, to acquire the face";
+  EXPECT_LT(e[0].median(), 8.0);
+  EXPECT_LT(e[1].median(), 8.0);
+}
+
+// Five dropped sets cost nothing: the prediction carries the pose across
+// the gap and no view is re-detected.
+TEST(MultiViewTracker, BridgesFiveDroppedFramesWithoutRedetection) {
+  REQUIRE_FIXTURE();
+  const auto tracker = make_multiview_tracker();
+  std::vector<MultiViewFrame> frames;
+  const std::vector<TrackedError> e =
+      run_multiview(*tracker, &frames, [](std::uint64_t f, std::size_t, cv::Mat&) { return f < 8 || f > 12; });
+  std::size_t detections_after_gap = 0;
+  for (std::size_t i = 8; i < frames.size(); ++i)
+    for (const MultiViewView& v : frames[i].views) detections_after_gap += v.detector_ran ? 1 : 0;
+  std::printf("after 5 dropped frames: state %d, landmark error median %.2f / %.2f px\n", static_cast<int>(frames[8].state),
+              e[0].median(), e[1].median());
+  EXPECT_EQ(frames[8].state, MultiViewFrame::State::kTracking) << "the first set after the gap is tracked, not re-acquired";
+  EXPECT_EQ(detections_after_gap, 0u);
+  EXPECT_LT(e[0].median(), 8.0);
+}
+
+// One camera losing the face (blanked for ten frames) leaves the other on
+// it: the face stays fitted from the remaining view, whose error stays
+// close to the unoccluded run's, and the lost view is placed again after.
+TEST(MultiViewTracker, OneCameraLosingTheFaceLeavesTheOtherTracked) {
+  REQUIRE_FIXTURE();
+  const auto both = make_multiview_tracker();
+  const std::vector<TrackedError> clear = run_multiview(*both, nullptr);
+  const auto tracker = make_multiview_tracker();
+  std::vector<MultiViewFrame> frames;
+  const std::vector<TrackedError> occluded = run_multiview(*tracker, &frames, [](std::uint64_t f, std::size_t c, cv::Mat& image) {
+    if (c == 1 && f >= 6 && f < 16) image = cv::Mat::zeros(image.size(), image.type());
+    return true;
+  });
+  std::size_t fitted = 0, used_one = 0;
+  for (std::size_t i = 6; i < 16; ++i) {
+    fitted += frames[i].fitted() ? 1 : 0;
+    used_one += frames[i].views_used == 1 ? 1 : 0;
+  }
+  std::printf("camera 1 blanked for 10 frames: %zu fitted, %zu from camera 0 alone; camera 0 error median %.2f px "
+              "(%.2f unoccluded)\n",
+              fitted, used_one, occluded[0].median(), clear[0].median());
+  EXPECT_EQ(fitted, 10u);
+  EXPECT_GE(used_one, 9u) << "the blank view is not used";
+  EXPECT_LT(occluded[0].median(), 1.5 * clear[0].median() + 1.0);
+  EXPECT_TRUE(frames.back().fitted());
+  EXPECT_EQ(frames.back().views[1].outcome, MultiViewView::Outcome::kUsed) << "the lost view is back";
+}
+
+// The same recording through the streaming graph with method: multiview:
+// every view is placed, and the avatar's weights come out of the 3D fit.
+TEST(MultiViewTracker, DrivesTheAvatarThroughTheGraph) {
+  REQUIRE_FIXTURE();
+  PipelineConfig c = fixture().avatar;
+  c.tracking_method = PipelineConfig::TrackingMethod::kMultiView;
+  TrackingAccuracy accuracy(*fixture().reader, DeformableFaceModel(c.face, c.face_seed, std::nullopt, test::data_root()).expression_names());
+  PipelineHooks hooks;
+  hooks.on_frame = [&](const PipelineFrame& f) { accuracy.add(f); };
+  StreamingPipeline p(c, fast(), test::data_root(), hooks);
+  p.run();
+  const AccuracySummary a = accuracy.summary(5);
+  std::printf("graph, multi-view: tracked %zu of %zu views; landmark error median %.2f px; rotation %.2f deg; %zu fitted sets\n",
+              a.tracked_views, a.views, a.landmark_error_px_median, a.head_rotation_error_deg_median, a.expression_frames);
+  EXPECT_EQ(a.tracked_views, a.views);
+  EXPECT_EQ(a.expression_frames, fixture().frames);
+  EXPECT_LT(a.landmark_error_px_median, 8.0);
 }
 
 }  // namespace
