@@ -194,7 +194,20 @@ void TrackingStage::track_multiview(PipelineFrame& frame) {
     frame.landmarks[c].model_px = v.model_px;
     if (v.outcome != MultiViewView::Outcome::kUsed || !r.fitted()) continue;
     frame.landmarks[c].tracked = true;
-    frame.landmarks[c].points = v.fit.landmarks;
+    if (v.fit.landmarks.size() == imm::kPointCount) {
+      frame.landmarks[c].points = v.fit.landmarks;
+    } else {
+      // A 68-point AAM: the fusion and the feature regions read IMM contours.
+      const Landmarks& l = v.fit.landmarks;
+      const auto imm = imm58_from_ibug68([&](std::size_t i) { return glm::dvec2(l.x[i], l.y[i]); });
+      Landmarks& out = frame.landmarks[c].points;
+      out.x.resize(imm.size());
+      out.y.resize(imm.size());
+      for (std::size_t i = 0; i < imm.size(); ++i) {
+        out.x[i] = static_cast<float>(imm[i].x);
+        out.y[i] = static_cast<float>(imm[i].y);
+      }
+    }
     tracked_[c].fetch_add(1, std::memory_order_relaxed);
   }
   if (metrics_) metrics_->record_stage_cpu_ns("track_3d", r.fit_3d_cpu_ns);

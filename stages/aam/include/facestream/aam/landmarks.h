@@ -118,4 +118,32 @@ auto ibug_from_imm(const LandmarkCorrespondence& k, ImmPoint&& imm_point) {
   return sum / static_cast<double>(k.imm.size());
 }
 
+/// IMM-58 points from iBUG-68 points (e.g. a 68-point AAM's fit, for code
+/// that reads the IMM contours: fusion, feature regions). The 46 IMM points
+/// with an iBUG partner in imm_to_ibug68() take it (both sides of the nose
+/// bridge take the bridge's point); the other 12 are midpoints of their
+/// neighbours on the same contour (eyelid middles, nose alae) or the brow
+/// end they sit under. `ibug_point(i)` maps an iBUG index (0 … 67) to a
+/// point type with + and * by double.
+template <class IbugPoint>
+auto imm58_from_ibug68(IbugPoint&& ibug_point) {
+  using P = decltype(ibug_point(std::size_t{0}));
+  std::vector<P> imm(imm::kPointCount, ibug_point(std::size_t{0}));
+  const auto at = [&](int i) { return ibug_point(static_cast<std::size_t>(i)); };
+  const auto mid = [&](int a, int b) { return (at(a) + at(b)) * 0.5; };
+  for (const LandmarkCorrespondence& k : imm_to_ibug68())
+    for (int i : k.imm) imm[static_cast<std::size_t>(i)] = at(k.ibug);
+  imm[15] = mid(43, 44);  // left eye, upper lid middle
+  imm[19] = mid(46, 47);  // left eye, lower lid middle
+  imm[23] = mid(37, 38);  // right eye, upper lid middle
+  imm[27] = mid(40, 41);  // right eye, lower lid middle
+  imm[29] = at(22);       // left brow, inner end (below the upper edge's first point)
+  imm[33] = at(26);       // left brow, outer tip
+  imm[34] = at(21);       // right brow, inner end
+  imm[38] = at(17);       // right brow, outer tip
+  imm[49] = mid(29, 31);  // nose alae
+  imm[55] = mid(29, 35);
+  return imm;
+}
+
 }  // namespace facestream
