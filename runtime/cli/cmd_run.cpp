@@ -100,13 +100,19 @@ void run_pipeline(RunOptions o, const GlobalOptions& global, bool avatar) {
   if (accuracy) {
     const AccuracySummary a = accuracy->summary();
     report["accuracy"] = accuracy->to_json();
-    spdlog::info("run: against the ground truth: {} of {} views tracked, landmarks {:.1f} px, head rotation {:.1f} deg (medians)",
-                 a.tracked_views, a.views, a.landmark_error_px_median, a.head_rotation_error_deg_median);
+    spdlog::info("run: against the ground truth: {} of {} views tracked, landmarks median {:.1f} px p95 {:.1f} px, "
+                 "head rotation median {:.1f} deg max {:.1f} deg, head position median {:.1f} mm",
+                 a.tracked_views, a.views, a.landmark_error_px_median, a.landmark_error_px_p95,
+                 a.head_rotation_error_deg_median, a.head_rotation_error_deg_max, a.head_position_error_m_median * 1000.0);
     if (a.expression_frames > 0) {
       spdlog::info("run: expression weights, {} most active shapes: mean absolute error {:.3f}", a.most_active.size(),
                    a.most_active_mean_abs_error);
       for (const ShapeError& e : a.most_active)
-        spdlog::info("run:   {:<18} error {:.3f}  (true mean {:.2f}, max {:.2f})", e.name, e.mean_abs_error, e.mean_true, e.max_true);
+        spdlog::info("run:   {:<18} error {:.3f}  (true mean {:.2f}, max {:.2f}), r {}", e.name, e.mean_abs_error, e.mean_true,
+                     e.max_true, e.pearson_r ? fmt::format("{:.2f}", *e.pearson_r) : std::string("-"));
+      if (a.neutral_max_off_weight)
+        spdlog::info("run: {} neutral frames: largest weight on a shape that is off {:.3f}", a.neutral_frames,
+                     *a.neutral_max_off_weight);
     }
   }
   if (!o.metrics.empty()) {
@@ -115,6 +121,7 @@ void run_pipeline(RunOptions o, const GlobalOptions& global, bool avatar) {
   }
   if (!o.plot.empty()) {
     write_pipeline_plots({plot_run_from(o.config.stem().string(), pipeline->metrics())}, o.plot);
+    if (accuracy) write_accuracy_plots(accuracy->traces(), accuracy->summary().most_active, o.plot);
     spdlog::info("run: plots in {}", o.plot.string());
   }
 }
@@ -128,7 +135,8 @@ void add_pipeline_options(CLI::App* cmd, const std::shared_ptr<RunOptions>& o) {
   cmd->add_flag("--window", o->window, "Show the render in a window (needs an X display)");
   cmd->add_option("--out", o->out, "Rendered video: FILE.mkv (Matroska) or a directory for PNG frames");
   cmd->add_option("--metrics", o->metrics, "Write the metrics JSON here");
-  cmd->add_option("--plot", o->plot, "Directory for PNG plots (latency histogram, stage breakdown, fps over time)");
+  cmd->add_option("--plot", o->plot, "Directory for PNG plots (latency histogram, stage breakdown, fps over time; on a recording with ground "
+                  "truth also head-rotation error and expression weights per frame)");
 }
 
 }  // namespace

@@ -2,6 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <numeric>
+
+#include <fmt/format.h>
 
 namespace facestream::cli {
 
@@ -24,6 +27,15 @@ std::vector<std::string> stage_order(const std::vector<PipelinePlotRun>& runs) {
   for (const PipelinePlotRun& r : runs)
     for (const auto& [name, summary] : r.stages)
       if (std::find(order.begin(), order.end(), name) == order.end()) order.push_back(name);
+  return order;
+}
+
+// The indices of `frames` in ascending frame order (traces arrive in
+// completion order, which the graph's in-flight sets may permute).
+std::vector<std::size_t> frame_order(const std::vector<double>& frames) {
+  std::vector<std::size_t> order(frames.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return frames[a] < frames[b]; });
   return order;
 }
 
@@ -113,6 +125,72 @@ void write_pipeline_plots(const std::vector<PipelinePlotRun>& runs, const std::f
     rss.series.push_back(std::move(s));
   }
   if (!rss.series.empty()) write_plot_png(rss, dir / "rss_over_time.png");
+}
+
+void write_accuracy_plots(const AccuracyTraces& traces, const std::vector<ShapeError>& shapes,
+                          const std::filesystem::path& dir) {
+  std::filesystem::create_directories(dir);
+  if (!traces.rotation_frame.empty()) {
+    PlotSpec rot;
+    rot.title = "Head-rotation error per frame, against the recording's true head pose";
+    rot.x_label = "recording frame";
+    rot.y_label = "head-rotation error, degrees";
+    rot.legend = LegendPlace::kBeside;
+    rot.width_px = 1200;
+    rot.height_px = 450;
+    PlotSeries err("rotation error", {}, {}, PlotStyle::kLinesPoints, "estimate");
+    err.dash_type = 1;
+    err.point_size = 0.5;
+    for (std::size_t i : frame_order(traces.rotation_frame)) {
+      err.x.push_back(traces.rotation_frame[i]);
+      err.y.push_back(traces.rotation_error_deg[i]);
+    }
+    const double first = err.x.front(), last = err.x.back();
+    rot.series.push_back(std::move(err));
+    // The goals (issue 21: median ≤ 2°, max ≤ 8°) as flat lines, so a slip
+    // reads as the trace crossing them.
+    PlotSeries median_goal("goal: median 2 deg", {first, last}, {2.0, 2.0}, PlotStyle::kLines, "truth");
+    median_goal.dash_type = 2;
+    PlotSeries max_goal("goal: max 8 deg", {first, last}, {8.0, 8.0}, PlotStyle::kLines, "truth", PlotShade::kLight);
+    max_goal.dash_type = 3;
+    rot.series.push_back(std::move(median_goal));
+    rot.series.push_back(std::move(max_goal));
+    rot.y_range = std::pair{0.0, std::max(10.0, *std::max_element(traces.rotation_error_deg.begin(),
+                                                                   traces.rotation_error_deg.end()) * 1.05)};
+    write_plot_png(rot, dir / "head_rotation_error.png");
+  }
+  if (traces.expression_frame.empty() || shapes.empty()) return;
+  const std::vector<std::size_t> order = frame_order(traces.expression_frame);
+  std::vector<PlotSpec> panels;
+  for (const ShapeError& e : shapes) {
+    const auto it = std::find(traces.names.begin(), traces.names.end(), e.name);
+    if (it == traces.names.end()) continue;
+    const auto k = static_cast<std::size_t>(it - traces.names.begin());
+    PlotSpec panel;
+    panel.title = e.pearson_r ? fmt::format("{}: error {:.2f}, r {:.2f}", e.name, e.mean_abs_error, *e.pearson_r)
+                              : fmt::format("{}: error {:.2f}, r -", e.name, e.mean_abs_error);
+    panel.x_label = "recording frame";
+    panel.y_label = "weight";
+    panel.y_range = std::pair{0.0, 1.0};  // one scale for every panel: a small weight looks small
+    // The same two colours in every panel: true first, fitted second.
+    PlotSeries truth("true", {}, {}, PlotStyle::kLines, "truth");
+    truth.dash_type = 2;
+    PlotSeries fitted("fitted", {}, {}, PlotStyle::kLines, "estimate");
+    fitted.dash_type = 1;
+    for (std::size_t i : order) {
+      truth.x.push_back(traces.expression_frame[i]);
+      truth.y.push_back(traces.truth[k][i]);
+      fitted.x.push_back(traces.expression_frame[i]);
+      fitted.y.push_back(traces.fitted[k][i]);
+    }
+    panel.series.push_back(std::move(truth));
+    panel.series.push_back(std::move(fitted));
+    panels.push_back(std::move(panel));
+  }
+  if (panels.empty()) return;
+  const int columns = panels.size() > 4 ? 5 : static_cast<int>(panels.size());
+  const int rows = (static_cast<int>(panels.size()) + columns - 1) / columns;
+  write_plot_grid_png(panels, columns, 380 * columns, 300 * rows, dir / "expression_weights.png");
 }
 
 }  // namespace facestream::cli

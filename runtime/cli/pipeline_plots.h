@@ -11,6 +11,7 @@
 
 #include "facestream/core/plot.h"
 #include "facestream/runtime/metrics.h"
+#include "facestream/runtime/tracking_accuracy.h"
 
 namespace facestream::cli {
 
@@ -34,5 +35,18 @@ PipelinePlotRun plot_run_from(std::string label, const PipelineMetrics& metrics,
 /// samples) rss_over_time.png into `dir` (created).
 /// Throws Error(kIo) as write_plot_png.
 void write_pipeline_plots(const std::vector<PipelinePlotRun>& runs, const std::filesystem::path& dir);
+
+/// Per-frame tracking traces against a recording's ground truth, written to
+/// `dir` (created) so that a person sees where tracking slips:
+/// - head_rotation_error.png: head-rotation error (degrees) per recording
+///   frame, with the goals (median 2°, max 8°) as flat lines;
+/// - expression_weights.png (when `traces` has fitted frames): small
+///   multiples, one panel per shape of `shapes` (in that order, e.g.
+///   AccuracySummary::most_active), true weight dashed, fitted solid, on one
+///   weight scale [0, 1]; panel titles carry the shape's mean absolute
+///   error and Pearson r.
+/// Throws Error(kIo) as write_plot_png.
+void write_accuracy_plots(const AccuracyTraces& traces, const std::vector<ShapeError>& shapes,
+                          const std::filesystem::path& dir);
 
 }  // namespace facestream::cli

@@ -2,7 +2,8 @@
 // through the same functions the commands call: the CED of `aam eval`, fps
 // against splat count of `bench render`, and the four plots of
 // `bench pipeline` / `run --plot` (latency histogram, stage-breakdown bars,
-// fps and RSS over time). The PNGs stay in build/tests/cli/plots/ so that a
+// fps and RSS over time), and the accuracy traces of `run --plot` (head
+// rotation error, expression weights as small multiples). The PNGs stay in build/tests/cli/plots/ so that a
 // person can open them after a test run.
 #include <cmath>
 #include <fstream>
@@ -118,6 +119,44 @@ TEST(ReportPlots, BenchPipelineWritesFourPlotsWithLegendsBesideTheData) {
     EXPECT_GT(size.width, 960) << name;
     EXPECT_EQ(size.height, 600) << name;
   }
+}
+
+// A made-up 200-frame run: the rotation error spikes while the head turns
+// (frames 80-120), and the fit follows jawOpen late and misses mouthSmile_L.
+AccuracyTraces made_up_traces() {
+  AccuracyTraces t;
+  t.names = {"jawOpen", "mouthSmile_L", "eyeBlink_L"};
+  t.fitted.assign(3, {});
+  t.truth.assign(3, {});
+  for (int f = 199; f >= 0; --f) {  // completion order need not be frame order
+    t.rotation_frame.push_back(f);
+    t.rotation_error_deg.push_back(1.5 + (f > 80 && f < 120 ? 20.0 * std::sin((f - 80) * 3.14159 / 40) : 0.0));
+    t.expression_frame.push_back(f);
+    const double jaw = 0.5 + 0.5 * std::sin(f / 15.0), smile = f > 100 ? 0.6 : 0.0, blink = (f % 50) < 4 ? 1.0 : 0.0;
+    t.truth[0].push_back(jaw);
+    t.fitted[0].push_back(0.8 * (0.5 + 0.5 * std::sin((f - 5) / 15.0)));
+    t.truth[1].push_back(smile);
+    t.fitted[1].push_back(0.05);
+    t.truth[2].push_back(blink);
+    t.fitted[2].push_back(0.7 * blink);
+  }
+  return t;
+}
+
+TEST(ReportPlots, AccuracyTracesWriteRotationAndOnePanelPerShape) {
+  const auto dir = plot_path("accuracy");
+  const AccuracyTraces t = made_up_traces();
+  std::vector<ShapeError> shapes;
+  for (std::size_t k = 0; k < t.names.size(); ++k)
+    shapes.push_back({t.names[k], 0.1, 0.3, 1.0, pearson_r(t.fitted[k], t.truth[k])});
+  shapes[1].pearson_r.reset();  // a constant estimate has no r: the title says so
+  cli::write_accuracy_plots(t, shapes, dir);
+  const PngSize rot = png_size(dir / "head_rotation_error.png");
+  EXPECT_GT(rot.width, 1200);  // legend beside the data
+  EXPECT_EQ(rot.height, 450);
+  const PngSize weights = png_size(dir / "expression_weights.png");
+  EXPECT_EQ(weights.width, 3 * 380);  // three shapes: one row of three panels
+  EXPECT_EQ(weights.height, 300);
 }
 
 }  // namespace

@@ -1,4 +1,4 @@
-facestream_test(runtime_test SOURCES frame_sync_test.cpp metrics_test.cpp LIBS facestream_runtime)
+facestream_test(runtime_test SOURCES frame_sync_test.cpp metrics_test.cpp tracking_accuracy_test.cpp LIBS facestream_runtime)
 facestream_test(stream_graph_test SOURCES stream_graph_test.cpp LIBS facestream_runtime)
 # The chain tests share one expensive fixture (AAM training, scan sampling),
 # so ctest runs the executable once rather than once per TEST. A skipped

@@ -49,6 +49,9 @@ constexpr std::array kPalette{
     VariantColour{"2 cam", 0xD55E00},
     VariantColour{"4 cam", 0x009E73},
     VariantColour{"soak", 0x882255},  // purple
+    // run / avatar --plot: tracking traces against the recording's truth.
+    VariantColour{"truth", 0x000000},     // black: the reference
+    VariantColour{"estimate", 0x0072B2},  // blue
 };
 
 // Colours for series whose variant is not in the table, taken in order,

@@ -25,7 +25,47 @@ double rotation_error_deg(const glm::dmat3& a, const glm::dmat3& b) {
   return std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / kPi;
 }
 
+nlohmann::json optional_json(const std::optional<double>& v) { return v ? nlohmann::json(*v) : nlohmann::json(nullptr); }
+
 }  // namespace
+
+std::optional<double> pearson_r(const std::vector<double>& x, const std::vector<double>& y) {
+  if (x.size() != y.size() || x.size() < 2) return std::nullopt;
+  const double n = static_cast<double>(x.size());
+  const double mx = std::accumulate(x.begin(), x.end(), 0.0) / n, my = std::accumulate(y.begin(), y.end(), 0.0) / n;
+  double sxy = 0, sxx = 0, syy = 0;
+  for (std::size_t i = 0; i < x.size(); ++i) {
+    sxy += (x[i] - mx) * (y[i] - my);
+    sxx += (x[i] - mx) * (x[i] - mx);
+    syy += (y[i] - my) * (y[i] - my);
+  }
+  // A constant trace (an estimate stuck at 0, a shape the recording never
+  // moves) has no correlation; rounding leaves ~1e-30 rather than 0.
+  if (sxx <= 1e-24 * n || syy <= 1e-24 * n) return std::nullopt;
+  return std::clamp(sxy / std::sqrt(sxx * syy), -1.0, 1.0);
+}
+
+double percentile_nearest_rank(std::vector<double> values, double p) {
+  if (values.empty()) return 0.0;
+  std::sort(values.begin(), values.end());
+  const double rank = std::ceil(std::clamp(p, 0.0, 100.0) / 100.0 * static_cast<double>(values.size()));
+  return values[static_cast<std::size_t>(std::max(1.0, rank)) - 1];
+}
+
+std::optional<double> neutral_max_off_weight(const std::vector<std::vector<double>>& truth,
+                                             const std::vector<std::vector<double>>& fitted, double off_below,
+                                             std::size_t& neutral_frames) {
+  neutral_frames = 0;
+  std::optional<double> worst;
+  for (std::size_t f = 0; f < truth.size() && f < fitted.size(); ++f) {
+    const auto& t = truth[f];
+    if (std::any_of(t.begin(), t.end(), [&](double w) { return w >= off_below; })) continue;
+    ++neutral_frames;
+    for (std::size_t k = 0; k < fitted[f].size() && k < t.size(); ++k)
+      worst = std::max(worst.value_or(fitted[f][k]), fitted[f][k]);
+  }
+  return worst;
+}
 
 TrackingAccuracy::TrackingAccuracy(const SequenceReader& reader, std::vector<std::string> expression_names)
     : reader_(reader), names_(std::move(expression_names)) {
@@ -68,13 +108,26 @@ void TrackingAccuracy::add(const PipelineFrame& f) {
     position_m_.push_back(glm::length(f.avatar_t - gt->head_t));
     rotation_by_frame_.emplace_back(gt->frame_index, rotation_deg_.back());
     ++expression_frames_;
+    std::vector<double> fitted(names_.size(), 0.0), truth_row(names_.size(), 0.0);
+    std::vector<std::uint8_t> used(gt->expression_weights.size(), 0);
     for (std::size_t k = 0; k < names_.size() && k < f.expression_weights.size(); ++k) {
       const int t = truth_index_[k];
-      const double truth = t >= 0 && static_cast<std::size_t>(t) < gt->expression_weights.size() ? gt->expression_weights[static_cast<std::size_t>(t)] : 0.0;
+      const bool known = t >= 0 && static_cast<std::size_t>(t) < gt->expression_weights.size();
+      const double truth = known ? gt->expression_weights[static_cast<std::size_t>(t)] : 0.0;
+      if (known) used[static_cast<std::size_t>(t)] = 1;
       abs_error_sum_[k] += std::abs(f.expression_weights[k] - truth);
       true_sum_[k] += truth;
       true_max_[k] = std::max(true_max_[k], truth);
+      fitted[k] = f.expression_weights[k];
+      truth_row[k] = truth;
     }
+    // The ground truth's shapes the pipeline does not fit still decide
+    // whether the face is at rest: appended after names_' own.
+    for (std::size_t t = 0; t < used.size(); ++t)
+      if (!used[t]) truth_row.push_back(gt->expression_weights[t]);
+    expression_frame_.push_back(gt->frame_index);
+    fitted_by_frame_.push_back(std::move(fitted));
+    truth_by_frame_.push_back(std::move(truth_row));
   } else if (f.fused.source != FusedLandmarks::Source::kLost) {
     rotation_deg_.push_back(rotation_error_deg(f.fused.head_R, gt->head_R));
     position_m_.push_back(glm::length(f.fused.head_t - gt->head_t));
@@ -88,17 +141,25 @@ AccuracySummary TrackingAccuracy::summary(std::size_t top) const {
   s.views = views_;
   s.tracked_views = tracked_;
   s.landmark_error_px_median = median(landmark_px_);
+  s.landmark_error_px_p95 = percentile_nearest_rank(landmark_px_, 95.0);
   s.head_rotation_error_deg_median = median(rotation_deg_);
+  s.head_rotation_error_deg_max = rotation_deg_.empty() ? 0.0 : *std::max_element(rotation_deg_.begin(), rotation_deg_.end());
   s.head_position_error_m_median = median(position_m_);
   s.expression_frames = expression_frames_;
   if (expression_frames_ == 0) return s;
+  s.neutral_max_off_weight = neutral_max_off_weight(truth_by_frame_, fitted_by_frame_, kShapeOffBelow, s.neutral_frames);
   std::vector<std::size_t> order(names_.size());
   std::iota(order.begin(), order.end(), 0);
   std::sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return true_sum_[a] > true_sum_[b]; });
   const double n = static_cast<double>(expression_frames_);
   for (std::size_t i = 0; i < std::min(top, order.size()); ++i) {
     const std::size_t k = order[i];
-    s.most_active.push_back({names_[k], abs_error_sum_[k] / n, true_sum_[k] / n, true_max_[k]});
+    std::vector<double> fitted, truth;
+    for (std::size_t f = 0; f < fitted_by_frame_.size(); ++f) {
+      fitted.push_back(fitted_by_frame_[f][k]);
+      truth.push_back(truth_by_frame_[f][k]);
+    }
+    s.most_active.push_back({names_[k], abs_error_sum_[k] / n, true_sum_[k] / n, true_max_[k], pearson_r(fitted, truth)});
     s.most_active_mean_abs_error += abs_error_sum_[k] / n;
   }
   if (!s.most_active.empty()) s.most_active_mean_abs_error /= static_cast<double>(s.most_active.size());
@@ -109,7 +170,8 @@ nlohmann::json TrackingAccuracy::to_json(std::size_t top) const {
   const AccuracySummary s = summary(top);
   nlohmann::json shapes = nlohmann::json::array();
   for (const ShapeError& e : s.most_active)
-    shapes.push_back({{"shape", e.name}, {"mean_abs_error", e.mean_abs_error}, {"mean_true", e.mean_true}, {"max_true", e.max_true}});
+    shapes.push_back({{"shape", e.name}, {"mean_abs_error", e.mean_abs_error}, {"mean_true", e.mean_true},
+                      {"max_true", e.max_true}, {"pearson_r", optional_json(e.pearson_r)}});
   nlohmann::json by_frame = nlohmann::json::array();
   {
     std::lock_guard lock(mutex_);
@@ -119,11 +181,35 @@ nlohmann::json TrackingAccuracy::to_json(std::size_t top) const {
           {"head_rotation_error_deg_by_frame", by_frame},
           {"tracked_views", s.tracked_views},
           {"landmark_error_px_median", s.landmark_error_px_median},
+          {"landmark_error_px_p95", s.landmark_error_px_p95},
           {"head_rotation_error_deg_median", s.head_rotation_error_deg_median},
+          {"head_rotation_error_deg_max", s.head_rotation_error_deg_max},
           {"head_position_error_m_median", s.head_position_error_m_median},
           {"expression_frames", s.expression_frames},
           {"most_active_shapes", shapes},
-          {"most_active_mean_abs_error", s.most_active_mean_abs_error}};
+          {"most_active_mean_abs_error", s.most_active_mean_abs_error},
+          {"neutral_frames", s.neutral_frames},
+          {"neutral_max_off_weight", optional_json(s.neutral_max_off_weight)}};
+}
+
+AccuracyTraces TrackingAccuracy::traces() const {
+  std::lock_guard lock(mutex_);
+  AccuracyTraces t;
+  for (const auto& [frame, deg] : rotation_by_frame_) {
+    t.rotation_frame.push_back(static_cast<double>(frame));
+    t.rotation_error_deg.push_back(deg);
+  }
+  t.names = names_;
+  t.fitted.assign(names_.size(), {});
+  t.truth.assign(names_.size(), {});
+  for (std::size_t f = 0; f < expression_frame_.size(); ++f) {
+    t.expression_frame.push_back(static_cast<double>(expression_frame_[f]));
+    for (std::size_t k = 0; k < names_.size(); ++k) {
+      t.fitted[k].push_back(fitted_by_frame_[f][k]);
+      t.truth[k].push_back(truth_by_frame_[f][k]);
+    }
+  }
+  return t;
 }
 
 }  // namespace facestream

@@ -89,7 +89,8 @@ struct PlotSpec {
 /// `variant`, from one table (AAM variants intensity/dog/canny/igo and
 /// opencv_facemark_aam; render methods splat/points/compute and the paper's
 /// row "paper"; simplification methods feature_adaptive/uniform/random;
-/// pipeline runs by camera count "1 cam", "2 cam", "4 cam", and "soak").
+/// pipeline runs by camera count "1 cam", "2 cam", "4 cam", and "soak";
+/// tracking traces "truth" and "estimate").
 /// Returns std::nullopt for a name not in the table; write_plot_png then
 /// gives that series a spare colour no other series of the plot has.
 std::optional<std::uint32_t> variant_rgb(std::string_view variant);
