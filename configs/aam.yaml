@@ -62,6 +62,7 @@ aam:
     train_types: [1, 2, 3, 4, 6]
     spotlight_types: [5]
     welllit_types: [1, 2, 6]
+    rotated_types: [3, 4]    # the head turned ~30 deg left/right: IMM's real turned faces (held-out subjects only)
     variants: [intensity, dog, canny, igo]
     ced_max_nme: 0.1
     tracked_shift_px: 2.0    # simulated inter-frame motion for the tracked-frame timing

@@ -223,11 +223,12 @@ void add_eval(CLI::App& aam, const GlobalOptions& global, std::shared_ptr<std::f
                  report.detection_failures, std::chrono::duration<double>(Clock::now() - t0).count());
     for (const auto& m : report.methods)
       spdlog::info("{:<20} spotlight {:.2f} px (features {:.2f} px, NME {:.4f}, w/o off annotations {:.2f} px)  welllit "
-                   "{:.2f} px (features {:.2f} px, NME {:.4f}, AUC08 {:.3f}, fail08 {:.3f})  fit {:.2f} ms (CPU {:.2f}), "
-                   "tracked {:.2f} ms (CPU {:.2f}), {} iterations",
+                   "{:.2f} px (features {:.2f} px, NME {:.4f}, AUC08 {:.3f}, fail08 {:.3f})  rotated {:.2f} px (NME {:.4f}, "
+                   "fail08 {:.3f})  fit {:.2f} ms (CPU {:.2f}), tracked {:.2f} ms (CPU {:.2f}), {} iterations",
                    m.name, m.spotlight_metrics.mean_px, m.spotlight_metrics.features_mean_px, m.spotlight_metrics.nme,
                    m.spotlight_clean_metrics.mean_px, m.welllit_metrics.mean_px, m.welllit_metrics.features_mean_px,
-                   m.welllit_metrics.nme, m.welllit_metrics.auc08, m.welllit_metrics.fail08,
+                   m.welllit_metrics.nme, m.welllit_metrics.auc08, m.welllit_metrics.fail08, m.rotated_metrics.mean_px,
+                   m.rotated_metrics.nme, m.rotated_metrics.fail08,
                    m.fit_ms_median, m.fit_cpu_ms_median, m.tracked_fit_ms_median, m.tracked_fit_cpu_ms_median,
                    m.iterations_median);
     spdlog::info("wrote {} and {}", opt->report.string(), opt->plot.string());

@@ -48,7 +48,7 @@ std::vector<double> ced_steps(double median, std::size_t n) {
   return v;
 }
 
-TEST(ReportPlots, AamEvalCedHasEveryMethodInBothSubsets) {
+TEST(ReportPlots, AamEvalCedHasEveryMethodInEverySubset) {
   AamEvalReport report;
   report.config.ced_max_nme = 0.1f;
   const std::map<std::string, double> medians{
@@ -58,6 +58,7 @@ TEST(ReportPlots, AamEvalCedHasEveryMethodInBothSubsets) {
     m.name = name;
     m.welllit_metrics.ced_nme = ced_steps(median, 40);
     m.spotlight_metrics.ced_nme = ced_steps(1.4 * median, 20);
+    m.rotated_metrics.ced_nme = ced_steps(1.6 * median, 20);  // a dark tint of the variant: 15 distinct curves
     report.methods.push_back(m);
   }
   const auto png = plot_path("aam_eval_ced.png");

@@ -20,6 +20,11 @@
 #include "facestream/core/plot.h"
 
 namespace facestream {
+namespace {
+
+bool contains_type(const std::vector<int>& types, int t) { return std::find(types.begin(), types.end(), t) != types.end(); }
+
+}  // namespace
 
 AamEvalConfig AamEvalConfig::from_config(const ConfigNode& e) {
   AamEvalConfig c;
@@ -27,6 +32,7 @@ AamEvalConfig AamEvalConfig::from_config(const ConfigNode& e) {
   e.read("train_types", c.train_types);
   e.read("spotlight_types", c.spotlight_types);
   e.read("welllit_types", c.welllit_types);
+  e.read("rotated_types", c.rotated_types);
   e.read("variants", c.variants);
   e.read("ced_max_nme", c.ced_max_nme);
   e.read("tracked_shift_px", c.tracked_shift_px);
@@ -34,6 +40,9 @@ AamEvalConfig AamEvalConfig::from_config(const ConfigNode& e) {
   for (int t : c.train_types)
     for (int s : c.spotlight_types)
       if (t == s) e.fail("train_types", fmt::format("type {} is also a spotlight test type", t));
+  for (int r : c.rotated_types)
+    if (contains_type(c.spotlight_types, r) || contains_type(c.welllit_types, r))
+      e.fail("rotated_types", fmt::format("type {} is also a spotlight or welllit test type", r));
   for (const auto& v : c.variants) {
     try {
       (void)parse_feature_variant(v);
@@ -76,7 +85,14 @@ double median(std::vector<double> v) {
   return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
 }
 
-bool contains(const std::vector<int>& v, int x) { return std::find(v.begin(), v.end(), x) != v.end(); }
+bool contains(const std::vector<int>& v, int x) { return contains_type(v, x); }
+
+// The test subsets of the protocol.
+enum class Subset { kWelllit, kSpotlight, kRotated };
+
+std::vector<AamEvalImage>& subset_images(AamMethodResult& m, Subset s) {
+  return s == Subset::kSpotlight ? m.spotlight : s == Subset::kWelllit ? m.welllit : m.rotated;
+}
 
 struct EvalImage {
   ImmSample sample;
@@ -153,7 +169,8 @@ AamSubsetMetrics subset_metrics(const std::vector<AamEvalImage>& images) {
 
 AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalConfig& eval,
                            const AamTrainingConfig& training, const IcAamFitter::Config& fit,
-                           const FaceDetector::Config& detect, const ProgressFn& progress) {
+                           const FaceDetector::Config& detect, const ProgressFn& progress,
+                           const std::vector<AamEvalMethod>& extra_methods) {
   const std::vector<ImmSample> samples = list_imm(imm_dir);
   if (samples.size() != 240) fail(ErrorCode::kData, "IMM at '{}' has {} images, expected 240", imm_dir.string(), samples.size());
   FaceDetector detector(detect);
@@ -179,22 +196,24 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
   AamEvalReport out;
   out.config = eval;
   for (const auto& e : images) {
-    const bool test = contains(eval.spotlight_types, e.sample.type) || contains(eval.welllit_types, e.sample.type);
+    const bool test = contains(eval.spotlight_types, e.sample.type) || contains(eval.welllit_types, e.sample.type) ||
+                      contains(eval.rotated_types, e.sample.type);
     if (!test) continue;
     ++out.test_images;
     if (!e.detection) ++out.detection_failures;
   }
-  const std::size_t method_count = eval.variants.size() + (eval.facemark_enabled ? 1 : 0);
+  const std::size_t method_count = eval.variants.size() + extra_methods.size() + (eval.facemark_enabled ? 1 : 0);
   std::size_t method_index = 0;
   const auto step = [&](int fold, const char* what) {
     report(progress, 0.05 + 0.95 * (method_index + (fold + 1.0) / eval.folds) / method_count, what);
   };
-  // Test images of a fold, split into the two subsets.
+  // Test images of a fold, split into the subsets.
   const auto for_each_test = [&](int fold, auto&& fn) {
     for (const auto& e : images) {
       if (e.fold != fold) continue;
-      if (contains(eval.spotlight_types, e.sample.type)) fn(e, true);
-      else if (contains(eval.welllit_types, e.sample.type)) fn(e, false);
+      if (contains(eval.spotlight_types, e.sample.type)) fn(e, Subset::kSpotlight);
+      else if (contains(eval.welllit_types, e.sample.type)) fn(e, Subset::kWelllit);
+      else if (contains(eval.rotated_types, e.sample.type)) fn(e, Subset::kRotated);
     }
   };
 
@@ -212,7 +231,7 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
       auto model = std::make_shared<const AamModel>(train_aam(train, tc));
       method.train_seconds += ms_since(t0) / 1000.0;
       const IcAamFitter fitter(model, fit);
-      for_each_test(fold, [&](const EvalImage& e, bool spotlight) {
+      for_each_test(fold, [&](const EvalImage& e, Subset subset) {
         AamEvalImage r;
         r.stem = e.sample.stem();
         r.fold = fold;
@@ -251,10 +270,63 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
           fit_cpu.push_back(r.fit_cpu_ms);
           iterations.push_back(r.iterations);
         }
-        (spotlight ? method.spotlight : method.welllit).push_back(r);
+        subset_images(method, subset).push_back(r);
       });
       ++method.folds_run;
       step(fold, "aam");
+    }
+    method.fit_ms_median = median(fit_ms);
+    method.tracked_fit_ms_median = median(tracked_ms);
+    method.fit_cpu_ms_median = median(fit_cpu);
+    method.tracked_fit_cpu_ms_median = median(tracked_cpu);
+    method.iterations_median = median(iterations);
+    out.methods.push_back(std::move(method));
+    ++method_index;
+  }
+
+  // Other methods through the per-image seam (AamEvalMethod), scored as ours.
+  for (const AamEvalMethod& extra : extra_methods) {
+    AamMethodResult method;
+    method.name = extra.name;
+    std::vector<double> fit_ms, tracked_ms, iterations, fit_cpu, tracked_cpu;
+    for (int fold = 0; fold < eval.folds; ++fold) {
+      std::vector<AamTrainingSample> train;
+      for (const auto& e : images)
+        if (e.fold != fold && contains(eval.train_types, e.sample.type)) train.push_back({e.gray, e.truth, e.detection});
+      const auto t0 = Clock::now();
+      const AamEvalImageFit fit_image = extra.train_fold(train);
+      method.train_seconds += ms_since(t0) / 1000.0;
+      for_each_test(fold, [&](const EvalImage& e, Subset subset) {
+        AamEvalImage r;
+        r.stem = e.sample.stem();
+        r.fold = fold;
+        r.detected = e.detection.has_value();
+        if (r.detected) {
+          const auto t1 = Clock::now();
+          const double c1 = thread_cpu_ms();
+          const AamEvalFit f = fit_image(e.gray, *e.detection);
+          r.fit_cpu_ms = static_cast<float>(thread_cpu_ms() - c1);
+          r.fit_ms = static_cast<float>(ms_since(t1));
+          r.iterations = f.iterations;
+          r.fit_failed = f.failed;
+          if (f.initial.size() != e.truth.size() || (!f.landmarks.empty() && f.landmarks.size() != e.truth.size()))
+            precondition_failed("aam eval: method '{}' returned {} landmarks and an initial shape of {} for '{}' "
+                                "(expected {}; an empty fit scores the initial shape)", extra.name, f.landmarks.size(),
+                 f.initial.size(), r.stem, e.truth.size());
+          AamEvalImage init;
+          score(init, f.initial, e.truth);
+          r.initial_nme = init.nme;
+          score(r, f.landmarks.empty() ? f.initial : f.landmarks, e.truth);
+          if (f.tracked_ms >= 0) tracked_ms.push_back(f.tracked_ms);
+          if (f.tracked_cpu_ms >= 0) tracked_cpu.push_back(f.tracked_cpu_ms);
+          fit_ms.push_back(r.fit_ms);
+          fit_cpu.push_back(r.fit_cpu_ms);
+          iterations.push_back(r.iterations);
+        }
+        subset_images(method, subset).push_back(r);
+      });
+      ++method.folds_run;
+      step(fold, "extra method");
     }
     method.fit_ms_median = median(fit_ms);
     method.tracked_fit_ms_median = median(tracked_ms);
@@ -313,7 +385,7 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
         return v.empty() ? 0.0f : v[v.size() / 2];
       };
       const float s_k = med(ks), x_k = med(kx), y_k = med(ky);
-      for_each_test(fold, [&](const EvalImage& e, bool spotlight) {
+      for_each_test(fold, [&](const EvalImage& e, Subset subset) {
         AamEvalImage r;
         r.stem = e.sample.stem();
         r.fold = fold;
@@ -349,7 +421,7 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
           fit_ms.push_back(r.fit_ms);
           fit_cpu.push_back(r.fit_cpu_ms);
         }
-        (spotlight ? method.spotlight : method.welllit).push_back(r);
+        subset_images(method, subset).push_back(r);
       });
       ++method.folds_run;
       report(progress, 0.05 + 0.95 * (method_index + (fold + 1.0) / eval.facemark_folds) / method_count, "facemark");
@@ -367,6 +439,7 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
       if (!is_known_bad_imm_annotation(i.stem)) clean.push_back(i);
     m.spotlight_clean_metrics = subset_metrics(clean);
     m.welllit_metrics = subset_metrics(m.welllit);
+    m.rotated_metrics = subset_metrics(m.rotated);
   }
   report(progress, 1.0, "done");
   return out;
@@ -378,6 +451,7 @@ void write_eval_report_json(const AamEvalReport& report, const std::filesystem::
     j["spotlight"] = metrics_json(m.spotlight_metrics);
     j["spotlight_without_off_annotations"] = metrics_json(m.spotlight_clean_metrics);
     j["welllit"] = metrics_json(m.welllit_metrics);
+    j["rotated"] = metrics_json(m.rotated_metrics);
     j["fit_ms_median"] = m.fit_ms_median;
     j["tracked_fit_ms_median"] = m.tracked_fit_ms_median;
     j["fit_cpu_ms_median"] = m.fit_cpu_ms_median;
@@ -385,7 +459,8 @@ void write_eval_report_json(const AamEvalReport& report, const std::filesystem::
     j["iterations_median"] = m.iterations_median;
     j["train_seconds"] = m.train_seconds;
     j["folds_run"] = m.folds_run;
-    j["images"] = {{"spotlight", images_json(m.spotlight)}, {"welllit", images_json(m.welllit)}};
+    j["images"] = {{"spotlight", images_json(m.spotlight)}, {"welllit", images_json(m.welllit)},
+                   {"rotated", images_json(m.rotated)}};
     return j;
   };
   const AamEvalConfig& c = report.config;
@@ -395,6 +470,7 @@ void write_eval_report_json(const AamEvalReport& report, const std::filesystem::
   j["train_types"] = c.train_types;
   j["spotlight_types"] = c.spotlight_types;
   j["welllit_types"] = c.welllit_types;
+  j["rotated_types"] = c.rotated_types;
   j["test_images"] = report.test_images;
   j["detection_failures"] = report.detection_failures;
   j["off_annotations"] = {"06-5m", "36-5m", "40-5m"};
@@ -420,7 +496,7 @@ void write_eval_report_json(const AamEvalReport& report, const std::filesystem::
 
 void write_eval_ced_plot(const AamEvalReport& report, const std::filesystem::path& png) {
   PlotSpec spec;
-  spec.title = fmt::format("IMM, {} folds by subject: cumulative error distribution (spotlight: light tint)",
+  spec.title = fmt::format("IMM, {} folds by subject: cumulative error distribution (spotlight: light tint, rotated: dark)",
                            report.config.folds);
   spec.x_label = "NME: mean landmark error / outer-eye-corner distance (unitless)";
   spec.y_label = "fraction of detected test images (0-1)";
@@ -430,13 +506,13 @@ void write_eval_ced_plot(const AamEvalReport& report, const std::filesystem::pat
   // the key goes beside the data.
   spec.legend = LegendPlace::kBeside;
   for (const auto& m : report.methods) {
-    for (int subset = 0; subset < 2; ++subset) {
-      const AamSubsetMetrics& s = subset == 0 ? m.welllit_metrics : m.spotlight_metrics;
+    for (int subset = 0; subset < 3; ++subset) {
+      const AamSubsetMetrics& s = subset == 0 ? m.welllit_metrics : subset == 1 ? m.spotlight_metrics : m.rotated_metrics;
       if (s.ced_nme.empty()) continue;
       PlotSeries series;
-      series.title = fmt::format("{}, {}", m.name, subset == 0 ? "well-lit" : "spotlight");
+      series.title = fmt::format("{}, {}", m.name, subset == 0 ? "well-lit" : subset == 1 ? "spotlight" : "rotated");
       series.variant = m.name;
-      series.shade = subset == 0 ? PlotShade::kBase : PlotShade::kLight;
+      series.shade = subset == 0 ? PlotShade::kBase : subset == 1 ? PlotShade::kLight : PlotShade::kDark;
       series.style = PlotStyle::kSteps;
       series.x.push_back(0.0);
       series.y.push_back(0.0);

@@ -4,8 +4,11 @@
 //
 // Protocol ("imm-4fold-subject"): subjects 1–40 in `folds` contiguous groups;
 // per fold, train on the other subjects' images of `train_types` (never type
-// 5), test on the held-out subjects' type 5 (spotlight) and types 1, 2, 6
-// (welllit). Every method starts from the same Viola–Jones detection; images
+// 5), test on the held-out subjects' type 5 (spotlight), types 1, 2, 6
+// (welllit) and types 3, 4 (rotated: the head turned about 30° to the
+// subject's left and right, IMM's only real turned faces; the link between
+// the synthetic rig's turned heads and real cameras). Other subjects' rotated
+// photos may be in training (train_types); a test subject's never are. Every method starts from the same Viola–Jones detection; images
 // without a matching detection count as detection failures and are excluded
 // from the error statistics (reported separately).
 // Metrics per subset: mean point-to-point error in pixels at 640×480, NME
@@ -19,6 +22,7 @@
 #pragma once
 
 #include <filesystem>
+#include <functional>
 #include <map>
 #include <string>
 #include <vector>
@@ -36,6 +40,7 @@ struct AamEvalConfig {
   std::vector<int> train_types{1, 2, 3, 4, 6};   ///< aam.eval.train_types
   std::vector<int> spotlight_types{5};           ///< aam.eval.spotlight_types
   std::vector<int> welllit_types{1, 2, 6};       ///< aam.eval.welllit_types
+  std::vector<int> rotated_types{3, 4};          ///< aam.eval.rotated_types (about 30° of yaw)
   std::vector<std::string> variants{"intensity", "dog", "canny", "igo"};  ///< aam.eval.variants
   float ced_max_nme = 0.1f;                      ///< aam.eval.ced_max_nme: x range of the CED plot
   float tracked_shift_px = 2.0f;                 ///< aam.eval.tracked_shift_px: simulated inter-frame motion
@@ -79,8 +84,8 @@ struct AamSubsetMetrics {
 
 struct AamMethodResult {
   std::string name;
-  std::vector<AamEvalImage> spotlight, welllit;
-  AamSubsetMetrics spotlight_metrics, spotlight_clean_metrics, welllit_metrics;
+  std::vector<AamEvalImage> spotlight, welllit, rotated;
+  AamSubsetMetrics spotlight_metrics, spotlight_clean_metrics, welllit_metrics, rotated_metrics;
   double fit_ms_median = 0;          ///< from detection, all levels (wall clock)
   double tracked_fit_ms_median = 0;  ///< from the previous result moved by tracked_shift_px (0 if n/a)
   double fit_cpu_ms_median = 0;      ///< the same two as thread CPU time: on a shared machine the
@@ -97,12 +102,40 @@ struct AamEvalReport {
   AamEvalConfig config;
 };
 
-/// Runs the protocol on the IMM directory `imm_dir`. Throws Error(kData) if
-/// the dataset is incomplete; reports progress per fold and method. Timings
-/// are wall-clock on the calling thread (the caller fixes the thread count).
+/// One test image's fit by a method under evaluation.
+struct AamEvalFit {
+  Landmarks landmarks;  ///< IMM-58, pixels; empty: the fit gave nothing and `initial` is scored instead
+  Landmarks initial;    ///< the shape the fit started from (scored as initial_nme)
+  int iterations = 0;
+  bool failed = false;  ///< the method's own failure flag (informational)
+  /// Optional timing of a tracked re-fit (from the result moved by
+  /// tracked_shift_px), milliseconds wall and thread CPU; < 0: not measured.
+  double tracked_ms = -1, tracked_cpu_ms = -1;
+};
+
+/// A method's fit of one test image: grey image and the Viola–Jones box
+/// matching its face. Called on the evaluating thread, timed around the call.
+using AamEvalImageFit = std::function<AamEvalFit(const cv::Mat& gray, const cv::Rect2f& detection)>;
+
+/// A method row of the evaluation beside our 2D AAM variants (the seam for,
+/// e.g., a monocular 2D+3D fitter): per fold, `train_fold` gets that fold's
+/// training images (the other subjects' train_types photos, with their
+/// annotations and matching detections) and returns the fit of one test
+/// image; evaluate_imm scores it on every subset like the variants.
+struct AamEvalMethod {
+  std::string name;  ///< the report's key under "variants", and the plot's variant colour
+  std::function<AamEvalImageFit(const std::vector<AamTrainingSample>& train)> train_fold;
+};
+
+/// Runs the protocol on the IMM directory `imm_dir`: every variant of
+/// eval.variants, then each of `extra_methods`, then FacemarkAAM if enabled.
+/// Throws Error(kData) if the dataset is incomplete; reports progress per
+/// fold and method. Timings are wall-clock on the calling thread (the caller
+/// fixes the thread count).
 AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalConfig& eval,
                            const AamTrainingConfig& training, const IcAamFitter::Config& fit,
-                           const FaceDetector::Config& detect, const ProgressFn& progress = {});
+                           const FaceDetector::Config& detect, const ProgressFn& progress = {},
+                           const std::vector<AamEvalMethod>& extra_methods = {});
 
 /// Metrics of a list of per-image outcomes (exposed for tests).
 AamSubsetMetrics subset_metrics(const std::vector<AamEvalImage>& images);
@@ -111,7 +144,7 @@ AamSubsetMetrics subset_metrics(const std::vector<AamEvalImage>& images);
 /// {...}, "opencv_facemark_aam": {...}, ...}). Throws Error(kIo) naming the file.
 void write_eval_report_json(const AamEvalReport& report, const std::filesystem::path& file);
 
-/// Draws the CED curves (every method, spotlight and welllit) into a PNG via
+/// Draws the CED curves (every method; welllit, spotlight and rotated) into a PNG via
 /// write_plot_png. Throws Error(kIo) naming the file.
 void write_eval_ced_plot(const AamEvalReport& report, const std::filesystem::path& png);
 
