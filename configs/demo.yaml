@@ -60,7 +60,9 @@ pipeline:
     method: points                # splat | compute | points: at 320x240, 23.6k samples look clean as hole-filled points, at a third of splat's CPU (8.4 vs 34 ms on llvmpipe)
     view_camera: 0                # the model is drawn from this calibrated camera's viewpoint
     scale: 0.5                    # render size as a fraction of that camera's image, (0, 1]
-    max_hole_px: 2                # hole-filling reach for the live render, pixels (-1: render.hole_fill.max_hole_px); holes here are 1-2 px
+    max_hole_px: 4                # hole-filling reach for the live render, pixels (-1: render.hole_fill.max_hole_px): 3-px points leave gaps of up to 4 px where the skin stretches or turns away
+    cull_back_facing: true        # the head is an oriented mesh: drop surfels facing away (lip lining, back of the head) that else show through pixel gaps as dark speckles (false: render.culling.back_facing)
+    point_size_px: 3              # points method sprite edge, pixels (-1: render.points.point_size_px): ~23k even samples at 320x240 lie up to 3 px apart
     llvmpipe_threads: 0           # Mesa llvmpipe rasteriser threads (LP_NUM_THREADS) when unset; 0 = on the render thread, -1 = Mesa's default
   output:
     side_by_side: true            # video: camera view with landmarks | render

@@ -18,6 +18,9 @@ render:
     footprint_max_px: 12        # largest footprint radius a surfel is splatted over, pixels (0 = one pixel)
     point_splat_max_px: 2.5     # surfels up to this projected radius are one-pixel points blended by the 3x3 gather, pixels; 0 = off
     atomics: auto               # auto | 32 | 64: depth+index key width (64 needs GL_NV_shader_atomic_int64)
+  culling:
+    back_facing: false          # drop surfels facing away from the eye: only for oriented surfaces (mesh normals out of the body); off = two-sided
+    back_facing_margin_cos: 0.1 # culled when cos(normal, to eye) < -this, unitless [0, 1]: edge-on silhouette surfels stay
   hole_fill:
     max_hole_px: 8              # holes up to this width are filled, pixels; wider stay visible; 0 = off
     depth_tolerance_m: 0.01     # a surface this far behind both sides of a gap is seen through a hole, metres

@@ -71,6 +71,11 @@ RenderConfig RenderConfig::from_config(const ConfigNode& node) {
     check_range(*k, "footprint_max_px", c.compute.footprint_max_px, 0, 64);
     check_range(*k, "point_splat_max_px", c.compute.point_splat_max_px, 0.0, 8.0);
   }
+  if (const auto k = node.optional_child("culling")) {
+    k->read("back_facing", c.culling.back_facing);
+    k->read("back_facing_margin_cos", c.culling.back_facing_margin_cos);
+    check_range(*k, "back_facing_margin_cos", c.culling.back_facing_margin_cos, 0.0, 1.0);
+  }
   if (const auto h = node.optional_child("hole_fill")) {
     h->read("max_hole_px", c.hole_fill.max_hole_px);
     h->read("depth_tolerance_m", c.hole_fill.depth_tolerance_m);

@@ -27,10 +27,10 @@ namespace {
 
 // Explicit uniform locations shared with the GLSL (layout(location = N)).
 namespace loc {
-constexpr GLint kView = 0, kProjection = 1, kDepthOffset = 2, kPointSize = 3;
+constexpr GLint kView = 0, kProjection = 1, kDepthOffset = 2, kPointSize = 3, kCullBelowCos = 4;
 constexpr GLint kWorldToCamera = 0, kIntrinsics = 1, kSizePx = 2, kCount = 3, kComputeDepthOffset = 4,
                 kFootprintMax = 5, kDepthRange = 6, kNear = 7, kIndexBits = 8, kPointSplatMax = 9, kTilesX = 10,
-                kPointTileFlags = 11;
+                kPointTileFlags = 11, kComputeCullBelowCos = 12;
 constexpr GLint kMaxHole = 0, kHoleDepthTolerance = 1, kLight = 2, kPhong = 3, kResolveIntrinsics = 5, kHeight = 6,
                 kCoverageLevel = 7;
 }  // namespace loc
@@ -277,6 +277,7 @@ struct SplatRenderer::Impl {
     glProgramUniformMatrix4fv(splat_visibility.id(), loc::kView, 1, GL_FALSE, glm::value_ptr(view));
     glProgramUniformMatrix4fv(splat_visibility.id(), loc::kProjection, 1, GL_FALSE, glm::value_ptr(projection));
     glProgramUniform1f(splat_visibility.id(), loc::kDepthOffset, config.splat.depth_offset_m);
+    glProgramUniform1f(splat_visibility.id(), loc::kCullBelowCos, cull_below_cos());
     glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, static_cast<GLsizei>(count));
     end_pass("visibility");
 
@@ -295,6 +296,7 @@ struct SplatRenderer::Impl {
     glProgramUniformMatrix4fv(splat_attribute.id(), loc::kView, 1, GL_FALSE, glm::value_ptr(view));
     glProgramUniformMatrix4fv(splat_attribute.id(), loc::kProjection, 1, GL_FALSE, glm::value_ptr(projection));
     glProgramUniform1f(splat_attribute.id(), loc::kDepthOffset, 0.0f);
+    glProgramUniform1f(splat_attribute.id(), loc::kCullBelowCos, cull_below_cos());
     glDrawArraysInstanced(GL_TRIANGLE_STRIP, 0, 4, static_cast<GLsizei>(count));
     glDisable(GL_BLEND);
     glDepthMask(GL_TRUE);
@@ -318,8 +320,15 @@ struct SplatRenderer::Impl {
     glProgramUniformMatrix4fv(points.id(), loc::kView, 1, GL_FALSE, glm::value_ptr(view));
     glProgramUniformMatrix4fv(points.id(), loc::kProjection, 1, GL_FALSE, glm::value_ptr(projection));
     glProgramUniform1f(points.id(), loc::kPointSize, config.points.point_size_px);
+    glProgramUniform1f(points.id(), loc::kCullBelowCos, cull_below_cos());
     glDrawArrays(GL_POINTS, 0, static_cast<GLsizei>(count));
     end_pass("points");
+  }
+
+  // The shaders' u_cull_below_cos: a surfel whose normal has a lower cosine
+  // with the direction to the eye is dropped; −2 (below any cosine) = none.
+  float cull_below_cos() const {
+    return config.culling.back_facing ? -config.culling.back_facing_margin_cos : -2.0f;
   }
 
   void draw_compute(const PinholeCamera& camera) {
@@ -363,6 +372,7 @@ struct SplatRenderer::Impl {
       glProgramUniform1ui(id, loc::kPointTileFlags, static_cast<GLuint>(tiles_x * tiles_y));
       if (!keys64) glProgramUniform1ui(id, loc::kIndexBits, index_bits);
       if (program != &compute_gather) {
+        glProgramUniform1f(id, loc::kComputeCullBelowCos, cull_below_cos());
         glProgramUniform1ui(id, loc::kCount, static_cast<GLuint>(count));
         glProgramUniform1i(id, loc::kFootprintMax, config.compute.footprint_max_px);
       }

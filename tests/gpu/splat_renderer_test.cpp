@@ -380,6 +380,38 @@ TEST(SplatRenderer, AllMethodsAgreeOnCoverage) {
     }
 }
 
+// (6b) render.culling.back_facing: a plane whose normals (+z) face its
+// camera is drawn as without culling; seen from behind it is drawn two-sided
+// without culling and not at all with it, by every method. Surfels without
+// normals are never culled (they face the camera).
+TEST(SplatRenderer, BackFacingCullingDropsOnlySurfelsFacingAway) {
+  RenderConfig config = unlit_config();
+  config.points.point_size_px = 3.0f;
+  RenderConfig culled = config;
+  culled.culling.back_facing = true;
+  Gpu two_sided(config);
+  Gpu culling(culled);
+  const Surfels plane = test::plane_grid(60, 0.003f, 0.35f);
+  Surfels no_normals = plane;
+  no_normals.normals.clear();
+  const PinholeCamera front = test::camera_on_z_axis(0.5, 128, 300.0);
+  const PinholeCamera behind = PinholeCamera::look_at({0, 0, -0.5}, {0, 0, 0}, {0, 1, 0}, 40.0, 128, 128);
+  for (SplatMethod method : kAllMethods) {
+    for (Gpu* gpu : {&two_sided, &culling}) gpu->renderer.upload(plane);
+    const auto covered = [&](Gpu& gpu, const PinholeCamera& camera) {
+      gpu.renderer.render(camera, method);
+      return count_covered(gpu.renderer.read_images(ReadBack::kColor));
+    };
+    const std::size_t front_px = covered(two_sided, front);
+    EXPECT_GT(front_px, 5000u) << to_string(method);
+    EXPECT_EQ(covered(culling, front), front_px) << to_string(method);
+    EXPECT_GT(covered(two_sided, behind), 1000u) << to_string(method);
+    EXPECT_EQ(covered(culling, behind), 0u) << to_string(method);
+    culling.renderer.upload(no_normals);
+    EXPECT_GT(covered(culling, behind), 1000u) << to_string(method) << ": surfels without normals face the camera";
+  }
+}
+
 // (7) update() re-uploads only a range: recolouring the first half of the
 // surfels shows up in exactly the pixels those surfels own.
 TEST(SplatRenderer, UpdateReuploadsOnlyTheChangedRange) {

@@ -1,5 +1,11 @@
 facestream_test(runtime_test SOURCES frame_sync_test.cpp metrics_test.cpp tracking_accuracy_test.cpp LIBS facestream_runtime)
 facestream_test(stream_graph_test SOURCES stream_graph_test.cpp LIBS facestream_runtime)
+# The avatar drawn with the live render's settings (configs/avatar-replay.yaml) on llvmpipe:
+# an open mouth shows no dark speckles; the images stay in build/tests/runtime/avatar_render/.
+facestream_test(avatar_render_test SOURCES avatar_render_test.cpp
+  LIBS facestream_runtime facestream_avatar facestream_resample opencv_imgproc opencv_imgcodecs
+  LABELS gl)
+target_compile_definitions(avatar_render_test PRIVATE FACESTREAM_TEST_IMAGE_DIR="${CMAKE_CURRENT_BINARY_DIR}/avatar_render")
 # The chain tests share one expensive fixture (AAM training, scan sampling),
 # so ctest runs the executable once rather than once per TEST. A skipped
 # TEST makes the entry exit 77 (--ctest-skip-exit-code), which ctest reports

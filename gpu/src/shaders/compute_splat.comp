@@ -66,6 +66,7 @@ layout(location = 7) uniform float u_near_m;
 layout(location = 9) uniform float u_point_splat_max_px;  // point surfels: projected radius up to this
 layout(location = 10) uniform int u_tiles_x;              // 8×8 tiles per image row
 layout(location = 11) uniform uint u_point_tile_flags;    // index of the first point-surfel tile flag
+layout(location = 12) uniform float u_cull_below_cos;     // render.culling: normal·to-eye below this is dropped; −2 = none
 
 #if !PACK64
 layout(location = 8) uniform uint u_index_bits;  // ceil(log2(surfel count)), ≤ 24
@@ -107,6 +108,9 @@ void main() {
 #endif
   vec3 p = (u_world_to_camera * vec4(positions[3 * i], positions[3 * i + 1], positions[3 * i + 2], 1.0)).xyz;
   if (p.z <= u_near_m) return;
+  vec3 n = mat3(u_world_to_camera) * unpack_snorm_10_10_10(normals[i]);
+  n = dot(n, n) < 0.25 ? -normalize(p) : normalize(n);
+  if (dot(n, -normalize(p)) < u_cull_below_cos) return;
   float radius = radii[i];
   vec2 fxy = u_intrinsics.xy, cxy = u_intrinsics.zw;
   vec2 centre = fxy * p.xy / p.z + cxy;  // OpenCV pixel (pixel centres at integers)
@@ -124,8 +128,6 @@ void main() {
   }
 #endif
 
-  vec3 n = mat3(u_world_to_camera) * unpack_snorm_10_10_10(normals[i]);
-  n = dot(n, n) < 0.25 ? -normalize(p) : normalize(n);
   if (dot(n, p) > 0.0) n = -n;  // towards the camera
 
   rho = min(rho, float(u_footprint_max_px));

@@ -14,6 +14,9 @@ layout(location = 1) uniform mat4 u_projection;  // GL eye → clip, matches the
 // view ray, so the attribute pass (depth test LEQUAL, no depth writes) keeps
 // all disks within ε behind the front surface. Attribute pass: 0.
 layout(location = 2) uniform float u_depth_offset_m;
+// Surfels whose normal has a cosine below this with the direction to the eye
+// are culled (render.culling); −2 = none.
+layout(location = 4) uniform float u_cull_below_cos;
 
 out vec2 v_local;             // position on the disk in radii (|v_local| ≤ 1 inside)
 out float v_depth_m;          // OpenCV camera z of this point on the disk, metres
@@ -29,6 +32,10 @@ void main() {
     n = to_eye;  // no normal: the disk faces the camera
   } else {
     n = normalize(n);
+    if (dot(n, to_eye) < u_cull_below_cos) {
+      gl_Position = vec4(2.0, 2.0, 2.0, 1.0);  // every corner outside the clip volume: the quad is dropped
+      return;
+    }
     if (dot(n, to_eye) < 0.0) n = -n;  // two-sided: the visibility pass resolves occlusion
   }
   vec3 helper = abs(n.x) < 0.9 ? vec3(1.0, 0.0, 0.0) : vec3(0.0, 1.0, 0.0);

@@ -87,6 +87,10 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
     if (c.view_camera < 0) r->fail("view_camera", "must be >= 0");
     r->read("scale", c.render_scale);
     r->read("max_hole_px", c.render_max_hole_px);
+    r->read("cull_back_facing", c.render_cull_back_facing);
+    r->read("point_size_px", c.render_point_size_px);
+    if (c.render_point_size_px != -1.0f && !(c.render_point_size_px >= 1.0f && c.render_point_size_px <= 64.0f))
+      r->fail("point_size_px", fmt::format("must be -1 or in [1, 64], got {}", c.render_point_size_px));
     if (c.render_max_hole_px < -1 || c.render_max_hole_px > 64) r->fail("max_hole_px", "must be in [-1, 64]");
     r->read("llvmpipe_threads", c.llvmpipe_threads);
     if (c.llvmpipe_threads < -1 || c.llvmpipe_threads > 64) r->fail("llvmpipe_threads", "must be in [-1, 64]");
@@ -116,6 +120,13 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
                      &c.resample_config, &c.render_config})
     make_absolute(*path);
   return c;
+}
+
+RenderConfig PipelineConfig::live_render_config(RenderConfig base) const {
+  if (render_max_hole_px >= 0) base.hole_fill.max_hole_px = render_max_hole_px;
+  if (render_cull_back_facing) base.culling.back_facing = true;
+  if (render_point_size_px > 0) base.points.point_size_px = render_point_size_px;
+  return base;
 }
 
 PipelineConfig PipelineConfig::load(const std::filesystem::path& file) {

@@ -204,8 +204,7 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
   }
   facestream::report(progress, 0.9, "creating the GL context");
   stream::RenderWorker::Options ro;
-  ro.config = render;
-  if (s.config.render_max_hole_px >= 0) ro.config.hole_fill.max_hole_px = s.config.render_max_hole_px;
+  ro.config = s.config.live_render_config(render);
   // Before the first context, and before the graph's threads exist: the
   // environment is read by Mesa at screen creation, and nothing else in the
   // process reads or writes it concurrently at this point.

@@ -79,6 +79,23 @@ struct RenderConfig {
     AtomicWidth atomics = AtomicWidth::kAuto;  ///< render.compute.atomics: auto | 32 | 64
   } compute;
 
+  /// render.culling: surfels that are not drawn at all.
+  struct Culling {
+    /// render.culling.back_facing: drop surfels whose normal faces away from
+    /// the eye. Right only for an oriented surface (normals out of the body,
+    /// as the ICT face's and the scans' mesh normals are): its back is always
+    /// hidden by its front, except where the front's samples leave a pixel
+    /// uncovered, and there the back (the inner lining of the lips, the back
+    /// of the head) would be drawn through the gap instead of the gap being
+    /// filled. Off by default: point clouds of unknown orientation are drawn
+    /// two-sided. Applies to all three methods.
+    bool back_facing = false;
+    /// render.culling.back_facing_margin_cos: a surfel is culled when the
+    /// cosine between its normal and the direction to the eye is below −this,
+    /// so silhouette surfels seen edge-on with noisy normals stay. [0, 1].
+    float back_facing_margin_cos = 0.1f;
+  } culling;
+
   /// render.hole_fill: image-space hole filling after normalisation.
   struct HoleFill {
     /// Holes up to this width (pixels) are filled; wider ones stay visible. 0 = off. [0, 64]

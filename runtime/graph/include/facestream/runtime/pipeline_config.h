@@ -94,9 +94,23 @@ struct PipelineConfig {
   double render_scale = 1.0;          ///< pipeline.render.scale: render size as a fraction of that camera's, (0, 1]
   /// pipeline.render.max_hole_px: replaces render.hole_fill.max_hole_px for
   /// the live render, pixels; −1 keeps the render config's. A small live
-  /// render of a dense sample set has holes of a pixel or two, and the
-  /// resolve's hole walk costs in proportion to this reach.
+  /// render of ~23k 3-px points has gaps of up to ~4 px where the deformed
+  /// skin stretches or turns away, and the resolve's hole walk costs in
+  /// proportion to this reach.
   int render_max_hole_px = -1;
+  /// pipeline.render.cull_back_facing: true turns render.culling.back_facing
+  /// on for the live render (false keeps the render config's). The head
+  /// model is an oriented mesh, so its back-facing surfels (the inner lining
+  /// of the lips, the back of the head) are never the visible surface; drawn
+  /// two-sided they show through pixel gaps of a sparse sample set as dark
+  /// speckles on lips and forehead.
+  bool render_cull_back_facing = false;
+  /// pipeline.render.point_size_px: replaces render.points.point_size_px
+  /// for the live render, pixels, [1, 64]; −1 keeps the render config's.
+  /// Poisson-even samples of ~23k on a head at 320×240 lie up to ~3 px
+  /// apart: 2-pixel points leave gaps that show the mouth's gums and teeth
+  /// behind the lips (tests/runtime avatar_render_test measures it).
+  float render_point_size_px = -1.0f;
   /// pipeline.render.llvmpipe_threads: Mesa llvmpipe's rasteriser threads
   /// (LP_NUM_THREADS), −1 = Mesa's default (one per core). 0 rasterises on
   /// the render thread itself: on two cores shared with tracking, llvmpipe's
@@ -129,6 +143,11 @@ struct PipelineConfig {
     int identity = -1;             ///< ICT identity shape 0 … 9, −1 = the generic face
     float identity_weight = 1.0f;  ///< its weight, unitless
   } avatar;
+
+  /// The render config of the live render: `base` (the file render_config
+  /// names) with pipeline.render's overrides (max_hole_px,
+  /// cull_back_facing, point_size_px) applied.
+  RenderConfig live_render_config(RenderConfig base) const;
 
   /// Reads `pipeline:` of `root` (absent keys keep the defaults above;
   /// unknown keys are errors naming file and line).
