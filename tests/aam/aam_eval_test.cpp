@@ -5,7 +5,9 @@
 
 #include <gtest/gtest.h>
 
+#include "facestream/aam/aam_settings.h"
 #include "facestream/aam/aam_tracker.h"
+#include "facestream/core/data_root.h"
 #include "imm_subset.h"
 #include "test_support.h"
 
@@ -79,6 +81,61 @@ TEST(AamSmallSubset, EveryVariantStaysUnderItsErrorBound) {
   // (see the evaluation report).
   EXPECT_LT(spot[FeatureVariant::kDog], spot[FeatureVariant::kIntensity]);
   EXPECT_LT(spot[FeatureVariant::kIgo], spot[FeatureVariant::kIntensity]);
+}
+
+// The per-image seam (AamEvalMethod) on the whole protocol, with a method
+// that needs no fitting: the training shapes' mean, relative to their
+// detection boxes, placed in each test box. (1) Each fold trains on the other
+// 30 subjects' photos of train_types (150) and every detected test image is
+// fitted once; (2) the three subsets hold the held-out subjects' photos
+// (welllit 3 × 40, spotlight 40, rotated 2 × 40); (3) a frontal mean shape
+// fits the turned faces worse than the well-lit frontal ones.
+TEST(AamEvalSeam, ExtraMethodIsScoredOnEverySubset) {
+  const auto imm = FACESTREAM_REQUIRE_DATASET("imm");
+  const AamSettings settings = AamSettings::load(project_config_dir() / "aam.yaml");
+  AamEvalConfig eval = settings.eval;
+  eval.variants.clear();
+  eval.facemark_enabled = false;
+  int fits = 0;
+  std::vector<std::size_t> train_sizes;
+  AamEvalMethod mean_shape{"mean_shape_in_box", [&](const std::vector<AamTrainingSample>& train) {
+    train_sizes.push_back(train.size());
+    Landmarks mean;  // in box units: (x − box.x) / box.width
+    int n = 0;
+    for (const AamTrainingSample& t : train) {
+      if (!t.detection) continue;
+      if (mean.empty()) mean.x.assign(t.landmarks.size(), 0.0f), mean.y.assign(t.landmarks.size(), 0.0f);
+      for (std::size_t i = 0; i < t.landmarks.size(); ++i) {
+        mean.x[i] += (t.landmarks.x[i] - t.detection->x) / t.detection->width;
+        mean.y[i] += (t.landmarks.y[i] - t.detection->y) / t.detection->width;
+      }
+      ++n;
+    }
+    for (std::size_t i = 0; i < mean.size(); ++i) mean.x[i] /= static_cast<float>(n), mean.y[i] /= static_cast<float>(n);
+    return AamEvalImageFit([&fits, mean](const cv::Mat&, const cv::Rect2f& box) {
+      ++fits;
+      AamEvalFit f;
+      f.initial = mean;
+      for (std::size_t i = 0; i < mean.size(); ++i) {
+        f.initial.x[i] = box.x + mean.x[i] * box.width;
+        f.initial.y[i] = box.y + mean.y[i] * box.width;
+      }
+      return f;  // no fit: the initial shape is scored
+    });
+  }};
+  const AamEvalReport report = evaluate_imm(imm, eval, settings.training, settings.fit, settings.detect, {}, {mean_shape});
+  ASSERT_EQ(report.methods.size(), 1u);
+  const AamMethodResult& m = report.methods.front();
+  EXPECT_EQ(m.name, "mean_shape_in_box");
+  EXPECT_EQ(train_sizes, std::vector<std::size_t>(4, 150));
+  EXPECT_EQ(m.welllit_metrics.images, 120);
+  EXPECT_EQ(m.spotlight_metrics.images, 40);
+  EXPECT_EQ(m.rotated_metrics.images, 80);
+  EXPECT_EQ(fits, report.test_images - report.detection_failures);
+  EXPECT_DOUBLE_EQ(m.rotated_metrics.nme, m.rotated_metrics.initial_nme);  // nothing fitted: the initial shape's error
+  std::printf("[ figures ] mean shape in the detection box: NME welllit %.4f, spotlight %.4f, rotated %.4f\n",
+              m.welllit_metrics.nme, m.spotlight_metrics.nme, m.rotated_metrics.nme);
+  EXPECT_GT(m.rotated_metrics.nme, m.welllit_metrics.nme);
 }
 
 TEST(AamTracker, TracksAStaticFaceAndReDetectsOnSchedule) {

@@ -22,7 +22,7 @@
 namespace facestream {
 namespace {
 
-bool contains_type(const std::vector<int>& types, int t) { return std::find(types.begin(), types.end(), t) != types.end(); }
+bool contains(const std::vector<int>& v, int x) { return std::find(v.begin(), v.end(), x) != v.end(); }
 
 }  // namespace
 
@@ -41,7 +41,7 @@ AamEvalConfig AamEvalConfig::from_config(const ConfigNode& e) {
     for (int s : c.spotlight_types)
       if (t == s) e.fail("train_types", fmt::format("type {} is also a spotlight test type", t));
   for (int r : c.rotated_types)
-    if (contains_type(c.spotlight_types, r) || contains_type(c.welllit_types, r))
+    if (contains(c.spotlight_types, r) || contains(c.welllit_types, r))
       e.fail("rotated_types", fmt::format("type {} is also a spotlight or welllit test type", r));
   for (const auto& v : c.variants) {
     try {
@@ -84,8 +84,6 @@ double median(std::vector<double> v) {
   const std::size_t h = v.size() / 2;
   return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
 }
-
-bool contains(const std::vector<int>& v, int x) { return contains_type(v, x); }
 
 // The test subsets of the protocol.
 enum class Subset { kWelllit, kSpotlight, kRotated };
@@ -311,8 +309,8 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
           r.fit_failed = f.failed;
           if (f.initial.size() != e.truth.size() || (!f.landmarks.empty() && f.landmarks.size() != e.truth.size()))
             precondition_failed("aam eval: method '{}' returned {} landmarks and an initial shape of {} for '{}' "
-                                "(expected {}; an empty fit scores the initial shape)", extra.name, f.landmarks.size(),
-                 f.initial.size(), r.stem, e.truth.size());
+                                "(expected {}; an empty fit scores the initial shape)",
+                                extra.name, f.landmarks.size(), f.initial.size(), r.stem, e.truth.size());
           AamEvalImage init;
           score(init, f.initial, e.truth);
           r.initial_nme = init.nme;
