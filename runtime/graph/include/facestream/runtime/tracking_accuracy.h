@@ -89,7 +89,10 @@ std::optional<double> neutral_max_off_weight(const std::vector<std::vector<doubl
                                              const std::vector<std::vector<double>>& fitted, double off_below,
                                              std::size_t& neutral_frames);
 
-/// Thread-safe accumulator (the pipeline's sink calls add()).
+/// Thread-safe accumulator (the pipeline's sink calls add()). Every fitted
+/// frame keeps its fitted and true weights (for pearson_r, the neutral frames
+/// and the plots): ~0.9 kB per frame with 53 shapes, so a long looped replay
+/// grows by ~1.6 MB a minute at 30 fps.
 class TrackingAccuracy {
  public:
   /// `reader`: the replayed sequence (must outlive this); `expression_names`:
