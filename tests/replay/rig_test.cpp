@@ -3,6 +3,8 @@
 // a stock detector. Small images and few surfels keep it fast on llvmpipe.
 #include "facestream/replay/virtual_rig.h"
 
+#include <algorithm>
+#include <memory>
 #include <string>
 
 #include <fmt/format.h>
@@ -133,6 +135,10 @@ TEST(RigConfig, RejectsBadValuesNamingTheKey) {
   EXPECT_FACESTREAM_ERROR(RigConfig::from_config(ConfigNode::parse("cameras: {layout: stereo, count: 3}", "rig.yaml")),
                           ErrorCode::kConfig, "cameras.count: a stereo pair has 2 cameras");
   EXPECT_FACESTREAM_ERROR(RigConfig::from_config(ConfigNode::parse("fps: 0", "rig.yaml")), ErrorCode::kConfig, "fps");
+  EXPECT_FACESTREAM_ERROR(RigConfig::from_config(ConfigNode::parse("face: {identity: 10}", "rig.yaml")),
+                          ErrorCode::kConfig, "face.identity: must be -1 (the generic face) or an ICT identity 0 ... 9, got 10");
+  EXPECT_FACESTREAM_ERROR(RigConfig::from_config(ConfigNode::parse("face: {identity: 2, identity_weight: .nan}", "rig.yaml")),
+                          ErrorCode::kConfig, "face.identity_weight");
   const ConfigNode typo = ConfigNode::parse("rig: {duration_s: 1, fsp: 30}", "rig.yaml");
   RigConfig::from_config(typo.child("rig"));
   EXPECT_FACESTREAM_ERROR(typo.reject_unknown_keys(), ErrorCode::kConfig, "fsp");
@@ -205,6 +211,42 @@ TEST_F(IctRig, ExpressionsMoveTheSurfels) {
 TEST_F(IctRig, ViolaJonesDetectsTheIctFace) {
   const VirtualRig::Frame f = rig_->render(0);
   expect_detected(f.images[0], f.truth.landmarks_px[0][30]);
+}
+
+// rig.face.identity gives another head: at the same instant (same pose and
+// expression), identity 3's 68 landmarks lie millimetres from the generic
+// face's. ICT's identity shapes are PCA modes, small at weight 1 (identity003
+// moves the landmarks by a median 0.84 mm, at most 1.41 mm, from the OBJs);
+// at weight 3 that is 2.5 / 4.2 mm: far above float noise and far below a
+// head's size. One rig at a time: each owns an EGL display (EglContext
+// terminates it when it goes).
+TEST(RigIdentity, IdentityShapeMovesTheLandmarks) {
+  FACESTREAM_REQUIRE_DATASET("ict-facekit");
+  FACESTREAM_REQUIRE_DATASET("imm");
+  RigConfig config = small_config(RigConfig::Face::Model::kIct);
+  config.face.points = 20000;
+  std::vector<glm::dvec3> generic;
+  std::string no_context;
+  {
+    const std::unique_ptr<VirtualRig> rig = make_rig(config, no_context);
+    if (!rig) GTEST_SKIP() << "no EGL/GL context on this machine: " << no_context;
+    generic = rig->render(0).truth.landmarks_world;
+  }
+  config.face.identity = 3;
+  config.face.identity_weight = 3.0f;
+  const std::unique_ptr<VirtualRig> other = make_rig(config, no_context);
+  ASSERT_TRUE(other) << no_context;
+  EXPECT_EQ(other->face_model(), "ict-facekit + imm/01-1m.jpg + identity003 (weight 3)");
+  const VirtualRig::Frame b = other->render(0);
+  std::vector<double> moved_mm;
+  for (std::size_t k = 0; k < 68; ++k) moved_mm.push_back(1000.0 * glm::length(generic[k] - b.truth.landmarks_world[k]));
+  std::sort(moved_mm.begin(), moved_mm.end());
+  ::testing::Test::RecordProperty("identity003_landmark_mm", fmt::format("median {:.2f} max {:.2f}", moved_mm[34], moved_mm.back()));
+  EXPECT_GT(moved_mm[34], 1.5);
+  EXPECT_GT(moved_mm.back(), 3.0);
+  EXPECT_LT(moved_mm.back(), 10.0);
+  // Its landmarks still sit on its own rendered face.
+  expect_landmarks_on_face(*other, b);
 }
 
 // A whole (tiny) run through the writer: the sequence reads back, the

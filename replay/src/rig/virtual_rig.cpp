@@ -82,6 +82,7 @@ struct VirtualRig::Impl {
   std::vector<std::size_t> blink_shapes;      // eyeBlink_L/R indices, if the model has them
   std::vector<std::pair<std::size_t, RigConfig::Pulse>> pulses;
   std::uint64_t frames = 0;
+  bool uploaded = false;  // the renderer holds this face's surfels (later frames only update them)
 
   std::vector<float> weights_at(double t) const;
   glm::dmat3 head_rotation(double t) const;
@@ -111,11 +112,12 @@ glm::dvec3 VirtualRig::Impl::head_translation(double t) const {
           0.0};
 }
 
-VirtualRig::VirtualRig(const RigConfig& config, const DataRoot& data, const ProgressFn& progress)
+VirtualRig::VirtualRig(const RigConfig& config, const DataRoot& data, const ProgressFn& progress,
+                       const std::vector<std::string>& extra_shapes)
     : impl_(std::make_unique<Impl>()) {
   Impl& s = *impl_;
   s.config = config;
-  std::vector<std::string> used;
+  std::vector<std::string> used = extra_shapes;
   for (const auto& p : config.pulses) used.push_back(p.shape);
   if (config.blink_interval_s > 0) used.insert(used.end(), {"eyeBlink_L", "eyeBlink_R"});
   const bool have_data = has_dataset(data, "ict-facekit") && has_dataset(data, "imm");
@@ -203,6 +205,7 @@ std::int64_t VirtualRig::capture_time_ns(std::uint64_t frame) const noexcept {
 const std::string& VirtualRig::face_model() const noexcept { return impl_->face.description; }
 std::size_t VirtualRig::surfel_count() const noexcept { return impl_->face.sample_triangle.size(); }
 const cv::Mat& VirtualRig::face_texture() const noexcept { return impl_->face.texture; }
+const std::vector<std::string>& VirtualRig::expression_names() const noexcept { return impl_->face.expression_names; }
 
 SequenceDescription VirtualRig::description(const std::string& source_label) const {
   SequenceDescription d;
@@ -218,16 +221,53 @@ SequenceDescription VirtualRig::description(const std::string& source_label) con
   return d;
 }
 
-VirtualRig::Frame VirtualRig::render(std::uint64_t frame_index) {
-  Impl& s = *impl_;
-  if (frame_index >= s.frames) precondition_failed("VirtualRig::render: frame {} >= {}", frame_index, s.frames);
+VirtualRig::Scene VirtualRig::scene_at(std::uint64_t frame_index) const {
+  const Impl& s = *impl_;
+  if (frame_index >= s.frames) precondition_failed("VirtualRig::scene_at: frame {} >= {}", frame_index, s.frames);
   const double t = static_cast<double>(frame_index) / s.config.fps;
+  Scene scene;
+  scene.expression_weights = s.weights_at(t);
+  scene.head_R = s.head_rotation(t);
+  scene.pivot_world = s.head_translation(t);
+
+  const auto& L = s.config.lighting;
+  const double dim = (t >= L.dim_start_s && t <= L.dim_end_s && L.dim_end_s > L.dim_start_s)
+                         ? 1.0 - (1.0 - L.dim_factor) * std::sin(kPi * (t - L.dim_start_s) / (L.dim_end_s - L.dim_start_s))
+                         : 1.0;
+  const double key_angle = deg(L.key_drift_deg) * std::sin(2 * kPi * t / L.key_period_s);
+  scene.key_direction = glm::normalize(glm::vec3(glm::rotate(glm::dmat4(1.0), key_angle, glm::dvec3(0, 1, 0)) *
+                                                 glm::dvec4(-0.5, 0.6, 0.8, 0.0)));
+  scene.ambient = static_cast<float>(L.ambient * dim);
+  scene.key_intensity = static_cast<float>(L.key_intensity * dim * (1.0 + 0.15 * std::sin(2 * kPi * t / (0.7 * L.key_period_s))));
+  if (t >= L.spot_start_s && t < L.spot_end_s) {
+    // The spot stands to the face's right, above; its axis sweeps across the face.
+    Scene::Spot spot;
+    spot.position = {0.30f, 0.18f, 0.42f};
+    const glm::vec3 target(0.0f, 0.02f, 0.10f);
+    const double sweep = deg(L.spot_sweep_deg) * (2.0 * (t - L.spot_start_s) / std::max(1e-6, L.spot_end_s - L.spot_start_s) - 1.0);
+    spot.axis = glm::normalize(glm::vec3(glm::rotate(glm::dmat4(1.0), sweep, glm::dvec3(0, 1, 0)) *
+                                         glm::dvec4(glm::dvec3(target - spot.position), 0.0)));
+    spot.reference_distance_m = glm::length(target - spot.position);
+    spot.intensity = static_cast<float>(L.spot_intensity);
+    spot.cone_deg = static_cast<float>(L.spot_cone_deg);
+    scene.spot = spot;
+  }
+  return scene;
+}
+
+VirtualRig::Frame VirtualRig::render(std::uint64_t frame_index) { return render(scene_at(frame_index), frame_index); }
+
+VirtualRig::Frame VirtualRig::render(const Scene& scene, std::uint64_t frame_index) {
+  Impl& s = *impl_;
   const face_mesh::ExpressiveFace& face = s.face;
+  if (scene.expression_weights.size() != face.expression_names.size())
+    precondition_failed("VirtualRig::render: {} expression weights, the face has {}", scene.expression_weights.size(),
+                        face.expression_names.size());
   Frame out;
   out.truth.frame_index = frame_index;
-  out.truth.expression_weights = s.weights_at(t);
-  const glm::dmat3 R = s.head_rotation(t);
-  const glm::dvec3 T = s.head_translation(t);
+  out.truth.expression_weights = scene.expression_weights;
+  const glm::dmat3 R = scene.head_R;
+  const glm::dvec3 T = scene.pivot_world;
   out.truth.head_R = R;
   out.truth.head_t = T - R * glm::dvec3(face.pivot);  // x_w = R (x_h − pivot) + T
   const glm::mat3 Rf(R);
@@ -244,25 +284,15 @@ VirtualRig::Frame VirtualRig::render(std::uint64_t frame_index) {
   cloud.colors.resize(n);
   cloud.radii = s.radii;
 
-  const auto& L = s.config.lighting;
-  const double dim = (t >= L.dim_start_s && t <= L.dim_end_s && L.dim_end_s > L.dim_start_s)
-                         ? 1.0 - (1.0 - L.dim_factor) * std::sin(kPi * (t - L.dim_start_s) / (L.dim_end_s - L.dim_start_s))
-                         : 1.0;
-  const double key_angle = deg(L.key_drift_deg) * std::sin(2 * kPi * t / L.key_period_s);
-  const glm::vec3 key_dir = glm::normalize(glm::vec3(glm::rotate(glm::dmat4(1.0), key_angle, glm::dvec3(0, 1, 0)) *
-                                                     glm::dvec4(-0.5, 0.6, 0.8, 0.0)));
-  const float ambient = static_cast<float>(L.ambient * dim);
-  const float key = static_cast<float>(L.key_intensity * dim * (1.0 + 0.15 * std::sin(2 * kPi * t / (0.7 * L.key_period_s))));
-  const bool spot_on = t >= L.spot_start_s && t < L.spot_end_s;
-  // The spot stands to the face's right, above; its axis sweeps across the face.
-  const glm::vec3 spot_pos(0.30f, 0.18f, 0.42f);
-  const glm::vec3 spot_target(0.0f, 0.02f, 0.10f);
-  const double sweep = spot_on ? deg(L.spot_sweep_deg) * (2.0 * (t - L.spot_start_s) / std::max(1e-6, L.spot_end_s - L.spot_start_s) - 1.0) : 0.0;
-  const glm::vec3 spot_axis = glm::normalize(glm::vec3(glm::rotate(glm::dmat4(1.0), sweep, glm::dvec3(0, 1, 0)) *
-                                                       glm::dvec4(glm::dvec3(spot_target - spot_pos), 0.0)));
-  const float spot_cos_edge = static_cast<float>(std::cos(deg(L.spot_cone_deg)));
-  const float spot_cos_soft = static_cast<float>(std::cos(deg(L.spot_cone_deg + 0.4)));  // 0.4° penumbra: a hard edge
-  const float spot_d0 = glm::length(spot_target - spot_pos);
+  const glm::vec3 key_dir = scene.key_direction;
+  const float ambient = scene.ambient;
+  const float key = scene.key_intensity;
+  const bool spot_on = scene.spot.has_value();
+  const Scene::Spot spot = scene.spot.value_or(Scene::Spot{});
+  const glm::vec3 spot_pos = spot.position, spot_axis = spot.axis;
+  const float spot_cos_edge = static_cast<float>(std::cos(deg(spot.cone_deg)));
+  const float spot_cos_soft = static_cast<float>(std::cos(deg(spot.cone_deg + 0.4)));  // 0.4° penumbra: a hard edge
+  const float spot_d0 = spot.reference_distance_m;
 
   for (std::size_t i = 0; i < n; ++i) {
     const glm::uvec3 tri = face.triangles[face.sample_triangle[i]];
@@ -280,14 +310,15 @@ VirtualRig::Frame VirtualRig::render(std::uint64_t frame_index) {
       const float cos_axis = glm::dot(to_point / d, spot_axis);
       if (cos_axis > spot_cos_soft) {
         const float edge = std::clamp((cos_axis - spot_cos_soft) / (spot_cos_edge - spot_cos_soft), 0.0f, 1.0f);
-        light += static_cast<float>(L.spot_intensity) * edge * std::max(0.0f, glm::dot(nw, -to_point / d)) *
+        light += spot.intensity * edge * std::max(0.0f, glm::dot(nw, -to_point / d)) *
                  (spot_d0 * spot_d0) / (d * d);
       }
     }
     for (int c = 0; c < 3; ++c)
       cloud.colors[i][c] = static_cast<std::uint8_t>(std::lround(255.0f * linear_to_srgb(s.albedo_linear[3 * i + c] * light)));
   }
-  if (frame_index == 0 || s.renderer->size() != n) {
+  if (!s.uploaded || s.renderer->size() != n) {
+    s.uploaded = true;
     s.renderer->upload(cloud);
   } else {
     s.renderer->update(cloud, 0, n);

@@ -74,26 +74,37 @@ DeformableFaceModel::DeformableFaceModel(const FaceModelConfig& face, std::uint6
                                          const ProgressFn& progress)
     : impl_(std::make_unique<Impl>()) {
   Impl& m = *impl_;
+  // Two ways to name the identity (the argument, face.identity) must not
+  // disagree; either one alone is the face's.
+  FaceModelConfig config = face;
+  if (identity) {
+    if (face.identity >= 0 && (face.identity != identity->index || face.identity_weight != identity->weight))
+      fail(ErrorCode::kConfig, "DeformableFaceModel: identity {} (weight {:g}) given twice, and the face config says {} (weight {:g})",
+           identity->index, identity->weight, face.identity, face.identity_weight);
+    if (identity->index < 0 || identity->index > 9 || !std::isfinite(identity->weight))
+      fail(ErrorCode::kInput, "DeformableFaceModel: ICT identity {} (weight {}): the index must be 0 … 9 and the weight finite",
+           identity->index, identity->weight);
+    config.identity = identity->index;
+    config.identity_weight = identity->weight;
+  }
+  const bool has_identity = config.identity >= 0;
   const bool have_data = has_dataset(data, "ict-facekit") && has_dataset(data, "imm");
   // An identity asks for the ICT face: with face.model auto and no datasets,
   // require_dataset then names what is missing.
-  const bool ict = face.model == FaceModelConfig::Model::kIct ||
-                   (face.model == FaceModelConfig::Model::kAuto && (have_data || identity));
+  const bool ict = config.model == FaceModelConfig::Model::kIct ||
+                   (config.model == FaceModelConfig::Model::kAuto && (have_data || has_identity));
   if (ict) {
     const auto ict_dir = require_dataset(data, "ict-facekit", {"generic_neutral_mesh.obj", "vertex_indices.json"});
     const auto imm_dir = require_dataset(data, "imm");
-    std::optional<face_mesh::IctIdentity> id;
-    if (identity) id = face_mesh::IctIdentity{identity->index, identity->weight};
     // Names first (cheap), so the loader reads every shape: the procedural
     // fallback aside, expression_names() is always ICT's full list.
-    m.face = face_mesh::load_ict_face(ict_dir, imm_dir, face, face_mesh::ict_expression_names(ict_dir), seed, progress, id);
+    m.face = face_mesh::load_ict_face(ict_dir, imm_dir, config, face_mesh::ict_expression_names(ict_dir), seed, progress);
     m.description = m.face.description;
-    if (identity) m.description += fmt::format(" + identity{:03d} (weight {:g})", identity->index, identity->weight);
   } else {
-    if (identity)
+    if (has_identity)
       fail(ErrorCode::kInput, "DeformableFaceModel: identity {} needs the ICT FaceKit face; face.model is procedural",
-           identity->index);
-    m.face = face_mesh::make_procedural_face(face.points, seed);
+           config.identity);
+    m.face = face_mesh::make_procedural_face(config.points, seed);
     m.description = m.face.description;
   }
 

@@ -266,11 +266,12 @@ std::vector<std::string> ict_expression_names(const std::filesystem::path& ict_d
 
 ExpressiveFace load_ict_face(const std::filesystem::path& ict_dir, const std::filesystem::path& imm_dir,
                              const FaceModelConfig& config, const std::vector<std::string>& used_shapes,
-                             std::uint64_t seed, const ProgressFn& progress,
-                             const std::optional<IctIdentity>& identity) {
-  if (identity && (identity->index < 0 || identity->index > 9 || !std::isfinite(identity->weight)))
-    fail(ErrorCode::kInput, "ICT identity {} (weight {}): the index must be 0 … 9 (identity000.obj … identity009.obj) and the weight finite",
-         identity->index, identity->weight);
+                             std::uint64_t seed, const ProgressFn& progress) {
+  if (config.identity < -1 || config.identity > 9 || !std::isfinite(config.identity_weight))
+    fail(ErrorCode::kInput,
+         "ICT identity {} (weight {}): the index must be -1 (generic) or 0 … 9 (identity000.obj … identity009.obj) and the weight finite",
+         config.identity, config.identity_weight);
+  const bool identity = config.identity >= 0;
   ExpressiveFace face;
   report(progress, 0.0, "loading ICT FaceKit");
   TriangleMesh mesh = load_mesh(ict_dir / "generic_neutral_mesh.obj");
@@ -281,12 +282,12 @@ ExpressiveFace load_ict_face(const std::filesystem::path& ict_dir, const std::fi
   // Expression deltas are relative to the generic neutral, whatever the identity.
   const std::vector<glm::vec3> generic = mesh.positions;
   if (identity) {
-    const auto file = ict_dir / fmt::format("identity{:03d}.obj", identity->index);
+    const auto file = ict_dir / fmt::format("identity{:03d}.obj", config.identity);
     const std::vector<glm::vec3> shape = read_obj_positions(file);
     if (shape.size() != file_vertices)
       fail(ErrorCode::kFormat, "'{}' has {} vertices, the neutral mesh {}", file.string(), shape.size(), file_vertices);
     for (std::size_t v = 0; v < mesh.positions.size(); ++v)
-      mesh.positions[v] += identity->weight * (shape[mesh.source_vertices[v]] * static_cast<float>(kIctUnitsToMetres) - generic[v]);
+      mesh.positions[v] += config.identity_weight * (shape[mesh.source_vertices[v]] * static_cast<float>(kIctUnitsToMetres) - generic[v]);
   }
   face.neutral = mesh.positions;
   face.smooth_group = mesh.source_vertices;
@@ -438,6 +439,7 @@ ExpressiveFace load_ict_face(const std::filesystem::path& ict_dir, const std::fi
     }
   }
   face.description = fmt::format("ict-facekit + imm/{}.jpg", config.imm_image);
+  if (identity) face.description += fmt::format(" + identity{:03d} (weight {:g})", config.identity, config.identity_weight);
   report(progress, 1.0, "face ready");
   return face;
 }

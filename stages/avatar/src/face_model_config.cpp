@@ -15,6 +15,13 @@ FaceModelConfig FaceModelConfig::from_config(const ConfigNode& node, const FaceM
   node.read("texture_px", f.texture_px);
   if (f.texture_px < 128 || f.texture_px > 4096)
     node.fail("texture_px", fmt::format("must be in [128, 4096], got {}", f.texture_px));
+  node.read("identity", f.identity);
+  if (f.identity < -1 || f.identity > 9)
+    node.fail("identity", fmt::format("must be -1 (the generic face) or an ICT identity 0 ... 9, got {}", f.identity));
+  node.read("identity_weight", f.identity_weight);
+  // PCA modes: far beyond ±5 the shape is no longer a plausible face.
+  if (!(f.identity_weight >= -5.0f && f.identity_weight <= 5.0f))
+    node.fail("identity_weight", fmt::format("must be in [-5, 5], got {}", f.identity_weight));
   return f;
 }
 

@@ -30,6 +30,7 @@
 
 #include <glm/vec3.hpp>
 #include <memory>
+#include <optional>
 #include <opencv2/core/mat.hpp>
 
 #include "facestream/core/config.h"
@@ -142,9 +143,34 @@ class VirtualRig {
     std::vector<float> surfel_radii;       ///< their splat radii, metres (eq. 6, from the neutral face)
   };
 
+  /// Everything one rendered instant shows besides the face and the
+  /// cameras: what render(frame) derives from t = frame / fps (the rig's
+  /// motion, expressions and lights, scene_at), and what other scenes set
+  /// directly (the AAM training renders, aam_training_renders.h).
+  struct Scene {
+    glm::dmat3 head_R{1.0};                 ///< head rotation about its pivot, head → world
+    glm::dvec3 pivot_world{0.0};            ///< where the head's pivot sits, world metres
+    std::vector<float> expression_weights;  ///< one per expression_names() entry, [0, 1]
+    float ambient = 0.35f;                  ///< linear light, unitless
+    float key_intensity = 0.75f;            ///< linear light at normal incidence, unitless
+    glm::vec3 key_direction{0.0f, 0.0f, 1.0f};  ///< unit, world: from the face towards the key light
+    /// A hard-edged spot light (0.4° penumbra), falling off with distance².
+    struct Spot {
+      glm::vec3 position{0.0f};             ///< world, metres
+      glm::vec3 axis{0.0f, 0.0f, -1.0f};    ///< unit, world
+      float reference_distance_m = 1.0f;    ///< distance at which `intensity` applies
+      float intensity = 0.0f;               ///< linear light
+      float cone_deg = 9.0f;                ///< half angle of the cone
+    };
+    std::optional<Spot> spot;               ///< nullopt = off
+  };
+
   /// Loads the face model (ICT + IMM colour, or the procedural head) and
-  /// creates the GL context. Throws as run_virtual_rig.
-  VirtualRig(const RigConfig& config, const DataRoot& data, const ProgressFn& progress);
+  /// creates the GL context. `extra_shapes`: expression shapes to load
+  /// besides those config.expressions and the blinks animate (for scenes
+  /// set through render(Scene, ...)). Throws as run_virtual_rig.
+  VirtualRig(const RigConfig& config, const DataRoot& data, const ProgressFn& progress,
+             const std::vector<std::string>& extra_shapes = {});
   ~VirtualRig();
   VirtualRig(const VirtualRig&) = delete;
   VirtualRig& operator=(const VirtualRig&) = delete;
@@ -162,8 +188,19 @@ class VirtualRig {
   /// The face's albedo texture in its UV layout (BGR, empty for the procedural head).
   const cv::Mat& face_texture() const noexcept;
 
-  /// Renders frame `frame` (< frame_count()).
+  /// Every expression name of the face (the order of Scene::expression_weights
+  /// and of the ground truth); shapes not loaded animate nothing.
+  const std::vector<std::string>& expression_names() const noexcept;
+
+  /// The scene of frame `frame` (< frame_count()) of the configured animation.
+  Scene scene_at(std::uint64_t frame) const;
+  /// Renders frame `frame` (< frame_count()): render(scene_at(frame), frame).
   Frame render(std::uint64_t frame);
+  /// Renders `scene` from every camera; `frame` is the ground truth's
+  /// frame_index and seeds the sensor noise (with rig.seed and the camera).
+  /// Throws std::invalid_argument for a weight count other than
+  /// expression_names().size().
+  Frame render(const Scene& scene, std::uint64_t frame);
 
   struct Impl;
 

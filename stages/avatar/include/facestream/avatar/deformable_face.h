@@ -58,13 +58,15 @@ class DeformableFaceModel {
   };
 
   /// Deformable face model builder.
-  /// Loads the face `face` describes (model, points, imm_image, texture_px
-  /// are used) with sampling seed `seed` from datasets under `data`: the ICT
+  /// Loads the face `face` describes (model, points, imm_image, texture_px,
+  /// identity, identity_weight are used) with sampling seed `seed` from datasets under `data`: the ICT
   /// face when face.model is ict, or auto with both ict-facekit and imm
   /// present; the procedural head otherwise. Colours are the unlit sRGB
   /// albedo; splat radii are eq. 6 of Kim et al. 2012 (splat_radii with the
   /// default RenderConfig radius) on the neutral face, fixed under deformation.
-  /// identity: nullopt = ICT's generic neutral.
+  /// identity: nullopt = face.identity (−1 there: ICT's generic neutral);
+  /// given, it must agree with face.identity unless that is −1
+  /// (Error(kConfig) otherwise: one face, named once).
   /// Throws Error(kData) naming the missing dataset or file (an ict face
   /// without ict-facekit or imm, a missing shape or identity OBJ),
   /// Error(kInput) for an identity index outside 0 … 9, a non-finite

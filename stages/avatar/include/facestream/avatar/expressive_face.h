@@ -6,7 +6,6 @@
 
 #include <cstdint>
 #include <filesystem>
-#include <optional>
 #include <string>
 #include <vector>
 
@@ -44,25 +43,18 @@ struct ExpressiveFace {
   void vertex_normals(const std::vector<glm::vec3>& vertices, std::vector<glm::vec3>& normals) const;
 };
 
-/// One of the ICT FaceKit identity shapes (`identity000.obj` … `identity009.obj`,
-/// PCA modes stored as full meshes): the neutral becomes
-/// generic + weight · (identity − generic), before any expression.
-struct IctIdentity {
-  int index = 0;        ///< 0 … 9
-  float weight = 1.0f;  ///< in units of the stored mode (any finite value)
-};
-
-/// The ICT FaceKit face coloured from IMM photo `config.face.imm_image`
+/// The ICT FaceKit face coloured from IMM photo `config.imm_image`
 /// (see replay/RIG.md). Loads only the expression shapes in `used_shapes`.
-/// With `identity`, the neutral (mesh, texture warp, samples) is that
-/// identity's; expression deltas stay those of the generic face (ICT's
-/// linear model adds both). Throws Error(kData) naming the missing files,
+/// With config.identity ≥ 0, the neutral (mesh, texture warp, samples) is
+/// generic + config.identity_weight · (identity − generic) of that ICT
+/// identity shape; expression deltas stay those of the generic face (ICT's
+/// linear model adds both), and the description ends in
+/// " + identity003 (weight 1)". Throws Error(kData) naming the missing files,
 /// Error(kConfig) for an expression name the model does not have,
-/// Error(kInput) for an identity index outside 0 … 9 or a non-finite weight.
+/// Error(kInput) for an identity index outside −1 … 9 or a non-finite weight.
 ExpressiveFace load_ict_face(const std::filesystem::path& ict_dir, const std::filesystem::path& imm_dir,
                              const FaceModelConfig& config, const std::vector<std::string>& used_shapes,
-                             std::uint64_t seed, const ProgressFn& progress,
-                             const std::optional<IctIdentity>& identity = std::nullopt);
+                             std::uint64_t seed, const ProgressFn& progress);
 
 /// The ICT FaceKit expression names (vertex_indices.json `expressions`, the
 /// order of ExpressiveFace::expression_names). Throws Error(kData) if the
