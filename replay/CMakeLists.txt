@@ -15,11 +15,12 @@ add_library(facestream_replay
   src/replay_source.cpp
   src/rig/rig_config.cpp
   src/rig/virtual_rig.cpp
+  src/rig/aam_training_renders.cpp
   src/rig/calibration_board_renderer.cpp
   src/sequence_calibration.cpp)
 target_include_directories(facestream_replay PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_replay
   PUBLIC facestream_core facestream_geometry facestream_avatar facestream_capture_calibration opencv_core glm::glm
-  PRIVATE facestream_gpu PkgConfig::FFMPEG nlohmann_json::nlohmann_json opencv_imgproc opencv_imgcodecs
+  PRIVATE facestream_aam facestream_gpu PkgConfig::FFMPEG nlohmann_json::nlohmann_json opencv_imgproc opencv_imgcodecs
           opencv_calib3d facestream_warnings)
 facestream_install_library(facestream_replay)

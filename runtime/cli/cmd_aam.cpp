@@ -4,6 +4,7 @@
 //   facestream aam train --variant dog [--images LIST_OR_DIR] --out MODEL
 //   facestream aam fit --model MODEL IMAGE... --out DIR [--overlay]
 //   facestream aam eval --report out/aam/report.json --plot out/aam/ced.png
+//   facestream aam render-training configs/aam-training-renders.yaml --out DIR
 #include <algorithm>
 #include <chrono>
 #include <fstream>
@@ -25,6 +26,7 @@
 #include "facestream/core/error.h"
 #include "facestream/core/progress.h"
 #include "facestream/detect/face_detector.h"
+#include "facestream/replay/aam_training_renders.h"
 
 namespace facestream::cli {
 
@@ -234,6 +236,32 @@ void add_eval(CLI::App& aam, const GlobalOptions& global, std::shared_ptr<std::f
   });
 }
 
+// Rendered training images of the virtual rig's faces, with iBUG-68 .pts
+// ground truth (facestream/replay/aam_training_renders.h): the input of
+// `aam train --images DIR` for a 68-point AAM.
+void add_render_training(CLI::App& aam, const GlobalOptions& global) {
+  struct Options {
+    std::filesystem::path config;
+    std::filesystem::path out;
+  };
+  auto opt = std::make_shared<Options>();
+  CLI::App* cmd = aam.add_subcommand(
+      "render-training", "Render 68-point (iBUG) AAM training images of ICT identities coloured from IMM photos");
+  cmd->add_option("CONFIG", opt->config, "Render config (e.g. configs/aam-training-renders.yaml)")->required();
+  cmd->add_option("--out", opt->out, "Output directory (new or empty): NNNNN.png + NNNNN.pts, renders.csv")->required();
+  cmd->callback([&global, opt] {
+    const AamRenderConfig config = AamRenderConfig::load(opt->config);
+    spdlog::info("aam render-training: {} images, {} per face, seed {} -> {}", config.count, config.renders_per_face,
+                 config.seed, opt->out.string());
+    ConsoleProgress bar;
+    const AamRenderReport r = render_aam_training_set(config, opt->out, global.data_root(), bar.callback());
+    spdlog::info("aam render-training: {} images of {} faces; faces built in {:.1f} s, images rendered in {:.1f} s "
+                 "({:.0f} ms per image); {:.1f} of 68 landmarks visible on average",
+                 r.images, r.faces, r.face_seconds, r.render_seconds, 1000.0 * r.render_seconds / static_cast<double>(r.images),
+                 r.mean_visible_landmarks);
+  });
+}
+
 }  // namespace
 
 void add_aam_command(CLI::App& app, const GlobalOptions& global) {
@@ -244,6 +272,7 @@ void add_aam_command(CLI::App& app, const GlobalOptions& global) {
   add_train(*aam, global, config);
   add_fit(*aam, config);
   add_eval(*aam, global, config);
+  add_render_training(*aam, global);
 }
 
 }  // namespace facestream::cli

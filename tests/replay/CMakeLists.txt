@@ -9,3 +9,6 @@ facestream_test(replay_sequence_recorder_test SOURCES sequence_recorder_test.cpp
 # The calibration-board scene: analytic, no GL; detection through stages/capture's BoardDetector.
 facestream_test(replay_calibration_board_test SOURCES calibration_board_renderer_test.cpp
   LIBS facestream_replay facestream_capture_calibration)
+# The AAM training renders (single rig images + iBUG-68 .pts): config and split checks without data, renders through EGL.
+facestream_test(replay_aam_training_renders_test SOURCES aam_training_renders_test.cpp
+  LIBS facestream_replay facestream_aam facestream_gpu LABELS gl)

@@ -36,13 +36,6 @@ double pulse(double t, double start, double length) {
   return 0.5 * (1.0 - std::cos(2.0 * kPi * (t - start) / length));
 }
 
-glm::dmat3 rotation_xyz(double yaw, double pitch, double roll) {
-  const glm::dmat4 m = glm::rotate(glm::dmat4(1.0), yaw, glm::dvec3(0, 1, 0)) *
-                       glm::rotate(glm::dmat4(1.0), pitch, glm::dvec3(1, 0, 0)) *
-                       glm::rotate(glm::dmat4(1.0), roll, glm::dvec3(0, 0, 1));
-  return glm::dmat3(m);
-}
-
 float srgb_to_linear(float c) { return c <= 0.04045f ? c / 12.92f : std::pow((c + 0.055f) / 1.055f, 2.4f); }
 float linear_to_srgb(float c) {
   c = std::clamp(c, 0.0f, 1.0f);
@@ -50,6 +43,13 @@ float linear_to_srgb(float c) {
 }
 
 }  // namespace
+
+glm::dmat3 rig_head_rotation(double yaw_rad, double pitch_rad, double roll_rad) {
+  const glm::dmat4 m = glm::rotate(glm::dmat4(1.0), yaw_rad, glm::dvec3(0, 1, 0)) *
+                       glm::rotate(glm::dmat4(1.0), pitch_rad, glm::dvec3(1, 0, 0)) *
+                       glm::rotate(glm::dmat4(1.0), roll_rad, glm::dvec3(0, 0, 1));
+  return glm::dmat3(m);
+}
 
 std::vector<PinholeCamera> rig_cameras(const RigConfig& config) {
   const auto& k = config.cameras;
@@ -101,7 +101,7 @@ std::vector<float> VirtualRig::Impl::weights_at(double t) const {
 
 glm::dmat3 VirtualRig::Impl::head_rotation(double t) const {
   const auto& m = config.motion;
-  return rotation_xyz(deg(m.yaw_deg) * std::sin(2 * kPi * t / m.yaw_period_s),
+  return rig_head_rotation(deg(m.yaw_deg) * std::sin(2 * kPi * t / m.yaw_period_s),
                       deg(m.pitch_deg) * std::sin(2 * kPi * t / m.pitch_period_s + 0.7),
                       deg(m.roll_deg) * std::sin(2 * kPi * t / m.roll_period_s + 1.3));
 }

@@ -124,6 +124,10 @@ struct RigReport {
   std::vector<std::string> files;    ///< what was written besides the sequence (textures, previews)
 };
 
+/// The rig's head rotation: yaw about +y, then pitch about +x, then roll
+/// about +z (R = R_y · R_x · R_z), radians, head → world.
+glm::dmat3 rig_head_rotation(double yaw_rad, double pitch_rad, double roll_rad);
+
 /// The cameras a config describes (stereo pair or ring, all looking at the
 /// head pivot at the world origin; +y up in the world, the face looks down +z).
 std::vector<PinholeCamera> rig_cameras(const RigConfig& config);
