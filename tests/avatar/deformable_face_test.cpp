@@ -331,6 +331,24 @@ TEST(DeformableFace, IdentityChangesTheNeutral) {
   EXPECT_LT(glm::length(da - db), 1e-6f);
 }
 
+// The identity named in the face config (pipeline.model.identity, as
+// rig.face.identity) gives the same face as the argument; naming two
+// different ones is Error(kConfig), before any file is read.
+TEST(DeformableFace, IdentityFromTheFaceConfig) {
+  REQUIRE_ICT();
+  RigConfig::Face face = ict_face(5000);
+  face.identity = 0;
+  const DeformableFaceModel from_config(face, 7, std::nullopt, test::data_root());
+  // The landmarks are mesh vertices: the sampling density does not change them.
+  const DeformableFaceModel& from_argument = cached_model(40000, DeformableFaceModel::Identity{0, 1.0f});
+  EXPECT_EQ(from_config.description(), from_argument.description());
+  const std::vector<float> zero(53, 0.0f);
+  const auto a = from_config.landmarks(zero), b = from_argument.landmarks(zero);
+  for (std::size_t l = 0; l < 68; ++l) EXPECT_EQ(a[l], b[l]) << "landmark " << l;
+  EXPECT_FACESTREAM_ERROR(DeformableFaceModel(face, 7, DeformableFaceModel::Identity{3, 1.0f}, test::data_root()),
+                          ErrorCode::kConfig, "given twice");
+}
+
 // Identity indices outside 0 … 9 and non-finite weights are Error(kInput),
 // before any file is read; an identity with the procedural head as well.
 TEST(DeformableFace, InvalidIdentityIsAnError) {
