@@ -131,6 +131,19 @@ TEST(RigConfig, ShippedConfigParses) {
   EXPECT_FALSE(c.pulses.empty());
 }
 
+// The hard rig: four ring cameras, wide head motion, a face named by an ICT
+// identity and an IMM photo outside the AAM training split (replay/RIG.md).
+TEST(RigConfig, WideRingConfigParses) {
+  const RigConfig c = RigConfig::load(project_config_dir() / "rig-4cam-wide.yaml");
+  EXPECT_EQ(c.cameras.layout, RigConfig::Cameras::Layout::kRing);
+  EXPECT_EQ(c.cameras.count, 4);
+  EXPECT_EQ(c.motion.yaw_deg, 40.0);
+  EXPECT_EQ(c.motion.pitch_deg, 15.0);
+  EXPECT_EQ(c.face.identity, 8);
+  EXPECT_EQ(c.face.imm_image, "33-1m");
+  EXPECT_EQ(rig_cameras(c).size(), 4u);
+}
+
 TEST(RigConfig, RejectsBadValuesNamingTheKey) {
   EXPECT_FACESTREAM_ERROR(RigConfig::from_config(ConfigNode::parse("cameras: {layout: stereo, count: 3}", "rig.yaml")),
                           ErrorCode::kConfig, "cameras.count: a stereo pair has 2 cameras");
