@@ -23,12 +23,6 @@ constexpr int kImmPersons = 40;
 
 double deg(double d) { return d * kPi / 180.0; }
 
-std::vector<int> inclusive_range(int first, int last) {
-  std::vector<int> v;
-  for (int i = first; i <= last; ++i) v.push_back(i);
-  return v;
-}
-
 // Draws from a 64-bit Mersenne Twister by hand-written maps, so a seed gives
 // the same renders with any standard library (std::uniform_*_distribution
 // is not specified bit for bit).
@@ -90,13 +84,6 @@ std::string imm_photo_stem(const std::filesystem::path& imm_dir, int person, int
 
 AamRenderConfig AamRenderConfig::from_config(const ConfigNode& root) {
   AamRenderConfig c;
-  c.split.train_imm_persons = inclusive_range(2, 30);
-  c.split.held_out_imm_persons = inclusive_range(31, 40);
-  c.split.held_out_imm_persons.insert(c.split.held_out_imm_persons.begin(), 1);
-  c.expressions.groups = {"jawOpen", "mouthSmile_L+mouthSmile_R", "mouthSmile_L", "mouthPucker", "mouthFunnel",
-                          "browInnerUp_L+browInnerUp_R", "eyeBlink_L+eyeBlink_R", "eyeBlink_L",
-                          "eyeSquint_L+eyeSquint_R"};
-
   const ConfigNode a = root.child("aam_renders");
   a.read("seed", c.seed);
   a.read("count", c.count);

@@ -43,9 +43,10 @@ struct AamRenderConfig {
   /// aam_renders.split: who may appear in training, and who must not.
   struct Split {
     std::vector<int> train_identities{0, 1, 2, 3, 4, 5, 6};     ///< ICT identities 0 … 9 drawn from
-    std::vector<int> train_imm_persons;                          ///< IMM persons 1 … 40 drawn from (default 2 … 30)
+    std::vector<int> train_imm_persons{2,  3,  4,  5,  6,  7,  8,  9,  10, 11, 12, 13, 14, 15, 16,
+                                       17, 18, 19, 20, 21, 22, 23, 24, 25, 26, 27, 28, 29, 30};  ///< IMM persons 1 … 40 drawn from
     std::vector<int> held_out_identities{7, 8, 9};               ///< must not be in train_identities
-    std::vector<int> held_out_imm_persons;                       ///< must not be in train_imm_persons (default 1, 31 … 40)
+    std::vector<int> held_out_imm_persons{1, 31, 32, 33, 34, 35, 36, 37, 38, 39, 40};  ///< must not be in train_imm_persons
     int imm_photo_type = 1;       ///< IMM photo type that colours the face, 1 … 6 (1 = frontal, neutral, diffuse light)
   } split;
   double identity_weight_min = 1.0;   ///< aam_renders.identity_weight_min: |weight| drawn uniformly in [min, max], sign at random
@@ -60,7 +61,10 @@ struct AamRenderConfig {
   struct Expressions {
     /// Groups of ARKit shapes; a group's shapes share one weight
     /// ("mouthSmile_L+mouthSmile_R" smiles both sides).
-    std::vector<std::string> groups;
+    std::vector<std::string> groups{"jawOpen",     "mouthSmile_L+mouthSmile_R",   "mouthSmile_L",         "mouthSmile_R",
+                                    "mouthPucker", "mouthFunnel",                 "browInnerUp_L+browInnerUp_R",
+                                    "browDown_L+browDown_R", "eyeBlink_L+eyeBlink_R", "eyeBlink_L",
+                                    "eyeSquint_L+eyeSquint_R"};
     int max_active = 3;         ///< groups active per image: uniform in 0 … max_active
     double weight_min = 0.2;    ///< an active group's weight, uniform in [min, max] ⊂ [0, 1]
     double weight_max = 1.0;
