@@ -24,6 +24,8 @@ rig:
     points: 150000              # surfels bound to the mesh
     imm_image: 01-1m            # IMM photo (frontal, neutral) that colours the face
     texture_px: 1024            # UV texture edge, pixels
+    identity: -1                # ICT identity shape 0 ... 9, -1 = the generic face (the test face of the AAM split, replay/RIG.md)
+    identity_weight: 1.0        # its weight, unitless, [-5, 5]
   motion:                       # head pose: amplitude * sin(2 pi t / period)
     yaw_deg: 22
     yaw_period_s: 7.0
