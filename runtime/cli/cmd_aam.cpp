@@ -89,6 +89,7 @@ void add_train(CLI::App& aam, const GlobalOptions& global, std::shared_ptr<std::
     std::string variant;
     std::filesystem::path images;
     std::filesystem::path out;
+    double shape_retained_variance = 0;  // 0: aam.shape.retained_variance
   };
   auto opt = std::make_shared<Options>();
   CLI::App* cmd = aam.add_subcommand("train", "Train an AAM on annotated images (default: IMM from the data root)");
@@ -97,6 +98,10 @@ void add_train(CLI::App& aam, const GlobalOptions& global, std::shared_ptr<std::
       ->check(CLI::IsMember({"intensity", "dog", "canny", "igo"}));
   cmd->add_option("--images", opt->images, "Image list file or directory (default: <data>/imm)");
   cmd->add_option("--out", opt->out, "Model file to write")->required();
+  cmd->add_option("--shape-retained-variance", opt->shape_retained_variance,
+                  "Fraction of the shape variance kept, (0, 1] (default: aam.shape.retained_variance). Renders at "
+                  "+-45 deg of yaw put almost all variance in the pose: keep 0.998 for their expressions")
+      ->check(CLI::Range(1e-6, 1.0));
   cmd->callback([&global, opt, config] {
     const AamSettings s = AamSettings::load(*config);
     const std::filesystem::path source = opt->images.empty() ? require_dataset(global.data_root(), "imm") : opt->images;
@@ -108,6 +113,7 @@ void add_train(CLI::App& aam, const GlobalOptions& global, std::shared_ptr<std::
     spdlog::info("{} training images from {}, {} with a matching detection", samples.size(), source.string(), detected);
     AamTrainingConfig tc = s.training;
     tc.variant = parse_feature_variant(opt->variant);
+    if (opt->shape_retained_variance > 0) tc.shape.retained_variance = opt->shape_retained_variance;
     ConsoleProgress bar;
     const auto t0 = Clock::now();
     const AamModel model = train_aam(samples, tc, bar.callback());

@@ -95,6 +95,7 @@ MultiViewTrackerConfig MultiViewTrackerConfig::from_config(const ConfigNode& nod
   node.read("joint_pose", c.joint_pose);
   node.read_in_range("max_step_deg", c.max_step_deg, ValueRange::above(0.0));
   node.read_in_range("max_step_m", c.max_step_m, ValueRange::above(0.0));
+  node.read_in_range("min_facing_cos", c.min_facing_cos, ValueRange::closed(-1.0, 1.0));
   node.reject_unknown_keys();
   return c;
 }
@@ -358,6 +359,16 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
   return ok;
 }
 
+bool MultiViewFaceTracker::faces_a_used_camera(const Pose& pose) const {
+  // The model looks along +z: the face is seen by a camera in front of it.
+  const glm::dvec3 forward = pose.R * glm::dvec3(0, 0, 1);
+  for (std::size_t v = 0; v < cameras_.size(); ++v) {
+    const glm::dvec3 to_camera = cameras_[v].center() - pose.t;
+    if (glm::dot(forward, to_camera) > config_.min_facing_cos * glm::length(to_camera)) return true;
+  }
+  return false;
+}
+
 std::optional<MultiViewFaceTracker::Pose> MultiViewFaceTracker::predict(std::uint64_t frames_ahead) const {
   if (!last_) return std::nullopt;
   if (!before_last_ || last_step_ == 0) return last_;
@@ -394,7 +405,7 @@ bool MultiViewFaceTracker::acquire(std::span<const cv::Mat> frames, MultiViewFra
   const std::optional<ExpressionFit> cold = expression_.previous();
   fit_views_from_projection(frames, out, pose, weights, 0, true);
   expression_.set_previous(cold);
-  return fit_3d(out, &pose, false);
+  return fit_3d(out, &pose, false) && faces_a_used_camera({out.head_R, out.head_t});
 }
 
 MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std::uint64_t frame_index) {
@@ -428,6 +439,7 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
       const double turn_deg = glm::length(rotation_log(pose.R * glm::transpose(predicted.R))) * 57.29577951308232;
       if (turn_deg > config_.max_step_deg * steps || glm::length(pose.t - predicted.t) > config_.max_step_m * steps)
         fitted = false;
+      if (fitted && !faces_a_used_camera(pose)) fitted = false;
     }
     if (fitted) {
       out.head_R = pose.R;

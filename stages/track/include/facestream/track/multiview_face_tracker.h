@@ -115,6 +115,11 @@ struct MultiViewTrackerConfig {
   /// thirtieth of a second, but a 2D fit slipping off the face does. > 0.
   double max_step_deg = 6.0;
   double max_step_m = 0.02;
+  /// multiview.min_facing_cos: a fit whose face turns further from every
+  /// camera than this (cosine between the face's forward axis and the
+  /// direction to the camera) is a failed fit: a 2D fit of the back of a
+  /// head is a fit gone wrong, [-1, 1].
+  double min_facing_cos = 0.17;
   /// multiview.coast_frames: frames the prediction carries the face with no
   /// view accepted before it counts as lost, ≥ 0.
   int coast_frames = 8;
@@ -210,6 +215,7 @@ class MultiViewFaceTracker {
                                  std::span<const float> weights, int start_level, bool from_previous_fit);
   bool acquire(std::span<const cv::Mat> frames, MultiViewFrame& out);
   std::optional<Pose> predict(std::uint64_t frames_ahead) const;
+  bool faces_a_used_camera(const Pose& pose) const;
 
   std::shared_ptr<const AamModel> aam_;
   IcAamFitter fitter_;
