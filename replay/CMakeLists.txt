@@ -16,6 +16,7 @@ add_library(facestream_replay
   src/rig/rig_config.cpp
   src/rig/virtual_rig.cpp
   src/rig/calibration_board_renderer.cpp
+  src/rig/illumination_benchmark.cpp
   src/sequence_calibration.cpp)
 target_include_directories(facestream_replay PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_replay

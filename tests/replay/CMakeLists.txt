@@ -9,3 +9,6 @@ facestream_test(replay_sequence_recorder_test SOURCES sequence_recorder_test.cpp
 # The calibration-board scene: analytic, no GL; detection through stages/capture's BoardDetector.
 facestream_test(replay_calibration_board_test SOURCES calibration_board_renderer_test.cpp
   LIBS facestream_replay facestream_capture_calibration)
+# The hard-light benchmark's stills (issue 25): reproducible from the config; ICT + IMM and EGL, else skipped.
+facestream_test(replay_illumination_benchmark_test SOURCES illumination_benchmark_test.cpp
+  LIBS facestream_replay facestream_gpu opencv_imgproc LABELS gl)

@@ -49,6 +49,47 @@ float linear_to_srgb(float c) {
   return c <= 0.0031308f ? 12.92f * c : 1.055f * std::pow(c, 1.0f / 2.4f) - 0.055f;
 }
 
+// Which of `points` (with their unit `normals`) the lamp in direction
+// `towards_light` reaches (1) and which lie in a cast shadow (0).
+std::vector<std::uint8_t> lit_by(const std::vector<glm::vec3>& points, const std::vector<glm::vec3>& normals,
+                                 const glm::vec3& towards_light) {
+  // A shadow map by orthographic projection along the light: the surface
+  // nearest the lamp in each cell of a grid across the beam casts the shadow.
+  // 2 mm cells against ~1 mm surfel spacing leave no empty cells on the
+  // face; a point within 3 mm, plus the depth its own surface spans across a
+  // cell at its slope to the light, of its cell's nearest surface counts as
+  // that surface (the slope-scaled bias that keeps a lit surface from
+  // shadowing itself in speckles at grazing light).
+  constexpr float kCellM = 0.002f, kBiasM = 0.003f;
+  const glm::vec3 l = glm::normalize(towards_light);
+  const glm::vec3 u = glm::normalize(std::abs(l.y) < 0.9f ? glm::cross(l, glm::vec3(0, 1, 0)) : glm::cross(l, glm::vec3(1, 0, 0)));
+  const glm::vec3 v = glm::cross(l, u);
+  if (points.empty()) return {};
+  float u0 = 1e30f, v0 = 1e30f, u1 = -1e30f, v1 = -1e30f;
+  for (const glm::vec3& p : points) {
+    u0 = std::min(u0, glm::dot(p, u)), u1 = std::max(u1, glm::dot(p, u));
+    v0 = std::min(v0, glm::dot(p, v)), v1 = std::max(v1, glm::dot(p, v));
+  }
+  const int cols = static_cast<int>((u1 - u0) / kCellM) + 1, rows = static_cast<int>((v1 - v0) / kCellM) + 1;
+  std::vector<float> nearest(static_cast<std::size_t>(cols) * static_cast<std::size_t>(rows), -1e30f);
+  const auto cell = [&](const glm::vec3& p) {
+    const int c = std::min(cols - 1, static_cast<int>((glm::dot(p, u) - u0) / kCellM));
+    const int r = std::min(rows - 1, static_cast<int>((glm::dot(p, v) - v0) / kCellM));
+    return static_cast<std::size_t>(r) * static_cast<std::size_t>(cols) + static_cast<std::size_t>(c);
+  };
+  for (const glm::vec3& p : points) {
+    float& h = nearest[cell(p)];
+    h = std::max(h, glm::dot(p, l));
+  }
+  std::vector<std::uint8_t> lit(points.size());
+  for (std::size_t i = 0; i < points.size(); ++i) {
+    const float c = std::max(0.1f, glm::dot(normals[i], l));
+    const float slope_bias = 1.5f * kCellM * std::sqrt(std::max(0.0f, 1.0f - c * c)) / c;
+    lit[i] = glm::dot(points[i], l) >= nearest[cell(points[i])] - kBiasM - slope_bias ? 1 : 0;
+  }
+  return lit;
+}
+
 }  // namespace
 
 std::vector<PinholeCamera> rig_cameras(const RigConfig& config) {
@@ -122,8 +163,11 @@ VirtualRig::VirtualRig(const RigConfig& config, const DataRoot& data, const Prog
   if (config.face.model == FaceModelConfig::Model::kIct || (config.face.model == FaceModelConfig::Model::kAuto && have_data)) {
     const auto ict = require_dataset(data, "ict-facekit", {"generic_neutral_mesh.obj", "vertex_indices.json"});
     const auto imm = require_dataset(data, "imm");
-    s.face = face_mesh::load_ict_face(ict, imm, config.face, used, config.seed, progress);
+    s.face = face_mesh::load_ict_face(ict, imm, config.face, used, config.seed, progress, config.identity);
   } else {
+    if (config.identity)
+      fail(ErrorCode::kInput, "virtual rig: ICT identity {} needs the ICT FaceKit face, but the procedural head was chosen",
+           config.identity->index);
     s.face = face_mesh::make_procedural_face(config.face.points, config.seed);
   }
   for (const auto& p : config.pulses) {
@@ -218,8 +262,28 @@ SequenceDescription VirtualRig::description(const std::string& source_label) con
   return d;
 }
 
-VirtualRig::Frame VirtualRig::render(std::uint64_t frame_index) {
-  Impl& s = *impl_;
+namespace {
+
+// One frame of the rig `s`; `single` replaces the config's lighting programme.
+VirtualRig::Frame render_frame(VirtualRig::Impl& s, std::uint64_t frame_index,
+                               const std::optional<VirtualRig::DirectionalLight>& single);
+
+}  // namespace
+
+VirtualRig::Frame VirtualRig::render(std::uint64_t frame_index) { return render_frame(*impl_, frame_index, std::nullopt); }
+
+VirtualRig::Frame VirtualRig::render(std::uint64_t frame_index, const DirectionalLight& light) {
+  if (!(light.intensity >= 0 && light.ambient >= 0) || !(glm::length(light.towards_light) > 0.5f))
+    precondition_failed("VirtualRig::render: the light needs a unit direction and intensities >= 0 (got |d| = {}, {}, {})",
+                        glm::length(light.towards_light), light.intensity, light.ambient);
+  return render_frame(*impl_, frame_index, light);
+}
+
+namespace {
+
+VirtualRig::Frame render_frame(VirtualRig::Impl& s, std::uint64_t frame_index,
+                               const std::optional<VirtualRig::DirectionalLight>& single) {
+  using Frame = VirtualRig::Frame;
   if (frame_index >= s.frames) precondition_failed("VirtualRig::render: frame {} >= {}", frame_index, s.frames);
   const double t = static_cast<double>(frame_index) / s.config.fps;
   const face_mesh::ExpressiveFace& face = s.face;
@@ -245,6 +309,7 @@ VirtualRig::Frame VirtualRig::render(std::uint64_t frame_index) {
   cloud.radii = s.radii;
 
   const auto& L = s.config.lighting;
+  const glm::vec3 single_dir = single ? glm::normalize(single->towards_light) : glm::vec3(0.0f);
   const double dim = (t >= L.dim_start_s && t <= L.dim_end_s && L.dim_end_s > L.dim_start_s)
                          ? 1.0 - (1.0 - L.dim_factor) * std::sin(kPi * (t - L.dim_start_s) / (L.dim_end_s - L.dim_start_s))
                          : 1.0;
@@ -269,12 +334,19 @@ VirtualRig::Frame VirtualRig::render(std::uint64_t frame_index) {
     const glm::vec3 b = face.sample_barycentric[i];
     const glm::vec3 p_model = b.x * vertices[tri.x] + b.y * vertices[tri.y] + b.z * vertices[tri.z];
     const glm::vec3 n_model = glm::normalize(b.x * normals[tri.x] + b.y * normals[tri.y] + b.z * normals[tri.z]);
-    const glm::vec3 p = Rf * (p_model - pivot) + Tf;
-    const glm::vec3 nw = Rf * n_model;
-    cloud.positions[i] = p;
-    cloud.normals[i] = nw;
-    float light = ambient + key * std::max(0.0f, glm::dot(nw, key_dir));
-    if (spot_on) {
+    cloud.positions[i] = Rf * (p_model - pivot) + Tf;
+    cloud.normals[i] = Rf * n_model;
+  }
+  // A single lamp casts shadows (the nose's on the cheek, the brow's on the
+  // eye): what makes directional light hard. The rig's own lights stay
+  // shadowless as they always were.
+  const std::vector<std::uint8_t> lit = single ? lit_by(cloud.positions, cloud.normals, single_dir) : std::vector<std::uint8_t>{};
+  for (std::size_t i = 0; i < n; ++i) {
+    const glm::vec3 p = cloud.positions[i];
+    const glm::vec3 nw = cloud.normals[i];
+    float light = single ? single->ambient + (lit[i] ? single->intensity * std::max(0.0f, glm::dot(nw, single_dir)) : 0.0f)
+                         : ambient + key * std::max(0.0f, glm::dot(nw, key_dir));
+    if (spot_on && !single) {
       const glm::vec3 to_point = p - spot_pos;
       const float d = glm::length(to_point);
       const float cos_axis = glm::dot(to_point / d, spot_axis);
@@ -362,6 +434,8 @@ VirtualRig::Frame VirtualRig::render(std::uint64_t frame_index) {
   }
   return out;
 }
+
+}  // namespace
 
 RigReport run_virtual_rig(const RigConfig& config, const std::filesystem::path& out_dir, const DataRoot& data,
                           const std::string& source_label, const ProgressFn& progress) {

@@ -25,6 +25,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,7 @@
 
 #include "facestream/core/config.h"
 #include "facestream/core/data_root.h"
+#include "facestream/avatar/expressive_face.h"
 #include "facestream/avatar/face_model_config.h"
 #include "facestream/core/progress.h"
 #include "facestream/replay/sequence.h"
@@ -66,6 +68,10 @@ struct RigConfig {
   /// rig.face: the model and how densely it is sampled.
   using Face = FaceModelConfig;
   Face face;
+  /// The ICT identity shape added to the generic neutral face (ICT only);
+  /// nullopt = the generic face. Set by code (the illumination benchmark's
+  /// faces), not read from `rig:`.
+  std::optional<face_mesh::IctIdentity> identity;
 
   /// rig.motion: head pose over time, sums of sines (amplitude, period).
   struct Motion {
@@ -164,6 +170,20 @@ class VirtualRig {
 
   /// Renders frame `frame` (< frame_count()).
   Frame render(std::uint64_t frame);
+
+  /// A single directional light over a low ambient term, in linear light:
+  /// what a light stage or dome lights a face with, one lamp at a time.
+  struct DirectionalLight {
+    /// Unit vector from the head towards the lamp, world frame (+z: towards
+    /// the face's front, +y up, +x the face's left).
+    glm::vec3 towards_light{0.0f, 0.0f, 1.0f};
+    float intensity = 1.0f;  ///< linear-light gain of the lamp on a surface facing it, >= 0
+    float ambient = 0.05f;   ///< linear-light ambient term, >= 0
+  };
+  /// Renders frame `frame` lit by `light` alone instead of the config's
+  /// lighting programme (ambient, key, dimming and spot all replaced); pose,
+  /// expressions and sensor noise are as in render(frame).
+  Frame render(std::uint64_t frame, const DirectionalLight& light);
 
   struct Impl;
 

@@ -1,0 +1,43 @@
+# The hard-light benchmark (issue 25): `facestream eval illumination
+# --report F.json --plot F.png`. Still, neutral ICT FaceKit faces rendered by
+# the virtual rig under one directional light at a time over a low ambient
+# term, the light swept over the azimuth × elevation grid of a light stage or
+# dome, seen by a frontal and two yawed cameras. Lighting is in linear light;
+# the lamp casts shadows (nose, brows). Units are in the key names.
+illumination:
+  benchmark:
+    seed: 25                   # surfel sampling and sensor noise: the same seed gives the same images
+    # Light direction from the head towards the lamp: azimuth about the
+    # vertical (0 = from the front, + = from the face's left, the frontal
+    # camera's right), elevation above the horizontal; degrees. Each face and
+    # view is also rendered under the frontal reference light (0, 0).
+    azimuths_deg: [-130, -97.5, -65, -32.5, 0, 32.5, 65, 97.5, 130]
+    elevations_deg: [-40, -7.5, 25, 57.5, 90]
+    ambient: 0.05              # linear-light ambient term (the rig's default is 0.35)
+    light_intensity: 1.1       # linear-light gain of the lamp on a surface facing it
+    # Each face: an ICT identity shape coloured from an IMM photo. The IMM
+    # persons of these photos (3, 14, 33: one from each of three of the
+    # evaluation's four folds, two men and a woman) are left out of the AAM's training.
+    faces:
+      - {ict_identity: 1, identity_weight: 1.0, imm_image: 03-1m}
+      - {ict_identity: 4, identity_weight: 1.0, imm_image: 14-1f}
+      - {ict_identity: 7, identity_weight: 1.0, imm_image: 33-1m}
+    views:
+      count: 3                 # cameras on a ring around the head
+      span_deg: 40             # first to last camera: -20, 0, +20 degrees of yaw
+    camera:
+      width_px: 640
+      height_px: 480
+      fov_y_deg: 36            # vertical field of view, degrees
+      distance_m: 0.55         # from the head pivot, metres
+      height_m: 0.03           # above the pivot, metres
+    points: 150000             # surfels per face
+    texture_px: 1024           # UV texture edge, pixels
+    noise:                     # on 8-bit values: sigma^2 = read_sigma^2 + shot_gain * value
+      read_sigma: 1.5
+      shot_gain: 0.06
+  eval:
+    variants: [intensity, dog, canny, igo, dog_lcn]
+    close_nme: 0.05            # a fit within this NME of the frontal-light fit holds (unitless)
+    tracked_shift_px: 2.0      # simulated inter-frame motion for the tracked-frame fit cost, pixels
+    heatmap_max_nme: 0.1       # top of the heat maps' colour scale (unitless)
