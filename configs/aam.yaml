@@ -42,8 +42,20 @@ aam:
     dog_gamma: 1.0
     canny_low: 60            # Canny hysteresis thresholds on the face crop (L2 gradient); 20/60 marks skin texture and the fit slides, 60/150 measured best of 4 tried
     canny_high: 150
-    canny_blur_sigma_px: 2.0 # Gaussian spread of the edge map (basin of attraction)
+    canny_blur_sigma_px: 2.0 # Gaussian spread of the edge map (basin of attraction), reference-frame px
+    # > 0: the edge map is the distance to the nearest edge, truncated at this
+    # many reference-frame px (a cone of slope 1 around every edge: a gradient
+    # for the fit to descend); 0: the blurred binary edge map.
+    canny_distance_px: 0
     igo_sigma_px: 1.0        # smoothing before the IGO gradient
+    # dog_lcn (issue 25): eq. 4 (dog_sigma_px, dog_k) on the crop stretched to
+    # its 0.5-99.5 % grey-level quantiles and raised to lcn_gamma, divided by
+    # its local RMS over a Gaussian window and tanh-compressed (Tan & Triggs,
+    # IEEE TIP 2010): a shadowed half-face keeps the contrast of the lit one.
+    lcn_gamma: 1.0           # power law on the stretched grey levels, (0, 1]
+    lcn_sigma_px: 4.0        # σ of the local-RMS window, reference-frame px
+    lcn_floor: 0.1           # local RMS floored at this fraction of the crop's global RMS (noise in flat areas), [0, 1]
+    lcn_clip: 3.0            # tanh compression level, in local RMS units, > 0
   fit:
     max_iterations_per_level: 20
     convergence_px: 0.2      # stop when no base-mesh vertex moves more (frame pixels); 0.05 cost 2x time for the same error

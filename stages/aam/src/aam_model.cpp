@@ -125,6 +125,11 @@ void AamModel::save(const std::filesystem::path& file) const {
   w.scalar(features.canny_high);
   w.scalar(features.canny_blur_sigma_px);
   w.scalar(features.igo_sigma_px);
+  w.scalar(features.canny_distance_px);
+  w.scalar(features.lcn_gamma);
+  w.scalar(features.lcn_sigma_px);
+  w.scalar(features.lcn_floor);
+  w.scalar(features.lcn_clip);
   w.scalar(crop_margin);
   w.scalar(box_init.scale_per_box_width);
   w.scalar(box_init.dx_per_box_width);
@@ -205,7 +210,8 @@ AamModel AamModel::load(const std::filesystem::path& file) {
   Reader r(payload, file);
   AamModel m;
   const auto variant = r.scalar<std::int32_t>();
-  if (variant < 0 || variant > static_cast<int>(FeatureVariant::kIgo))
+  const auto last_variant = version >= 3 ? FeatureVariant::kDogLcn : FeatureVariant::kIgo;
+  if (variant < 0 || variant > static_cast<int>(last_variant))
     fail(ErrorCode::kModel, "'{}': corrupt model: feature variant {}", file.string(), variant);
   m.variant = static_cast<FeatureVariant>(variant);
   m.features.dog_sigma_px = r.scalar<float>();
@@ -217,6 +223,16 @@ AamModel AamModel::load(const std::filesystem::path& file) {
   m.features.canny_high = r.scalar<float>();
   m.features.canny_blur_sigma_px = r.scalar<float>();
   m.features.igo_sigma_px = r.scalar<float>();
+  if (version >= 3) {
+    m.features.canny_distance_px = r.scalar<float>();
+    m.features.lcn_gamma = r.scalar<float>();
+    m.features.lcn_sigma_px = r.scalar<float>();
+    m.features.lcn_floor = r.scalar<float>();
+    m.features.lcn_clip = r.scalar<float>();
+    if (!(m.features.lcn_gamma > 0.0f && m.features.lcn_gamma <= 1.0f && m.features.lcn_sigma_px > 0.0f &&
+          m.features.lcn_clip > 0.0f && m.features.canny_distance_px >= 0.0f))
+      fail(ErrorCode::kModel, "'{}': corrupt model: feature settings out of range", file.string());
+  }
   m.crop_margin = r.scalar<float>();
   m.box_init.scale_per_box_width = r.scalar<float>();
   m.box_init.dx_per_box_width = r.scalar<float>();

@@ -17,14 +17,16 @@ std::string_view to_string(FeatureVariant v) {
     case FeatureVariant::kDog: return "dog";
     case FeatureVariant::kCanny: return "canny";
     case FeatureVariant::kIgo: return "igo";
+    case FeatureVariant::kDogLcn: return "dog_lcn";
   }
   return "?";
 }
 
 FeatureVariant parse_feature_variant(std::string_view name) {
-  for (FeatureVariant v : {FeatureVariant::kIntensity, FeatureVariant::kDog, FeatureVariant::kCanny, FeatureVariant::kIgo})
+  for (FeatureVariant v : {FeatureVariant::kIntensity, FeatureVariant::kDog, FeatureVariant::kCanny, FeatureVariant::kIgo,
+                           FeatureVariant::kDogLcn})
     if (to_string(v) == name) return v;
-  fail(ErrorCode::kInput, "unknown AAM feature variant '{}' (accepted: intensity, dog, canny, igo)", name);
+  fail(ErrorCode::kInput, "unknown AAM feature variant '{}' (accepted: intensity, dog, canny, igo, dog_lcn)", name);
 }
 
 int feature_channels(FeatureVariant v) { return v == FeatureVariant::kIgo ? 2 : 1; }
@@ -37,7 +39,12 @@ FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
   f.read("canny_low", c.canny_low);
   f.read("canny_high", c.canny_high);
   f.read("canny_blur_sigma_px", c.canny_blur_sigma_px);
+  f.read("canny_distance_px", c.canny_distance_px);
   f.read("igo_sigma_px", c.igo_sigma_px);
+  f.read("lcn_gamma", c.lcn_gamma);
+  f.read("lcn_sigma_px", c.lcn_sigma_px);
+  f.read("lcn_floor", c.lcn_floor);
+  f.read("lcn_clip", c.lcn_clip);
   if (!(c.dog_sigma_px > 0)) f.fail("dog_sigma_px", fmt::format("must be > 0, got {}", c.dog_sigma_px));
   if (!(c.dog_k > 1)) f.fail("dog_k", fmt::format("must be > 1, got {}", c.dog_k));
   if (!(c.dog_gamma > 0 && c.dog_gamma <= 1)) f.fail("dog_gamma", fmt::format("must be in (0, 1], got {}", c.dog_gamma));
@@ -46,6 +53,12 @@ FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
     f.fail("canny_high", fmt::format("must be > canny_low ({}), got {}", c.canny_low, c.canny_high));
   if (!(c.canny_blur_sigma_px >= 0)) f.fail("canny_blur_sigma_px", fmt::format("must be >= 0, got {}", c.canny_blur_sigma_px));
   if (!(c.igo_sigma_px >= 0)) f.fail("igo_sigma_px", fmt::format("must be >= 0, got {}", c.igo_sigma_px));
+  if (!(c.canny_distance_px >= 0 && c.canny_distance_px <= 64))
+    f.fail("canny_distance_px", fmt::format("must be in [0, 64], got {}", c.canny_distance_px));
+  if (!(c.lcn_gamma > 0 && c.lcn_gamma <= 1)) f.fail("lcn_gamma", fmt::format("must be in (0, 1], got {}", c.lcn_gamma));
+  if (!(c.lcn_sigma_px > 0)) f.fail("lcn_sigma_px", fmt::format("must be > 0, got {}", c.lcn_sigma_px));
+  if (!(c.lcn_floor >= 0 && c.lcn_floor <= 1)) f.fail("lcn_floor", fmt::format("must be in [0, 1], got {}", c.lcn_floor));
+  if (!(c.lcn_clip > 0)) f.fail("lcn_clip", fmt::format("must be > 0, got {}", c.lcn_clip));
   return c;
 }
 
@@ -58,6 +71,57 @@ cv::Mat gaussian(const cv::Mat& src, float sigma) {
   const int radius = std::max(1, static_cast<int>(std::ceil(3.0f * sigma)));
   cv::GaussianBlur(src, dst, cv::Size(2 * radius + 1, 2 * radius + 1), sigma, sigma, cv::BORDER_REPLICATE);
   return dst;
+}
+
+// Eq. 4: D = L(kσ) − L(σ).
+cv::Mat difference_of_gaussians(const cv::Mat& g, const FeatureConfig& config) {
+  const cv::Mat l1 = gaussian(g, config.dog_sigma_px);
+  const cv::Mat l2 = gaussian(l1, config.dog_sigma_px * std::sqrt(config.dog_k * config.dog_k - 1.0f));
+  return l2 - l1;  // blurring l1 by σ√(k²−1) gives L(kσ) at a smaller kernel
+}
+
+// `gray` mapped affinely so that its 0.5 and 99.5 % quantiles land on 0 and
+// `top`, clipped to [0, top]: a global gain and offset of the input leave the
+// result unchanged (quantiles rather than min/max, so a few noisy or
+// specular pixels do not set the range). A flat image maps to 0.
+cv::Mat stretch_to_quantiles(const cv::Mat& gray, float top) {
+  std::vector<float> v(gray.begin<float>(), gray.end<float>());
+  const auto at = [&](double q) {
+    auto it = v.begin() + static_cast<std::ptrdiff_t>(q * static_cast<double>(v.size() - 1));
+    std::nth_element(v.begin(), it, v.end());
+    return *it;
+  };
+  const float lo = at(0.005), hi = at(0.995);
+  cv::Mat out;
+  if (!(hi > lo)) return cv::Mat::zeros(gray.size(), CV_32FC1);
+  gray.convertTo(out, CV_32F, top / (hi - lo), -lo * top / (hi - lo));
+  cv::min(cv::max(out, 0.0), static_cast<double>(top), out);
+  return out;
+}
+
+// The paper's DoG made to hold under hard light (issue 25): a cast or
+// attached shadow multiplies the face by a small factor, which eq. 4 alone
+// passes on as a weak response; dividing by the local RMS gives the dark half
+// the contrast of the lit one (local contrast normalisation), and the tanh
+// keeps the strong shadow edges from dominating (Tan & Triggs 2010, eq. 5-7).
+cv::Mat dog_local_contrast(const cv::Mat& gray, const FeatureConfig& config) {
+  cv::Mat u = stretch_to_quantiles(gray, 1.0f);
+  if (config.lcn_gamma != 1.0f) cv::pow(u, config.lcn_gamma, u);
+  const cv::Mat d = difference_of_gaussians(u, config);
+  cv::Mat d2 = d.mul(d);
+  const double global_ms = cv::mean(d2)[0];
+  cv::Mat local_ms = gaussian(d2, config.lcn_sigma_px);
+  const double floor_ms = config.lcn_floor * config.lcn_floor * global_ms;
+  local_ms = cv::max(local_ms, floor_ms > 0 ? floor_ms : 1e-12);
+  cv::Mat rms;
+  cv::sqrt(local_ms, rms);
+  cv::Mat out = d / rms;
+  const float clip = config.lcn_clip;
+  for (int r = 0; r < out.rows; ++r) {
+    float* o = out.ptr<float>(r);
+    for (int c = 0; c < out.cols; ++c) o[c] = clip * std::tanh(o[c] / clip);
+  }
+  return out;
 }
 
 }  // namespace
@@ -76,17 +140,26 @@ cv::Mat compute_feature_image(const cv::Mat& gray, FeatureVariant variant, const
         cv::pow(unit, config.dog_gamma, g);
         g *= 255.0f;
       }
-      const cv::Mat l1 = gaussian(g, config.dog_sigma_px);
-      const cv::Mat l2 = gaussian(l1, config.dog_sigma_px * std::sqrt(config.dog_k * config.dog_k - 1.0f));
-      return l2 - l1;  // blurring l1 by σ√(k²−1) gives L(kσ) at a smaller kernel
+      return difference_of_gaussians(g, config);
     }
+    case FeatureVariant::kDogLcn: return dog_local_contrast(gray, config);
     case FeatureVariant::kCanny: {
       cv::Mat u8;
-      gray.convertTo(u8, CV_8U);
+      stretch_to_quantiles(gray, 255.0f).convertTo(u8, CV_8U);
       cv::Mat edges;
       cv::Canny(u8, edges, config.canny_low, config.canny_high, 3, true);
       cv::Mat f;
-      edges.convertTo(f, CV_32F);
+      if (config.canny_distance_px > 0) {
+        // A binary edge map is flat almost everywhere: the fit's steepest-
+        // descent images vanish off the edges. The distance to the nearest
+        // edge (0 on it, rising with slope 1) pulls every pixel within
+        // canny_distance_px towards its edge; beyond, it is flat again.
+        cv::Mat not_edges = edges == 0;
+        cv::distanceTransform(not_edges, f, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
+        cv::min(f, static_cast<double>(config.canny_distance_px), f);
+      } else {
+        edges.convertTo(f, CV_32F);
+      }
       return gaussian(f, config.canny_blur_sigma_px);
     }
     case FeatureVariant::kIgo: {

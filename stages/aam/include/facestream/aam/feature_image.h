@@ -16,9 +16,12 @@
 
 namespace facestream {
 
-enum class FeatureVariant { kIntensity, kDog, kCanny, kIgo };
+/// The feature image an AAM is trained and fitted on. kDogLcn is the
+/// illumination-robust variant (issue 25): the paper's DoG followed by local
+/// contrast normalisation, in the manner of Tan & Triggs (IEEE TIP 19(6), 2010).
+enum class FeatureVariant { kIntensity, kDog, kCanny, kIgo, kDogLcn };
 
-/// "intensity", "dog", "canny", "igo".
+/// "intensity", "dog", "canny", "igo", "dog_lcn".
 std::string_view to_string(FeatureVariant v);
 /// Parses a variant name; Error(kInput) listing the accepted names otherwise.
 FeatureVariant parse_feature_variant(std::string_view name);
@@ -38,7 +41,29 @@ struct FeatureConfig {
   float canny_low = 60.0f;            ///< aam.features.canny_low: hysteresis low threshold (grey levels), >= 0
   float canny_high = 150.0f;          ///< aam.features.canny_high: high threshold, > canny_low
   float canny_blur_sigma_px = 2.0f;   ///< aam.features.canny_blur_sigma_px: Gaussian spread of the edge map, >= 0
+  /// aam.features.canny_distance_px: > 0 turns the edge map into the distance
+  /// to the nearest edge, truncated at this many reference-frame pixels (then
+  /// blurred by canny_blur_sigma_px): a cone with slope 1 around every edge,
+  /// so inverse-compositional alignment has a gradient to descend out to
+  /// this range. 0 = the blurred binary edge map. Range [0, 64].
+  float canny_distance_px = 0.0f;
   float igo_sigma_px = 1.0f;          ///< aam.features.igo_sigma_px: pre-smoothing before the gradient, >= 0
+  /// aam.features.lcn_gamma: power law on the crop's grey levels, after they
+  /// are stretched to 0..1 between their 0.5 and 99.5 % quantiles (so the
+  /// result ignores a global gain and offset), before eq. 4; (0, 1].
+  float lcn_gamma = 1.0f;
+  /// aam.features.lcn_sigma_px: σ of the Gaussian window over which the DoG
+  /// response is divided by its local RMS, reference-frame pixels, > 0. A
+  /// shadowed half of the face then carries as much contrast as the lit one.
+  float lcn_sigma_px = 4.0f;
+  /// aam.features.lcn_floor: the local RMS is floored at this fraction of the
+  /// crop's global RMS, so flat regions (sensor noise only) are not blown up
+  /// to full contrast; [0, 1].
+  float lcn_floor = 0.1f;
+  /// aam.features.lcn_clip: the normalised response is compressed by
+  /// clip·tanh(x / clip) (Tan & Triggs' last step), so cast-shadow edges and
+  /// specular spots do not dominate; in units of the local RMS, > 0.
+  float lcn_clip = 3.0f;
 
   static FeatureConfig from_config(const ConfigNode& features);
 };
@@ -47,9 +72,13 @@ struct FeatureConfig {
 /// Returns CV_32FC(feature_channels(variant)):
 ///  * intensity: the grey image;
 ///  * dog: L(kσ) − L(σ), L = Gaussian-smoothed grey image (eq. 4);
-///  * canny: Canny edges of the grey image (0/255) smoothed by
-///    canny_blur_sigma_px, so the fit has a basin of attraction;
-///  * igo: (cos φ, sin φ) of the gradient orientation φ of the smoothed image.
+///  * canny: Canny edges of the grey image stretched to its 0.5–99.5 %
+///    quantiles (so the thresholds ignore a global gain and offset), as 0/255
+///    smoothed by canny_blur_sigma_px, or as the truncated distance to the
+///    nearest edge (canny_distance_px > 0), so the fit has a basin of attraction;
+///  * igo: (cos φ, sin φ) of the gradient orientation φ of the smoothed image;
+///  * dog_lcn: eq. 4 on the stretched, γ-compressed crop, divided by its
+///    local RMS (lcn_sigma_px, floored) and tanh-compressed (lcn_clip).
 /// An empty `gray` gives an empty result.
 cv::Mat compute_feature_image(const cv::Mat& gray, FeatureVariant variant, const FeatureConfig& config);
 
