@@ -81,6 +81,7 @@ void add_eval_command(CLI::App& app, const GlobalOptions& global) {
   CLI::App* eval = app.add_subcommand("eval", "Evaluations that reproduce the paper's figures");
   eval->require_subcommand(1);
   add_eval_sampling_command(*eval, global);
+  add_eval_illumination_command(*eval, global);
   struct Options {
     std::filesystem::path input;
     std::size_t points = 1004000;

@@ -38,6 +38,8 @@ void add_simplify_command(CLI::App& app, const GlobalOptions& global);
 void add_eval_command(CLI::App& app, const GlobalOptions& global);
 /// `eval sampling` (issue 26), registered under the `eval` command.
 void add_eval_sampling_command(CLI::App& eval, const GlobalOptions& global);
+/// `eval illumination` (issue 25): the hard-light benchmark, under `eval`.
+void add_eval_illumination_command(CLI::App& eval, const GlobalOptions& global);
 /// run CONFIG: the streaming pipeline (facestream/runtime/streaming_pipeline.h).
 void add_run_command(CLI::App& app, const GlobalOptions& global);
 /// avatar CONFIG: the pipeline in avatar mode (pipeline.avatar.enabled).

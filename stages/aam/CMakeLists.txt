@@ -12,6 +12,7 @@ add_library(facestream_aam
   src/ic_aam_fitter.cpp
   src/aam_tracker.cpp
   src/aam_eval.cpp
+  src/illumination_eval.cpp
   src/aam_settings.cpp)
 target_include_directories(facestream_aam PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_aam

@@ -3,6 +3,7 @@
 // commands write is drawn in tests/cli/report_plots_test.cpp.
 #include "facestream/core/plot.h"
 
+#include <cmath>
 #include <fstream>
 #include <set>
 #include <string>
@@ -47,6 +48,29 @@ TEST(Plot, WritesAPngOfTheRequestedSize) {
   EXPECT_EQ(be32(20), 400);
 }
 
+// The hard-light benchmark's heat maps (issue 25): a 3 x 2 grid per panel with
+// a blank (NaN) cell, two panels side by side at the requested size.
+TEST(Plot, HeatMapGridWritesAPngOfTheRequestedSize) {
+  const auto dir = test::temp_dir("plot");
+  HeatMapSpec h;
+  h.title = "error vs light";
+  h.x_label = "azimuth (deg)";
+  h.y_label = "elevation (deg)";
+  h.value_label = "NME (unitless)";
+  h.x = {-65, 0, 65};
+  h.y = {-7.5, 25};
+  h.values = {0.08, 0.01, 0.07, 0.12, std::nan(""), 0.05};
+  h.value_range = {0.0, 0.1};
+  HeatMapSpec d = h;
+  d.title = "detected";
+  d.values = {1, 1, 0.5, 0, 1, 1};
+  d.value_range = {0.0, 1.0};
+  write_heatmap_grid_png({h, d}, 2, 800, 300, dir / "heat.png");
+  EXPECT_EQ(png_size(dir / "heat.png"), std::make_pair(800, 300));
+  h.values.pop_back();
+  EXPECT_THROW(write_heatmap_grid_png({h}, 1, 400, 300, dir / "bad.png"), std::invalid_argument);
+}
+
 TEST(Plot, MismatchedSeriesIsAPreconditionError) {
   PlotSpec spec;
   spec.series.push_back({"a", {0, 1}, {0}, PlotStyle::kLines, "", PlotShade::kBase});
@@ -63,7 +87,7 @@ TEST(PlotPalette, VariantsShownTogetherHaveDistinctColours) {
   // The groups that share a plot: aam eval's methods, bench render's methods
   // and the paper, the Fig. 4 methods, bench pipeline's camera counts.
   const std::vector<std::vector<std::string>> groups{
-      {"intensity", "dog", "canny", "igo", "opencv_facemark_aam"},
+      {"intensity", "dog", "canny", "igo", "dog_lcn", "opencv_facemark_aam"},
       {"splat", "points", "compute", "paper"},
       {"original", "feature_adaptive", "uniform", "random"},
       {"1 cam", "2 cam", "4 cam", "soak"}};

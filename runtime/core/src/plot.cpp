@@ -33,6 +33,7 @@ constexpr std::array kPalette{
     VariantColour{"dog", 0xD55E00},                  // vermilion
     VariantColour{"canny", 0x009E73},                // bluish green
     VariantColour{"igo", 0xCC79A7},                  // reddish purple
+    VariantColour{"dog_lcn", 0x56B4E9},              // sky blue: DoG + local contrast normalisation
     VariantColour{"opencv_facemark_aam", 0x6B6B6B},  // grey: the reference, not ours
     // bench render: the splatting methods and Kim et al.'s Table 2.
     VariantColour{"splat", 0x332288},    // indigo
@@ -53,7 +54,7 @@ constexpr std::array kPalette{
 
 // Colours for series whose variant is not in the table, taken in order,
 // skipping any already used in the same plot.
-constexpr std::array<std::uint32_t, 8> kSpareColours{0x56B4E9, 0xF0E442, 0x44AA99, 0xEE6677,
+constexpr std::array<std::uint32_t, 8> kSpareColours{0x999999, 0xF0E442, 0x44AA99, 0xEE6677,
                                                      0x228833, 0xAA4499, 0x88CCEE, 0xDDCC77};
 
 // Dash patterns (gnuplot dt (dash, gap, ...), in units of the line width),
@@ -288,6 +289,60 @@ void write_plot_grid_png(const std::vector<PlotSpec>& panels, int columns, int w
     PlotSpec panel = panels[i];
     panel.key_inside = true;  // a panel has no canvas of its own to widen
     emit_plot(script, panel, fmt::format("p{}d", i), width_px / columns, png);
+  }
+  script << "unset multiplot\n";
+  run_gnuplot(script.str(), png);
+}
+
+void write_heatmap_grid_png(const std::vector<HeatMapSpec>& panels, int columns, int width_px, int height_px,
+                            const std::filesystem::path& png) {
+  if (panels.empty() || columns < 1)
+    precondition_failed("write_heatmap_grid_png: {} panels in {} columns for '{}'", panels.size(), columns, png.string());
+  const int rows = (static_cast<int>(panels.size()) + columns - 1) / columns;
+  std::ostringstream script;
+  script.precision(9);
+  script << "set terminal pngcairo size " << width_px << "," << height_px << " enhanced font 'Sans,10'\n";
+  script << "set output " << quoted(png.string()) << "\n";
+  // Viridis-like ramp (dark blue → green → yellow): ordered in lightness, so
+  // it reads in greyscale and for colour-blind readers.
+  script << "set palette defined (0 '#440154', 1 '#3B528B', 2 '#21908C', 3 '#5DC863', 4 '#FDE725')\n";
+  script << "set datafile missing 'nan'\n";
+  script << "set multiplot layout " << rows << "," << columns << "\n";
+  for (std::size_t p = 0; p < panels.size(); ++p) {
+    const HeatMapSpec& h = panels[p];
+    if (h.x.empty() || h.y.empty() || h.values.size() != h.x.size() * h.y.size())
+      precondition_failed("write_heatmap_grid_png: panel '{}' has {} values for a {} x {} grid", h.title, h.values.size(),
+                          h.x.size(), h.y.size());
+    if (!(h.value_range.second > h.value_range.first))
+      precondition_failed("write_heatmap_grid_png: panel '{}' has an empty value range", h.title);
+    script << "set title " << quoted(h.title) << " noenhanced\n";
+    script << "set xlabel " << quoted(h.x_label) << " noenhanced\n";
+    script << "set ylabel " << quoted(h.y_label) << " noenhanced\n";
+    script << "set cblabel " << quoted(h.value_label) << " noenhanced\n";
+    script << "set cbrange [" << h.value_range.first << ":" << h.value_range.second << "]\n";
+    script << "unset key\nunset grid\nset size noratio\nunset logscale\n";
+    // Ticks on the cell centres; the ranges end half a cell beyond them.
+    const auto half = [](const std::vector<double>& c) { return c.size() > 1 ? 0.5 * (c[1] - c[0]) : 0.5; };
+    script << "set xrange [" << h.x.front() - half(h.x) << ":" << h.x.back() + half(h.x) << "]\n";
+    script << "set yrange [" << h.y.front() - half(h.y) << ":" << h.y.back() + half(h.y) << "]\n";
+    script << "set xtics (";
+    for (std::size_t i = 0; i < h.x.size(); ++i) script << (i ? ", " : "") << h.x[i];
+    script << ")\nset ytics (";
+    for (std::size_t i = 0; i < h.y.size(); ++i) script << (i ? ", " : "") << h.y[i];
+    script << ")\n";
+    script << "$h" << p << " << EOD\n";
+    for (std::size_t iy = 0; iy < h.y.size(); ++iy) {
+      for (std::size_t ix = 0; ix < h.x.size(); ++ix) {
+        const double v = h.values[iy * h.x.size() + ix];
+        script << h.x[ix] << " " << h.y[iy] << " " << (std::isfinite(v) ? fmt::format("{}", v) : std::string("nan")) << "\n";
+      }
+      script << "\n";  // gnuplot's image style reads a grid as blank-line separated scans
+    }
+    script << "EOD\n";
+    // The printed value is black on the light end of the ramp, white on the dark.
+    const double mid = 0.5 * (h.value_range.first + h.value_range.second);
+    script << "plot $h" << p << " using 1:2:3 with image, $h" << p << " using 1:2:(sprintf(" << quoted(h.value_format)
+           << ", $3)):($3 > " << mid << " ? 0 : 16777215) with labels font 'Sans,8' tc rgb variable\n";
   }
   script << "unset multiplot\n";
   run_gnuplot(script.str(), png);

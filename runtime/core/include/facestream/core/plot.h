@@ -118,4 +118,28 @@ void write_plot_svg(const PlotSpec& spec, const std::filesystem::path& svg);
 void write_plot_grid_png(const std::vector<PlotSpec>& panels, int columns, int width_px, int height_px,
                          const std::filesystem::path& png);
 
+/// One heat map: a value per cell of a regular grid (e.g. AAM error per light
+/// azimuth × elevation), drawn as coloured cells with the value printed in
+/// each. Cells with a non-finite value are left blank.
+struct HeatMapSpec {
+  std::string title;
+  std::string x_label;            ///< with its unit
+  std::string y_label;            ///< with its unit
+  std::string value_label;        ///< the colour bar's, with its unit
+  std::vector<double> x;          ///< cell centres along x, increasing, >= 1
+  std::vector<double> y;          ///< cell centres along y, increasing, >= 1
+  std::vector<double> values;     ///< x.size() × y.size(), row-major by y: values[iy * x.size() + ix]
+  std::pair<double, double> value_range{0.0, 1.0};  ///< the colour scale's ends; values beyond saturate
+  std::string value_format = "%.3f";  ///< printf format of the number in each cell (gnuplot sprintf)
+};
+
+/// Renders `panels` side by side in `columns` columns into one PNG of
+/// `width_px` × `height_px`, with one shared colour scale per panel (a
+/// colour-blind-safe sequential palette, dark = low). Throws
+/// std::invalid_argument if there are no panels, no columns, a panel has an
+/// empty axis or not x.size() × y.size() values, or a value range is empty;
+/// Error(kIo) as write_plot_png.
+void write_heatmap_grid_png(const std::vector<HeatMapSpec>& panels, int columns, int width_px, int height_px,
+                            const std::filesystem::path& png);
+
 }  // namespace facestream

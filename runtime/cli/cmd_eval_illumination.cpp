@@ -1,0 +1,209 @@
+// `facestream eval illumination --report F.json --plot F.png` (issue 25): the
+// hard-light benchmark. Renders the virtual rig's still faces under one
+// directional light at a time (configs/eval-illumination.yaml,
+// `illumination.benchmark`), trains every feature variant of the AAM on the
+// IMM persons that colour none of the benchmark faces (configs/aam.yaml for
+// the AAM, aam.eval.train_types for the photos), and reports how far each
+// variant's fit moves with the light (stages/aam illumination_eval.h).
+#include <algorithm>
+#include <chrono>
+#include <fstream>
+#include <set>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+
+#include "cli_io.h"
+#include "commands.h"
+#include "facestream/aam/aam_settings.h"
+#include "facestream/aam/aam_training.h"
+#include "facestream/aam/illumination_eval.h"
+#include "facestream/aam/landmarks.h"
+#include "facestream/core/config.h"
+#include "facestream/core/error.h"
+#include "facestream/core/progress.h"
+#include "facestream/replay/illumination_benchmark.h"
+
+namespace facestream::cli {
+
+namespace {
+
+struct Options {
+  std::filesystem::path report = "out/illumination/report.json";
+  std::filesystem::path plot = "out/illumination/heatmap.png";
+  std::filesystem::path config = project_config_dir() / "eval-illumination.yaml";
+  std::filesystem::path aam_config = project_config_dir() / "aam.yaml";
+  std::filesystem::path images;       ///< where to write the stills, empty = nowhere
+  std::filesystem::path from_images;  ///< read the stills written by --images instead of rendering
+};
+
+constexpr const char* kStillsIndex = "stills.json";  // beside the PNGs: what each one shows, with its ground truth
+
+/// The stills and their index written by `--images`, read back (no GL needed).
+std::vector<IlluminationImage> read_stills(const std::filesystem::path& dir) {
+  const std::filesystem::path index = dir / kStillsIndex;
+  std::ifstream in(index);
+  if (!in) fail(ErrorCode::kIo, "cannot read '{}' (write it with `eval illumination --images {}`)", index.string(), dir.string());
+  nlohmann::json j;
+  try {
+    in >> j;
+  } catch (const nlohmann::json::exception& e) {
+    fail(ErrorCode::kFormat, "'{}': {}", index.string(), e.what());
+  }
+  std::vector<IlluminationImage> out;
+  for (const auto& s : j.at("stills")) {
+    IlluminationImage im;
+    im.face = s.at("face");
+    im.view = s.at("view");
+    im.view_yaw_deg = s.at("view_yaw_deg");
+    im.azimuth_deg = s.at("azimuth_deg");
+    im.elevation_deg = s.at("elevation_deg");
+    im.reference = s.at("reference");
+    const auto file = dir / s.at("file").get<std::string>();
+    im.gray = cv::imread(file.string(), cv::IMREAD_GRAYSCALE);
+    if (im.gray.empty()) fail(ErrorCode::kData, "cannot decode still '{}' listed in '{}'", file.string(), index.string());
+    for (const auto& p : s.at("landmarks_px")) im.truth.x.push_back(p.at(0)), im.truth.y.push_back(p.at(1));
+    im.visible = s.at("visible").get<std::vector<std::uint8_t>>();
+    out.push_back(std::move(im));
+  }
+  return out;
+}
+
+/// The IMM person of a photo stem "NN-Kx".
+int imm_person(const std::string& stem) {
+  try {
+    return std::stoi(stem.substr(0, 2));
+  } catch (const std::exception&) {
+    fail(ErrorCode::kConfig, "illumination.benchmark.faces: '{}' is not an IMM photo name (NN-Kx)", stem);
+  }
+}
+
+void run(const Options& o, const DataRoot& data) {
+  const ConfigNode root = ConfigNode::load_file(o.config);
+  const ConfigNode ill = root.child("illumination");
+  const IlluminationBenchmarkConfig bench = IlluminationBenchmarkConfig::from_config(ill.child("benchmark"));
+  const IlluminationEvalConfig eval = IlluminationEvalConfig::from_config(ill.child("eval"));
+  root.reject_unknown_keys();
+  const AamSettings aam = AamSettings::load(o.aam_config);
+  const std::filesystem::path imm = require_dataset(data, "imm");
+  cv::setNumThreads(1);  // the single-core fit and detection costs the report quotes
+  const auto t0 = std::chrono::steady_clock::now();
+
+  // Training set: every IMM photo of aam.eval.train_types whose person
+  // colours no benchmark face, so no model has seen a benchmark face's skin.
+  std::set<int> held_out;
+  for (const auto& f : bench.faces) held_out.insert(imm_person(f.imm_image));
+  FaceDetector detector(aam.detect);
+  std::vector<AamTrainingSample> train;
+  for (const ImmSample& s : list_imm(imm)) {
+    if (held_out.count(s.subject)) continue;
+    if (std::find(aam.eval.train_types.begin(), aam.eval.train_types.end(), s.type) == aam.eval.train_types.end()) continue;
+    train.push_back(load_training_sample(s.image, s.annotation, detector));
+  }
+  std::vector<IlluminationModel> models;
+  for (const std::string& name : eval.variants) {
+    AamTrainingConfig tc = aam.training;
+    tc.variant = parse_feature_variant(name);
+    ConsoleProgress bar;
+    spdlog::info("training {} on {} IMM photos (persons {} held out)", name, train.size(), fmt::join(held_out, ", "));
+    models.push_back({name, std::make_shared<const AamModel>(train_aam(train, tc, bar.callback()))});
+  }
+
+  std::vector<IlluminationImage> images;
+  nlohmann::json stills_index;
+  if (!o.from_images.empty()) {
+    images = read_stills(o.from_images);
+  } else {
+    ConsoleProgress bar;
+    if (!o.images.empty()) std::filesystem::create_directories(o.images);
+    render_illumination_benchmark(
+        bench, data,
+        [&](IlluminationStill&& s) {
+          IlluminationImage im;
+          im.face = s.face;
+          im.view = s.view;
+          im.view_yaw_deg = s.view_yaw_deg;
+          im.azimuth_deg = s.azimuth_deg;
+          im.elevation_deg = s.elevation_deg;
+          im.reference = s.reference;
+          cv::cvtColor(s.image, im.gray, cv::COLOR_BGR2GRAY);
+          for (std::size_t p = 0; p < s.landmarks_px.size(); ++p)
+            im.truth.x.push_back(static_cast<float>(s.landmarks_px[p].x)), im.truth.y.push_back(static_cast<float>(s.landmarks_px[p].y));
+          im.visible = s.landmarks_visible;
+          if (!o.images.empty()) {
+            const std::string file = s.reference ? fmt::format("face{}_view{}_reference.png", s.face, s.view)
+                                                 : fmt::format("face{}_view{}_az{:+06.1f}_el{:+05.1f}.png", s.face, s.view,
+                                                               s.azimuth_deg, s.elevation_deg);
+            write_image(o.images / file, s.image);
+            nlohmann::json points = nlohmann::json::array();
+            for (const auto& p : s.landmarks_px) points.push_back({p.x, p.y});
+            stills_index["stills"].push_back({{"file", file}, {"face", s.face}, {"view", s.view},
+                                              {"view_yaw_deg", s.view_yaw_deg}, {"azimuth_deg", s.azimuth_deg},
+                                              {"elevation_deg", s.elevation_deg}, {"reference", s.reference},
+                                              {"landmarks_px", points}, {"visible", s.landmarks_visible}});
+          }
+          images.push_back(std::move(im));
+        },
+        bar.callback());
+    if (!o.images.empty()) write_json_report(o.images / kStillsIndex, stills_index);
+  }
+  spdlog::info("{} stills {}", images.size(), o.from_images.empty() ? "rendered" : "read from " + o.from_images.string());
+  IlluminationReport result;
+  {
+    ConsoleProgress bar;
+    result = evaluate_illumination(images, models, aam.fit, detector, eval, bar.callback());
+  }
+
+  nlohmann::json extra;
+  extra["benchmark"] = {{"config", o.config.string()},
+                        {"seed", bench.seed},
+                        {"azimuths_deg", bench.azimuths_deg},
+                        {"elevations_deg", bench.elevations_deg},
+                        {"ambient", bench.ambient},
+                        {"light_intensity", bench.light_intensity},
+                        {"views", bench.view_count},
+                        {"view_span_deg", bench.view_span_deg},
+                        {"images", images.size()}};
+  for (const auto& f : bench.faces)
+    extra["benchmark"]["faces"].push_back({{"ict_identity", f.ict_identity}, {"identity_weight", f.identity_weight}, {"imm_image", f.imm_image}});
+  extra["training"] = {{"imm_photos", train.size()}, {"held_out_persons", held_out}, {"train_types", aam.eval.train_types}};
+  extra["detector"] = {{"cascade_path", aam.detect.cascade_path.string()}};
+  extra["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  if (o.report.has_parent_path()) std::filesystem::create_directories(o.report.parent_path());
+  {
+    std::ofstream out(o.report);
+    out << illumination_report_json(result, extra.dump()) << "\n";
+    if (!out) fail(ErrorCode::kIo, "cannot write report '{}'", o.report.string());
+  }
+  if (o.plot.has_parent_path()) std::filesystem::create_directories(o.plot.parent_path());
+  write_illumination_heatmaps(result, o.plot);
+  spdlog::info("{} grid images of {} face-view pairs ({} without a reference detection); detector {:.1f} ms CPU per image",
+               result.grid_images, result.pairs, result.pairs_without_start_box, result.detect_cpu_ms_median);
+  for (const auto& v : result.variants)
+    spdlog::info("{:<10} NME {:.4f}  to frontal fit {:.4f}  within {:.2f}: {:.1f} %  detected {:.1f} %  reference NME {:.4f}  "
+                 "tracked fit {:.2f} ms CPU",
+                 v.name, v.overall.median_nme, v.overall.median_nme_to_frontal_fit, eval.close_nme,
+                 100.0 * v.overall.fraction_close, 100.0 * v.overall.detected_fraction, v.reference_median_nme,
+                 v.tracked_fit_cpu_ms_median);
+  spdlog::info("wrote {} and {}", o.report.string(), o.plot.string());
+}
+
+}  // namespace
+
+void add_eval_illumination_command(CLI::App& eval, const GlobalOptions& global) {
+  auto o = std::make_shared<Options>();
+  CLI::App* cmd = eval.add_subcommand("illumination",
+                                      "Hard-light benchmark: AAM variants and the detector under one directional light");
+  cmd->add_option("--report", o->report, "JSON report")->capture_default_str();
+  cmd->add_option("--plot", o->plot, "Heat maps (PNG) of the error against light azimuth and elevation")->capture_default_str();
+  cmd->add_option("--config", o->config, "Benchmark and evaluation settings")->capture_default_str();
+  cmd->add_option("--aam-config", o->aam_config, "AAM and detector settings")->capture_default_str();
+  cmd->add_option("--images", o->images, "Also write every still as a PNG into this directory, with stills.json (its ground truth)");
+  cmd->add_option("--from-images", o->from_images,
+                  "Evaluate the stills a run with --images wrote (no rendering; the benchmark block is not used)");
+  cmd->callback([o, &global] { run(*o, global.data_root()); });
+}
+
+}  // namespace facestream::cli
