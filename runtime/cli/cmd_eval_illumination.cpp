@@ -62,8 +62,11 @@ std::vector<IlluminationImage> read_stills(const std::filesystem::path& dir) {
     im.elevation_deg = s.at("elevation_deg");
     im.reference = s.at("reference");
     const auto file = dir / s.at("file").get<std::string>();
-    im.gray = cv::imread(file.string(), cv::IMREAD_GRAYSCALE);
-    if (im.gray.empty()) fail(ErrorCode::kData, "cannot decode still '{}' listed in '{}'", file.string(), index.string());
+    // Colour, then the same conversion as a rendered still: imread's own
+    // grey conversion rounds differently, and the detector notices.
+    const cv::Mat colour = cv::imread(file.string(), cv::IMREAD_COLOR);
+    if (colour.empty()) fail(ErrorCode::kData, "cannot decode still '{}' listed in '{}'", file.string(), index.string());
+    cv::cvtColor(colour, im.gray, cv::COLOR_BGR2GRAY);
     for (const auto& p : s.at("landmarks_px")) im.truth.x.push_back(p.at(0)), im.truth.y.push_back(p.at(1));
     im.visible = s.at("visible").get<std::vector<std::uint8_t>>();
     out.push_back(std::move(im));

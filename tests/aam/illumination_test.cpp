@@ -40,9 +40,8 @@ double rms(const cv::Mat& a) { return std::sqrt(cv::mean(a.mul(a))[0]); }
 // dog_lcn stretches the crop to its quantiles before anything else, so it
 // must give the same feature image up to the quantile estimate and
 // rounding: within 2 % of the feature image's RMS for gain 0.5 and offset
-// +40 (a darker, foggier exposure). Canny's thresholds act on the stretched
-// crop, so its edges must not move either.
-TEST(IlluminationFeatures, DogLcnAndCannyIgnoreAGlobalGainAndOffset) {
+// +40 (a darker, foggier exposure).
+TEST(IlluminationFeatures, DogLcnIgnoresAGlobalGainAndOffset) {
   const cv::Mat g = textured_patch();
   const cv::Mat darker = g * 0.5 + 40.0;
   const FeatureConfig c;
@@ -55,11 +54,6 @@ TEST(IlluminationFeatures, DogLcnAndCannyIgnoreAGlobalGainAndOffset) {
   EXPECT_LT(rms_difference(compute_feature_image(g, FeatureVariant::kDogLcn, lifted),
                            compute_feature_image(darker, FeatureVariant::kDogLcn, lifted)),
             0.02 * rms(compute_feature_image(g, FeatureVariant::kDogLcn, lifted)));
-  FeatureConfig canny = c;
-  canny.canny_distance_px = 4.0f;
-  const cv::Mat e0 = compute_feature_image(g, FeatureVariant::kCanny, canny);
-  const cv::Mat e1 = compute_feature_image(darker, FeatureVariant::kCanny, canny);
-  EXPECT_LT(rms_difference(e0, e1), 0.05 * rms(e0));
   // The reference: the paper's DoG on linear grey levels halves with the gain.
   const cv::Mat d0 = compute_feature_image(g, FeatureVariant::kDog, c);
   const cv::Mat d1 = compute_feature_image(darker, FeatureVariant::kDog, c);

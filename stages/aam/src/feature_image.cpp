@@ -145,7 +145,7 @@ cv::Mat compute_feature_image(const cv::Mat& gray, FeatureVariant variant, const
     case FeatureVariant::kDogLcn: return dog_local_contrast(gray, config);
     case FeatureVariant::kCanny: {
       cv::Mat u8;
-      stretch_to_quantiles(gray, 255.0f).convertTo(u8, CV_8U);
+      gray.convertTo(u8, CV_8U);
       cv::Mat edges;
       cv::Canny(u8, edges, config.canny_low, config.canny_high, 3, true);
       cv::Mat f;

@@ -72,10 +72,11 @@ struct FeatureConfig {
 /// Returns CV_32FC(feature_channels(variant)):
 ///  * intensity: the grey image;
 ///  * dog: L(kσ) − L(σ), L = Gaussian-smoothed grey image (eq. 4);
-///  * canny: Canny edges of the grey image stretched to its 0.5–99.5 %
-///    quantiles (so the thresholds ignore a global gain and offset), as 0/255
-///    smoothed by canny_blur_sigma_px, or as the truncated distance to the
-///    nearest edge (canny_distance_px > 0), so the fit has a basin of attraction;
+///  * canny: Canny edges of the grey image, as 0/255 smoothed by
+///    canny_blur_sigma_px, or as the truncated distance to the nearest edge
+///    (canny_distance_px > 0), so the fit has a basin of attraction (the
+///    thresholds are absolute grey-level gradients: stretching the crop to
+///    its quantiles first was tried and raised IMM well-lit NME 0.065 → 0.092);
 ///  * igo: (cos φ, sin φ) of the gradient orientation φ of the smoothed image;
 ///  * dog_lcn: eq. 4 on the stretched, γ-compressed crop, divided by its
 ///    local RMS (lcn_sigma_px, floored) and tanh-compressed (lcn_clip).
