@@ -9,6 +9,18 @@ detect:
   min_neighbors: 3           # overlapping hits for a face, >= 0
   min_face_size_px: 80       # smallest face side in image pixels (IMM faces are ~200 px)
   detect_downscale: 0.5      # the cascade runs at this image scale, (0, 1]
+  # Contrast normalisations tried in order until one finds a face (issue 25):
+  # equalize (global histogram equalisation), clahe (adaptive, lifts a shadowed
+  # half-face), lift (grey levels ^ lift_gamma, then equalised). On the
+  # hard-light benchmark (405 stills): equalize alone frames 55 % of the
+  # faces, + clahe 97.5 %, + lift 97.5 %, + the profile cascade 98.3 %. A frame
+  # with a face costs one pass as before; one without costs every pass (and
+  # six profile runs with the profile cascade), hence two passes and no profile.
+  contrast_passes: [equalize, clahe]
+  clahe_clip_limit: 2.0      # CLAHE contrast limit (multiple of the mean histogram bin)
+  clahe_tiles: 8             # CLAHE tiles along each image side
+  lift_gamma: 0.4            # power law of the lift pass on grey levels 0..1, (0, 1)
+  profile_cascade_path: ""   # e.g. /usr/share/opencv4/haarcascades/haarcascade_profileface.xml; "" = none
 
 aam:
   shape:
@@ -53,7 +65,7 @@ aam:
     # its local RMS over a Gaussian window and tanh-compressed (Tan & Triggs,
     # IEEE TIP 2010): a shadowed half-face keeps the contrast of the lit one.
     lcn_gamma: 1.0           # power law on the stretched grey levels, (0, 1]
-    lcn_sigma_px: 4.0        # σ of the local-RMS window, reference-frame px
+    lcn_sigma_px: 2.0        # σ of the local-RMS window, reference-frame px (1, 1.5, 2, 4, 8 tried on the benchmark: 2 best)
     lcn_floor: 0.1           # local RMS floored at this fraction of the crop's global RMS (noise in flat areas), [0, 1]
     lcn_clip: 3.0            # tanh compression level, in local RMS units, > 0
   fit:

@@ -6,7 +6,9 @@
 
 #include <gtest/gtest.h>
 #include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
 
+#include "facestream/aam/aam_training.h"
 #include "facestream/aam/landmarks.h"
 #include "test_support.h"
 
@@ -73,6 +75,44 @@ TEST(FaceDetector, ConfigRejectsOutOfRangeValues) {
   EXPECT_FACESTREAM_ERROR(FaceDetector::Config::from_config(node.child("detect")), ErrorCode::kConfig, "scale_factor");
   const ConfigNode down = ConfigNode::parse("detect:\n  detect_downscale: 0\n", "test.yaml");
   EXPECT_FACESTREAM_ERROR(FaceDetector::Config::from_config(down.child("detect")), ErrorCode::kConfig, "detect_downscale");
+  const ConfigNode pass = ConfigNode::parse("detect:\n  contrast_passes: [equalize, retinex]\n", "test.yaml");
+  EXPECT_FACESTREAM_ERROR(FaceDetector::Config::from_config(pass.child("detect")), ErrorCode::kConfig, "retinex");
+  const ConfigNode lift = ConfigNode::parse("detect:\n  lift_gamma: 1.0\n", "test.yaml");
+  EXPECT_FACESTREAM_ERROR(FaceDetector::Config::from_config(lift.child("detect")), ErrorCode::kConfig, "lift_gamma");
+}
+
+// Hard light (issue 25): IMM faces with the image's right half in a deep
+// shadow (x 0.03 beyond the eyes' midpoint) under a dim exposure (x 0.3).
+// The shipped multi-pass detector (configs/aam.yaml's contrast_passes) must
+// find and frame at least as many of them as the single equalised pass, and
+// most of them (>= 7 of 8).
+TEST(FaceDetector, ContrastPassesFindHalfShadowedFaces) {
+  const auto imm = FACESTREAM_REQUIRE_DATASET("imm");
+  const ConfigNode root = ConfigNode::load_file(project_config_dir() / "aam.yaml");
+  FaceDetector shipped(FaceDetector::Config::from_config(root.child("detect")));
+  FaceDetector::Config single_config = shipped.config();
+  single_config.contrast_passes = {FaceDetector::Config::Pass::kEqualize};
+  single_config.profile_cascade_path.clear();
+  FaceDetector single(single_config);
+  int found_shipped = 0, found_single = 0;
+  for (const char* stem : {"01-1m", "05-1m", "08-1f", "12-1f", "20-1m", "27-1m", "30-1f", "38-1m"}) {
+    cv::Mat image = cv::imread((imm / (std::string(stem) + ".jpg")).string(), cv::IMREAD_GRAYSCALE);
+    ASSERT_FALSE(image.empty()) << stem;
+    const Landmarks truth = read_asf(imm / (std::string(stem) + ".asf"), image.cols, image.rows);
+    const float nose = truth.x[imm::kLeftEyeOuterCorner] * 0.5f + truth.x[imm::kRightEyeOuterCorner] * 0.5f;
+    for (int y = 0; y < image.rows; ++y)
+      for (int x = 0; x < image.cols; ++x)
+        image.at<std::uint8_t>(y, x) = cv::saturate_cast<std::uint8_t>(image.at<std::uint8_t>(y, x) * (x > nose ? 0.03 : 0.3));
+    const auto framed = [&](FaceDetector& d) {
+      const auto boxes = d.detect(image);
+      return std::any_of(boxes.begin(), boxes.end(), [&](const cv::Rect2f& b) { return detection_matches_shape(b, truth); });
+    };
+    found_shipped += framed(shipped) ? 1 : 0;
+    found_single += framed(single) ? 1 : 0;
+  }
+  std::printf("half-shadowed IMM faces framed: %d of 8 (shipped passes), %d of 8 (equalize only)\n", found_shipped, found_single);
+  EXPECT_GE(found_shipped, found_single);
+  EXPECT_GE(found_shipped, 7);
 }
 
 }  // namespace

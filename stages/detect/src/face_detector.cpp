@@ -17,6 +17,25 @@ FaceDetector::Config FaceDetector::Config::from_config(const ConfigNode& detect)
   detect.read("min_neighbors", c.min_neighbors);
   detect.read("min_face_size_px", c.min_face_size_px);
   detect.read("detect_downscale", c.detect_downscale);
+  if (detect.has("contrast_passes")) {
+    std::vector<std::string> names;
+    detect.read("contrast_passes", names);
+    c.contrast_passes.clear();
+    for (const std::string& n : names) {
+      if (n == "equalize") c.contrast_passes.push_back(Pass::kEqualize);
+      else if (n == "clahe") c.contrast_passes.push_back(Pass::kClahe);
+      else if (n == "lift") c.contrast_passes.push_back(Pass::kLift);
+      else detect.fail("contrast_passes", fmt::format("unknown pass '{}' (accepted: equalize, clahe, lift)", n));
+    }
+    if (c.contrast_passes.empty()) detect.fail("contrast_passes", "must list at least one pass");
+  }
+  detect.read("clahe_clip_limit", c.clahe_clip_limit);
+  detect.read("clahe_tiles", c.clahe_tiles);
+  detect.read("lift_gamma", c.lift_gamma);
+  detect.read("profile_cascade_path", c.profile_cascade_path);
+  if (!(c.clahe_clip_limit > 0)) detect.fail("clahe_clip_limit", fmt::format("must be > 0, got {}", c.clahe_clip_limit));
+  if (c.clahe_tiles < 1 || c.clahe_tiles > 64) detect.fail("clahe_tiles", fmt::format("must be in [1, 64], got {}", c.clahe_tiles));
+  if (!(c.lift_gamma > 0 && c.lift_gamma < 1)) detect.fail("lift_gamma", fmt::format("must be in (0, 1), got {}", c.lift_gamma));
   if (!(c.scale_factor > 1.0)) detect.fail("scale_factor", fmt::format("must be > 1, got {}", c.scale_factor));
   if (c.min_neighbors < 0) detect.fail("min_neighbors", fmt::format("must be >= 0, got {}", c.min_neighbors));
   if (c.min_face_size_px <= 0)
@@ -26,18 +45,54 @@ FaceDetector::Config FaceDetector::Config::from_config(const ConfigNode& detect)
   return c;
 }
 
-FaceDetector::FaceDetector(Config config) : config_(std::move(config)) {
-  if (!std::filesystem::exists(config_.cascade_path))
-    fail(ErrorCode::kIo, "face cascade '{}' not found (Debian package opencv-data installs them under {})",
-         config_.cascade_path.string(), "/usr/share/opencv4/haarcascades");
+namespace {
+
+void load_cascade(cv::CascadeClassifier& cascade, const std::filesystem::path& path) {
+  if (!std::filesystem::exists(path))
+    fail(ErrorCode::kIo, "face cascade '{}' not found (Debian package opencv-data installs them under {})", path.string(),
+         "/usr/share/opencv4/haarcascades");
   bool loaded = false;
   try {
-    loaded = cascade_.load(config_.cascade_path.string());
+    loaded = cascade.load(path.string());
   } catch (const cv::Exception& e) {
     // OpenCV throws for a file its XML/YAML reader cannot parse at all.
-    fail(ErrorCode::kFormat, "'{}' is not an OpenCV cascade classifier: {}", config_.cascade_path.string(), e.what());
+    fail(ErrorCode::kFormat, "'{}' is not an OpenCV cascade classifier: {}", path.string(), e.what());
   }
-  if (!loaded) fail(ErrorCode::kFormat, "'{}' is not an OpenCV cascade classifier", config_.cascade_path.string());
+  if (!loaded) fail(ErrorCode::kFormat, "'{}' is not an OpenCV cascade classifier", path.string());
+}
+
+// The image a pass hands the cascade (8-bit grey in, 8-bit grey out).
+cv::Mat contrast_pass(const cv::Mat& small, FaceDetector::Config::Pass pass, const FaceDetector::Config& c) {
+  cv::Mat out;
+  switch (pass) {
+    case FaceDetector::Config::Pass::kEqualize:
+      // Histogram equalisation is what the cascades were trained with; it also
+      // makes the detector less sensitive to the spot light of IMM type 5.
+      cv::equalizeHist(small, out);
+      break;
+    case FaceDetector::Config::Pass::kClahe: {
+      const cv::Ptr<cv::CLAHE> clahe = cv::createCLAHE(c.clahe_clip_limit, cv::Size(c.clahe_tiles, c.clahe_tiles));
+      clahe->apply(small, out);
+      break;
+    }
+    case FaceDetector::Config::Pass::kLift: {
+      cv::Mat lut(1, 256, CV_8U);
+      for (int i = 0; i < 256; ++i) lut.at<std::uint8_t>(i) = cv::saturate_cast<std::uint8_t>(255.0 * std::pow(i / 255.0, c.lift_gamma));
+      cv::Mat lifted;
+      cv::LUT(small, lut, lifted);
+      cv::equalizeHist(lifted, out);
+      break;
+    }
+  }
+  return out;
+}
+
+}  // namespace
+
+FaceDetector::FaceDetector(Config config) : config_(std::move(config)) {
+  load_cascade(cascade_, config_.cascade_path);
+  if (!config_.profile_cascade_path.empty()) load_cascade(profile_, config_.profile_cascade_path);
+  if (config_.contrast_passes.empty()) precondition_failed("FaceDetector: no contrast passes");
 }
 
 namespace {
@@ -54,6 +109,25 @@ cv::Mat to_gray(const cv::Mat& image) {
 
 }  // namespace
 
+std::vector<cv::Rect2f> FaceDetector::run_one(cv::CascadeClassifier& cascade, const cv::Mat& small, Mirror mirror,
+                                              cv::Point2f origin, int min_side, int max_side) const {
+  const double s = config_.detect_downscale;
+  cv::Mat input = small;
+  const bool mirrored = mirror == Mirror::kYes;
+  if (mirrored) cv::flip(small, input, 1);
+  std::vector<cv::Rect> hits;
+  cascade.detectMultiScale(input, hits, config_.scale_factor, config_.min_neighbors, cv::CASCADE_SCALE_IMAGE,
+                           cv::Size(min_side, min_side), cv::Size(max_side, max_side));
+  std::vector<cv::Rect2f> faces;
+  faces.reserve(hits.size());
+  for (cv::Rect r : hits) {
+    if (mirrored) r.x = small.cols - r.x - r.width;
+    faces.emplace_back(static_cast<float>(origin.x + r.x / s), static_cast<float>(origin.y + r.y / s),
+                       static_cast<float>(r.width / s), static_cast<float>(r.height / s));
+  }
+  return faces;
+}
+
 std::vector<cv::Rect2f> FaceDetector::run_cascade(const cv::Mat& gray, cv::Point2f origin, int min_side_px,
                                                   int max_side_px) {
   const double s = config_.detect_downscale;
@@ -61,21 +135,29 @@ std::vector<cv::Rect2f> FaceDetector::run_cascade(const cv::Mat& gray, cv::Point
   if (s < 1.0) {
     cv::resize(gray, small, cv::Size(), s, s, cv::INTER_AREA);
   } else {
-    small = gray.clone();  // equalizeHist below works in place
+    small = gray;
   }
-  // Histogram equalisation is what the cascades were trained with; it also
-  // makes the detector less sensitive to the spot light of IMM type 5.
-  cv::equalizeHist(small, small);
   const int min_side = std::max(8, static_cast<int>(min_side_px * s));
   const int max_side = max_side_px > 0 ? std::max(min_side, static_cast<int>(max_side_px * s)) : 0;
-  std::vector<cv::Rect> hits;
-  cascade_.detectMultiScale(small, hits, config_.scale_factor, config_.min_neighbors, cv::CASCADE_SCALE_IMAGE,
-                            cv::Size(min_side, min_side), cv::Size(max_side, max_side));
   std::vector<cv::Rect2f> faces;
-  faces.reserve(hits.size());
-  for (const cv::Rect& r : hits)
-    faces.emplace_back(static_cast<float>(origin.x + r.x / s), static_cast<float>(origin.y + r.y / s),
-                       static_cast<float>(r.width / s), static_cast<float>(r.height / s));
+  // Frontal cascade on every pass in turn, then the profile cascade (both
+  // ways round); the first that finds anything wins, so an evenly lit frame
+  // costs exactly one cascade run.
+  std::vector<cv::Mat> passes;
+  for (const Config::Pass pass : config_.contrast_passes) {
+    passes.push_back(contrast_pass(small, pass, config_));
+    faces = run_one(cascade_, passes.back(), Mirror::kNo, origin, min_side, max_side);
+    if (!faces.empty()) break;
+  }
+  if (faces.empty() && !profile_.empty()) {
+    for (const cv::Mat& p : passes) {
+      for (const Mirror mirror : {Mirror::kNo, Mirror::kYes}) {
+        std::vector<cv::Rect2f> side = run_one(profile_, p, mirror, origin, min_side, max_side);
+        faces.insert(faces.end(), side.begin(), side.end());
+      }
+      if (!faces.empty()) break;
+    }
+  }
   std::sort(faces.begin(), faces.end(), [](const cv::Rect2f& a, const cv::Rect2f& b) { return a.area() > b.area(); });
   return faces;
 }

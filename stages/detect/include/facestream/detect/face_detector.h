@@ -16,10 +16,27 @@
 //     min_neighbors: 3         # overlapping hits needed for a face, >= 0
 //     min_face_size_px: 60     # smallest face side in input pixels, > 0
 //     detect_downscale: 0.5    # image scale the cascade runs at, (0, 1]
+//     contrast_passes: [equalize]  # tried in order until one finds a face
+//     clahe_clip_limit: 2.0    # contrast limit of the clahe pass
+//     clahe_tiles: 8           # tiles per image side of the clahe pass
+//     lift_gamma: 0.4          # power law of the lift pass, (0, 1)
+//     profile_cascade_path: "" # a profile cascade run (both ways round) after the frontal one finds nothing
+//
+// Hard light (issue 25): a face half in shadow defeats a cascade trained on
+// evenly lit faces, so the detector can try several contrast normalisations
+// of the frame in turn, stopping at the first that finds a face (a well-lit
+// frame costs one pass as before):
+//  * equalize: global histogram equalisation (what the cascades were trained on);
+//  * clahe: contrast-limited adaptive equalisation, which lifts the shadowed
+//    half of the face to the contrast of the lit one;
+//  * lift: grey levels raised to lift_gamma (< 1 brightens the shadows), then equalised.
+// Then, if nothing was found and a profile cascade is configured, the
+// profile cascade runs on the same passes, on the image and its mirror.
 #pragma once
 
 #include <filesystem>
 #include <optional>
+#include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -38,6 +55,16 @@ class FaceDetector {
     int min_neighbors = 3;         ///< detect.min_neighbors: >= 0
     int min_face_size_px = 60;     ///< detect.min_face_size_px: > 0, in input-image pixels
     double detect_downscale = 0.5; ///< detect.detect_downscale: (0, 1]
+    /// The contrast normalisations before the cascade, tried in order.
+    enum class Pass { kEqualize, kClahe, kLift };
+    std::vector<Pass> contrast_passes{Pass::kEqualize};  ///< detect.contrast_passes: equalize | clahe | lift, >= 1
+    double clahe_clip_limit = 2.0;  ///< detect.clahe_clip_limit: OpenCV's clip limit (histogram multiple), > 0
+    int clahe_tiles = 8;            ///< detect.clahe_tiles: tiles along each image side, [1, 64]
+    double lift_gamma = 0.4;        ///< detect.lift_gamma: power law on grey levels 0..1 of the lift pass, (0, 1)
+    /// detect.profile_cascade_path: an OpenCV profile-face cascade (Debian's
+    /// haarcascade_profileface.xml finds faces turned to one side; the mirror
+    /// image covers the other); empty = no profile search.
+    std::filesystem::path profile_cascade_path;
 
     /// Reads the `detect` mapping (every key optional); errors name file, line and key.
     static Config from_config(const ConfigNode& detect);
@@ -70,8 +97,14 @@ class FaceDetector {
   /// input pixels (max_side 0: no bound), offset by `origin`.
   std::vector<cv::Rect2f> run_cascade(const cv::Mat& gray_roi, cv::Point2f origin, int min_side, int max_side);
 
+  enum class Mirror { kNo, kYes };  ///< run the cascade on the image or on its left-right mirror
+  /// Faces of one cascade on one pass image (already scaled by detect_downscale).
+  std::vector<cv::Rect2f> run_one(cv::CascadeClassifier& cascade, const cv::Mat& small, Mirror mirror, cv::Point2f origin,
+                                  int min_side, int max_side) const;
+
   Config config_;
   cv::CascadeClassifier cascade_;
+  cv::CascadeClassifier profile_;  ///< empty unless profile_cascade_path is set
 };
 
 }  // namespace facestream
