@@ -57,7 +57,8 @@ aam:
     canny_blur_sigma_px: 2.0 # Gaussian spread of the edge map (basin of attraction), reference-frame px
     # > 0: the edge map is the distance to the nearest edge, truncated at this
     # many reference-frame px (a cone of slope 1 around every edge: a gradient
-    # for the fit to descend); 0: the blurred binary edge map.
+    # for the fit to descend); 0: the blurred binary edge map. Measured (IMM
+    # 4-fold, well-lit NME): 0 -> 0.072, 4 -> 0.088, so the blur stays.
     canny_distance_px: 0
     igo_sigma_px: 1.0        # smoothing before the IGO gradient
     # dog_lcn (issue 25): eq. 4 (dog_sigma_px, dog_k) on the crop stretched to
@@ -65,7 +66,12 @@ aam:
     # its local RMS over a Gaussian window and tanh-compressed (Tan & Triggs,
     # IEEE TIP 2010): a shadowed half-face keeps the contrast of the lit one.
     lcn_gamma: 1.0           # power law on the stretched grey levels, (0, 1]
-    lcn_sigma_px: 2.0        # σ of the local-RMS window, reference-frame px (1, 1.5, 2, 4, 8 tried on the benchmark: 2 best)
+    # σ of the local-RMS window, reference-frame px. 1, 1.5, 2, 4, 8 gave a
+    # median NME to the frontal fit of 0.083, 0.078, 0.067, 0.081, 0.084 on
+    # the hard-light benchmark, but with stills that differed by one grey
+    # level here and there (imread's grey conversion); on the exact stills
+    # σ 2 gives 0.089: the settings differ by less than the benchmark's noise.
+    lcn_sigma_px: 2.0
     lcn_floor: 0.1           # local RMS floored at this fraction of the crop's global RMS (noise in flat areas), [0, 1]
     lcn_clip: 3.0            # tanh compression level, in local RMS units, > 0
   fit:
