@@ -59,14 +59,21 @@ TEST_F(AamModelFile, RoundTripIsExact) {
   EXPECT_EQ(r.box_init.samples, model_.box_init.samples);
   EXPECT_EQ(r.features.dog_sigma_px, model_.features.dog_sigma_px);
   EXPECT_EQ(r.features.dog_gamma, model_.features.dog_gamma);
+  EXPECT_EQ(r.features.lcn_sigma_px, model_.features.lcn_sigma_px);
+  EXPECT_EQ(r.features.lcn_clip, model_.features.lcn_clip);
+  EXPECT_EQ(r.features.canny_distance_px, model_.features.canny_distance_px);
 }
 
-// A version-1 file is the version-2 layout without dog_gamma (the 4 bytes
-// after variant, dog_sigma_px and dog_k); it reads as eq. 4 on linear grey
-// levels, γ = 1, and everything else as stored.
+// A version-1 file is the version-3 layout without the five version-3
+// feature settings (canny_distance_px and the lcn_* values, the 20 bytes
+// after variant and the seven older feature floats) and without dog_gamma
+// (the 4 bytes after variant, dog_sigma_px and dog_k); it reads as eq. 4 on
+// linear grey levels, γ = 1, the version-3 settings at their defaults, and
+// everything else as stored.
 TEST_F(AamModelFile, VersionOneFileReadsWithLinearDog) {
   auto bytes = read_all(file_);
-  constexpr std::size_t kHeader = 8 + 4 + 8, kGammaAt = kHeader + 3 * 4;
+  constexpr std::size_t kHeader = 8 + 4 + 8, kGammaAt = kHeader + 3 * 4, kVersion3At = kHeader + 8 * 4;
+  bytes.erase(bytes.begin() + kVersion3At, bytes.begin() + kVersion3At + 5 * 4);
   bytes.erase(bytes.begin() + kGammaAt, bytes.begin() + kGammaAt + 4);
   const std::uint32_t version = 1;
   const std::uint64_t size = bytes.size() - kHeader - 4;
@@ -77,6 +84,8 @@ TEST_F(AamModelFile, VersionOneFileReadsWithLinearDog) {
   write_all(dir_ / "v1.fsaam", bytes);
   const AamModel r = AamModel::load(dir_ / "v1.fsaam");
   EXPECT_EQ(r.features.dog_gamma, 1.0f);
+  EXPECT_EQ(r.features.lcn_sigma_px, FeatureConfig{}.lcn_sigma_px);
+  EXPECT_EQ(r.features.canny_distance_px, 0.0f);
   EXPECT_EQ(r.features.dog_k, model_.features.dog_k);
   EXPECT_EQ(r.features.canny_low, model_.features.canny_low);
   EXPECT_EQ(r.levels.size(), model_.levels.size());
