@@ -182,8 +182,10 @@ void run(const Options& o, const DataRoot& data) {
   }
   if (o.plot.has_parent_path()) std::filesystem::create_directories(o.plot.parent_path());
   write_illumination_heatmaps(result, o.plot);
-  spdlog::info("{} grid images of {} face-view pairs ({} without a reference detection); detector {:.1f} ms CPU per image",
-               result.grid_images, result.pairs, result.pairs_without_start_box, result.detect_cpu_ms_median);
+  spdlog::info("{} grid images of {} face-view pairs ({} without a reference detection); detector CPU per image "
+               "{:.1f} ms median, {:.1f} ms p90, {:.1f} ms max",
+               result.grid_images, result.pairs, result.pairs_without_start_box, result.detect_cpu_ms_median,
+               result.detect_cpu_ms_p90, result.detect_cpu_ms_max);
   for (const auto& v : result.variants)
     spdlog::info("{:<10} NME {:.4f}  to frontal fit {:.4f}  within {:.2f}: {:.1f} %  detected {:.1f} %  reference NME {:.4f}  "
                  "tracked fit {:.2f} ms CPU",

@@ -138,6 +138,12 @@ IlluminationReport evaluate_illumination(const std::vector<IlluminationImage>& i
     report(progress, 0.2 * static_cast<double>(i + 1) / static_cast<double>(images.size()), "detection");
   }
   out.detect_cpu_ms_median = median(detect_ms);
+  if (!detect_ms.empty()) {
+    std::vector<double> sorted = detect_ms;
+    std::sort(sorted.begin(), sorted.end());
+    out.detect_cpu_ms_p90 = sorted[static_cast<std::size_t>(0.9 * static_cast<double>(sorted.size() - 1))];
+    out.detect_cpu_ms_max = sorted.back();
+  }
   out.pairs = static_cast<int>(reference.size());
   for (const auto& [key, index] : reference) out.pairs_without_start_box += match[index] ? 0 : 1;
 
@@ -213,6 +219,8 @@ std::string illumination_report_json(const IlluminationReport& report, const std
   j["face_view_pairs"] = report.pairs;
   j["pairs_without_start_box"] = report.pairs_without_start_box;
   j["detect_cpu_ms_median"] = num(report.detect_cpu_ms_median);
+  j["detect_cpu_ms_p90"] = num(report.detect_cpu_ms_p90);
+  j["detect_cpu_ms_max"] = num(report.detect_cpu_ms_max);
   j["close_nme"] = report.config.close_nme;
   j["definitions"] = {
       {"median_nme", "median over grid images of the mean error to the ground truth (mapped, visible iBUG points) / outer-eye-corner distance"},

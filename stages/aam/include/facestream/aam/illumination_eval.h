@@ -105,7 +105,9 @@ struct IlluminationReport {
   std::vector<IlluminationVariantResult> variants;
   int grid_images = 0;                        ///< non-reference images
   int pairs = 0, pairs_without_start_box = 0; ///< (face, view) pairs; of those, no detection on the reference image
-  double detect_cpu_ms_median = 0;            ///< the detector's cost per image (whole frame)
+  double detect_cpu_ms_median = 0;            ///< the detector's CPU per image (whole frame)
+  double detect_cpu_ms_p90 = 0;               ///< its 90th percentile: the images that needed more than one pass
+  double detect_cpu_ms_max = 0;
   IlluminationEvalConfig config;
 };
 
