@@ -92,7 +92,7 @@ aam:
     train_types: [1, 2, 3, 4, 6]
     spotlight_types: [5]
     welllit_types: [1, 2, 6]
-    variants: [intensity, dog, canny, igo]
+    variants: [intensity, dog, canny, igo, dog_lcn]   # dog_lcn: issue 25 (well-lit NME 0.0425 vs intensity 0.0421, spotlight 0.0463 vs 0.0446)
     ced_max_nme: 0.1
     tracked_shift_px: 2.0    # simulated inter-frame motion for the tracked-frame timing
     facemark:                # the cv::face::FacemarkAAM anchor
