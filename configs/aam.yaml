@@ -9,6 +9,18 @@ detect:
   min_neighbors: 3           # overlapping hits for a face, >= 0
   min_face_size_px: 80       # smallest face side in image pixels (IMM faces are ~200 px)
   detect_downscale: 0.5      # the cascade runs at this image scale, (0, 1]
+  # Contrast normalisations tried in order until one finds a face (issue 25):
+  # equalize (global histogram equalisation), clahe (adaptive, lifts a shadowed
+  # half-face), lift (grey levels ^ lift_gamma, then equalised). On the
+  # hard-light benchmark (405 stills): equalize alone frames 55 % of the
+  # faces, + clahe 97.5 %, + lift 97.5 %, + the profile cascade 98.3 %. A frame
+  # with a face costs one pass as before; one without costs every pass (and
+  # six profile runs with the profile cascade), hence two passes and no profile.
+  contrast_passes: [equalize, clahe]
+  clahe_clip_limit: 2.0      # CLAHE contrast limit (multiple of the mean histogram bin)
+  clahe_tiles: 8             # CLAHE tiles along each image side
+  lift_gamma: 0.4            # power law of the lift pass on grey levels 0..1, (0, 1)
+  profile_cascade_path: ""   # e.g. /usr/share/opencv4/haarcascades/haarcascade_profileface.xml; "" = none
 
 aam:
   shape:
@@ -42,8 +54,26 @@ aam:
     dog_gamma: 1.0
     canny_low: 60            # Canny hysteresis thresholds on the face crop (L2 gradient); 20/60 marks skin texture and the fit slides, 60/150 measured best of 4 tried
     canny_high: 150
-    canny_blur_sigma_px: 2.0 # Gaussian spread of the edge map (basin of attraction)
+    canny_blur_sigma_px: 2.0 # Gaussian spread of the edge map (basin of attraction), reference-frame px
+    # > 0: the edge map is the distance to the nearest edge, truncated at this
+    # many reference-frame px (a cone of slope 1 around every edge: a gradient
+    # for the fit to descend); 0: the blurred binary edge map. Measured (IMM
+    # 4-fold, well-lit NME): 0 -> 0.072, 4 -> 0.088, so the blur stays.
+    canny_distance_px: 0
     igo_sigma_px: 1.0        # smoothing before the IGO gradient
+    # dog_lcn (issue 25): eq. 4 (dog_sigma_px, dog_k) on the crop stretched to
+    # its 0.5-99.5 % grey-level quantiles and raised to lcn_gamma, divided by
+    # its local RMS over a Gaussian window and tanh-compressed (Tan & Triggs,
+    # IEEE TIP 2010): a shadowed half-face keeps the contrast of the lit one.
+    lcn_gamma: 1.0           # power law on the stretched grey levels, (0, 1]
+    # σ of the local-RMS window, reference-frame px. 1, 1.5, 2, 4, 8 gave a
+    # median NME to the frontal fit of 0.083, 0.078, 0.067, 0.081, 0.084 on
+    # the hard-light benchmark, but with stills that differed by one grey
+    # level here and there (imread's grey conversion); on the exact stills
+    # σ 2 gives 0.089: the settings differ by less than the benchmark's noise.
+    lcn_sigma_px: 2.0
+    lcn_floor: 0.1           # local RMS floored at this fraction of the crop's global RMS (noise in flat areas), [0, 1]
+    lcn_clip: 3.0            # tanh compression level, in local RMS units, > 0
   fit:
     max_iterations_per_level: 20
     convergence_px: 0.2      # stop when no base-mesh vertex moves more (frame pixels); 0.05 cost 2x time for the same error
@@ -63,7 +93,7 @@ aam:
     spotlight_types: [5]
     welllit_types: [1, 2, 6]
     rotated_types: [3, 4]    # the head turned ~30 deg left/right: IMM's real turned faces (held-out subjects only)
-    variants: [intensity, dog, canny, igo]
+    variants: [intensity, dog, canny, igo, dog_lcn]   # dog_lcn: issue 25 (well-lit NME 0.0425 vs intensity 0.0421, spotlight 0.0463 vs 0.0446)
     ced_max_nme: 0.1
     tracked_shift_px: 2.0    # simulated inter-frame motion for the tracked-frame timing
     facemark:                # the cv::face::FacemarkAAM anchor

@@ -12,3 +12,6 @@ facestream_test(replay_calibration_board_test SOURCES calibration_board_renderer
 # The AAM training renders (single rig images + iBUG-68 .pts): config and split checks without data, renders through EGL.
 facestream_test(replay_aam_training_renders_test SOURCES aam_training_renders_test.cpp
   LIBS facestream_replay facestream_aam facestream_gpu LABELS gl)
+# The hard-light benchmark's stills (issue 25): reproducible from the config; ICT + IMM and EGL, else skipped.
+facestream_test(replay_illumination_benchmark_test SOURCES illumination_benchmark_test.cpp
+  LIBS facestream_replay facestream_gpu opencv_imgproc LABELS gl)

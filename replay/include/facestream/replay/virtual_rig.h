@@ -25,6 +25,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -35,6 +36,7 @@
 
 #include "facestream/core/config.h"
 #include "facestream/core/data_root.h"
+#include "facestream/avatar/expressive_face.h"
 #include "facestream/avatar/face_model_config.h"
 #include "facestream/core/progress.h"
 #include "facestream/replay/sequence.h"
@@ -151,6 +153,15 @@ class VirtualRig {
   /// cameras: what render(frame) derives from t = frame / fps (the rig's
   /// motion, expressions and lights, scene_at), and what other scenes set
   /// directly (the AAM training renders, aam_training_renders.h).
+  /// A single directional light over a low ambient term, in linear light:
+  /// what a light stage or dome lights a face with, one lamp at a time.
+  struct DirectionalLight {
+    /// Unit vector from the head towards the lamp, world frame (+z: towards
+    /// the face's front, +y up, +x the face's left).
+    glm::vec3 towards_light{0.0f, 0.0f, 1.0f};
+    float intensity = 1.0f;  ///< linear-light gain of the lamp on a surface facing it, >= 0
+    float ambient = 0.05f;   ///< linear-light ambient term, >= 0
+  };
   struct Scene {
     glm::dmat3 head_R{1.0};                 ///< head rotation about its pivot, head → world
     glm::dvec3 pivot_world{0.0};            ///< where the head's pivot sits, world metres
@@ -167,6 +178,8 @@ class VirtualRig {
       float cone_deg = 9.0f;                ///< half angle of the cone
     };
     std::optional<Spot> spot;               ///< nullopt = off
+    /// A single lamp (with cast shadows) in place of ambient, key and spot.
+    std::optional<DirectionalLight> single_light;
   };
 
   /// Loads the face model (ICT + IMM colour, or the procedural head) and
@@ -205,6 +218,11 @@ class VirtualRig {
   /// Throws std::invalid_argument for a weight count other than
   /// expression_names().size().
   Frame render(const Scene& scene, std::uint64_t frame);
+
+  /// Renders frame `frame` lit by `light` alone instead of the config's
+  /// lighting programme (ambient, key, dimming and spot all replaced); pose,
+  /// expressions and sensor noise are as in render(frame).
+  Frame render(std::uint64_t frame, const DirectionalLight& light);
 
   struct Impl;
 
