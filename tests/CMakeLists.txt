@@ -36,7 +36,7 @@ function(facestream_benchmark name)
   set_target_properties(${name} PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR}/bench)
 endfunction()
 
-foreach(dir core geometry bench detect aam resample gpu replay runtime features track capture avatar tools cli install)
+foreach(dir core geometry bench detect aam resample gpu replay runtime features track capture network avatar tools cli install)
   if(EXISTS ${CMAKE_CURRENT_SOURCE_DIR}/${dir}/CMakeLists.txt)
     add_subdirectory(${dir})
   endif()

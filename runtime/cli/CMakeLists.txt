@@ -17,6 +17,7 @@ target_link_libraries(facestream PRIVATE
   facestream_capture_decode
   facestream_capture
   facestream_capture_record
+  facestream_network
   facestream_resample
   facestream_features
   facestream_runtime

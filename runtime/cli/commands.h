@@ -34,6 +34,8 @@ void add_calibrate_command(CLI::App& app, const GlobalOptions& global);
 void add_cameras_command(CLI::App& app, const GlobalOptions& global);
 /// record CONFIG --out DIR: live cameras into a sequence (facestream/capture/live_recorder.h).
 void add_record_command(CLI::App& app, const GlobalOptions& global);
+/// send CONFIG: this host's cameras as RTP streams (facestream/network/rtp_camera.h).
+void add_send_command(CLI::App& app, const GlobalOptions& global);
 void add_simplify_command(CLI::App& app, const GlobalOptions& global);
 void add_eval_command(CLI::App& app, const GlobalOptions& global);
 /// `eval sampling` (issue 26), registered under the `eval` command.

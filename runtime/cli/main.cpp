@@ -48,6 +48,7 @@ int main(int argc, char** argv) {
   cli::add_calibrate_command(app, global);
   cli::add_cameras_command(app, global);
   cli::add_record_command(app, global);
+  cli::add_send_command(app, global);
   cli::add_simplify_command(app, global);
   cli::add_eval_command(app, global);
   cli::add_run_command(app, global);

@@ -1,0 +1,115 @@
+// `facestream send CONFIG`: the capture-host side of network cameras. Reads
+// `send:` (configs/send.yaml shows every key) and publishes each camera as
+// an RTP stream to the processing host, stamped on this host's clock, which
+// it serves on clock_port (facestream/network/rtp_camera.h). The cameras are
+// V4L2 devices (source.capture_config, the capture.yaml schema) or a
+// recorded sequence replayed in its recorded rhythm (source.sequence), so a
+// rig can be tested without cameras. Ctrl-C or SIGTERM stops it.
+#include <thread>
+
+#include <opencv2/imgproc.hpp>
+#include <spdlog/spdlog.h>
+
+#include "commands.h"
+#include "facestream/capture/capture_config.h"
+#include "facestream/capture/frame_decoder.h"
+#include "facestream/capture/v4l2_camera.h"
+#include "facestream/core/clock.h"
+#include "facestream/core/config.h"
+#include "facestream/core/error.h"
+#include "facestream/network/rtp_camera.h"
+#include "facestream/replay/replay_source.h"
+#include "facestream/replay/sequence_reader.h"
+#include "stop_signals.h"
+
+namespace facestream::cli {
+namespace {
+
+using network::RtpCameraSender;
+using network::SendConfig;
+using network::StreamFormat;
+
+/// A recording replayed as live cameras: frame k leaves at start + its
+/// recorded offset, stamped with that instant on this host's clock.
+void send_sequence(const SendConfig& config, const std::atomic<bool>& stop) {
+  SequenceReader reader(config.sequence);
+  std::vector<StreamFormat> formats;
+  for (const SequenceCamera& c : reader.description().cameras)
+    formats.push_back({config.encoding, c.camera.width, c.camera.height, c.fps});
+  RtpCameraSender sender(config, formats);
+  SteadyReplayClock clock;
+  ReplaySource::Config rc;
+  rc.mode = ReplayMode::kRealtime;
+  rc.loop = config.loop ? ReplayLoop::kLoop : ReplayLoop::kOnce;
+  rc.frame_limit = config.frames;
+  rc.stop = &stop;
+  ReplaySource replay(reader, clock, rc);
+  std::optional<std::int64_t> start_ns, first_capture_ns;
+  std::uint64_t sent = 0;
+  while (!stop.load(std::memory_order_relaxed)) {
+    std::optional<ReplayFrame> f = replay.next();
+    if (!f) break;
+    if (!start_ns) {
+      start_ns = f->delivered_ns;
+      first_capture_ns = f->capture_time_ns;
+    }
+    cv::Mat bgr = f->image;
+    if (bgr.channels() == 1) cv::cvtColor(f->image, bgr, cv::COLOR_GRAY2BGR);
+    sender.push(f->camera, bgr, sender.clock_at(*start_ns + (f->capture_time_ns - *first_capture_ns)));
+    ++sent;
+  }
+  spdlog::info("send: {} frames sent from {}", sent, config.sequence.string());
+}
+
+/// V4L2 cameras, one capture thread each, stamped with their driver
+/// timestamps (CLOCK_MONOTONIC) on this host's clock.
+void send_v4l2(const SendConfig& config, const std::atomic<bool>& stop) {
+  const ConfigNode root = ConfigNode::load_file(config.capture_config);
+  std::vector<capture::V4l2Camera::Config> cams = capture::read_capture_config(root.child("capture"));
+  std::vector<StreamFormat> formats;
+  for (const auto& c : cams)
+    formats.push_back({config.encoding, static_cast<int>(c.width_px), static_cast<int>(c.height_px), c.fps});
+  RtpCameraSender sender(config, formats);
+  std::vector<std::thread> threads;
+  for (std::size_t k = 0; k < cams.size(); ++k)
+    threads.emplace_back([&, k] {
+      capture::V4l2Camera camera(cams[k]);
+      std::uint64_t n = 0;
+      try {
+        camera.start();
+        while (!stop.load(std::memory_order_relaxed) && (config.frames == 0 || n < config.frames)) {
+          std::optional<capture::CapturedFrame> f = camera.grab();
+          if (!f) continue;
+          try {
+            sender.push(k, capture::decode_to_bgr(*f), sender.clock_at(f->capture_time_ns));
+            ++n;
+          } catch (const std::exception& e) {
+            spdlog::warn("send: camera {}: frame {} not sent: {}", cams[k].id, f->seq, e.what());
+          }
+        }
+      } catch (const std::exception& e) {
+        spdlog::error("send: camera {}: {}", cams[k].id, e.what());
+      }
+      camera.stop();
+      spdlog::info("send: camera {}: {} frames sent", cams[k].id, n);
+    });
+  for (std::thread& t : threads) t.join();
+}
+
+}  // namespace
+
+void add_send_command(CLI::App& app, const GlobalOptions& global) {
+  auto config = std::make_shared<std::filesystem::path>();
+  CLI::App* cmd = app.add_subcommand("send", "Publish this host's cameras (or a replayed recording) as RTP streams");
+  cmd->add_option("config", *config, "send config (configs/send.yaml)")->required()->check(CLI::ExistingFile);
+  cmd->callback([config] {
+    const SendConfig c = SendConfig::from_config(ConfigNode::load_file(*config));
+    ScopedStopSignals signals;
+    if (!c.sequence.empty())
+      send_sequence(c, signals.flag());
+    else
+      send_v4l2(c, signals.flag());
+  });
+}
+
+}  // namespace facestream::cli

@@ -1,0 +1,216 @@
+// Cameras on other machines: each camera one RTP stream over UDP (GStreamer
+// rtpbin), capture times carried on the sender's clock.
+//
+// The time path, end to end:
+//  * The sender's pipeline runs on its capture clock (CLOCK_MONOTONIC, the
+//    clock V4L2 stamps frames with) and serves that clock on the network
+//    (GstNetTimeProvider, `clock_port`).
+//  * Every frame goes out with its capture instant as its presentation
+//    time, so its RTP timestamp is the capture instant (90 kHz). rtpbin's
+//    RTCP sender reports (ntp-time-source clock-time, capture time not send
+//    time) pair RTP timestamps with the sender's clock.
+//  * The receiver's jitter buffer turns each frame's RTP timestamp back into
+//    the sender's clock through the last sender report
+//    (GstReferenceTimestampMeta "timestamp/x-ntp"), and a GstNetClientClock
+//    following that sender's clock maps it onto the local CLOCK_MONOTONIC.
+//    A sender whose clock is offset or drifting is therefore mapped right:
+//    both the reports and the network clock speak its clock.
+//
+// Frames that never arrived are found from RTP sequence-number gaps
+// (RtpFrameLossCounter) and counted as `network_lost`; a frame that lost
+// any of its packets is dropped whole, never shown torn.
+#pragma once
+
+#include <atomic>
+#include <cstdint>
+#include <filesystem>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <span>
+#include <string>
+#include <string_view>
+#include <vector>
+
+#include <opencv2/core/mat.hpp>
+
+#include "facestream/core/config.h"
+
+namespace facestream::network {
+
+/// How a camera's frames travel: lossless raw BGR (rtpvrawpay, ~221 Mbit/s
+/// for 640×480 at 30 fps) or JPEG (rtpjpegpay, a few Mbit/s).
+enum class RtpEncoding { kRaw, kJpeg };
+/// "raw" or "jpeg".
+std::string_view to_string(RtpEncoding encoding) noexcept;
+
+/// What one camera stream carries. Sender and receiver must agree (the
+/// receiver's RTP caps are built from it: RTP carries no SDP here).
+struct StreamFormat {
+  RtpEncoding encoding = RtpEncoding::kJpeg;
+  int width_px = 640;
+  int height_px = 480;
+  double fps = 30.0;
+};
+
+/// The BGR image of one depayloaded frame: raw bytes must be exactly
+/// width·height·3; JPEG must decode to the format's size. Throws
+/// Error(kFormat) naming `camera` otherwise (the receiver counts such a frame
+/// as dropped, never crashes on it).
+cv::Mat decode_depayloaded_frame(std::span<const std::uint8_t> bytes, const StreamFormat& format, std::string_view camera);
+
+/// Frames lost on the network, from RTP sequence numbers (RFC 3550), for one
+/// stream. Each frame is the packets that share an RTP timestamp; the last
+/// has the marker bit. A sequence gap damages the frame it interrupts and the
+/// frame it resumes in (unless the packet after the gap starts a frame), and
+/// loses every frame whose timestamps fall wholly inside it (counted from the
+/// timestamp distance and the frame period).
+class RtpFrameLossCounter {
+ public:
+  struct Packet {
+    std::uint16_t sequence = 0;
+    std::uint32_t rtp_time = 0;
+    bool marker = false;       ///< last packet of its frame
+    bool frame_start = false;  ///< the payload header says the frame begins here
+  };
+  /// `ticks_per_frame`: RTP clock ticks per frame period (90000 / fps), ≥ 1.
+  explicit RtpFrameLossCounter(std::uint32_t ticks_per_frame);
+  /// Records a packet as it leaves the jitter buffer (in order). Returns the
+  /// frames newly counted lost: damaged ones plus those that never arrived.
+  std::uint32_t observe(const Packet& packet);
+  /// True when the frame with this RTP timestamp lost packets (its
+  /// depayloaded output must be dropped: it is counted already).
+  bool damaged(std::uint32_t rtp_time) const;
+  /// Forgets the stream (a new sender: new SSRC, new numbering).
+  void reset();
+  std::uint64_t lost_frames() const noexcept { return lost_frames_; }
+
+ private:
+  void mark_damaged(std::uint32_t rtp_time);
+  std::uint32_t ticks_per_frame_;
+  std::optional<Packet> last_;
+  std::vector<std::uint32_t> damaged_;  // the last few damaged frames' RTP times
+  std::uint64_t lost_frames_ = 0;
+};
+
+/// `send:` of configs/send.yaml: the capture host.
+struct SendConfig {
+  /// Where frames come from: a recorded sequence replayed in realtime as if
+  /// live (`sequence`), or V4L2 cameras (`capture_config`, its `capture:`
+  /// section). Exactly one is set.
+  std::filesystem::path sequence;
+  std::filesystem::path capture_config;
+  bool loop = false;            ///< sequence: start again at the end
+  std::uint64_t frames = 0;     ///< frames per camera, 0 = all (live: until stopped)
+  std::string receiver_host = "127.0.0.1";  ///< the processing host
+  /// Camera k of this host goes to RTP port first_port + 2k, its RTCP to the
+  /// next port. [1024, 65000].
+  int first_port = 5000;
+  int clock_port = 5100;        ///< GstNetTimeProvider of this host's clock (UDP); 0 = serve none
+  RtpEncoding encoding = RtpEncoding::kJpeg;
+  int jpeg_quality = 90;        ///< [1, 100]
+  int mtu_bytes = 1400;         ///< RTP packet size limit, [576, 65000]
+  /// Minimum interval between RTCP sender reports, milliseconds (≥ 10): a
+  /// restarted sender is mapped to the shared clock after its first report.
+  double rtcp_interval_ms = 100;
+  /// For tests (a capture host whose clock is off): this host's clock runs
+  /// test_clock_offset_ms ahead of CLOCK_MONOTONIC and test_clock_drift_ppm
+  /// fast. Both 0 on a real host, whose clock is simply its own.
+  double test_clock_offset_ms = 0;
+  double test_clock_drift_ppm = 0;
+
+  /// Reads `send:` from `root`; relative paths against the project root.
+  static SendConfig from_config(const ConfigNode& root);
+};
+
+/// One remote camera as the processing host sees it (pipeline.source.network.cameras[]).
+struct RemoteCamera {
+  std::string id;             ///< matches the calibration's camera id
+  int port = 5000;            ///< RTP port here; RTCP on port + 1
+  std::string clock_host;     ///< the capture host serving its clock
+  int clock_port = 5100;
+  StreamFormat format;
+};
+
+/// pipeline.source.network: the processing host.
+struct ReceiveConfig {
+  std::vector<RemoteCamera> cameras;
+  /// rtpbin jitter buffer, milliseconds, [0, 1000]: reordering and jitter
+  /// this large is absorbed; it adds as much latency. Never seconds.
+  double jitter_latency_ms = 20;
+  /// No frame for this long: the camera is "retrying" (a camera host gone),
+  /// milliseconds, ≥ 1.
+  double stall_timeout_ms = 500;
+
+  /// Reads `network:` below pipeline.source.
+  static ReceiveConfig from_config(const ConfigNode& network);
+};
+
+/// Publishes frames of one or more cameras as RTP streams to one receiver
+/// (see the file comment). push() is thread-safe per camera.
+class RtpCameraSender {
+ public:
+  /// Builds and starts the pipeline; throws Error(kDevice) naming the
+  /// element that GStreamer lacks or that fails to start.
+  RtpCameraSender(const SendConfig& config, std::vector<StreamFormat> cameras);
+  ~RtpCameraSender();
+  RtpCameraSender(const RtpCameraSender&) = delete;
+  RtpCameraSender& operator=(const RtpCameraSender&) = delete;
+
+  /// This host's clock (offset and drift applied in test builds) at
+  /// CLOCK_MONOTONIC instant `monotonic_ns`: stamp frames with it.
+  std::int64_t clock_at(std::int64_t monotonic_ns) const;
+  /// Sends `bgr` (CV_8UC3 of the camera's size) captured at `capture_ns` on
+  /// this host's clock (clock_at of the capture instant).
+  void push(std::size_t camera, const cv::Mat& bgr, std::int64_t capture_ns);
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+/// Counters of a receiver, per camera.
+struct ReceiverStats {
+  std::uint64_t frames = 0;          ///< delivered to on_frame
+  std::uint64_t network_lost = 0;    ///< never arrived or arrived incomplete
+  std::uint64_t undecodable = 0;     ///< depayloaded but not a valid frame (decode_depayloaded_frame threw)
+  std::uint64_t unsynced = 0;        ///< arrived before the capture time could be mapped (no sender report or clock yet)
+  std::uint64_t streams = 0;         ///< sender streams (SSRCs) seen: 1 + reconnections
+};
+
+/// One received frame, on the local clock.
+struct ReceivedFrame {
+  std::size_t camera = 0;
+  std::uint64_t frame_index = 0;     ///< counts this camera's delivered frames
+  std::int64_t capture_ns = 0;       ///< capture instant on local CLOCK_MONOTONIC
+  std::int64_t sender_capture_ns = 0;///< the same instant on the sender's clock
+  std::int64_t arrival_ns = 0;       ///< local CLOCK_MONOTONIC when it was delivered
+  cv::Mat image;                     ///< BGR, the stream's size
+};
+
+/// Receives the configured cameras (see the file comment). Frames are
+/// handed to `on_frame` on GStreamer's streaming threads (one per camera)
+/// as soon as they are complete: latest-frame semantics are the consumer's.
+class RtpCameraReceiver {
+ public:
+  using OnFrame = std::function<void(ReceivedFrame&&)>;
+  /// Starts listening. Throws Error(kDevice) when a port cannot be bound.
+  RtpCameraReceiver(const ReceiveConfig& config, OnFrame on_frame);
+  ~RtpCameraReceiver();
+  RtpCameraReceiver(const RtpCameraReceiver&) = delete;
+  RtpCameraReceiver& operator=(const RtpCameraReceiver&) = delete;
+
+  /// Thread-safe snapshot.
+  ReceiverStats stats(std::size_t camera) const;
+  /// Local CLOCK_MONOTONIC of the camera's last delivered frame (nullopt: none yet).
+  std::optional<std::int64_t> last_frame_ns(std::size_t camera) const;
+  /// UDP datagrams the ports received that were not RTP/RTCP of a camera
+  /// (garbage), dropped. Thread-safe.
+  std::uint64_t rejected_packets() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace facestream::network

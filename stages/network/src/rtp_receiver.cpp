@@ -1,0 +1,316 @@
+#include <algorithm>
+#include <cmath>
+#include <map>
+#include <mutex>
+
+#include <fmt/format.h>
+#include <gst/app/gstappsink.h>
+#include <gst/rtp/gstrtcpbuffer.h>
+#include <gst/rtp/gstrtpbuffer.h>
+#include <spdlog/spdlog.h>
+
+#include "facestream/core/clock.h"
+#include "facestream/core/error.h"
+#include "facestream/network/rtp_camera.h"
+#include "clock_follower.h"
+#include "gst_support.h"
+
+namespace facestream::network {
+namespace {
+
+using detail::make_element;
+
+constexpr guint kPayloadType = 96;              // the payloaders' default dynamic type, set by the sender
+constexpr std::size_t kFramesRemembered = 8;    // RTP time → sender time pairs kept per camera
+
+/// RFC 4175 (raw): the first line header after the extended sequence
+/// number says line 0, offset 0. RFC 2435 (JPEG): fragment offset 0.
+bool payload_starts_frame(RtpEncoding encoding, const std::uint8_t* payload, std::size_t size) {
+  if (encoding == RtpEncoding::kRaw) {
+    if (size < 8) return false;
+    const unsigned line = ((payload[4] & 0x7Fu) << 8) | payload[5];
+    const unsigned offset = ((payload[6] & 0x7Fu) << 8) | payload[7];
+    return line == 0 && offset == 0;
+  }
+  if (size < 4) return false;
+  return payload[1] == 0 && payload[2] == 0 && payload[3] == 0;
+}
+
+GstCaps* rtp_caps(const StreamFormat& f) {
+  if (f.encoding == RtpEncoding::kJpeg)
+    return gst_caps_new_simple("application/x-rtp", "media", G_TYPE_STRING, "video", "clock-rate", G_TYPE_INT, 90000,
+                               "encoding-name", G_TYPE_STRING, "JPEG", "payload", G_TYPE_INT, kPayloadType, nullptr);
+  const std::string w = std::to_string(f.width_px), h = std::to_string(f.height_px);
+  return gst_caps_new_simple("application/x-rtp", "media", G_TYPE_STRING, "video", "clock-rate", G_TYPE_INT, 90000,
+                             "encoding-name", G_TYPE_STRING, "RAW", "payload", G_TYPE_INT, kPayloadType, "sampling",
+                             G_TYPE_STRING, "BGR", "depth", G_TYPE_STRING, "8", "width", G_TYPE_STRING, w.c_str(),
+                             "height", G_TYPE_STRING, h.c_str(), nullptr);
+}
+
+}  // namespace
+
+struct RtpCameraReceiver::Impl {
+  struct Channel {
+    RemoteCamera camera;
+    std::size_t index = 0;
+    const detail::ClockFollower* clock = nullptr;  // the sender's clock (owned by Impl::clocks)
+    GstElement* funnel = nullptr;
+    Impl* owner = nullptr;
+    mutable std::mutex mutex;   // the fields below: the probe and the sink run on different streaming threads
+    RtpFrameLossCounter loss;
+    std::optional<std::uint32_t> ssrc;
+    std::vector<std::pair<std::uint32_t, std::int64_t>> recent;  // RTP time → sender capture time
+    std::vector<std::int64_t> damaged_ns;                        // sender capture times of damaged frames
+    ReceiverStats stats;
+    std::optional<std::int64_t> last_frame_ns;
+
+    explicit Channel(const RemoteCamera& c)
+        : camera(c), loss(static_cast<std::uint32_t>(std::lround(90000.0 / c.format.fps))) {}
+  };
+
+  ReceiveConfig config;
+  OnFrame on_frame;
+  GstCaps* ntp_caps = nullptr;
+  detail::PipelinePtr pipeline;
+  std::map<std::string, std::unique_ptr<detail::ClockFollower>> clocks;  // "host:port" → its follower
+  std::vector<std::unique_ptr<Channel>> channels;
+  std::atomic<std::uint64_t> rejected{0};
+
+  void build();
+  void add_channel(GstElement* rtpbin, Channel& ch);
+  GstPadProbeReturn on_rtp_packet(Channel& ch, GstBuffer* buffer);
+  void on_sample(Channel& ch, GstSample* sample);
+  std::optional<std::int64_t> sender_time(GstBuffer* buffer) const;
+};
+
+std::optional<std::int64_t> RtpCameraReceiver::Impl::sender_time(GstBuffer* buffer) const {
+  GstReferenceTimestampMeta* meta = gst_buffer_get_reference_timestamp_meta(buffer, ntp_caps);
+  if (!meta) return std::nullopt;
+  return static_cast<std::int64_t>(meta->timestamp);
+}
+
+// Packets leaving the jitter buffer, in order: sequence gaps are frames lost.
+GstPadProbeReturn RtpCameraReceiver::Impl::on_rtp_packet(Channel& ch, GstBuffer* buffer) {
+  GstRTPBuffer rtp = GST_RTP_BUFFER_INIT;
+  if (!gst_rtp_buffer_map(buffer, GST_MAP_READ, &rtp)) return GST_PAD_PROBE_DROP;
+  RtpFrameLossCounter::Packet p;
+  p.sequence = gst_rtp_buffer_get_seq(&rtp);
+  p.rtp_time = gst_rtp_buffer_get_timestamp(&rtp);
+  p.marker = gst_rtp_buffer_get_marker(&rtp);
+  p.frame_start = payload_starts_frame(ch.camera.format.encoding, static_cast<const std::uint8_t*>(gst_rtp_buffer_get_payload(&rtp)),
+                                       gst_rtp_buffer_get_payload_len(&rtp));
+  const std::uint32_t ssrc = gst_rtp_buffer_get_ssrc(&rtp);
+  gst_rtp_buffer_unmap(&rtp);
+  const std::optional<std::int64_t> at = sender_time(buffer);
+  std::lock_guard lock(ch.mutex);
+  if (ch.ssrc != ssrc) {  // a (re)started sender: a new numbering
+    if (ch.ssrc) spdlog::info("network camera {}: new stream (SSRC {:08x}), the sender restarted", ch.camera.id, ssrc);
+    ch.ssrc = ssrc;
+    ch.loss.reset();
+    ch.recent.clear();
+    ++ch.stats.streams;
+  }
+  if (at && (ch.recent.empty() || ch.recent.back().first != p.rtp_time)) {
+    if (ch.recent.size() == kFramesRemembered) ch.recent.erase(ch.recent.begin());
+    ch.recent.emplace_back(p.rtp_time, *at);
+  }
+  ch.stats.network_lost += ch.loss.observe(p);
+  for (const auto& [rtp_time, sender_ns] : ch.recent)
+    if (ch.loss.damaged(rtp_time) && std::find(ch.damaged_ns.begin(), ch.damaged_ns.end(), sender_ns) == ch.damaged_ns.end()) {
+      if (ch.damaged_ns.size() == kFramesRemembered) ch.damaged_ns.erase(ch.damaged_ns.begin());
+      ch.damaged_ns.push_back(sender_ns);
+    }
+  return GST_PAD_PROBE_OK;
+}
+
+void RtpCameraReceiver::Impl::on_sample(Channel& ch, GstSample* sample) {
+  GstBuffer* buffer = gst_sample_get_buffer(sample);
+  const std::optional<std::int64_t> sender_ns = buffer ? sender_time(buffer) : std::nullopt;
+  const std::int64_t local_now = monotonic_now_ns();
+  const std::optional<std::int64_t> offset = ch.clock->offset_at(local_now);
+  {
+    std::lock_guard lock(ch.mutex);
+    if (!sender_ns || !offset) {
+      ++ch.stats.unsynced;  // no sender report yet, or the sender's clock not yet followed
+      return;
+    }
+    if (std::find(ch.damaged_ns.begin(), ch.damaged_ns.end(), *sender_ns) != ch.damaged_ns.end()) return;  // counted lost
+  }
+  ReceivedFrame f;
+  f.camera = ch.index;
+  f.sender_capture_ns = *sender_ns;
+  // The sender's clock minus ours, now: it maps the capture instant onto
+  // CLOCK_MONOTONIC (estimated per frame, so a drift is followed).
+  f.capture_ns = *sender_ns - *offset;
+  GstMapInfo map;
+  if (!gst_buffer_map(buffer, &map, GST_MAP_READ)) return;
+  try {
+    f.image = decode_depayloaded_frame({map.data, map.size}, ch.camera.format, ch.camera.id);
+  } catch (const Error& e) {
+    gst_buffer_unmap(buffer, &map);
+    std::lock_guard lock(ch.mutex);
+    ++ch.stats.undecodable;
+    spdlog::debug("{}", e.what());
+    return;
+  }
+  gst_buffer_unmap(buffer, &map);
+  f.arrival_ns = monotonic_now_ns();
+  {
+    std::lock_guard lock(ch.mutex);
+    f.frame_index = ch.stats.frames++;
+    ch.last_frame_ns = f.arrival_ns;
+  }
+  on_frame(std::move(f));
+}
+
+void RtpCameraReceiver::Impl::add_channel(GstElement* rtpbin, Channel& ch) {
+  GstElement* bin = pipeline.get();
+  const std::size_t k = ch.index;
+  const RemoteCamera& cam = ch.camera;
+  GstElement* rtp_src = make_element("udpsrc", fmt::format("rtpsrc{}", k));
+  GstElement* rtcp_src = make_element("udpsrc", fmt::format("rtcpsrc{}", k));
+  GstCaps* caps = rtp_caps(cam.format);
+  // A large socket buffer: a raw 640×480 frame is ~660 packets in a burst.
+  g_object_set(rtp_src, "port", cam.port, "caps", caps, "buffer-size", 16 << 20, nullptr);
+  gst_caps_unref(caps);
+  GstCaps* rtcp_caps = gst_caps_new_empty_simple("application/x-rtcp");
+  g_object_set(rtcp_src, "port", cam.port + 1, "caps", rtcp_caps, nullptr);
+  gst_caps_unref(rtcp_caps);
+  ch.funnel = make_element("funnel", fmt::format("funnel{}", k));
+  GstElement* depay = make_element(cam.format.encoding == RtpEncoding::kJpeg ? "rtpjpegdepay" : "rtpvrawdepay",
+                                   fmt::format("depay{}", k));
+  GstElement* sink = make_element("appsink", fmt::format("sink{}", k));
+  g_object_set(sink, "sync", FALSE, "max-buffers", 2u, "drop", TRUE, "emit-signals", FALSE, nullptr);
+  gst_bin_add_many(GST_BIN(bin), rtp_src, rtcp_src, ch.funnel, depay, sink, nullptr);
+  const std::string session = std::to_string(k);
+  if (!gst_element_link_pads(rtp_src, "src", rtpbin, ("recv_rtp_sink_" + session).c_str()) ||
+      !gst_element_link_pads(rtcp_src, "src", rtpbin, ("recv_rtcp_sink_" + session).c_str()) ||
+      !gst_element_link_many(ch.funnel, depay, sink, nullptr))
+    fail(ErrorCode::kDevice, "network camera {}: cannot link the receiving pipeline", cam.id);
+  // Garbage on the ports is dropped and counted before rtpbin sees it.
+  auto drop_invalid_rtp = [](GstPad*, GstPadProbeInfo* info, gpointer data) -> GstPadProbeReturn {
+    GstBuffer* b = GST_PAD_PROBE_INFO_BUFFER(info);
+    GstRTPBuffer rtp = GST_RTP_BUFFER_INIT;
+    if (b && gst_rtp_buffer_map(b, GST_MAP_READ, &rtp)) {
+      const bool ours = gst_rtp_buffer_get_payload_type(&rtp) == kPayloadType;
+      gst_rtp_buffer_unmap(&rtp);
+      if (ours) return GST_PAD_PROBE_OK;
+    }
+    static_cast<Impl*>(data)->rejected.fetch_add(1, std::memory_order_relaxed);
+    return GST_PAD_PROBE_DROP;
+  };
+  auto drop_invalid_rtcp = [](GstPad*, GstPadProbeInfo* info, gpointer data) -> GstPadProbeReturn {
+    GstBuffer* b = GST_PAD_PROBE_INFO_BUFFER(info);
+    if (b && gst_rtcp_buffer_validate_reduced(b)) return GST_PAD_PROBE_OK;
+    static_cast<Impl*>(data)->rejected.fetch_add(1, std::memory_order_relaxed);
+    return GST_PAD_PROBE_DROP;
+  };
+  auto on_packet = [](GstPad*, GstPadProbeInfo* info, gpointer data) -> GstPadProbeReturn {
+    auto* c = static_cast<Channel*>(data);
+    GstBuffer* b = GST_PAD_PROBE_INFO_BUFFER(info);
+    return b ? c->owner->on_rtp_packet(*c, b) : GST_PAD_PROBE_OK;
+  };
+  GstPad* pad = gst_element_get_static_pad(rtp_src, "src");
+  gst_pad_add_probe(pad, GST_PAD_PROBE_TYPE_BUFFER, drop_invalid_rtp, this, nullptr);
+  gst_object_unref(pad);
+  pad = gst_element_get_static_pad(rtcp_src, "src");
+  gst_pad_add_probe(pad, GST_PAD_PROBE_TYPE_BUFFER, drop_invalid_rtcp, this, nullptr);
+  gst_object_unref(pad);
+  pad = gst_element_get_static_pad(depay, "sink");
+  gst_pad_add_probe(pad, GST_PAD_PROBE_TYPE_BUFFER, on_packet, &ch, nullptr);
+  gst_object_unref(pad);
+  GstAppSinkCallbacks callbacks{};
+  callbacks.new_sample = [](GstAppSink* s, gpointer data) -> GstFlowReturn {
+    auto* c = static_cast<Channel*>(data);
+    if (GstSample* sample = gst_app_sink_pull_sample(s)) {
+      c->owner->on_sample(*c, sample);
+      gst_sample_unref(sample);
+    }
+    return GST_FLOW_OK;
+  };
+  gst_app_sink_set_callbacks(GST_APP_SINK(sink), &callbacks, &ch, nullptr);
+}
+
+void RtpCameraReceiver::Impl::build() {
+  detail::ensure_gstreamer();
+  ntp_caps = gst_caps_from_string("timestamp/x-ntp");
+  pipeline.reset(gst_pipeline_new("facestream-receive"));
+  gst_object_ref_sink(pipeline.get());
+  GstElement* rtpbin = make_element("rtpbin", "rtpbin");
+  // The jitter buffer never holds more than its latency, and stamps every
+  // frame with its capture instant on the sender's clock (from the sender reports).
+  g_object_set(rtpbin, "latency", static_cast<guint>(std::lround(config.jitter_latency_ms)), "drop-on-latency", TRUE,
+               "add-reference-timestamp-meta", TRUE, nullptr);
+  gst_bin_add(GST_BIN(pipeline.get()), rtpbin);
+  for (std::size_t k = 0; k < config.cameras.size(); ++k) {
+    auto ch = std::make_unique<Channel>(config.cameras[k]);
+    ch->index = k;
+    ch->owner = this;
+    const std::string endpoint = fmt::format("{}:{}", ch->camera.clock_host, ch->camera.clock_port);
+    auto& clock = clocks[endpoint];
+    if (!clock) clock = std::make_unique<detail::ClockFollower>(ch->camera.clock_host, ch->camera.clock_port);
+    ch->clock = clock.get();
+    add_channel(rtpbin, *ch);
+    channels.push_back(std::move(ch));
+  }
+  // rtpbin adds a source pad per sender stream (SSRC) of a session: each
+  // goes into the session's funnel, so a restarted sender (a new SSRC)
+  // feeds the same depayloader.
+  auto on_pad_added = [](GstElement*, GstPad* pad, gpointer data) {
+    auto* self = static_cast<Impl*>(data);
+    unsigned session = 0, ssrc = 0, pt = 0;
+    const gchar* name = GST_PAD_NAME(pad);
+    if (std::sscanf(name, "recv_rtp_src_%u_%u_%u", &session, &ssrc, &pt) != 3 || session >= self->channels.size()) return;
+    GstPad* sink = gst_element_request_pad_simple(self->channels[session]->funnel, "sink_%u");
+    if (gst_pad_link(pad, sink) != GST_PAD_LINK_OK) spdlog::warn("network: cannot link {}", name);
+    gst_object_unref(sink);
+  };
+  auto on_pad_removed = [](GstElement*, GstPad* pad, gpointer data) {
+    auto* self = static_cast<Impl*>(data);
+    unsigned session = 0, ssrc = 0, pt = 0;
+    if (std::sscanf(GST_PAD_NAME(pad), "recv_rtp_src_%u_%u_%u", &session, &ssrc, &pt) != 3 || session >= self->channels.size()) return;
+    if (GstPad* peer = gst_pad_get_peer(pad)) {
+      gst_pad_unlink(pad, peer);
+      gst_element_release_request_pad(self->channels[session]->funnel, peer);
+      gst_object_unref(peer);
+    }
+  };
+  g_signal_connect(rtpbin, "pad-added", G_CALLBACK(+on_pad_added), this);
+  g_signal_connect(rtpbin, "pad-removed", G_CALLBACK(+on_pad_removed), this);
+  detail::set_state_or_fail(pipeline.get(), GST_STATE_PLAYING, "the network receiver");
+}
+
+RtpCameraReceiver::RtpCameraReceiver(const ReceiveConfig& config, OnFrame on_frame) : impl_(std::make_unique<Impl>()) {
+  impl_->config = config;
+  impl_->on_frame = std::move(on_frame);
+  try {
+    impl_->build();
+  } catch (...) {
+    if (impl_->pipeline) gst_element_set_state(impl_->pipeline.get(), GST_STATE_NULL);
+    if (impl_->ntp_caps) gst_caps_unref(impl_->ntp_caps);
+    throw;
+  }
+}
+
+RtpCameraReceiver::~RtpCameraReceiver() {
+  gst_element_set_state(impl_->pipeline.get(), GST_STATE_NULL);
+  impl_->pipeline.reset();
+  impl_->clocks.clear();
+  if (impl_->ntp_caps) gst_caps_unref(impl_->ntp_caps);
+}
+
+ReceiverStats RtpCameraReceiver::stats(std::size_t camera) const {
+  const auto& ch = *impl_->channels.at(camera);
+  std::lock_guard lock(ch.mutex);
+  return ch.stats;
+}
+
+std::optional<std::int64_t> RtpCameraReceiver::last_frame_ns(std::size_t camera) const {
+  const auto& ch = *impl_->channels.at(camera);
+  std::lock_guard lock(ch.mutex);
+  return ch.last_frame_ns;
+}
+
+std::uint64_t RtpCameraReceiver::rejected_packets() const { return impl_->rejected.load(std::memory_order_relaxed); }
+
+}  // namespace facestream::network

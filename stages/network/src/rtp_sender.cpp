@@ -1,0 +1,161 @@
+#include <cmath>
+#include <mutex>
+
+#include <fmt/format.h>
+#include <gst/app/gstappsrc.h>
+#include <gst/net/gstnettimeprovider.h>
+#include <spdlog/spdlog.h>
+
+#include "facestream/core/error.h"
+#include "facestream/network/rtp_camera.h"
+#include "gst_support.h"
+
+namespace facestream::network {
+
+using detail::make_element;
+
+struct RtpCameraSender::Impl {
+  SendConfig config;
+  std::vector<StreamFormat> cameras;
+  std::int64_t offset_ns = 0;
+  detail::ClockPtr clock;
+  detail::PipelinePtr pipeline;
+  std::vector<GstElement*> sources;  // appsrc per camera (owned by the pipeline)
+  GstNetTimeProvider* time_provider = nullptr;
+  std::vector<std::mutex> push_mutexes;
+
+  explicit Impl(std::size_t n) : push_mutexes(n) {}
+  void build();
+  void add_camera(GstElement* rtpbin, std::size_t k);
+};
+
+void RtpCameraSender::Impl::add_camera(GstElement* rtpbin, std::size_t k) {
+  const StreamFormat& f = cameras[k];
+  GstElement* bin = pipeline.get();
+  GstElement* src = make_element("appsrc", fmt::format("camera{}", k));
+  const int fps_num = static_cast<int>(std::lround(f.fps * 1000));
+  GstCaps* caps = gst_caps_new_simple("video/x-raw", "format", G_TYPE_STRING, "BGR", "width", G_TYPE_INT, f.width_px,
+                                      "height", G_TYPE_INT, f.height_px, "framerate", GST_TYPE_FRACTION, fps_num, 1000,
+                                      nullptr);
+  // Live, timestamps ours (the capture instants), and never a queue: a
+  // network slower than the cameras loses frames here, not seconds later.
+  g_object_set(src, "caps", caps, "format", GST_FORMAT_TIME, "is-live", TRUE, "do-timestamp", FALSE, "max-bytes",
+               static_cast<guint64>(f.width_px) * static_cast<guint64>(f.height_px) * 3 * 2, "block", FALSE,
+               "leaky-type", 2 /* downstream: drop the oldest */, nullptr);
+  gst_caps_unref(caps);
+  GstElement* pay = nullptr;
+  std::vector<GstElement*> chain{src};
+  if (f.encoding == RtpEncoding::kJpeg) {
+    GstElement* convert = make_element("videoconvert", fmt::format("convert{}", k));
+    // RTP/JPEG (RFC 2435) carries YUV 4:2:0 or 4:2:2 JPEG only, not RGB.
+    GstElement* yuv = make_element("capsfilter", fmt::format("yuv{}", k));
+    GstCaps* i420 = gst_caps_new_simple("video/x-raw", "format", G_TYPE_STRING, "I420", nullptr);
+    g_object_set(yuv, "caps", i420, nullptr);
+    gst_caps_unref(i420);
+    GstElement* enc = make_element("jpegenc", fmt::format("jpegenc{}", k));
+    g_object_set(enc, "quality", config.jpeg_quality, nullptr);
+    pay = make_element("rtpjpegpay", fmt::format("pay{}", k));
+    chain.insert(chain.end(), {convert, yuv, enc, pay});
+  } else {
+    pay = make_element("rtpvrawpay", fmt::format("pay{}", k));
+    chain.push_back(pay);
+  }
+  g_object_set(pay, "mtu", static_cast<guint>(config.mtu_bytes), "pt", 96u, nullptr);
+  const int port = config.first_port + 2 * static_cast<int>(k);
+  GstElement* rtp_sink = make_element("udpsink", fmt::format("rtpsink{}", k));
+  GstElement* rtcp_sink = make_element("udpsink", fmt::format("rtcpsink{}", k));
+  g_object_set(rtp_sink, "host", config.receiver_host.c_str(), "port", port, "sync", FALSE, "async", FALSE, nullptr);
+  g_object_set(rtcp_sink, "host", config.receiver_host.c_str(), "port", port + 1, "sync", FALSE, "async", FALSE, nullptr);
+  for (GstElement* e : chain) gst_bin_add(GST_BIN(bin), e);
+  gst_bin_add_many(GST_BIN(bin), rtp_sink, rtcp_sink, nullptr);
+  for (std::size_t i = 0; i + 1 < chain.size(); ++i)
+    if (!gst_element_link(chain[i], chain[i + 1]))
+      fail(ErrorCode::kDevice, "camera {}: cannot link {} to {}", k, GST_OBJECT_NAME(chain[i]), GST_OBJECT_NAME(chain[i + 1]));
+  const std::string session = std::to_string(k);
+  if (!gst_element_link_pads(pay, "src", rtpbin, ("send_rtp_sink_" + session).c_str()) ||
+      !gst_element_link_pads(rtpbin, ("send_rtp_src_" + session).c_str(), rtp_sink, "sink") ||
+      !gst_element_link_pads(rtpbin, ("send_rtcp_src_" + session).c_str(), rtcp_sink, "sink"))
+    fail(ErrorCode::kDevice, "camera {}: cannot link the RTP session", k);
+  // Sender reports often enough that a receiver maps a (re)started stream
+  // onto the shared clock within a fraction of a second.
+  GObject* internal = nullptr;
+  g_signal_emit_by_name(rtpbin, "get-internal-session", static_cast<guint>(k), &internal);
+  if (internal) {
+    g_object_set(internal, "rtcp-min-interval", static_cast<guint64>(config.rtcp_interval_ms * 1e6), nullptr);
+    g_object_unref(internal);
+  }
+  sources.push_back(src);
+}
+
+void RtpCameraSender::Impl::build() {
+  detail::ensure_gstreamer();
+  offset_ns = static_cast<std::int64_t>(std::llround(config.test_clock_offset_ms * 1e6));
+  clock = detail::make_host_clock(offset_ns, config.test_clock_drift_ppm);
+  pipeline.reset(gst_pipeline_new("facestream-send"));
+  gst_object_ref_sink(pipeline.get());
+  // Running time = clock time: a frame's presentation time is its capture
+  // instant on this host's clock, and so is the NTP time of the reports.
+  gst_pipeline_use_clock(GST_PIPELINE(pipeline.get()), clock.get());
+  gst_element_set_base_time(pipeline.get(), 0);
+  gst_element_set_start_time(pipeline.get(), GST_CLOCK_TIME_NONE);
+  GstElement* rtpbin = make_element("rtpbin", "rtpbin");
+  g_object_set(rtpbin, "ntp-time-source", 3 /* clock-time */, "rtcp-sync-send-time", FALSE, nullptr);
+  gst_bin_add(GST_BIN(pipeline.get()), rtpbin);
+  for (std::size_t k = 0; k < cameras.size(); ++k) add_camera(rtpbin, k);
+  if (config.clock_port > 0) {
+    time_provider = gst_net_time_provider_new(clock.get(), nullptr, config.clock_port);
+    if (!time_provider) fail(ErrorCode::kDevice, "cannot serve the clock on UDP port {} (in use?)", config.clock_port);
+  }
+  detail::set_state_or_fail(pipeline.get(), GST_STATE_PLAYING, fmt::format("the sender to {}", config.receiver_host));
+}
+
+RtpCameraSender::RtpCameraSender(const SendConfig& config, std::vector<StreamFormat> cameras)
+    : impl_(std::make_unique<Impl>(cameras.size())) {
+  impl_->config = config;
+  impl_->cameras = std::move(cameras);
+  if (impl_->cameras.empty()) fail(ErrorCode::kConfig, "the sender has no camera");
+  try {
+    impl_->build();
+  } catch (...) {
+    if (impl_->pipeline) gst_element_set_state(impl_->pipeline.get(), GST_STATE_NULL);
+    if (impl_->time_provider) gst_object_unref(impl_->time_provider);
+    throw;
+  }
+  spdlog::info("send: {} camera(s), {} to {} ports {}..{}, clock on port {}", impl_->cameras.size(),
+               to_string(config.encoding), config.receiver_host, config.first_port,
+               config.first_port + 2 * static_cast<int>(impl_->cameras.size()) - 1, config.clock_port);
+}
+
+RtpCameraSender::~RtpCameraSender() {
+  for (GstElement* s : impl_->sources) gst_app_src_end_of_stream(GST_APP_SRC(s));
+  gst_element_set_state(impl_->pipeline.get(), GST_STATE_NULL);
+  if (impl_->time_provider) gst_object_unref(impl_->time_provider);
+}
+
+std::int64_t RtpCameraSender::clock_at(std::int64_t monotonic_ns) const {
+  return detail::host_clock_at(monotonic_ns, impl_->offset_ns, impl_->config.test_clock_drift_ppm);
+}
+
+void RtpCameraSender::push(std::size_t camera, const cv::Mat& bgr, std::int64_t capture_ns) {
+  if (camera >= impl_->cameras.size()) fail(ErrorCode::kInput, "send: camera {} of {}", camera, impl_->cameras.size());
+  const StreamFormat& f = impl_->cameras[camera];
+  if (bgr.type() != CV_8UC3 || bgr.cols != f.width_px || bgr.rows != f.height_px)
+    fail(ErrorCode::kInput, "send: camera {} frame is {}×{} type {}, the stream is {}×{} BGR", camera, bgr.cols, bgr.rows,
+         bgr.type(), f.width_px, f.height_px);
+  const gsize size = bgr.total() * bgr.elemSize();
+  GstBuffer* buffer = gst_buffer_new_allocate(nullptr, size, nullptr);
+  GstMapInfo map;
+  gst_buffer_map(buffer, &map, GST_MAP_WRITE);
+  if (bgr.isContinuous()) {
+    std::memcpy(map.data, bgr.data, size);
+  } else {
+    for (int r = 0; r < bgr.rows; ++r) std::memcpy(map.data + static_cast<std::size_t>(r) * bgr.cols * 3, bgr.ptr(r), bgr.cols * 3);
+  }
+  gst_buffer_unmap(buffer, &map);
+  GST_BUFFER_PTS(buffer) = static_cast<GstClockTime>(capture_ns);
+  GST_BUFFER_DURATION(buffer) = static_cast<GstClockTime>(1e9 / f.fps);
+  std::lock_guard lock(impl_->push_mutexes[camera]);
+  gst_app_src_push_buffer(GST_APP_SRC(impl_->sources[camera]), buffer);  // takes the buffer
+}
+
+}  // namespace facestream::network

@@ -1,0 +1,148 @@
+// The network camera's pieces that need no second host: frame-loss counting
+// from RTP sequence numbers, the depayloaded-frame decoder, and one sender
+// and one receiver over loopback (the netns tests cover real links).
+#include "facestream/network/rtp_camera.h"
+
+#include <chrono>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
+
+#include <gtest/gtest.h>
+#include <opencv2/imgcodecs.hpp>
+
+#include "facestream/core/clock.h"
+#include "facestream/core/error.h"
+
+namespace facestream::network {
+namespace {
+
+using Packet = RtpFrameLossCounter::Packet;
+constexpr std::uint32_t kTicks = 3000;  // 90 kHz at 30 fps
+
+TEST(RtpFrameLossCounter, CountsNothingForAnUnbrokenStream) {
+  RtpFrameLossCounter c(kTicks);
+  // Three frames of two packets each, sequence numbers wrapping at 2^16.
+  std::uint16_t seq = 65534;
+  for (std::uint32_t f = 0; f < 3; ++f) {
+    EXPECT_EQ(c.observe({seq++, f * kTicks, false, true}), 0u);
+    EXPECT_EQ(c.observe({seq++, f * kTicks, true, false}), 0u);
+  }
+  EXPECT_EQ(c.lost_frames(), 0u);
+}
+
+TEST(RtpFrameLossCounter, AGapInsideAFrameDamagesOnlyThatFrame) {
+  RtpFrameLossCounter c(kTicks);
+  c.observe({10, 0, false, true});
+  EXPECT_EQ(c.observe({12, 0, true, false}), 1u);  // packet 11 lost
+  EXPECT_TRUE(c.damaged(0));
+  EXPECT_EQ(c.observe({13, kTicks, false, true}), 0u);
+  EXPECT_FALSE(c.damaged(kTicks));
+}
+
+TEST(RtpFrameLossCounter, WholeFramesInAGapAreCountedFromTheirTimestamps) {
+  RtpFrameLossCounter c(kTicks);
+  c.observe({10, 0, true, true});  // frame 0 complete
+  // Frames 1 and 2 vanished entirely; frame 3 lost its first packet.
+  EXPECT_EQ(c.observe({20, 3 * kTicks, true, false}), 3u);
+  EXPECT_TRUE(c.damaged(3 * kTicks));
+  EXPECT_FALSE(c.damaged(0));
+  // A gap that ends on a frame's first packet leaves that frame whole.
+  EXPECT_EQ(c.observe({30, 5 * kTicks, false, true}), 1u);
+  EXPECT_FALSE(c.damaged(5 * kTicks));
+}
+
+TEST(RtpFrameLossCounter, ResetForgetsTheOldNumbering) {
+  RtpFrameLossCounter c(kTicks);
+  c.observe({10, 0, true, true});
+  c.reset();
+  EXPECT_EQ(c.observe({40000, 123456, true, true}), 0u);
+}
+
+TEST(DepayloadedFrame, RawNeedsExactlyTheStreamsSize) {
+  const StreamFormat f{RtpEncoding::kRaw, 4, 2, 30};
+  std::vector<std::uint8_t> bytes(4 * 2 * 3, 7);
+  const cv::Mat m = decode_depayloaded_frame(bytes, f, "cam0");
+  EXPECT_EQ(m.cols, 4);
+  EXPECT_EQ(m.rows, 2);
+  EXPECT_EQ(m.at<cv::Vec3b>(1, 3)[2], 7);
+  bytes.pop_back();
+  EXPECT_THROW(decode_depayloaded_frame(bytes, f, "cam0"), Error);
+}
+
+TEST(DepayloadedFrame, JpegMustDecodeToTheStreamsSize) {
+  cv::Mat image(48, 64, CV_8UC3, cv::Scalar(10, 200, 30));
+  std::vector<std::uint8_t> jpeg;
+  cv::imencode(".jpg", image, jpeg);
+  EXPECT_EQ(decode_depayloaded_frame(jpeg, {RtpEncoding::kJpeg, 64, 48, 30}, "cam0").size(), image.size());
+  EXPECT_THROW(decode_depayloaded_frame(jpeg, {RtpEncoding::kJpeg, 32, 48, 30}, "cam0"), Error);
+  jpeg.resize(jpeg.size() / 2);
+  EXPECT_THROW(decode_depayloaded_frame(jpeg, {RtpEncoding::kJpeg, 64, 48, 30}, "cam0"), Error);
+  const std::vector<std::uint8_t> garbage{1, 2, 3, 4, 5};
+  EXPECT_THROW(decode_depayloaded_frame(garbage, {RtpEncoding::kJpeg, 64, 48, 30}, "cam0"), Error);
+}
+
+/// Collects what a receiver delivers.
+struct Collected {
+  std::mutex mutex;
+  std::condition_variable cv;
+  std::vector<ReceivedFrame> frames;
+  void add(ReceivedFrame&& f) {
+    std::lock_guard lock(mutex);
+    frames.push_back(std::move(f));
+    cv.notify_all();
+  }
+  bool wait_for(std::size_t n, std::chrono::milliseconds timeout) {
+    std::unique_lock lock(mutex);
+    return cv.wait_for(lock, timeout, [&] { return frames.size() >= n; });
+  }
+};
+
+void send_and_receive(RtpEncoding encoding, int base_port) {
+  const StreamFormat format{encoding, 160, 120, 30};
+  ReceiveConfig rc;
+  rc.cameras.push_back({"cam0", base_port, "127.0.0.1", base_port + 10, format});
+  Collected got;
+  RtpCameraReceiver receiver(rc, [&](ReceivedFrame&& f) { got.add(std::move(f)); });
+  SendConfig sc;
+  sc.first_port = base_port;
+  sc.clock_port = base_port + 10;
+  sc.encoding = encoding;
+  sc.test_clock_offset_ms = 50;  // a sender clock 50 ms ahead: the mapping must take it out
+  RtpCameraSender sender(sc, {format});
+  std::vector<std::int64_t> true_capture;
+  cv::Mat image(120, 160, CV_8UC3, cv::Scalar(40, 90, 160));
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; i < 60 && !got.wait_for(20, std::chrono::milliseconds(0)); ++i) {
+    std::this_thread::sleep_until(start + std::chrono::milliseconds(33 * i));
+    const std::int64_t now = monotonic_now_ns();
+    true_capture.push_back(now);
+    sender.push(0, image, sender.clock_at(now));
+  }
+  const bool arrived = got.wait_for(10, std::chrono::seconds(3));
+  const ReceiverStats st = receiver.stats(0);
+  ASSERT_TRUE(arrived) << "received " << got.frames.size() << " frames; unsynced " << st.unsynced << ", lost "
+                       << st.network_lost << ", undecodable " << st.undecodable << ", streams " << st.streams;
+  std::lock_guard lock(got.mutex);
+  for (const ReceivedFrame& f : got.frames) {
+    EXPECT_EQ(f.image.size(), cv::Size(160, 120));
+    // The sender time is one of the pushed stamps (RTP's 90 kHz: 11 µs, rounded twice),
+    // and the mapped time that stamp's true instant, within 1 ms.
+    std::int64_t sent_off = INT64_MAX, mapped_off = INT64_MAX;
+    for (std::int64_t t : true_capture) {
+      sent_off = std::min(sent_off, std::abs(sender.clock_at(t) - f.sender_capture_ns));
+      mapped_off = std::min(mapped_off, std::abs(t - f.capture_ns));
+    }
+    EXPECT_LT(sent_off, 50'000) << "the sender time is off by " << sent_off << " ns";
+    EXPECT_LT(mapped_off, 1'000'000) << "mapped capture time off by " << mapped_off << " ns";
+    EXPECT_LE(f.capture_ns, f.arrival_ns);
+  }
+  EXPECT_EQ(receiver.stats(0).network_lost, 0u);
+  EXPECT_EQ(receiver.rejected_packets(), 0u);
+}
+
+TEST(RtpCamera, RawFramesArriveWithTheirCaptureTimesOverLoopback) { send_and_receive(RtpEncoding::kRaw, 47200); }
+TEST(RtpCamera, JpegFramesArriveWithTheirCaptureTimesOverLoopback) { send_and_receive(RtpEncoding::kJpeg, 47300); }
+
+}  // namespace
+}  // namespace facestream::network
