@@ -10,6 +10,7 @@ send:
     # capture_config: configs/capture.yaml
     loop: true       # sequence: start again at the end
     frames: 0        # frames per camera, 0 = all (live: until stopped)
+    max_lateness_ms: 66  # sequence: a frame this late is skipped like a camera overrun; 0 = never
   # The processing host (an IP address or a name).
   receiver_host: 127.0.0.1
   # Camera k of this host sends RTP to first_port + 2k and RTCP to the port

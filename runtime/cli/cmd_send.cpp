@@ -29,8 +29,10 @@ using network::RtpCameraSender;
 using network::SendConfig;
 using network::StreamFormat;
 
-/// A recording replayed as live cameras: frame k leaves at start + its
-/// recorded offset, stamped with that instant on this host's clock.
+/// A recording replayed as live cameras, in its recorded rhythm: a frame is
+/// "captured" when the replay delivers it (stamped with that instant on this
+/// host's clock), and one later than max_lateness_ms is skipped undecoded,
+/// as a live camera overruns, so a slow host never sends old frames.
 void send_sequence(const SendConfig& config, const std::atomic<bool>& stop) {
   SequenceReader reader(config.sequence);
   std::vector<StreamFormat> formats;
@@ -43,22 +45,18 @@ void send_sequence(const SendConfig& config, const std::atomic<bool>& stop) {
   rc.loop = config.loop ? ReplayLoop::kLoop : ReplayLoop::kOnce;
   rc.frame_limit = config.frames;
   rc.stop = &stop;
+  rc.skip_late_ns = static_cast<std::int64_t>(config.max_lateness_ms * 1e6);
   ReplaySource replay(reader, clock, rc);
-  std::optional<std::int64_t> start_ns, first_capture_ns;
   std::uint64_t sent = 0;
   while (!stop.load(std::memory_order_relaxed)) {
     std::optional<ReplayFrame> f = replay.next();
     if (!f) break;
-    if (!start_ns) {
-      start_ns = f->delivered_ns;
-      first_capture_ns = f->capture_time_ns;
-    }
     cv::Mat bgr = f->image;
     if (bgr.channels() == 1) cv::cvtColor(f->image, bgr, cv::COLOR_GRAY2BGR);
-    sender.push(f->camera, bgr, sender.clock_at(*start_ns + (f->capture_time_ns - *first_capture_ns)));
+    sender.push(f->camera, bgr, sender.clock_at(f->delivered_ns));
     ++sent;
   }
-  spdlog::info("send: {} frames sent from {}", sent, config.sequence.string());
+  spdlog::info("send: {} frames sent from {} ({} skipped late)", sent, config.sequence.string(), replay.stats().skipped_late);
 }
 
 /// V4L2 cameras, one capture thread each, stamped with their driver

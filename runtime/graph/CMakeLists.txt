@@ -6,7 +6,7 @@ add_library(facestream_runtime src/metrics.cpp src/stream_graph.cpp src/sync_sta
 target_include_directories(facestream_runtime PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_runtime
   PUBLIC facestream_core facestream_geometry facestream_aam facestream_detect facestream_features
-         facestream_gpu facestream_resample facestream_track facestream_replay nlohmann_json::nlohmann_json opencv_core
+         facestream_gpu facestream_resample facestream_track facestream_replay facestream_network nlohmann_json::nlohmann_json opencv_core
   PRIVATE facestream_capture facestream_capture_decode opencv_imgproc opencv_imgcodecs opencv_videoio opencv_quality
           TBB::tbb spdlog::spdlog facestream_warnings)
 facestream_install_library(facestream_runtime)

@@ -15,7 +15,9 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
   PipelineConfig c;
   const ConfigNode p = root.child("pipeline");
   if (const auto s = p.optional_child("source")) {
-    s->read_enum("kind", c.source.kind, {{"replay", Source::Kind::kReplay}, {"v4l2", Source::Kind::kV4l2}});
+    s->read_enum("kind", c.source.kind,
+                 {{"replay", Source::Kind::kReplay}, {"v4l2", Source::Kind::kV4l2}, {"network", Source::Kind::kNetwork}});
+    if (c.source.kind == Source::Kind::kNetwork) c.source.network = network::ReceiveConfig::from_config(s->child("network"));
     s->read("sequence", c.source.sequence);
     std::string mode = c.source.realtime ? "realtime" : "fast";
     s->read("mode", mode);

@@ -12,6 +12,7 @@
 #include "facestream/capture/capture_config.h"
 #include "facestream/capture/frame_decoder.h"
 #include "facestream/capture/v4l2_camera.h"
+#include "facestream/core/clock.h"
 #include "facestream/core/error.h"
 #include "facestream/replay/replay_source.h"
 #include "facestream/replay/sequence_reader.h"
@@ -136,7 +137,116 @@ class V4l2FrameSource final : public FrameSource {
   PipelineMetrics& metrics_;
 };
 
+/// The network cameras (see make_network_source). GStreamer's streaming
+/// threads queue frames here; run() hands them to the graph. A camera whose
+/// consumer falls behind keeps only its newest frames (latest-frame
+/// semantics, as a V4L2 driver with few buffers does).
+class NetworkFrameSource final : public FrameSource {
+ public:
+  NetworkFrameSource(const network::ReceiveConfig& config, std::uint64_t frame_limit, PipelineMetrics& metrics)
+      : config_(config), limit_(frame_limit), metrics_(metrics), counted_(config.cameras.size()),
+        emitted_(config.cameras.size(), 0) {
+    receiver_ = std::make_unique<network::RtpCameraReceiver>(config, [this](network::ReceivedFrame&& f) { queue(std::move(f)); });
+  }
+
+  std::vector<std::size_t> cameras() const override {
+    std::vector<std::size_t> c(config_.cameras.size());
+    for (std::size_t i = 0; i < c.size(); ++i) c[i] = i;
+    return c;
+  }
+
+  void run(const std::function<void(SourceEvent)>& emit, const std::atomic<bool>& stop) override {
+    std::vector<std::string> state(config_.cameras.size());
+    while (!stop.load(std::memory_order_relaxed) && !all_done()) {
+      std::deque<network::ReceivedFrame> ready;
+      {
+        std::unique_lock lock(mutex_);
+        cv_.wait_for(lock, std::chrono::milliseconds(50), [&] { return !queue_.empty(); });
+        ready.swap(queue_);
+      }
+      for (network::ReceivedFrame& f : ready) {
+        if (limit_ != 0 && emitted_[f.camera] >= limit_) continue;
+        PipelineCameraFrame frame;
+        frame.camera = f.camera;
+        frame.frame_index = f.frame_index;
+        frame.capture_ns = f.capture_ns;
+        // The capture instant on this host's clock, as V4L2 frames have it:
+        // the network's delay then counts as latency.
+        frame.arrival_ns = f.capture_ns;
+        frame.image = std::move(f.image);
+        ++emitted_[f.camera];
+        emit({frame.camera, std::move(frame)});
+      }
+      update_states(state);
+    }
+    receiver_.reset();  // no more callbacks from here on
+    for (std::size_t c = 0; c < config_.cameras.size(); ++c) {
+      metrics_.set_camera_state(config_.cameras[c].id, "stopped");
+      emit({c, std::nullopt});
+    }
+  }
+
+ private:
+  static constexpr std::size_t kQueuedPerCamera = 2;
+
+  void queue(network::ReceivedFrame&& f) {
+    std::lock_guard lock(mutex_);
+    std::size_t same = 0;
+    for (const network::ReceivedFrame& q : queue_) same += q.camera == f.camera;
+    if (same >= kQueuedPerCamera) {
+      const auto oldest = std::find_if(queue_.begin(), queue_.end(), [&](const auto& q) { return q.camera == f.camera; });
+      queue_.erase(oldest);
+      metrics_.count_drop("source_skipped");
+    }
+    queue_.push_back(std::move(f));
+    cv_.notify_one();
+  }
+
+  bool all_done() const {
+    if (limit_ == 0) return false;
+    return std::all_of(emitted_.begin(), emitted_.end(), [&](std::uint64_t n) { return n >= limit_; });
+  }
+
+  // Camera states as for V4L2 ("running" while frames come, "retrying"
+  // while a capture host is silent for stall_timeout_ms) and the
+  // receiver's counters as drops.
+  void update_states(std::vector<std::string>& state) {
+    const std::int64_t now = monotonic_now_ns();
+    for (std::size_t c = 0; c < config_.cameras.size(); ++c) {
+      const std::optional<std::int64_t> last = receiver_->last_frame_ns(c);
+      const bool fresh = last && static_cast<double>(now - *last) < config_.stall_timeout_ms * 1e6;
+      const std::string s = fresh ? "running" : "retrying";
+      if (s != state[c]) {
+        metrics_.set_camera_state(config_.cameras[c].id, s);
+        state[c] = s;
+      }
+      const network::ReceiverStats st = receiver_->stats(c);
+      network::ReceiverStats& was = counted_[c];
+      if (st.network_lost > was.network_lost) metrics_.count_drop("network_lost", st.network_lost - was.network_lost);
+      if (st.unsynced > was.unsynced) metrics_.count_drop("network_unsynced", st.unsynced - was.unsynced);
+      for (std::uint64_t i = was.undecodable; i < st.undecodable; ++i)
+        metrics_.record_stage_error("decode", fmt::format("network camera {}: a frame that does not decode", config_.cameras[c].id));
+      was = st;
+    }
+  }
+
+  network::ReceiveConfig config_;
+  std::uint64_t limit_;
+  PipelineMetrics& metrics_;
+  std::vector<network::ReceiverStats> counted_;  // what was already counted into metrics_
+  std::vector<std::uint64_t> emitted_;
+  std::mutex mutex_;
+  std::condition_variable cv_;
+  std::deque<network::ReceivedFrame> queue_;
+  std::unique_ptr<network::RtpCameraReceiver> receiver_;
+};
+
 }  // namespace
+
+std::unique_ptr<FrameSource> make_network_source(const network::ReceiveConfig& config, std::uint64_t frame_limit,
+                                                 PipelineMetrics& metrics) {
+  return std::make_unique<NetworkFrameSource>(config, frame_limit, metrics);
+}
 
 std::unique_ptr<FrameSource> make_replay_source(const std::filesystem::path& sequence, const PipelineConfig::Source& config,
                                                 PipelineMetrics& metrics, const std::atomic<bool>& stop,

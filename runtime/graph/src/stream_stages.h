@@ -56,6 +56,15 @@ std::unique_ptr<FrameSource> make_replay_source(const std::filesystem::path& seq
 std::unique_ptr<FrameSource> make_v4l2_source(const std::filesystem::path& capture_config, std::size_t camera,
                                               std::uint64_t frame_limit, PipelineMetrics& metrics);
 
+/// The network cameras of `config` (pipeline.source.network), received from
+/// their capture hosts (stages/network): one source for all of them, frames
+/// on the local clock, states and drops as for V4L2 cameras plus
+/// "network_lost" (frames that never arrived or arrived incomplete) and
+/// "network_unsynced" (before a sender's clock and reports were known).
+/// Binds the ports here: a port in use throws now.
+std::unique_ptr<FrameSource> make_network_source(const network::ReceiveConfig& config, std::uint64_t frame_limit,
+                                                 PipelineMetrics& metrics);
+
 /// Per camera AAM tracking (detection only when not tracking), cameras in parallel.
 /// Input: the set's camera frames. Output: frame.landmarks, one per camera.
 class TrackingStage final : public SetStage {

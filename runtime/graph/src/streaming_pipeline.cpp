@@ -37,34 +37,54 @@ double read_status_kib(const char* key) {
   return 0.0;
 }
 
+/// Live cameras' calibration: camera `id` of the calibration (a
+/// sequence.yaml with matching camera ids), or, without one, a `width`×`height`
+/// camera of fov_y_deg at the world origin. `listed_in` names the file that
+/// lists the cameras, for the error.
+PinholeCamera live_camera(const PipelineConfig& config, const std::optional<SequenceDescription>& calibration,
+                          const std::string& id, int w, int h, const std::string& listed_in) {
+  if (calibration) {
+    const auto k = calibration->find_camera(id);
+    if (!k) fail(ErrorCode::kConfig, "{}: camera '{}' is not in the calibration {}", listed_in, id,
+                 config.source.calibration.string());
+    return calibration->cameras[*k].camera;
+  }
+  PinholeCamera cam;
+  cam.id = id;
+  cam.width = w;
+  cam.height = h;
+  cam.fy = cam.fx = 0.5 * h / std::tan(0.5 * config.source.fov_y_deg * 3.14159265358979323846 / 180.0);
+  cam.cx = 0.5 * (w - 1);
+  cam.cy = 0.5 * (h - 1);
+  return cam;
+}
+
+std::optional<SequenceDescription> live_calibration(const PipelineConfig& config) {
+  if (config.source.calibration.empty()) return std::nullopt;
+  return load_sequence_description(config.source.calibration);
+}
+
 std::vector<PinholeCamera> v4l2_cameras(const PipelineConfig& config) {
   const ConfigNode root = ConfigNode::load_file(config.source.capture_config);
   const ConfigNode capture = root.child("capture");
   std::vector<PinholeCamera> cams;
-  std::optional<SequenceDescription> calibration;
-  if (!config.source.calibration.empty()) calibration = load_sequence_description(config.source.calibration);
+  const std::optional<SequenceDescription> calibration = live_calibration(config);
   for (const ConfigNode& c : capture.children("cameras")) {
     std::string id;
     c.require("id", id);
     int w = 640, h = 480;
     c.read("width_px", w);
     c.read("height_px", h);
-    if (calibration) {
-      const auto k = calibration->find_camera(id);
-      if (!k) fail(ErrorCode::kConfig, "{}: camera '{}' is not in the calibration {}", config.source.capture_config.string(), id,
-                   config.source.calibration.string());
-      cams.push_back(calibration->cameras[*k].camera);
-    } else {
-      PinholeCamera cam;
-      cam.id = id;
-      cam.width = w;
-      cam.height = h;
-      cam.fy = cam.fx = 0.5 * h / std::tan(0.5 * config.source.fov_y_deg * 3.14159265358979323846 / 180.0);
-      cam.cx = 0.5 * (w - 1);
-      cam.cy = 0.5 * (h - 1);
-      cams.push_back(cam);
-    }
+    cams.push_back(live_camera(config, calibration, id, w, h, config.source.capture_config.string()));
   }
+  return cams;
+}
+
+std::vector<PinholeCamera> network_cameras(const PipelineConfig& config) {
+  std::vector<PinholeCamera> cams;
+  const std::optional<SequenceDescription> calibration = live_calibration(config);
+  for (const network::RemoteCamera& c : config.source.network.cameras)
+    cams.push_back(live_camera(config, calibration, c.id, c.format.width_px, c.format.height_px, "pipeline.source.network"));
   return cams;
 }
 
@@ -143,6 +163,11 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
     std::function<bool()> busy;
     if (src.realtime) busy = [gate = s.gate.get()] { return gate->full(); };
     s.sources.push_back(stream::make_replay_source(src.sequence, src, s.metrics, s.stop, std::move(busy)));
+  } else if (src.kind == PipelineConfig::Source::Kind::kNetwork) {
+    s.cameras = network_cameras(s.config);
+    s.fps = src.network.cameras.front().format.fps;
+    for (const network::RemoteCamera& c : src.network.cameras) s.fps = std::min(s.fps, c.format.fps);
+    s.sources.push_back(stream::make_network_source(src.network, src.frames, s.metrics));
   } else {
     s.cameras = v4l2_cameras(s.config);
     for (std::size_t c = 0; c < s.cameras.size(); ++c)
@@ -304,7 +329,9 @@ nlohmann::json StreamingPipeline::report() const {
                   {"peak_rss_mib", peak_rss_mib()},
                   {"face_model", s.face_model},
                   {"gl_renderer", s.render->gl_renderer()}};
-  j["config"] = {{"source", s.config.source.kind == PipelineConfig::Source::Kind::kReplay ? s.config.source.sequence.string() : "v4l2"},
+  j["config"] = {{"source", s.config.source.kind == PipelineConfig::Source::Kind::kReplay  ? s.config.source.sequence.string()
+                           : s.config.source.kind == PipelineConfig::Source::Kind::kNetwork ? "network"
+                                                                                           : "v4l2"},
                  {"mode", s.config.source.realtime ? "realtime" : "fast"},
                  {"loop", s.config.source.loop},
                  {"max_in_flight", s.config.max_in_flight},

@@ -83,7 +83,7 @@ void ClockFollower::loop() {
   g_object_unref(remote);
 }
 
-std::optional<std::int64_t> ClockFollower::offset_at(std::int64_t local_ns) const {
+std::optional<ClockFollower::Estimate> ClockFollower::offset_at(std::int64_t local_ns) const {
   std::vector<Sample> kept;
   {
     std::lock_guard lock(mutex_);
@@ -96,12 +96,11 @@ std::optional<std::int64_t> ClockFollower::offset_at(std::int64_t local_ns) cons
       if (s.round_trip_ns <= 2 * shortest + 50'000) kept.push_back(s);
   }
   const std::int64_t span = kept.back().local_mid_ns - kept.front().local_mid_ns;
-  if (kept.size() < 8 || span < kFitSpanNs) {
-    // Too short a baseline for a drift: the answer with the shortest round trip.
-    return std::min_element(kept.begin(), kept.end(), [](const Sample& a, const Sample& b) {
-             return a.round_trip_ns < b.round_trip_ns;
-           })->offset_ns;
-  }
+  const Sample& best = *std::min_element(kept.begin(), kept.end(), [](const Sample& a, const Sample& b) {
+    return a.round_trip_ns < b.round_trip_ns;
+  });
+  // Too short a baseline for a drift: the answer with the shortest round trip.
+  if (kept.size() < 8 || span < kFitSpanNs) return Estimate{best.offset_ns, best.round_trip_ns / 2};
   // offset = a + b·(t − t0), least squares, in doubles relative to the first sample.
   const double t0 = static_cast<double>(kept.front().local_mid_ns), o0 = static_cast<double>(kept.front().offset_ns);
   double st = 0, so = 0, stt = 0, sto = 0;
@@ -115,7 +114,7 @@ std::optional<std::int64_t> ClockFollower::offset_at(std::int64_t local_ns) cons
   const double n = static_cast<double>(kept.size());
   const double b = (n * sto - st * so) / (n * stt - st * st);
   const double a = (so - b * st) / n;
-  return static_cast<std::int64_t>(o0 + a + b * (static_cast<double>(local_ns) - t0));
+  return Estimate{static_cast<std::int64_t>(o0 + a + b * (static_cast<double>(local_ns) - t0)), best.round_trip_ns / 2};
 }
 
 }  // namespace facestream::network::detail

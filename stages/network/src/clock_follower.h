@@ -30,9 +30,13 @@ class ClockFollower {
   ClockFollower(const ClockFollower&) = delete;
   ClockFollower& operator=(const ClockFollower&) = delete;
 
+  struct Estimate {
+    std::int64_t offset_ns;       ///< remote − local
+    std::int64_t uncertainty_ns;  ///< half the shortest round trip it rests on: the error bound of an offset
+  };
   /// remote − local at local instant `local_ns`; nullopt before the first
   /// answer. Thread-safe.
-  std::optional<std::int64_t> offset_at(std::int64_t local_ns) const;
+  std::optional<Estimate> offset_at(std::int64_t local_ns) const;
   const std::string& endpoint() const noexcept { return endpoint_; }
 
  private:

@@ -26,6 +26,7 @@ SendConfig SendConfig::from_config(const ConfigNode& root) {
   if (!c.capture_config.empty()) c.capture_config = resolve_project_path(c.capture_config);
   src.read("loop", c.loop);
   src.read("frames", c.frames);
+  src.read_in_range("max_lateness_ms", c.max_lateness_ms, ValueRange::at_least(0));
   s.read("receiver_host", c.receiver_host);
   if (c.receiver_host.empty()) s.fail("receiver_host", "must name the processing host");
   s.read_in_range("first_port", c.first_port, kPortRange);
@@ -44,6 +45,7 @@ ReceiveConfig ReceiveConfig::from_config(const ConfigNode& network) {
   ReceiveConfig c;
   network.read_in_range("jitter_latency_ms", c.jitter_latency_ms, ValueRange::closed(0, 1000));
   network.read_in_range("stall_timeout_ms", c.stall_timeout_ms, ValueRange::at_least(1));
+  network.read_in_range("clock_max_error_ms", c.clock_max_error_ms, ValueRange::open_closed(0, 100));
   // Defaults every camera takes unless it says otherwise.
   StreamFormat format;
   read_encoding(network, format.encoding);

@@ -21,7 +21,8 @@ namespace {
 using detail::make_element;
 
 constexpr guint kPayloadType = 96;              // the payloaders' default dynamic type, set by the sender
-constexpr std::size_t kFramesRemembered = 8;    // RTP time → sender time pairs kept per camera
+constexpr std::size_t kFramesRemembered = 8;    // RTP time → sender time pairs kept per stream
+constexpr std::size_t kStreamsRemembered = 4;   // SSRCs followed per camera
 
 /// RFC 4175 (raw): the first line header after the extended sequence
 /// number says line 0, offset 0. RFC 2435 (JPEG): fragment offset 0.
@@ -56,16 +57,22 @@ struct RtpCameraReceiver::Impl {
     const detail::ClockFollower* clock = nullptr;  // the sender's clock (owned by Impl::clocks)
     GstElement* funnel = nullptr;
     Impl* owner = nullptr;
+    /// One sender stream (SSRC): a restarted sender is a new one, and
+    /// packets of a stale or forged SSRC never disturb the live one's count.
+    struct Stream {
+      std::uint32_t ssrc = 0;
+      RtpFrameLossCounter loss;
+      std::vector<std::pair<std::uint32_t, std::int64_t>> recent;  // RTP time → sender capture time
+    };
     mutable std::mutex mutex;   // the fields below: the probe and the sink run on different streaming threads
-    RtpFrameLossCounter loss;
-    std::optional<std::uint32_t> ssrc;
-    std::vector<std::pair<std::uint32_t, std::int64_t>> recent;  // RTP time → sender capture time
-    std::vector<std::int64_t> damaged_ns;                        // sender capture times of damaged frames
+    std::vector<Stream> streams;                // the last few SSRCs seen, newest last
+    std::vector<std::int64_t> damaged_ns;       // sender capture times of damaged frames
     ReceiverStats stats;
     std::optional<std::int64_t> last_frame_ns;
+    std::optional<std::int64_t> last_packet_ns;
 
-    explicit Channel(const RemoteCamera& c)
-        : camera(c), loss(static_cast<std::uint32_t>(std::lround(90000.0 / c.format.fps))) {}
+    explicit Channel(const RemoteCamera& c) : camera(c) {}
+    std::uint32_t ticks_per_frame() const { return static_cast<std::uint32_t>(std::lround(90000.0 / camera.format.fps)); }
   };
 
   ReceiveConfig config;
@@ -80,6 +87,7 @@ struct RtpCameraReceiver::Impl {
   void add_channel(GstElement* rtpbin, Channel& ch);
   GstPadProbeReturn on_rtp_packet(Channel& ch, GstBuffer* buffer);
   void on_sample(Channel& ch, GstSample* sample);
+  void note_packet(Channel& ch);
   std::optional<std::int64_t> sender_time(GstBuffer* buffer) const;
 };
 
@@ -87,6 +95,16 @@ std::optional<std::int64_t> RtpCameraReceiver::Impl::sender_time(GstBuffer* buff
   GstReferenceTimestampMeta* meta = gst_buffer_get_reference_timestamp_meta(buffer, ntp_caps);
   if (!meta) return std::nullopt;
   return static_cast<std::int64_t>(meta->timestamp);
+}
+
+// An RTP packet of ours on the port: the first after a silence of
+// stall_timeout_ms is the sender's return.
+void RtpCameraReceiver::Impl::note_packet(Channel& ch) {
+  const std::int64_t now = monotonic_now_ns();
+  std::lock_guard lock(ch.mutex);
+  if (!ch.last_packet_ns || static_cast<double>(now - *ch.last_packet_ns) > config.stall_timeout_ms * 1e6)
+    ch.stats.packets_resumed_ns = now;
+  ch.last_packet_ns = now;
 }
 
 // Packets leaving the jitter buffer, in order: sequence gaps are frames lost.
@@ -103,20 +121,22 @@ GstPadProbeReturn RtpCameraReceiver::Impl::on_rtp_packet(Channel& ch, GstBuffer*
   gst_rtp_buffer_unmap(&rtp);
   const std::optional<std::int64_t> at = sender_time(buffer);
   std::lock_guard lock(ch.mutex);
-  if (ch.ssrc != ssrc) {  // a (re)started sender: a new numbering
-    if (ch.ssrc) spdlog::info("network camera {}: new stream (SSRC {:08x}), the sender restarted", ch.camera.id, ssrc);
-    ch.ssrc = ssrc;
-    ch.loss.reset();
-    ch.recent.clear();
+  auto stream = std::find_if(ch.streams.begin(), ch.streams.end(), [&](const Channel::Stream& s) { return s.ssrc == ssrc; });
+  if (stream == ch.streams.end()) {  // a (re)started sender: a new numbering
+    if (!ch.streams.empty()) spdlog::info("network camera {}: new stream (SSRC {:08x})", ch.camera.id, ssrc);
+    if (ch.streams.size() == kStreamsRemembered) ch.streams.erase(ch.streams.begin());
+    ch.streams.push_back({ssrc, RtpFrameLossCounter(ch.ticks_per_frame()), {}});
+    stream = ch.streams.end() - 1;
     ++ch.stats.streams;
   }
-  if (at && (ch.recent.empty() || ch.recent.back().first != p.rtp_time)) {
-    if (ch.recent.size() == kFramesRemembered) ch.recent.erase(ch.recent.begin());
-    ch.recent.emplace_back(p.rtp_time, *at);
+  auto& recent = stream->recent;
+  if (at && (recent.empty() || recent.back().first != p.rtp_time)) {
+    if (recent.size() == kFramesRemembered) recent.erase(recent.begin());
+    recent.emplace_back(p.rtp_time, *at);
   }
-  ch.stats.network_lost += ch.loss.observe(p);
-  for (const auto& [rtp_time, sender_ns] : ch.recent)
-    if (ch.loss.damaged(rtp_time) && std::find(ch.damaged_ns.begin(), ch.damaged_ns.end(), sender_ns) == ch.damaged_ns.end()) {
+  ch.stats.network_lost += stream->loss.observe(p);
+  for (const auto& [rtp_time, sender_ns] : recent)
+    if (stream->loss.damaged(rtp_time) && std::find(ch.damaged_ns.begin(), ch.damaged_ns.end(), sender_ns) == ch.damaged_ns.end()) {
       if (ch.damaged_ns.size() == kFramesRemembered) ch.damaged_ns.erase(ch.damaged_ns.begin());
       ch.damaged_ns.push_back(sender_ns);
     }
@@ -127,10 +147,10 @@ void RtpCameraReceiver::Impl::on_sample(Channel& ch, GstSample* sample) {
   GstBuffer* buffer = gst_sample_get_buffer(sample);
   const std::optional<std::int64_t> sender_ns = buffer ? sender_time(buffer) : std::nullopt;
   const std::int64_t local_now = monotonic_now_ns();
-  const std::optional<std::int64_t> offset = ch.clock->offset_at(local_now);
+  const std::optional<detail::ClockFollower::Estimate> offset = ch.clock->offset_at(local_now);
   {
     std::lock_guard lock(ch.mutex);
-    if (!sender_ns || !offset) {
+    if (!sender_ns || !offset || static_cast<double>(offset->uncertainty_ns) > config.clock_max_error_ms * 1e6) {
       ++ch.stats.unsynced;  // no sender report yet, or the sender's clock not yet followed
       return;
     }
@@ -141,7 +161,7 @@ void RtpCameraReceiver::Impl::on_sample(Channel& ch, GstSample* sample) {
   f.sender_capture_ns = *sender_ns;
   // The sender's clock minus ours, now: it maps the capture instant onto
   // CLOCK_MONOTONIC (estimated per frame, so a drift is followed).
-  f.capture_ns = *sender_ns - *offset;
+  f.capture_ns = *sender_ns - offset->offset_ns;
   GstMapInfo map;
   if (!gst_buffer_map(buffer, &map, GST_MAP_READ)) return;
   try {
@@ -189,14 +209,18 @@ void RtpCameraReceiver::Impl::add_channel(GstElement* rtpbin, Channel& ch) {
     fail(ErrorCode::kDevice, "network camera {}: cannot link the receiving pipeline", cam.id);
   // Garbage on the ports is dropped and counted before rtpbin sees it.
   auto drop_invalid_rtp = [](GstPad*, GstPadProbeInfo* info, gpointer data) -> GstPadProbeReturn {
+    auto* c = static_cast<Channel*>(data);
     GstBuffer* b = GST_PAD_PROBE_INFO_BUFFER(info);
     GstRTPBuffer rtp = GST_RTP_BUFFER_INIT;
     if (b && gst_rtp_buffer_map(b, GST_MAP_READ, &rtp)) {
       const bool ours = gst_rtp_buffer_get_payload_type(&rtp) == kPayloadType;
       gst_rtp_buffer_unmap(&rtp);
-      if (ours) return GST_PAD_PROBE_OK;
+      if (ours) {
+        c->owner->note_packet(*c);
+        return GST_PAD_PROBE_OK;
+      }
     }
-    static_cast<Impl*>(data)->rejected.fetch_add(1, std::memory_order_relaxed);
+    c->owner->rejected.fetch_add(1, std::memory_order_relaxed);
     return GST_PAD_PROBE_DROP;
   };
   auto drop_invalid_rtcp = [](GstPad*, GstPadProbeInfo* info, gpointer data) -> GstPadProbeReturn {
@@ -211,7 +235,7 @@ void RtpCameraReceiver::Impl::add_channel(GstElement* rtpbin, Channel& ch) {
     return b ? c->owner->on_rtp_packet(*c, b) : GST_PAD_PROBE_OK;
   };
   GstPad* pad = gst_element_get_static_pad(rtp_src, "src");
-  gst_pad_add_probe(pad, GST_PAD_PROBE_TYPE_BUFFER, drop_invalid_rtp, this, nullptr);
+  gst_pad_add_probe(pad, GST_PAD_PROBE_TYPE_BUFFER, drop_invalid_rtp, &ch, nullptr);
   gst_object_unref(pad);
   pad = gst_element_get_static_pad(rtcp_src, "src");
   gst_pad_add_probe(pad, GST_PAD_PROBE_TYPE_BUFFER, drop_invalid_rtcp, this, nullptr);
@@ -237,9 +261,13 @@ void RtpCameraReceiver::Impl::build() {
   pipeline.reset(gst_pipeline_new("facestream-receive"));
   gst_object_ref_sink(pipeline.get());
   GstElement* rtpbin = make_element("rtpbin", "rtpbin");
-  // The jitter buffer never holds more than its latency, and stamps every
-  // frame with its capture instant on the sender's clock (from the sender reports).
-  g_object_set(rtpbin, "latency", static_cast<guint>(std::lround(config.jitter_latency_ms)), "drop-on-latency", TRUE,
+  // The jitter buffer holds a packet until its latency has passed and stamps
+  // every frame with its capture instant on the sender's clock (from the
+  // sender reports). drop-on-latency stays off: downstream never blocks (the
+  // sink only decodes and hands over; latest-frame semantics are the
+  // consumer's), and with it on, a raw frame's burst of packets on a loaded
+  // host lost 1-10 % of frames (measured in the netns test).
+  g_object_set(rtpbin, "latency", static_cast<guint>(std::lround(config.jitter_latency_ms)), "drop-on-latency", FALSE,
                "add-reference-timestamp-meta", TRUE, nullptr);
   gst_bin_add(GST_BIN(pipeline.get()), rtpbin);
   for (std::size_t k = 0; k < config.cameras.size(); ++k) {

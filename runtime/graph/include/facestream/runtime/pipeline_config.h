@@ -15,6 +15,7 @@
 #include "facestream/features/feature_regions.h"
 #include "facestream/features/model_labels.h"
 #include "facestream/gpu/render_config.h"
+#include "facestream/network/rtp_camera.h"
 #include "facestream/track/landmark_fusion.h"
 
 namespace facestream {
@@ -22,7 +23,7 @@ namespace facestream {
 struct PipelineConfig {
   /// pipeline.source: where frames come from.
   struct Source {
-    enum class Kind { kReplay, kV4l2 } kind = Kind::kReplay;  ///< replay | v4l2
+    enum class Kind { kReplay, kV4l2, kNetwork } kind = Kind::kReplay;  ///< replay | v4l2 | network
     std::filesystem::path sequence = "out/demo/sequence";     ///< replay: a recorded sequence directory
     bool realtime = true;            ///< replay: mode realtime (recorded rhythm) | fast (as fast as the graph takes them)
     bool loop = false;               ///< replay: start again at the end
@@ -37,6 +38,10 @@ struct PipelineConfig {
     /// (a sequence.yaml with matching camera ids) or, if empty, from
     /// `fov_y_deg` with every camera at the world origin.
     std::filesystem::path capture_config = "configs/capture.yaml";
+    /// network: the `network:` block, cameras on capture hosts running
+    /// `facestream send` (configs/network.yaml); calibration and fov_y_deg
+    /// as for v4l2.
+    network::ReceiveConfig network;
     std::filesystem::path calibration;
     double fov_y_deg = 55.0;
   } source;

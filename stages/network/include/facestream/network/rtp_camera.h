@@ -101,6 +101,9 @@ struct SendConfig {
   std::filesystem::path sequence;
   std::filesystem::path capture_config;
   bool loop = false;            ///< sequence: start again at the end
+  /// sequence: a frame this late (milliseconds past its recorded time) is
+  /// skipped, as a live camera overruns; 0 = send every frame however late.
+  double max_lateness_ms = 66;
   std::uint64_t frames = 0;     ///< frames per camera, 0 = all (live: until stopped)
   std::string receiver_host = "127.0.0.1";  ///< the processing host
   /// Camera k of this host goes to RTP port first_port + 2k, its RTCP to the
@@ -141,6 +144,11 @@ struct ReceiveConfig {
   /// No frame for this long: the camera is "retrying" (a camera host gone),
   /// milliseconds, ≥ 1.
   double stall_timeout_ms = 500;
+  /// Frames are delivered only while the sender's clock is known this well,
+  /// milliseconds, (0, 100]: half the shortest round trip of its clock's
+  /// answers (a loaded link or host starting up answers late, and the
+  /// offset of a slow answer is uncertain by half its round trip).
+  double clock_max_error_ms = 0.5;
 
   /// Reads `network:` below pipeline.source.
   static ReceiveConfig from_config(const ConfigNode& network);
@@ -174,8 +182,11 @@ struct ReceiverStats {
   std::uint64_t frames = 0;          ///< delivered to on_frame
   std::uint64_t network_lost = 0;    ///< never arrived or arrived incomplete
   std::uint64_t undecodable = 0;     ///< depayloaded but not a valid frame (decode_depayloaded_frame threw)
-  std::uint64_t unsynced = 0;        ///< arrived before the capture time could be mapped (no sender report or clock yet)
-  std::uint64_t streams = 0;         ///< sender streams (SSRCs) seen: 1 + reconnections
+  std::uint64_t unsynced = 0;        ///< arrived while the capture time could not be mapped (no sender report yet, or the clock not within clock_max_error_ms)
+  std::uint64_t streams = 0;         ///< sender streams (SSRCs) seen: 1 + reconnections (+ forged ones)
+  /// Local CLOCK_MONOTONIC of the first RTP packet after the last silence of
+  /// stall_timeout_ms or more: when the sender (re)appeared on the wire. 0: never.
+  std::int64_t packets_resumed_ns = 0;
 };
 
 /// One received frame, on the local clock.

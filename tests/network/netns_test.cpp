@@ -1,0 +1,335 @@
+// Network cameras across network namespaces: two capture hosts (a sender
+// namespace each, running `facestream send` on a synthetic recording) and
+// the processing host (this process, moved into a receiver namespace),
+// joined by veth pairs. Traffic never leaves the namespaces. Needs root
+// (ip netns add); elsewhere every test is reported as skipped (exit 77).
+//
+//   tx0 (10.77.0.2) ──veth── rx (10.77.0.1, 10.77.1.1) ──veth── tx1 (10.77.1.2)
+//   cam0: JPEG, clock +50 ms, +100 ppm      cam1: raw, clock −30 ms, −100 ppm
+#include <fcntl.h>
+#include <sched.h>
+#include <signal.h>
+#include <spawn.h>
+#include <sys/socket.h>
+#include <sys/wait.h>
+#include <netinet/in.h>
+#include <arpa/inet.h>
+#include <unistd.h>
+
+#include <chrono>
+#include <condition_variable>
+#include <cstdlib>
+#include <fstream>
+#include <mutex>
+#include <random>
+#include <thread>
+
+#include <fmt/format.h>
+#include <gtest/gtest.h>
+
+#include "facestream/core/clock.h"
+#include "facestream/network/rtp_camera.h"
+#include "sequence_fixtures.h"
+
+extern char** environ;
+
+namespace facestream::network {
+namespace {
+
+using namespace std::chrono_literals;
+
+struct HostSpec {
+  double offset_ms;
+  double drift_ppm;
+  RtpEncoding encoding;
+};
+constexpr HostSpec kHosts[2] = {{50.0, 100.0, RtpEncoding::kJpeg}, {-30.0, -100.0, RtpEncoding::kRaw}};
+constexpr int kWidth = 160, kHeight = 120;
+
+int run_quiet(const std::string& command) { return std::system((command + " >/dev/null 2>&1").c_str()); }
+
+/// The namespaces and links, created once for the suite and removed after it.
+class NetnsLab {
+ public:
+  bool create(std::string& why) {
+    if (geteuid() != 0) return why = "not root: network namespaces need CAP_SYS_ADMIN", false;
+    if (run_quiet("ip -V") != 0) return why = "the ip command (iproute2) is missing", false;
+    const std::string tag = std::to_string(getpid());
+    rx_ = "fsrx" + tag;
+    for (int k = 0; k < 2; ++k) tx_[k] = fmt::format("fstx{}_{}", k, tag);
+    if (run_quiet("ip netns add " + rx_) != 0) return why = "ip netns add failed (no network namespaces here)", false;
+    created_ = true;
+    std::vector<std::string> steps{"ip -n " + rx_ + " link set lo up"};
+    for (int k = 0; k < 2; ++k) {
+      steps.push_back("ip netns add " + tx_[k]);
+      steps.push_back(fmt::format("ip -n {} link set lo up", tx_[k]));
+      steps.push_back(fmt::format("ip -n {} link add v{} type veth peer name p{} netns {}", rx_, k, k, tx_[k]));
+      steps.push_back(fmt::format("ip -n {} addr add 10.77.{}.1/24 dev v{}", rx_, k, k));
+      steps.push_back(fmt::format("ip -n {} addr add 10.77.{}.2/24 dev p{}", tx_[k], k, k));
+      steps.push_back(fmt::format("ip -n {} link set v{} up", rx_, k));
+      steps.push_back(fmt::format("ip -n {} link set p{} up", tx_[k], k));
+    }
+    for (const std::string& s : steps)
+      if (run_quiet(s) != 0) return why = "setting up the namespaces failed at: " + s, false;
+    return true;
+  }
+  ~NetnsLab() {
+    if (!created_) return;
+    run_quiet("ip netns del " + rx_);
+    for (const std::string& t : tx_)
+      if (!t.empty()) run_quiet("ip netns del " + t);
+  }
+  const std::string& rx() const { return rx_; }
+  const std::string& tx(int k) const { return tx_[k]; }
+
+ private:
+  bool created_ = false;
+  std::string rx_, tx_[2];
+};
+
+/// A `facestream send` process inside a sender namespace.
+class SenderProcess {
+ public:
+  SenderProcess(const std::string& netns, const std::filesystem::path& config) {
+    const std::string binary = FACESTREAM_BINARY;
+    std::vector<std::string> args{"ip", "netns", "exec", netns, binary, "--log-level", "warn", "send", config.string()};
+    std::vector<char*> argv;
+    for (std::string& a : args) argv.push_back(a.data());
+    argv.push_back(nullptr);
+    started_ns_ = monotonic_now_ns();
+    if (posix_spawnp(&pid_, "ip", nullptr, nullptr, argv.data(), environ) != 0) pid_ = -1;
+  }
+  ~SenderProcess() { kill(SIGTERM); }
+  /// Ends it with `signal` (SIGKILL: a host that dies) and reaps it.
+  void kill(int signal) {
+    if (pid_ <= 0) return;
+    ::kill(pid_, signal);
+    int status = 0;
+    waitpid(pid_, &status, 0);
+    pid_ = -1;
+  }
+  bool running() const { return pid_ > 0; }
+  std::int64_t started_ns() const { return started_ns_; }
+
+ private:
+  pid_t pid_ = -1;
+  std::int64_t started_ns_ = 0;
+};
+
+struct Received {
+  std::mutex mutex;
+  std::condition_variable cv;
+  std::vector<ReceivedFrame> frames;  // images dropped: the tests look at times only
+};
+
+class NetnsTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    lab_ = new NetnsLab;
+    if (!lab_->create(skip_reason_)) return;
+    dir_ = std::filesystem::temp_directory_path() / fmt::format("facestream-netns-{}", getpid());
+    std::filesystem::remove_all(dir_);
+    std::filesystem::create_directories(dir_);
+    for (int k = 0; k < 2; ++k) {
+      // A one-camera recording per capture host: 3 s, looped.
+      SequenceDescription d;
+      d.source = "tests/network";
+      d.cameras.push_back(test::synthetic_camera(fmt::format("cam{}", k), kWidth, kHeight, PixelFormat::kBgr24, 30.0, 0.0));
+      test::write_synthetic_sequence(dir_ / fmt::format("seq{}", k), d, 90);
+      std::ofstream(dir_ / fmt::format("send{}.yaml", k))
+          << fmt::format("send:\n  source:\n    sequence: {}\n    loop: true\n  receiver_host: 10.77.{}.1\n"
+                         "  first_port: {}\n  clock_port: 5100\n  encoding: {}\n  test_clock_offset_ms: {}\n"
+                         "  test_clock_drift_ppm: {}\n",
+                         (dir_ / fmt::format("seq{}", k)).string(), k, 5000 + 2 * k, to_string(kHosts[k].encoding),
+                         kHosts[k].offset_ms, kHosts[k].drift_ppm);
+    }
+    // This process becomes the processing host: every socket and thread it
+    // creates from here on lives in the receiver namespace.
+    home_ns_ = open("/proc/self/ns/net", O_RDONLY);
+    const int rx = open(("/run/netns/" + lab_->rx()).c_str(), O_RDONLY);
+    if (rx < 0 || setns(rx, CLONE_NEWNET) != 0) skip_reason_ = "cannot enter the receiver namespace";
+    if (rx >= 0) close(rx);
+  }
+  static void TearDownTestSuite() {
+    if (home_ns_ >= 0) {
+      setns(home_ns_, CLONE_NEWNET);
+      close(home_ns_);
+      home_ns_ = -1;
+    }
+    delete lab_;
+    lab_ = nullptr;
+    if (!dir_.empty()) std::filesystem::remove_all(dir_);
+  }
+  void SetUp() override {
+    if (!skip_reason_.empty()) GTEST_SKIP() << skip_reason_;
+  }
+
+  static ReceiveConfig receive_config() {
+    ReceiveConfig c;
+    c.jitter_latency_ms = 20;
+    for (int k = 0; k < 2; ++k)
+      c.cameras.push_back({fmt::format("cam{}", k), 5000 + 2 * k, fmt::format("10.77.{}.2", k), 5100,
+                           {kHosts[k].encoding, kWidth, kHeight, 30.0}});
+    return c;
+  }
+  std::unique_ptr<RtpCameraReceiver> start_receiver() {
+    return std::make_unique<RtpCameraReceiver>(receive_config(), [this](ReceivedFrame&& f) {
+      f.image.release();
+      std::lock_guard lock(got_.mutex);
+      got_.frames.push_back(std::move(f));
+      got_.cv.notify_all();
+    });
+  }
+  std::unique_ptr<SenderProcess> start_sender(int k) {
+    return std::make_unique<SenderProcess>(lab_->tx(k), dir_ / fmt::format("send{}.yaml", k));
+  }
+  /// Waits until camera `camera` delivered `n` frames after `after_ns`; returns the first such frame's arrival.
+  std::optional<std::int64_t> wait_frames(std::size_t camera, std::size_t n, std::int64_t after_ns,
+                                          std::chrono::milliseconds timeout) {
+    std::unique_lock lock(got_.mutex);
+    std::optional<std::int64_t> first;
+    got_.cv.wait_for(lock, timeout, [&] {
+      std::size_t count = 0;
+      first.reset();
+      for (const ReceivedFrame& f : got_.frames)
+        if (f.camera == camera && f.arrival_ns > after_ns) {
+          if (!first) first = f.arrival_ns;
+          ++count;
+        }
+      return count >= n;
+    });
+    std::size_t count = 0;
+    for (const ReceivedFrame& f : got_.frames) count += f.camera == camera && f.arrival_ns > after_ns;
+    return count >= n ? first : std::nullopt;
+  }
+
+  static inline NetnsLab* lab_ = nullptr;
+  static inline std::string skip_reason_;
+  static inline std::filesystem::path dir_;
+  static inline int home_ns_ = -1;
+  Received got_;
+};
+
+// (1) Frames of both hosts arrive; (2) each frame's capture time, mapped
+// from its host's offset and drifting clock onto ours, is within 1 ms of the
+// instant it was really captured (the host's clock undone: CLOCK_MONOTONIC
+// is one clock for all namespaces, which is what makes the truth known).
+TEST_F(NetnsTest, FramesFromTwoHostsArriveWithTheirCaptureTimesOnTheLocalClock) {
+  auto receiver = start_receiver();
+  auto s0 = start_sender(0), s1 = start_sender(1);
+  const std::int64_t t0 = monotonic_now_ns();
+  ASSERT_TRUE(wait_frames(0, 60, t0, 8s)) << "cam0: " << receiver->stats(0).frames << " frames, "
+                                           << receiver->stats(0).unsynced << " unsynced";
+  ASSERT_TRUE(wait_frames(1, 60, t0, 8s)) << "cam1: " << receiver->stats(1).frames << " frames";
+  std::lock_guard lock(got_.mutex);
+  double worst_ms[2] = {0, 0};
+  for (const ReceivedFrame& f : got_.frames) {
+    const HostSpec& h = kHosts[f.camera];
+    const double truth = (static_cast<double>(f.sender_capture_ns) - h.offset_ms * 1e6) / (1.0 + h.drift_ppm * 1e-6);
+    const double error_ms = std::abs(static_cast<double>(f.capture_ns) - truth) / 1e6;
+    worst_ms[f.camera] = std::max(worst_ms[f.camera], error_ms);
+    EXPECT_LT(error_ms, 1.0) << "camera " << f.camera << " frame " << f.frame_index;
+    EXPECT_GE(f.arrival_ns, f.capture_ns - 1'000'000) << "a frame that arrived before it was captured";
+  }
+  std::printf("[netns] worst capture-time error: cam0 %.3f ms (JPEG, +50 ms, +100 ppm), cam1 %.3f ms (raw, -30 ms, -100 ppm)\n",
+              worst_ms[0], worst_ms[1]);
+  // No fault is injected, but a loaded machine (CI's sanitizer build on two
+  // cores) can starve the receiving threads past the jitter buffer's 20 ms:
+  // those frames are lost, and counted. The benchmark reports the figure on
+  // a quiet machine; here the count must only stay plausible.
+  for (std::size_t c = 0; c < 2; ++c) {
+    const ReceiverStats st = receiver->stats(c);
+    std::printf("[netns] cam%zu: %llu frames, %llu network_lost, %llu unsynced (before the first sender report)\n", c,
+                static_cast<unsigned long long>(st.frames), static_cast<unsigned long long>(st.network_lost),
+                static_cast<unsigned long long>(st.unsynced));
+    EXPECT_LE(st.network_lost * 10, st.frames) << "camera " << c;
+  }
+}
+
+// A capture host killed outright (SIGKILL) and started again: the other
+// camera never stops, and the restarted one's frames are back within 1 s of
+// its first packet (the process start before it, ~0.5-1 s of dynamic
+// linking and GStreamer's registry on a loaded machine, is the host's, not
+// the link's: it is printed, not asserted).
+TEST_F(NetnsTest, AKilledSenderIsBackWithinOneSecondOfItsRestart) {
+  auto receiver = start_receiver();
+  auto s0 = start_sender(0), s1 = start_sender(1);
+  ASSERT_TRUE(wait_frames(0, 15, 0, 8s));
+  ASSERT_TRUE(wait_frames(1, 15, 0, 8s));
+  s0->kill(SIGKILL);
+  const std::int64_t killed = monotonic_now_ns();
+  std::this_thread::sleep_for(1s);
+  EXPECT_TRUE(wait_frames(1, 20, killed, 2s)) << "cam1 stopped with cam0's host";
+  const std::int64_t quiet_from = killed + 200'000'000;  // frames in flight at the kill may still land
+  {
+    std::lock_guard lock(got_.mutex);
+    for (const ReceivedFrame& f : got_.frames) EXPECT_FALSE(f.camera == 0 && f.arrival_ns > quiet_from) << "cam0 after its host died";
+  }
+  s0 = start_sender(0);
+  const std::optional<std::int64_t> back = wait_frames(0, 1, s0->started_ns(), 3s);
+  ASSERT_TRUE(back) << "cam0 never came back";
+  const std::int64_t returned = receiver->stats(0).packets_resumed_ns;
+  ASSERT_GT(returned, s0->started_ns());
+  const double back_ms = static_cast<double>(*back - returned) / 1e6;
+  std::printf("[netns] cam0 back %.0f ms after its sender's first packet (%.0f ms after the process was started)\n",
+              back_ms, static_cast<double>(*back - s0->started_ns()) / 1e6);
+  EXPECT_LT(back_ms, 1000.0);
+  EXPECT_GE(receiver->stats(0).streams, 2u);
+}
+
+// Garbage datagrams to every receiving port, from a capture host: dropped
+// and counted, the cameras keep streaming, nothing crashes.
+TEST_F(NetnsTest, GarbageDatagramsAreDroppedAndCounted) {
+  auto receiver = start_receiver();
+  auto s0 = start_sender(0), s1 = start_sender(1);
+  ASSERT_TRUE(wait_frames(0, 10, 0, 8s));
+  const int fd = socket(AF_INET, SOCK_DGRAM, 0);
+  ASSERT_GE(fd, 0);
+  std::mt19937 rng(23);
+  int sent = 0;
+  for (int port = 5000; port < 5004; ++port) {
+    sockaddr_in to{};
+    to.sin_family = AF_INET;
+    to.sin_port = htons(static_cast<std::uint16_t>(port));
+    inet_pton(AF_INET, "127.0.0.1", &to.sin_addr);
+    for (int i = 0; i < 250; ++i) {
+      std::vector<std::uint8_t> bytes(1 + rng() % 1400);
+      for (auto& b : bytes) b = static_cast<std::uint8_t>(rng());
+      bytes[0] &= 0x3F;  // RTP/RTCP version 0: never valid, so every one must be counted
+      if (sendto(fd, bytes.data(), bytes.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof to) > 0) ++sent;
+      std::this_thread::sleep_for(200us);  // paced: a burst would overflow the socket buffers, not test the receiver
+    }
+  }
+  // Well-formed RTP of an unknown sender (payload type 96, two in sequence
+  // to pass rtpbin's probation) with garbage payload: reaches the
+  // depayloader, whose output must fail to decode, not crash.
+  sockaddr_in to{};
+  to.sin_family = AF_INET;
+  to.sin_port = htons(5000);
+  inet_pton(AF_INET, "127.0.0.1", &to.sin_addr);
+  for (std::uint16_t seq = 0; seq < 40; ++seq) {
+    std::vector<std::uint8_t> p(200);
+    for (auto& b : p) b = static_cast<std::uint8_t>(rng());
+    p[0] = 0x80;
+    p[1] = static_cast<std::uint8_t>(96 | (seq % 4 == 3 ? 0x80 : 0));
+    p[2] = static_cast<std::uint8_t>(seq >> 8);
+    p[3] = static_cast<std::uint8_t>(seq);
+    const std::uint32_t ts = 3000u * (seq / 4u);
+    p[4] = static_cast<std::uint8_t>(ts >> 24); p[5] = static_cast<std::uint8_t>(ts >> 16);
+    p[6] = static_cast<std::uint8_t>(ts >> 8); p[7] = static_cast<std::uint8_t>(ts);
+    p[8] = 0xDE; p[9] = 0xAD; p[10] = 0xBE; p[11] = 0xEF;
+    sendto(fd, p.data(), p.size(), 0, reinterpret_cast<sockaddr*>(&to), sizeof to);
+    std::this_thread::sleep_for(1ms);
+  }
+  close(fd);
+  const std::int64_t after = monotonic_now_ns();
+  EXPECT_TRUE(wait_frames(0, 20, after, 3s)) << "cam0 stopped after the garbage";
+  EXPECT_TRUE(wait_frames(1, 20, after, 3s)) << "cam1 stopped after the garbage";
+  EXPECT_GE(receiver->rejected_packets(), static_cast<std::uint64_t>(sent));
+  std::printf("[netns] %d garbage datagrams sent, %llu rejected; forged stream: %llu undecodable frames\n", sent,
+              static_cast<unsigned long long>(receiver->rejected_packets()),
+              static_cast<unsigned long long>(receiver->stats(0).undecodable));
+}
+
+}  // namespace
+}  // namespace facestream::network
