@@ -18,8 +18,11 @@ function(facestream_test name)
   # Mesa's dlopen'ed GL drivers (llvmpipe) leak a few bytes at unload, in
   # frames LeakSanitizer cannot symbolise (so no suppression can name them):
   # with ASan, tests labelled "gl" keep every check but leak detection.
+  # So do those labelled "net": GStreamer keeps its plugin registry and type
+  # system for the life of the process (gst_deinit is not safe to call), which
+  # LeakSanitizer reports at exit.
   set(env "")
-  if(FACESTREAM_SANITIZE AND "gl" IN_LIST T_LABELS)
+  if(FACESTREAM_SANITIZE AND ("gl" IN_LIST T_LABELS OR "net" IN_LIST T_LABELS))
     set(env ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1")
   endif()
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES LABELS "${T_LABELS}" ${env})

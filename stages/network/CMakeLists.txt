@@ -8,3 +8,8 @@ target_include_directories(facestream_network PUBLIC $<BUILD_INTERFACE:${CMAKE_C
 target_link_libraries(facestream_network PUBLIC facestream_core opencv_core
                       PRIVATE PkgConfig::GSTREAMER opencv_imgcodecs spdlog::spdlog fmt::fmt facestream_warnings)
 facestream_install_library(facestream_network)
+
+# Namespaces and sender processes on one machine (tests, `bench network`).
+add_library(facestream_network_netns testing/src/netns_lab.cpp)
+target_include_directories(facestream_network_netns PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/testing/include>)
+target_link_libraries(facestream_network_netns PUBLIC facestream_core PRIVATE fmt::fmt facestream_warnings)

@@ -62,3 +62,17 @@ facestream_fuzz_target(fuzz_sequence SOURCES fuzz_sequence.cpp ${sequence_reader
                        INCLUDES ${reader_includes})
 facestream_fuzz_target(fuzz_aam_model SOURCES fuzz_aam_model.cpp ${aam_loader_code} LIBS ${aam_loader_libs}
                        INCLUDES ${reader_includes})
+
+# The network receiver's depayloaded-frame path (stages/network): the loss
+# counter and the frame decoder only, without GStreamer (the RTP parsing
+# before them is GStreamer's own).
+set(network_src ${PROJECT_SOURCE_DIR}/stages/network/src)
+if(FACESTREAM_FUZZ)
+  set(depayloaded_frame_code ${network_src}/depayloaded_frame.cpp ${network_src}/rtp_frame_loss_counter.cpp)
+  set(depayloaded_frame_libs facestream_core opencv_core opencv_imgcodecs)
+else()
+  set(depayloaded_frame_code "")
+  set(depayloaded_frame_libs facestream_network)
+endif()
+facestream_fuzz_target(fuzz_depayloaded_frame SOURCES fuzz_depayloaded_frame.cpp ${depayloaded_frame_code}
+                       LIBS ${depayloaded_frame_libs} INCLUDES ${PROJECT_SOURCE_DIR}/stages/network/include)

@@ -9,9 +9,13 @@ facestream_test(network_rtp_camera_test SOURCES rtp_camera_test.cpp LIBS facestr
 # seconds; the senders are the real `facestream send`.
 add_executable(network_netns_test netns_test.cpp)
 target_include_directories(network_netns_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/replay)
-target_link_libraries(network_netns_test PRIVATE facestream_test_support facestream_network facestream_replay
+target_link_libraries(network_netns_test PRIVATE facestream_test_support facestream_network facestream_network_netns facestream_replay
   fmt::fmt facestream_warnings)
 target_compile_definitions(network_netns_test PRIVATE FACESTREAM_BINARY="$<TARGET_FILE:facestream>")
 add_dependencies(network_netns_test facestream)
 add_test(NAME NetworkNamespaces COMMAND network_netns_test --ctest-skip-exit-code)
 set_tests_properties(NetworkNamespaces PROPERTIES LABELS net SKIP_RETURN_CODE 77 TIMEOUT 120)
+if(FACESTREAM_SANITIZE)  # GStreamer's process-lifetime registry (see tests/CMakeLists.txt)
+  set_tests_properties(NetworkNamespaces PROPERTIES
+    ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1")
+endif()

@@ -6,19 +6,14 @@
 //
 //   tx0 (10.77.0.2) ──veth── rx (10.77.0.1, 10.77.1.1) ──veth── tx1 (10.77.1.2)
 //   cam0: JPEG, clock +50 ms, +100 ppm      cam1: raw, clock −30 ms, −100 ppm
-#include <fcntl.h>
-#include <sched.h>
 #include <signal.h>
-#include <spawn.h>
 #include <sys/socket.h>
-#include <sys/wait.h>
 #include <netinet/in.h>
 #include <arpa/inet.h>
 #include <unistd.h>
 
 #include <chrono>
 #include <condition_variable>
-#include <cstdlib>
 #include <fstream>
 #include <mutex>
 #include <random>
@@ -28,10 +23,9 @@
 #include <gtest/gtest.h>
 
 #include "facestream/core/clock.h"
+#include "facestream/network/netns_lab.h"
 #include "facestream/network/rtp_camera.h"
 #include "sequence_fixtures.h"
-
-extern char** environ;
 
 namespace facestream::network {
 namespace {
@@ -46,76 +40,6 @@ struct HostSpec {
 constexpr HostSpec kHosts[2] = {{50.0, 100.0, RtpEncoding::kJpeg}, {-30.0, -100.0, RtpEncoding::kRaw}};
 constexpr int kWidth = 160, kHeight = 120;
 
-int run_quiet(const std::string& command) { return std::system((command + " >/dev/null 2>&1").c_str()); }
-
-/// The namespaces and links, created once for the suite and removed after it.
-class NetnsLab {
- public:
-  bool create(std::string& why) {
-    if (geteuid() != 0) return why = "not root: network namespaces need CAP_SYS_ADMIN", false;
-    if (run_quiet("ip -V") != 0) return why = "the ip command (iproute2) is missing", false;
-    const std::string tag = std::to_string(getpid());
-    rx_ = "fsrx" + tag;
-    for (int k = 0; k < 2; ++k) tx_[k] = fmt::format("fstx{}_{}", k, tag);
-    if (run_quiet("ip netns add " + rx_) != 0) return why = "ip netns add failed (no network namespaces here)", false;
-    created_ = true;
-    std::vector<std::string> steps{"ip -n " + rx_ + " link set lo up"};
-    for (int k = 0; k < 2; ++k) {
-      steps.push_back("ip netns add " + tx_[k]);
-      steps.push_back(fmt::format("ip -n {} link set lo up", tx_[k]));
-      steps.push_back(fmt::format("ip -n {} link add v{} type veth peer name p{} netns {}", rx_, k, k, tx_[k]));
-      steps.push_back(fmt::format("ip -n {} addr add 10.77.{}.1/24 dev v{}", rx_, k, k));
-      steps.push_back(fmt::format("ip -n {} addr add 10.77.{}.2/24 dev p{}", tx_[k], k, k));
-      steps.push_back(fmt::format("ip -n {} link set v{} up", rx_, k));
-      steps.push_back(fmt::format("ip -n {} link set p{} up", tx_[k], k));
-    }
-    for (const std::string& s : steps)
-      if (run_quiet(s) != 0) return why = "setting up the namespaces failed at: " + s, false;
-    return true;
-  }
-  ~NetnsLab() {
-    if (!created_) return;
-    run_quiet("ip netns del " + rx_);
-    for (const std::string& t : tx_)
-      if (!t.empty()) run_quiet("ip netns del " + t);
-  }
-  const std::string& rx() const { return rx_; }
-  const std::string& tx(int k) const { return tx_[k]; }
-
- private:
-  bool created_ = false;
-  std::string rx_, tx_[2];
-};
-
-/// A `facestream send` process inside a sender namespace.
-class SenderProcess {
- public:
-  SenderProcess(const std::string& netns, const std::filesystem::path& config) {
-    const std::string binary = FACESTREAM_BINARY;
-    std::vector<std::string> args{"ip", "netns", "exec", netns, binary, "--log-level", "warn", "send", config.string()};
-    std::vector<char*> argv;
-    for (std::string& a : args) argv.push_back(a.data());
-    argv.push_back(nullptr);
-    started_ns_ = monotonic_now_ns();
-    if (posix_spawnp(&pid_, "ip", nullptr, nullptr, argv.data(), environ) != 0) pid_ = -1;
-  }
-  ~SenderProcess() { kill(SIGTERM); }
-  /// Ends it with `signal` (SIGKILL: a host that dies) and reaps it.
-  void kill(int signal) {
-    if (pid_ <= 0) return;
-    ::kill(pid_, signal);
-    int status = 0;
-    waitpid(pid_, &status, 0);
-    pid_ = -1;
-  }
-  bool running() const { return pid_ > 0; }
-  std::int64_t started_ns() const { return started_ns_; }
-
- private:
-  pid_t pid_ = -1;
-  std::int64_t started_ns_ = 0;
-};
-
 struct Received {
   std::mutex mutex;
   std::condition_variable cv;
@@ -126,7 +50,7 @@ class NetnsTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
     lab_ = new NetnsLab;
-    if (!lab_->create(skip_reason_)) return;
+    if (!lab_->create(2, skip_reason_)) return;
     dir_ = std::filesystem::temp_directory_path() / fmt::format("facestream-netns-{}", getpid());
     std::filesystem::remove_all(dir_);
     std::filesystem::create_directories(dir_);
@@ -145,17 +69,9 @@ class NetnsTest : public ::testing::Test {
     }
     // This process becomes the processing host: every socket and thread it
     // creates from here on lives in the receiver namespace.
-    home_ns_ = open("/proc/self/ns/net", O_RDONLY);
-    const int rx = open(("/run/netns/" + lab_->rx()).c_str(), O_RDONLY);
-    if (rx < 0 || setns(rx, CLONE_NEWNET) != 0) skip_reason_ = "cannot enter the receiver namespace";
-    if (rx >= 0) close(rx);
+    if (!lab_->enter_receiver()) skip_reason_ = "cannot enter the receiver namespace";
   }
   static void TearDownTestSuite() {
-    if (home_ns_ >= 0) {
-      setns(home_ns_, CLONE_NEWNET);
-      close(home_ns_);
-      home_ns_ = -1;
-    }
     delete lab_;
     lab_ = nullptr;
     if (!dir_.empty()) std::filesystem::remove_all(dir_);
@@ -181,7 +97,7 @@ class NetnsTest : public ::testing::Test {
     });
   }
   std::unique_ptr<SenderProcess> start_sender(int k) {
-    return std::make_unique<SenderProcess>(lab_->tx(k), dir_ / fmt::format("send{}.yaml", k));
+    return std::make_unique<SenderProcess>(lab_->sender(k), FACESTREAM_BINARY, dir_ / fmt::format("send{}.yaml", k));
   }
   /// Waits until camera `camera` delivered `n` frames after `after_ns`; returns the first such frame's arrival.
   std::optional<std::int64_t> wait_frames(std::size_t camera, std::size_t n, std::int64_t after_ns,
@@ -206,7 +122,6 @@ class NetnsTest : public ::testing::Test {
   static inline NetnsLab* lab_ = nullptr;
   static inline std::string skip_reason_;
   static inline std::filesystem::path dir_;
-  static inline int home_ns_ = -1;
   Received got_;
 };
 

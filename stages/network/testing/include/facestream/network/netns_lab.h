@@ -1,0 +1,69 @@
+// Capture hosts and a processing host on one machine, for the network tests
+// and `facestream bench network`: network namespaces joined by veth pairs
+// (needs root). Traffic never leaves them.
+//
+//   tx0 (10.77.0.2) ──veth── rx (10.77.0.1 … 10.77.{N−1}.1) ──veth── tx{N−1} (10.77.{N−1}.2)
+#pragma once
+
+#include <sys/types.h>
+
+#include <cstdint>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+namespace facestream::network {
+
+/// The namespaces: one receiver, `hosts` senders; removed on destruction.
+class NetnsLab {
+ public:
+  NetnsLab() = default;
+  ~NetnsLab();
+  NetnsLab(const NetnsLab&) = delete;
+  NetnsLab& operator=(const NetnsLab&) = delete;
+
+  /// Creates them (names carry this process id, so parallel runs never
+  /// meet). Returns false and says why when it cannot (not root, no ip,
+  /// no namespaces): the caller skips.
+  bool create(std::size_t hosts, std::string& why);
+  /// Moves the calling thread (call it before starting any other) into the
+  /// receiver namespace: the sockets and threads it creates afterwards live
+  /// there. False when it cannot.
+  bool enter_receiver();
+  /// Back to the namespace the process started in.
+  void leave_receiver();
+
+  const std::string& receiver() const noexcept { return rx_; }
+  const std::string& sender(std::size_t k) const { return tx_.at(k); }
+  /// Addresses on link k: the receiver's and sender k's.
+  static std::string receiver_address(std::size_t k);
+  static std::string sender_address(std::size_t k);
+
+ private:
+  bool created_ = false;
+  int home_ns_ = -1;
+  std::string rx_;
+  std::vector<std::string> tx_;
+};
+
+/// `facestream send CONFIG` running in sender namespace `netns`; SIGTERM
+/// on destruction.
+class SenderProcess {
+ public:
+  SenderProcess(const std::string& netns, const std::filesystem::path& facestream_binary,
+                const std::filesystem::path& config);
+  ~SenderProcess();
+  SenderProcess(const SenderProcess&) = delete;
+  SenderProcess& operator=(const SenderProcess&) = delete;
+  /// Ends it with `signal` (SIGKILL: a host that dies) and reaps it.
+  void kill(int signal);
+  bool running() const noexcept { return pid_ > 0; }
+  /// CLOCK_MONOTONIC when it was started.
+  std::int64_t started_ns() const noexcept { return started_ns_; }
+
+ private:
+  pid_t pid_ = -1;
+  std::int64_t started_ns_ = 0;
+};
+
+}  // namespace facestream::network
