@@ -18,6 +18,7 @@ target_link_libraries(facestream PRIVATE
   facestream_capture
   facestream_capture_record
   facestream_network
+  facestream_network_netns
   facestream_resample
   facestream_features
   facestream_runtime

@@ -46,5 +46,7 @@ void add_run_command(CLI::App& app, const GlobalOptions& global);
 void add_avatar_command(CLI::App& app, const GlobalOptions& global);
 /// bench pipeline: throughput and latency of the streaming pipeline (under `bench`).
 void add_bench_pipeline_command(CLI::App& bench, const GlobalOptions& global);
+/// bench network: remote cameras over veth against local replay (under `bench`).
+void add_bench_network_command(CLI::App& bench, const GlobalOptions& global);
 
 }  // namespace facestream::cli

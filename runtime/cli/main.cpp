@@ -54,6 +54,7 @@ int main(int argc, char** argv) {
   cli::add_run_command(app, global);
   cli::add_avatar_command(app, global);
   cli::add_bench_pipeline_command(*bench, global);
+  cli::add_bench_network_command(*bench, global);
 
   spdlog::set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");
   try {

@@ -87,7 +87,7 @@ struct RtpCameraReceiver::Impl {
   void add_channel(GstElement* rtpbin, Channel& ch);
   GstPadProbeReturn on_rtp_packet(Channel& ch, GstBuffer* buffer);
   void on_sample(Channel& ch, GstSample* sample);
-  void note_packet(Channel& ch);
+  void note_packet(Channel& ch, std::size_t bytes);
   std::optional<std::int64_t> sender_time(GstBuffer* buffer) const;
 };
 
@@ -99,9 +99,10 @@ std::optional<std::int64_t> RtpCameraReceiver::Impl::sender_time(GstBuffer* buff
 
 // An RTP packet of ours on the port: the first after a silence of
 // stall_timeout_ms is the sender's return.
-void RtpCameraReceiver::Impl::note_packet(Channel& ch) {
+void RtpCameraReceiver::Impl::note_packet(Channel& ch, std::size_t bytes) {
   const std::int64_t now = monotonic_now_ns();
   std::lock_guard lock(ch.mutex);
+  ch.stats.rtp_bytes += bytes;
   if (!ch.last_packet_ns || static_cast<double>(now - *ch.last_packet_ns) > config.stall_timeout_ms * 1e6)
     ch.stats.packets_resumed_ns = now;
   ch.last_packet_ns = now;
@@ -190,8 +191,11 @@ void RtpCameraReceiver::Impl::add_channel(GstElement* rtpbin, Channel& ch) {
   GstElement* rtp_src = make_element("udpsrc", fmt::format("rtpsrc{}", k));
   GstElement* rtcp_src = make_element("udpsrc", fmt::format("rtcpsrc{}", k));
   GstCaps* caps = rtp_caps(cam.format);
-  // A large socket buffer: a raw 640×480 frame is ~660 packets in a burst.
-  g_object_set(rtp_src, "port", cam.port, "caps", caps, "buffer-size", 16 << 20, nullptr);
+  // The socket buffer holds two raw frames (a 640×480 frame is ~660
+  // packets in one burst), no more: a bigger one is a queue of old video
+  // when this host falls behind (16 MiB held 0.6 s of raw 640×480).
+  const int two_frames = std::max(1 << 20, 2 * cam.format.width_px * cam.format.height_px * 3);
+  g_object_set(rtp_src, "port", cam.port, "caps", caps, "buffer-size", two_frames, nullptr);
   gst_caps_unref(caps);
   GstCaps* rtcp_caps = gst_caps_new_empty_simple("application/x-rtcp");
   g_object_set(rtcp_src, "port", cam.port + 1, "caps", rtcp_caps, nullptr);
@@ -216,7 +220,7 @@ void RtpCameraReceiver::Impl::add_channel(GstElement* rtpbin, Channel& ch) {
       const bool ours = gst_rtp_buffer_get_payload_type(&rtp) == kPayloadType;
       gst_rtp_buffer_unmap(&rtp);
       if (ours) {
-        c->owner->note_packet(*c);
+        c->owner->note_packet(*c, gst_buffer_get_size(b));
         return GST_PAD_PROBE_OK;
       }
     }
@@ -261,13 +265,14 @@ void RtpCameraReceiver::Impl::build() {
   pipeline.reset(gst_pipeline_new("facestream-receive"));
   gst_object_ref_sink(pipeline.get());
   GstElement* rtpbin = make_element("rtpbin", "rtpbin");
-  // The jitter buffer holds a packet until its latency has passed and stamps
+  // The jitter buffer holds a packet until its latency has passed, stamps
   // every frame with its capture instant on the sender's clock (from the
-  // sender reports). drop-on-latency stays off: downstream never blocks (the
-  // sink only decodes and hands over; latest-frame semantics are the
-  // consumer's), and with it on, a raw frame's burst of packets on a loaded
-  // host lost 1-10 % of frames (measured in the netns test).
-  g_object_set(rtpbin, "latency", static_cast<guint>(std::lround(config.jitter_latency_ms)), "drop-on-latency", FALSE,
+  // sender reports), and never holds more than its latency
+  // (drop-on-latency): a host that falls behind loses frames (counted as
+  // network_lost) instead of queueing video. Without it, four raw 640×480
+  // cameras on an overloaded host queued 0.4-0.8 s; with it, a raw frame's
+  // burst on a loaded host loses 1-10 % of frames (netns test, load 9 on 2 cores).
+  g_object_set(rtpbin, "latency", static_cast<guint>(std::lround(config.jitter_latency_ms)), "drop-on-latency", TRUE,
                "add-reference-timestamp-meta", TRUE, nullptr);
   gst_bin_add(GST_BIN(pipeline.get()), rtpbin);
   for (std::size_t k = 0; k < config.cameras.size(); ++k) {

@@ -187,6 +187,7 @@ struct ReceiverStats {
   /// Local CLOCK_MONOTONIC of the first RTP packet after the last silence of
   /// stall_timeout_ms or more: when the sender (re)appeared on the wire. 0: never.
   std::int64_t packets_resumed_ns = 0;
+  std::uint64_t rtp_bytes = 0;       ///< RTP payload bytes received (headers included, UDP/IP not)
 };
 
 /// One received frame, on the local clock.
