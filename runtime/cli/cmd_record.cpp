@@ -6,8 +6,13 @@
 // every key). The granted modes are logged before recording starts, state
 // changes while recording, per-camera figures at the end. Ctrl-C (SIGINT) or
 // SIGTERM stops cleanly: the files are closed properly, nothing is lost.
-// `facestream replay DIR` inspects the result.
+// `facestream replay DIR` inspects the result. A `network:` block in place
+// of `capture:` (the keys of pipeline.source.network) records network
+// cameras instead, each frame with its capture time on this host's clock.
 #include <atomic>
+#include <chrono>
+#include <cmath>
+#include <thread>
 
 #include <fmt/format.h>
 #include <spdlog/spdlog.h>
@@ -17,7 +22,10 @@
 #include "facestream/capture/device_report.h"
 #include "facestream/capture/live_recorder.h"
 #include "facestream/core/config.h"
+#include "facestream/core/clock.h"
 #include "facestream/core/error.h"
+#include "facestream/network/rtp_camera.h"
+#include "facestream/replay/sequence_recorder.h"
 #include "stop_signals.h"
 
 namespace facestream::cli {
@@ -73,10 +81,84 @@ void log_summary(const RecordingSummary& s) {
   }
 }
 
+/// Network cameras (a `network:` block in place of `capture:`, the keys of
+/// pipeline.source.network): each frame written losslessly (bgr24) with its
+/// capture time on this host's clock, so the recording replays with the
+/// times it was captured at.
+void record_network(const RecordOptions& o, const ConfigNode& root) {
+  const network::ReceiveConfig net = network::ReceiveConfig::from_config(root.child("network"));
+  RecordConfig config;
+  if (const auto record = root.optional_child("record")) config = read_record_config(*record);
+  root.reject_unknown_keys();
+  std::optional<SequenceDescription> calibration;
+  if (!config.calibration.empty()) calibration = load_sequence_description(config.calibration);
+  SequenceDescription d;
+  d.source = fmt::format("facestream record {} (network cameras)", o.config.string());
+  for (const network::RemoteCamera& c : net.cameras) {
+    SequenceCamera cam;
+    cam.fps = c.format.fps;
+    cam.video_file = c.id + ".mkv";
+    cam.timestamps_file = c.id + ".timestamps.csv";
+    if (calibration) {
+      const auto k = calibration->find_camera(c.id);
+      if (!k) fail(ErrorCode::kConfig, "{}: no camera '{}' (network.cameras lists it)", config.calibration.string(), c.id);
+      cam.camera = calibration->cameras[*k].camera;
+    } else {
+      cam.camera.id = c.id;
+      cam.camera.width = c.format.width_px;
+      cam.camera.height = c.format.height_px;
+      cam.camera.fx = cam.camera.fy =
+          0.5 * cam.camera.height / std::tan(0.5 * config.nominal_fov_y_deg * 3.14159265358979323846 / 180.0);
+      cam.camera.cx = 0.5 * (cam.camera.width - 1);
+      cam.camera.cy = 0.5 * (cam.camera.height - 1);
+    }
+    d.cameras.push_back(std::move(cam));
+  }
+  if (o.force) std::filesystem::remove_all(o.out);
+  SequenceWriter::Config writer;
+  writer.flush_interval_ms = config.flush_interval_ms;
+  writer.encoder_threads = config.encoder_threads;
+  SequenceRecorder::Config rc;
+  rc.queue_frames = config.queue_frames;
+  SequenceRecorder recorder(o.out, d, writer, rc);
+  std::vector<std::atomic<std::uint64_t>> submitted(net.cameras.size());
+  network::RtpCameraReceiver receiver(net, [&](network::ReceivedFrame&& f) {
+    if (o.frames > 0 && submitted[f.camera] >= o.frames) return;
+    ++submitted[f.camera];
+    RecorderFrame frame;
+    frame.camera = f.camera;
+    frame.capture_time_ns = f.capture_ns;
+    frame.device_sequence = f.frame_index;
+    frame.image = std::move(f.image);
+    recorder.submit(std::move(frame));
+  });
+  const ScopedStopSignals signals;
+  spdlog::info("record: {} network camera(s) into {}; Ctrl-C stops", net.cameras.size(), o.out.string());
+  const std::int64_t start = monotonic_now_ns();
+  const auto done = [&] {
+    if (o.duration_s > 0 && static_cast<double>(monotonic_now_ns() - start) > o.duration_s * 1e9) return true;
+    if (o.frames == 0) return false;
+    for (const auto& n : submitted)
+      if (n < o.frames) return false;
+    return true;
+  };
+  while (!signals.stop_requested() && !done()) std::this_thread::sleep_for(std::chrono::milliseconds(20));
+  for (std::size_t c = 0; c < net.cameras.size(); ++c) {
+    const network::ReceiverStats st = receiver.stats(c);
+    spdlog::info("record:   {}: {} frames received, {} network_lost, {} unsynced, {} undecodable", net.cameras[c].id,
+                 st.frames, st.network_lost, st.unsynced, st.undecodable);
+  }
+  recorder.close();
+  for (std::size_t c = 0; c < net.cameras.size(); ++c)
+    spdlog::info("record:   {}: {} frames written, {} dropped (writer behind: record.queue_frames)", net.cameras[c].id,
+                 recorder.stats(c).frames_written, recorder.stats(c).dropped_queue_full);
+}
+
 void run_record(const RecordOptions& o) {
   if (o.duration_s < 0) fail(ErrorCode::kInput, "--duration must be >= 0 seconds, got {}", o.duration_s);
   prepare_output(o.out, o.force);
   const ConfigNode root = ConfigNode::load_file(o.config);
+  if (root.has("network")) return record_network(o, root);
   std::vector<V4l2Camera::Config> cameras = read_capture_config(root.child("capture"));
   RecordConfig config;
   if (const auto record = root.optional_child("record")) config = read_record_config(*record);
