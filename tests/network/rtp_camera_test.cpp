@@ -146,3 +146,41 @@ TEST(RtpCamera, JpegFramesArriveWithTheirCaptureTimesOverLoopback) { send_and_re
 
 }  // namespace
 }  // namespace facestream::network
+
+namespace facestream::network {
+namespace {
+
+TEST(NetworkConfig, ReadsTheCamerasWithTheirDefaultsAndRejectsOverlappingPorts) {
+  const ConfigNode ok = ConfigNode::parse(
+      "network:\n  encoding: raw\n  fps: 25\n  cameras:\n    - {id: a, port: 6000, clock_host: 10.0.0.2}\n"
+      "    - {id: b, port: 6002, clock_host: 10.0.0.3, encoding: jpeg}\n",
+      "net.yaml");
+  const ReceiveConfig c = ReceiveConfig::from_config(ok.child("network"));
+  ASSERT_EQ(c.cameras.size(), 2u);
+  EXPECT_EQ(c.cameras[0].format.encoding, RtpEncoding::kRaw);
+  EXPECT_EQ(c.cameras[1].format.encoding, RtpEncoding::kJpeg);
+  EXPECT_EQ(c.cameras[1].format.fps, 25.0);
+  const ConfigNode overlap = ConfigNode::parse(
+      "network:\n  cameras:\n    - {id: a, port: 6000, clock_host: h}\n    - {id: b, port: 6001, clock_host: h}\n",
+      "net.yaml");
+  try {
+    (void)ReceiveConfig::from_config(overlap.child("network"));
+    FAIL() << "overlapping ports accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("net.yaml"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("port"), std::string::npos) << e.what();
+  }
+}
+
+TEST(NetworkConfig, SendNeedsExactlyOneSource) {
+  const ConfigNode both = ConfigNode::parse(
+      "send:\n  source:\n    sequence: a\n    capture_config: b\n", "send.yaml");
+  EXPECT_THROW((void)SendConfig::from_config(both), Error);
+  const ConfigNode bad_encoding = ConfigNode::parse("send:\n  source:\n    sequence: a\n  encoding: h264\n", "send.yaml");
+  EXPECT_THROW((void)SendConfig::from_config(bad_encoding), Error);
+  const ConfigNode fine = ConfigNode::parse("send:\n  source:\n    sequence: a\n  encoding: raw\n", "send.yaml");
+  EXPECT_EQ(SendConfig::from_config(fine).encoding, RtpEncoding::kRaw);
+}
+
+}  // namespace
+}  // namespace facestream::network
