@@ -192,6 +192,41 @@ TEST_F(NetnsTest, AKilledSenderIsBackWithinOneSecondOfItsRestart) {
   EXPECT_GE(receiver->stats(0).streams, 2u);
 }
 
+// A network partition: capture host 0's link down for 3 s. The other camera
+// never stops; camera 0 is back within 1 s of the link's return, on the
+// same sender stream (no restart: the receiver simply resumes).
+TEST_F(NetnsTest, APartitionOfThreeSecondsHealsWithinOneSecond) {
+  auto receiver = start_receiver();
+  auto s0 = start_sender(0), s1 = start_sender(1);
+  ASSERT_TRUE(wait_frames(0, 15, 0, 8s));
+  ASSERT_EQ(std::system(fmt::format("ip -n {} link set v0 down", lab_->receiver()).c_str()), 0);
+  const std::int64_t cut = monotonic_now_ns();
+  std::this_thread::sleep_for(3s);
+  EXPECT_TRUE(wait_frames(1, 60, cut, 1s)) << "cam1 stalled with cam0's link";
+  ASSERT_EQ(std::system(fmt::format("ip -n {} link set v0 up", lab_->receiver()).c_str()), 0);
+  const std::int64_t healed = monotonic_now_ns();
+  const std::optional<std::int64_t> back = wait_frames(0, 1, healed, 3s);
+  ASSERT_TRUE(back) << "cam0 never came back after the partition";
+  const double back_ms = static_cast<double>(*back - healed) / 1e6;
+  std::printf("[netns] cam0 back %.0f ms after a 3 s partition healed; %llu frames counted network_lost\n", back_ms,
+              static_cast<unsigned long long>(receiver->stats(0).network_lost));
+  EXPECT_LT(back_ms, 1000.0);
+  EXPECT_GE(receiver->stats(0).network_lost, 60u) << "the frames sent into the partition are lost and counted";
+}
+
+// A capture host that never starts: its camera delivers nothing, the
+// others stream as usual (its sink never prerolls: it must not hold the
+// pipeline back, which it did before appsink's async was turned off).
+TEST_F(NetnsTest, ASenderThatNeverStartsLeavesTheOthersStreaming) {
+  auto receiver = start_receiver();
+  auto s1 = start_sender(1);
+  const ReceiverStats before = receiver->stats(1);
+  EXPECT_TRUE(wait_frames(1, 30, 0, 8s)) << "cam1: " << receiver->stats(1).frames << " frames, " << receiver->stats(1).unsynced
+                                         << " unsynced, " << receiver->stats(1).rtp_bytes << " bytes, " << before.frames;
+  EXPECT_EQ(receiver->stats(0).frames, 0u);
+  EXPECT_FALSE(receiver->last_frame_ns(0).has_value());
+}
+
 // Garbage datagrams to every receiving port, from a capture host: dropped
 // and counted, the cameras keep streaming, nothing crashes.
 TEST_F(NetnsTest, GarbageDatagramsAreDroppedAndCounted) {

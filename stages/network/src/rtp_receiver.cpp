@@ -204,7 +204,9 @@ void RtpCameraReceiver::Impl::add_channel(GstElement* rtpbin, Channel& ch) {
   GstElement* depay = make_element(cam.format.encoding == RtpEncoding::kJpeg ? "rtpjpegdepay" : "rtpvrawdepay",
                                    fmt::format("depay{}", k));
   GstElement* sink = make_element("appsink", fmt::format("sink{}", k));
-  g_object_set(sink, "sync", FALSE, "max-buffers", 2u, "drop", TRUE, "emit-signals", FALSE, nullptr);
+  // async off: a camera whose host never starts never prerolls its sink,
+  // and that must not hold the whole pipeline (every other camera) in PAUSED.
+  g_object_set(sink, "sync", FALSE, "async", FALSE, "max-buffers", 2u, "drop", TRUE, "emit-signals", FALSE, nullptr);
   gst_bin_add_many(GST_BIN(bin), rtp_src, rtcp_src, ch.funnel, depay, sink, nullptr);
   const std::string session = std::to_string(k);
   if (!gst_element_link_pads(rtp_src, "src", rtpbin, ("recv_rtp_sink_" + session).c_str()) ||
