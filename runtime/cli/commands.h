@@ -34,6 +34,8 @@ void add_calibrate_command(CLI::App& app, const GlobalOptions& global);
 void add_cameras_command(CLI::App& app, const GlobalOptions& global);
 /// record CONFIG --out DIR: live cameras into a sequence (facestream/capture/live_recorder.h).
 void add_record_command(CLI::App& app, const GlobalOptions& global);
+/// send CONFIG: this host's cameras as RTP streams (facestream/network/rtp_camera.h).
+void add_send_command(CLI::App& app, const GlobalOptions& global);
 void add_simplify_command(CLI::App& app, const GlobalOptions& global);
 void add_eval_command(CLI::App& app, const GlobalOptions& global);
 /// `eval sampling` (issue 26), registered under the `eval` command.
@@ -46,5 +48,7 @@ void add_run_command(CLI::App& app, const GlobalOptions& global);
 void add_avatar_command(CLI::App& app, const GlobalOptions& global);
 /// bench pipeline: throughput and latency of the streaming pipeline (under `bench`).
 void add_bench_pipeline_command(CLI::App& bench, const GlobalOptions& global);
+/// bench network: remote cameras over veth against local replay (under `bench`).
+void add_bench_network_command(CLI::App& bench, const GlobalOptions& global);
 
 }  // namespace facestream::cli

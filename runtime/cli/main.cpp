@@ -48,11 +48,13 @@ int main(int argc, char** argv) {
   cli::add_calibrate_command(app, global);
   cli::add_cameras_command(app, global);
   cli::add_record_command(app, global);
+  cli::add_send_command(app, global);
   cli::add_simplify_command(app, global);
   cli::add_eval_command(app, global);
   cli::add_run_command(app, global);
   cli::add_avatar_command(app, global);
   cli::add_bench_pipeline_command(*bench, global);
+  cli::add_bench_network_command(*bench, global);
 
   spdlog::set_pattern("[%H:%M:%S.%e] [%^%l%$] %v");
   try {
