@@ -31,7 +31,21 @@ pipeline:
   warmup_frames: 15               # left out of the latency summaries
   tracking:
     aam_config: configs/aam.yaml  # detect, aam.fit, aam.tracker
-    aam_model: out/aam/dog.model  # facestream aam train --variant dog --out out/aam/dog.model
+    aam_model: out/aam/rig68-dog.model  # 68 points, trained on ICT renders (tools/demo: facestream aam render-training + aam train)
+    method: multiview             # multiview: one 3D face fitted in every camera at once (stages/track/multiview_face_tracker.h) | per_camera: a 2D AAM tracker per camera, then fusion
+    multiview:                    # the multi-view 2D+3D AAM tracker
+      constraint_weight: 0.2      # K of the 2D+3D constraint, unitless: each AAM iteration keeps 1/(1+K) of the image's step
+      passes: 2                   # per frame: a rigid pass (pose to rigid_landmarks), then joint passes, [1, 4]
+      rigid_landmarks: [27, 33, 36, 39, 42, 45, 48, 54]  # iBUG-68: bridge, subnasale, eye and mouth corners
+      joint_pose: false           # false: the joint pass fits the weights at the rigid pass's pose (rig-2cam: 3.1 vs 4.5 deg median)
+      free_shapes: [browDown_L, browDown_R, browInnerUp_L, browInnerUp_R, browOuterUp_L, browOuterUp_R, eyeBlink_L, eyeBlink_R, eyeSquint_L, eyeSquint_R, eyeWide_L, eyeWide_R, jawOpen, mouthClose, mouthFunnel, mouthPucker, mouthLeft, mouthRight, mouthSmile_L, mouthSmile_R, mouthFrown_L, mouthFrown_R, mouthStretch_L, mouthStretch_R]  # the weights the fit may move; the rest stay 0 (all 53 let shapes that mimic head motion trade off against it)
+      max_disagreement_rel_iod: 0.12  # a view whose AAM is further from the 3D face than this (RMS, fraction of the eye-corner distance) is not used
+      max_step_deg: 6             # a fit turning further from the prediction than this per frame slipped, degrees
+      max_step_m: 0.02            # ... or moving further than this per frame, metres
+      min_facing_cos: 0.17        # a fit facing away from every camera (cosine) slipped
+      coast_frames: 8             # frames the prediction carries a face no view fits before the cascade searches again
+      velocity_damping: 0.8       # fraction of the last frame-to-frame motion the prediction extrapolates, [0, 1]
+      reacquire_start_level: 1    # AAM level a view restarts at after a frame without a fit
     max_gap_frames: 3             # re-detect a camera whose last tracked frame is further back than this
     fit_failure_residual_rms: 1.0 # normalised appearance units: a tracked fit above it is re-detected (rig renders fit at 0.7-0.95; 0.75 lost half the frames)
   model:                          # the head model (the avatar's face): the rig's face (configs/rig-4cam-wide.yaml rig.face, rig.seed)

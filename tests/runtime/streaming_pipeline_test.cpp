@@ -8,6 +8,7 @@
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
+#include <fstream>
 #include <functional>
 #include <limits>
 #include <map>
@@ -74,6 +75,10 @@ PipelineFixture& fixture() {
       *c = PipelineConfig::load(project_config_dir() / file);
       c->source.sequence = x.sequence;
       c->aam_model = dir / "dog.model";
+      // The IMM-58 model trains in seconds; the shipped configs' 68-point one
+      // needs minutes of renders. The per-camera tests keep their tracker;
+      // the multi-view tests below choose theirs.
+      c->tracking_method = PipelineConfig::TrackingMethod::kPerCamera;
       c->face.points = 60000;
       c->target_splats = 12000;
       c->warmup_frames = 0;
@@ -263,6 +268,30 @@ TEST(StreamingPipeline, MissingSequenceOrModelIsAClearError) {
   c = fx.config;
   c.aam_model = "/nonexistent/dog.model";
   EXPECT_FACESTREAM_ERROR(StreamingPipeline(c, fast(), test::data_root()), ErrorCode::kModel, "aam train");
+
+  // Live cameras with a calibration made at another image size: the
+  // intrinsics would be wrong by the scale, so it is refused, naming both.
+  const auto dir = test::temp_dir("calibration_mismatch");
+  {
+    std::ofstream capture(dir / "capture.yaml");
+    capture << "capture:\n  cameras:\n    - {id: cam0, device: /dev/nonexistent-video, width_px: 320, height_px: 240}\n";
+  }
+  c = fx.config;
+  c.source.kind = PipelineConfig::Source::Kind::kV4l2;
+  c.source.capture_config = dir / "capture.yaml";
+  c.source.calibration = fx.sequence;
+  EXPECT_FACESTREAM_ERROR(StreamingPipeline(c, fast(), test::data_root()), ErrorCode::kConfig, "calibrate at the capture size");
+}
+
+// A model whose markup the multi-view tracker cannot tie to the 3D face is
+// refused with its file's name.
+TEST(MultiViewTracker, AModelForAnotherMarkupIsAClearError) {
+  EXPECT_FACESTREAM_ERROR(aam_model_links(30, {}, "models/face30.model"), ErrorCode::kModel, "models/face30.model has 30 landmarks");
+  const AamModelLinks imm = aam_model_links(58, std::vector<int>{2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14}, "imm");
+  EXPECT_EQ(std::count_if(imm.vertex_landmark.begin(), imm.vertex_landmark.end(), [](int l) { return l >= 0; }), 29)
+      << "IMM-58: the 33 one-to-one partners less the jaw's 13 ... plus none for the bridge pairs";
+  const AamModelLinks ibug = aam_model_links(68, {}, "ibug");
+  for (int l = 0; l < 68; ++l) EXPECT_EQ(ibug.vertex_landmark[static_cast<std::size_t>(l)], l);
 }
 
 // Incremental weights: between two expressions only the points whose label

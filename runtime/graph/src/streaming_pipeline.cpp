@@ -47,7 +47,13 @@ PinholeCamera live_camera(const PipelineConfig& config, const std::optional<Sequ
     const auto k = calibration->find_camera(id);
     if (!k) fail(ErrorCode::kConfig, "{}: camera '{}' is not in the calibration {}", listed_in, id,
                  config.source.calibration.string());
-    return calibration->cameras[*k].camera;
+    const PinholeCamera& c = calibration->cameras[*k].camera;
+    // Intrinsics are in pixels of the calibrated size: at another size every
+    // projection (and so the 3D fit) would be off.
+    if (c.width != w || c.height != h)
+      fail(ErrorCode::kConfig, "{}: camera '{}' captures {}x{}, but the calibration {} is for {}x{}: calibrate at the capture size",
+           listed_in, id, w, h, config.source.calibration.string(), c.width, c.height);
+    return c;
   }
   PinholeCamera cam;
   cam.id = id;
