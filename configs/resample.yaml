@@ -18,6 +18,7 @@ resample:
     oversample_rel: 0.0          # aim the search this fraction above the target, then trim, fraction
     pilot_min_points: 200000     # inputs this large first predict sigma_p from a pilot on a block subset, count (0 = never)
     pilot_block_stride: 4        # pilot: one spatial block in this many takes part, count (>= 2)
+    selection: threshold         # threshold (single pass in random order, accept Delta > tau) | greedy (largest Delta first, issue 26, see README)
     relaxation: none             # after the pass: none (the single pass) | delta (sweeps towards larger Delta, issue 26: more even, see README)
     relaxation_sweeps: 4         # sweeps over every sample, count (converges in ~4 on the head)
     relaxation_step_radius: 0.8  # farthest move of one sweep, kernel units (distance / (sigma_p w)); 0.4: evenness at 15 % -0.06

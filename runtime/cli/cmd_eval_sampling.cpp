@@ -7,6 +7,7 @@
 //  - the Lee Perry-Smith head with w = 0.5 on a ball of 5 % of the points (as
 //    in the simplification benchmark): a histogram of each sample's
 //    nearest-neighbour distance over its region's hexagonal spacing, per region.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <random>
@@ -48,21 +49,40 @@ struct EvalSamplingOptions {
 struct Method {
   std::string name;
   std::function<std::vector<std::uint32_t>(const Surfels&, std::size_t)> select;
+  bool position_only = false;  ///< normal and colour terms off (not drawn on the flat patch, where they change nothing)
 };
 
 std::vector<Method> methods(const ResampleConfig& config) {
-  SpectralSamplerConfig old_scheme = config.spectral, relaxed = config.spectral;
-  old_scheme.relaxation = SpectralRelaxation::kNone;
-  relaxed.relaxation = SpectralRelaxation::kDelta;
+  const auto variant = [&config](SpectralSelection selection, std::uint32_t sweeps, bool position_only) {
+    SpectralSamplerConfig c = config.spectral;
+    c.selection = selection;
+    c.relaxation = sweeps > 0 ? SpectralRelaxation::kDelta : SpectralRelaxation::kNone;
+    if (sweeps > 0) c.relaxation_sweeps = sweeps;
+    if (position_only) c.sigma_n = 0.0f, c.sigma_c_rgb = 0.0f;
+    return c;
+  };
   const auto spectral = [](SpectralSamplerConfig c) {
     return [c](const Surfels& cloud, std::size_t count) { return SpectralSampler(c)(cloud, {.count = count}).indices; };
   };
   const BaselineConfig b = config.baselines;
-  return {{"spectral + relaxation", spectral(relaxed)},
-          {"spectral, single pass (old)", spectral(old_scheme)},
-          {"Poisson disk", [b](const Surfels& c, std::size_t n) { return poisson_disk_simplify(c, n, b).indices; }},
-          {"voxel grid", [b](const Surfels& c, std::size_t n) { return voxel_grid_simplify(c, n, b).indices; }},
-          {"uniform random", [b](const Surfels& c, std::size_t n) { return uniform_random_simplify(c, n, b).indices; }}};
+  const std::uint32_t sweeps = config.spectral.relaxation_sweeps;
+  using enum SpectralSelection;
+  std::vector<Method> out;
+  // Full kernel, then the same with the normal and colour terms off (the
+  // position-only evenness of the issue-26 goals).
+  for (const bool position_only : {false, true}) {
+    const std::string suffix = position_only ? ", position only" : "";
+    out.push_back({"spectral greedy" + suffix, spectral(variant(kGreedy, 0, position_only)), position_only});
+    out.push_back({"spectral greedy + 1 sweep" + suffix, spectral(variant(kGreedy, 1, position_only)), position_only});
+    out.push_back({"spectral greedy + 2 sweeps" + suffix, spectral(variant(kGreedy, 2, position_only)), position_only});
+    out.push_back({fmt::format("spectral + relaxation ({} sweeps){}", sweeps, suffix),
+                   spectral(variant(kThreshold, sweeps, position_only)), position_only});
+    out.push_back({"spectral, single pass (old)" + suffix, spectral(variant(kThreshold, 0, position_only)), position_only});
+  }
+  out.push_back({"Poisson disk", [b](const Surfels& c, std::size_t n) { return poisson_disk_simplify(c, n, b).indices; }, false});
+  out.push_back({"voxel grid", [b](const Surfels& c, std::size_t n) { return voxel_grid_simplify(c, n, b).indices; }, false});
+  out.push_back({"uniform random", [b](const Surfels& c, std::size_t n) { return uniform_random_simplify(c, n, b).indices; }, false});
+  return out;
 }
 
 /// `count` i.i.d. uniform points on a `side_m` square at z = 0, normals +z, mid grey.
@@ -121,6 +141,7 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
   const double max_frequency = 3.0 / hex_mm;
   std::vector<PlotSpec> pictures;
   for (const Method& m : all) {
+    if (m.position_only) continue;  // the patch is flat and grey: the same samples
     const auto t0 = std::chrono::steady_clock::now();
     const std::vector<std::uint32_t> idx = m.select(patch, patch_count);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
@@ -218,9 +239,19 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
       steps.style = PlotStyle::kSteps;
       histogram[r].series.push_back(std::move(steps));
     }
-    spdlog::info("head, {}: evenness {:.3f} ({:.2f} s)", m.name, metrics.mean_spacing_rel, seconds);
+    spdlog::info("head, {}: evenness {:.3f}, reference-to-sample {:.4f}, density ratio {:.2f} ({:.2f} s)", m.name,
+                 metrics.mean_spacing_rel, metrics.reference_to_sample_rel, metrics.density_ratio, seconds);
+  }
+  // Time relative to the voxel grid of the same run (issue 26's goal: <= 3x).
+  if (report["head"]["methods"].contains("voxel grid")) {
+    const double voxel_s = report["head"]["methods"]["voxel grid"]["seconds"].get<double>();
+    for (auto& [name, m] : report["head"]["methods"].items())
+      m["time_vs_voxel"] = voxel_s > 0.0 ? m["seconds"].get<double>() / voxel_s : 0.0;
   }
   for (PlotSpec& h : histogram) {
+    h.series.erase(std::remove_if(h.series.begin(), h.series.end(),
+                                  [](const PlotSeries& s) { return s.title.find("position only") != std::string::npos; }),
+                   h.series.end());
     style_series(h.series);
     panels.push_back(std::move(h));
   }

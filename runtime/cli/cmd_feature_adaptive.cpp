@@ -89,6 +89,7 @@ void add_eval_command(CLI::App& app, const GlobalOptions& global) {
     std::filesystem::path report = "out/fig4/report.json";
     std::filesystem::path panel = "out/fig4/panel.png";
     std::filesystem::path aam;
+    std::filesystem::path resample_config;  ///< empty = configs/resample.yaml
   };
   auto o = std::make_shared<Options>();
   CLI::App* cmd = eval->add_subcommand(
@@ -100,9 +101,12 @@ void add_eval_command(CLI::App& app, const GlobalOptions& global) {
   cmd->add_option("--report", o->report, "JSON report")->capture_default_str();
   cmd->add_option("--panel", o->panel, "Side-by-side panel PNG")->capture_default_str();
   cmd->add_option("--aam", o->aam, "AAM model (default: chain.aam_model of configs/feature-adaptive.yaml)");
+  cmd->add_option("--resample-config", o->resample_config, "Resample config (default: configs/resample.yaml)")
+      ->check(CLI::ExistingFile);
   cmd->callback([o, &global] {
     ChainPaths paths = default_chain_paths();
     paths.aam_model = o->aam;
+    if (!o->resample_config.empty()) paths.resample_config = o->resample_config;
     ChainSetup s = make_chain_setup(paths);
     ConsoleProgress bar;
     Surfels cloud;

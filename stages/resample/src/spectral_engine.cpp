@@ -879,6 +879,75 @@ std::size_t SpectralEngine::trim_impl(std::size_t count) {
   return removed;
 }
 
+std::size_t SpectralEngine::greedy_select(std::span<const std::uint32_t> candidates, std::size_t stop_at_count,
+                                          float stop_at_delta) {
+  if (config_.arithmetic == SpectralArithmetic::kDouble)
+    return greedy_impl<double>(candidates, stop_at_count, stop_at_delta);
+  return greedy_impl<float>(candidates, stop_at_count, stop_at_delta);
+}
+
+template <typename Real>
+std::size_t SpectralEngine::greedy_impl(std::span<const std::uint32_t> candidates, std::size_t stop_at_count,
+                                        float stop_at_delta) {
+  // An entry's key is an upper bound on the candidate's Delta; `exact_at`
+  // is the sample count at which it was the exact value (kBound if it is
+  // only a bound, from an early exit). Order: larger key first, then lower
+  // rank (the seeded order settles ties, so the result depends on the seed
+  // and not on the grid layout).
+  constexpr std::uint32_t kBound = std::numeric_limits<std::uint32_t>::max();
+  struct Entry {
+    Real key;
+    std::uint32_t rank;
+    std::uint32_t id;
+    std::uint32_t exact_at;
+  };
+  const auto below = [](const Entry& a, const Entry& b) { return a.key < b.key || (a.key == b.key && a.rank > b.rank); };
+  std::vector<Entry> heap;
+  heap.reserve(candidates.size());
+  // Delta <= k(x, x) = 1 before anything is known.
+  for (const std::uint32_t id : candidates)
+    if (!is_sample_[id]) heap.push_back({Real(1), points_[id].rank, id, kBound});
+  std::make_heap(heap.begin(), heap.end(), below);
+  const std::size_t cap = std::max<std::size_t>(config_.max_neighbours, 16);
+  LocalSystem<Real> system(cap);
+  const Real floor = static_cast<Real>(stop_at_delta);
+  const std::size_t before = sample_count_;
+  auto inserted = static_cast<std::uint32_t>(sample_count_);
+  while (sample_count_ < stop_at_count && !heap.empty()) {
+    std::pop_heap(heap.begin(), heap.end(), below);
+    Entry top = heap.back();
+    heap.pop_back();
+    if (!(top.key > floor)) break;  // every other bound is at most this one
+    // The exact value of a maximum with no sample added since is still exact.
+    if (top.exact_at != inserted) {
+      // Only whether it beats the next bound matters: the solve may stop
+      // (with an upper bound) once Delta falls strictly below it, or below
+      // the floor. nextafter makes a stopped value strictly smaller than the
+      // next key, so the loop always progresses.
+      const Real next = heap.empty() ? floor : std::max(floor, heap.front().key);
+      const Real stop = std::nextafter(next, -std::numeric_limits<Real>::infinity());
+      const Real v = delta<Real>(top.id, stop, Visibility::kAll, system);
+      if (v <= stop) {
+        heap.push_back({v, top.rank, top.id, kBound});
+        std::push_heap(heap.begin(), heap.end(), below);
+        continue;
+      }
+      top.key = v;
+      top.exact_at = inserted;
+      if (!heap.empty() && below(top, heap.front())) {  // a tie lost on rank
+        heap.push_back(top);
+        std::push_heap(heap.begin(), heap.end(), below);
+        continue;
+      }
+      if (!(v > floor)) break;
+    }
+    insert_sample(top.id, static_cast<float>(top.key));
+    ++inserted;
+  }
+  counters_ += system.counters;
+  return sample_count_ - before;
+}
+
 float relaxation_cutoff(const SpectralSamplerConfig& config) {
   // exp(-sharpness d^2) < 1e-4 beyond: a neighbour there moves no decision.
   return std::sqrt(std::log(1e4f) / config.relaxation_sharpness);

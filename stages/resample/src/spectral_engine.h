@@ -222,6 +222,15 @@ class SpectralEngine {
   /// Removes samples, smallest leave-one-out Delta first (lazy min-heap), until
   /// sample_count() == count. Returns the number removed.
   std::size_t trim_to(std::size_t count);
+  /// Greedy maximum-Delta selection over `candidates` (local ids, not yet
+  /// samples; design note 4.6): repeatedly accepts the candidate with the
+  /// largest Delta against all current samples (ties: lowest rank), until
+  /// sample_count() reaches `stop_at_count` or the largest Delta is at or
+  /// below `stop_at_delta`. Lazy: a max-heap of upper bounds (Delta only
+  /// falls as samples are added), a popped bound is re-evaluated and
+  /// re-pushed unless it still beats the next one. Sequential, so the same
+  /// for any thread count. Returns the samples added.
+  std::size_t greedy_select(std::span<const std::uint32_t> candidates, std::size_t stop_at_count, float stop_at_delta);
 
   /// Relaxation sweeps ("Relaxation" in spectral_sampler.cpp): each sweep
   /// moves every sample of `region_cells` (empty = every cell), one by one,
@@ -285,6 +294,8 @@ class SpectralEngine {
                                   double p0, double p1);
   template <typename Real>
   std::size_t trim_impl(std::size_t count);
+  template <typename Real>
+  std::size_t greedy_impl(std::span<const std::uint32_t> candidates, std::size_t stop_at_count, float stop_at_delta);
   template <typename Real>
   Real delta(std::uint32_t q, Real stop_below, Visibility visibility, LocalSystem<Real>& system) const;
   /// Collects the visible samples within the neighbourhood radius of `q`,

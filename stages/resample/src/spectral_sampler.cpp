@@ -120,6 +120,31 @@
 // input spacing: a hexagonal packing snapped to points 6.7 times as dense
 // (15 %) loses about a tenth of its nearest-neighbour distance.
 //
+// Greedy selection (issue 26; design note 4.6)
+// --------------------------------------------
+// `selection: greedy` replaces the pass in random order by greedy maximum-
+// Delta selection: always accept the point with the largest Delta against the
+// samples so far (kernel farthest-point sampling; pivoted incomplete Cholesky
+// of the kernel matrix; greedy log-det, since det K grows by Delta). Each new
+// sample lands in the largest hole the kernel sees, instead of wherever the
+// random order happens to be, so the hard disk of the pass still holds and
+// the spacing is more regular. Lazy evaluation keeps it near-linear: a
+// max-heap holds an upper bound on every candidate's Delta (1 at the start;
+// Delta only falls as samples are added). The popped maximum is re-solved
+// against the current samples, with the solve's early exit set just below
+// the next bound, so a candidate that no longer leads stops after a few rows
+// (or at the hard-disk test) and goes back with the bound it reached; one
+// that still leads is the true maximum and is accepted. A key is exact when
+// no sample has been added since it was solved, and is then accepted as it
+// is. Ties go to the lower rank of the seeded order, so the result depends
+// on the seed only; the loop is sequential, so it is the same for any thread
+// count. With a target, greedy takes exactly the count at the sigma_p the
+// search found (on large inputs the pilot's prediction: no full threshold
+// pass runs), so no top-up or trim; at a fixed scale and in incremental
+// updates it stops where the largest remaining Delta reaches tau (the
+// pass's maximal coverage). An incremental update runs it over the region's
+// points with the samples outside as fixed neighbours.
+//
 // Parallelism and determinism
 // ---------------------------
 // The pass is defined sequentially, in processing order. It runs in batches of
@@ -442,6 +467,16 @@ std::uint32_t relaxation_sweeps(const SpectralSamplerConfig& c) {
   return c.relaxation == SpectralRelaxation::kDelta ? c.relaxation_sweeps : 0;
 }
 
+/// Selects among `candidates` at the engine's scale until the largest (greedy)
+/// or the processing-order (threshold) Delta is at or below tau; returns the
+/// samples added. Threshold candidates must be in processing order.
+std::size_t select_at_tau(SpectralEngine& engine, const SpectralSamplerConfig& c,
+                          std::span<const std::uint32_t> candidates, const ProgressFn& progress) {
+  if (c.selection == SpectralSelection::kGreedy) return engine.greedy_select(candidates, kNoLimit, c.tau);
+  return engine.threshold_pass(candidates, c.tau, Visibility::kEarlierRank, kNoLimit, progress, "spectral sampling",
+                               0.0, 1.0);
+}
+
 }  // namespace
 
 SpectralSamplerConfig SpectralSamplerConfig::from_config(const ConfigNode& node) {
@@ -454,6 +489,8 @@ SpectralSamplerConfig SpectralSamplerConfig::from_config(const ConfigNode& node)
   node.read("seed", c.seed);
   node.read("pilot_min_points", c.pilot_min_points);
   node.read_enum("relaxation", c.relaxation, {{"none", SpectralRelaxation::kNone}, {"delta", SpectralRelaxation::kDelta}});
+  node.read_enum("selection", c.selection,
+                 {{"threshold", SpectralSelection::kThreshold}, {"greedy", SpectralSelection::kGreedy}});
   for_each_ranged_setting(c, [&node](const char* key, auto& value, const ValueRange& range) {
     node.read_in_range(key, value, range);
   });
@@ -492,8 +529,7 @@ SpectralSampling SpectralSampler::at_scale(const Surfels& cloud_in, float sigma_
   // uses too: the pass never depends on the grid, but the relaxation moves a
   // sample within its grid cell, so both must share the grid to agree.
   SpectralEngine engine(cloud, config_, sigma_p_mm * 1e-3f, order, 1.0f);
-  engine.threshold_pass(all_candidates(engine), config_.tau, Visibility::kEarlierRank, kNoLimit, progress,
-                        "spectral sampling", 0.0, 1.0);
+  select_at_tau(engine, config_, all_candidates(engine), progress);
   SpectralSampling out;
   out.threshold_count = engine.sample_count();  // the engine's own count (== indices.size(), tested)
   engine.relax({}, relaxation_sweeps(config_), config_.relaxation_step_radius);
@@ -579,7 +615,11 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
   phases.mark(engine.get());
   double lo_sigma = 0.0, hi_sigma = 0.0;  // lo: too many samples; hi: too few (0 = unknown)
   const double passes = config_.target_max_passes + 1.0;
-  for (std::uint32_t pass = 0; pass < config_.target_max_passes; ++pass) {
+  const bool greedy = config_.selection == SpectralSelection::kGreedy;
+  // Greedy takes the exact count itself, so it needs only a sigma_p: the
+  // pilot's prediction suffices where there was one.
+  const bool search = !greedy || headroom != SpectralEngine::kPredictedHeadroom;
+  for (std::uint32_t pass = 0; search && pass < config_.target_max_passes; ++pass) {
     if (!engine->rescale(static_cast<float>(sigma)))
       engine = std::make_unique<SpectralEngine>(cloud, config_, static_cast<float>(sigma), order);
     engine->threshold_pass(all_candidates(*engine), config_.tau, Visibility::kEarlierRank, kNoLimit, progress,
@@ -595,10 +635,21 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
     if (lo_sigma > 0.0 && hi_sigma > 0.0 && !(next > lo_sigma && next < hi_sigma)) next = std::sqrt(lo_sigma * hi_sigma);
     if (pass + 1 < config_.target_max_passes) sigma = next;
   }
+  if (greedy) {
+    // At the engine's sigma_p: the pilot's prediction, or the searched pass's
+    // (whose samples are dropped).
+    engine->clear_samples();
+    report(progress, (passes - 1.0) / passes, "spectral greedy selection");
+    engine->greedy_select(all_candidates(*engine), final_count, -1.0f);
+    phases.record("greedy", engine.get(), static_cast<float>(engine->sigma_p_m() * 1e3));
+    report(progress, 1.0, "spectral greedy selection");
+  }
   out.sigma_p_mm = static_cast<float>(engine->sigma_p_m() * 1e3);
   out.threshold_count = engine->sample_count();
 
-  if (engine->sample_count() < final_count) {
+  if (greedy) {
+    // Greedy stopped at the exact count.
+  } else if (engine->sample_count() < final_count) {
     // Top-up: rejected points in processing order against all samples, with a
     // threshold lowered step by step until the count is reached.
     report(progress, (passes - 1.0) / passes, "spectral top-up");
@@ -664,8 +715,7 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
   // radius, so halo_cells counts radii. The selection never depends on the
   // grid, so this state is still bit-identical to SpectralSampler::at_scale's.
   impl_->engine = std::make_unique<SpectralEngine>(cloud, config, sigma_p_mm * 1e-3f, order, 1.0f);
-  impl_->engine->threshold_pass(impl_->engine->local_order(), config.tau, Visibility::kEarlierRank, kNoLimit, {}, "",
-                                0.0, 0.0);
+  select_at_tau(*impl_->engine, config, impl_->engine->local_order(), {});
   impl_->engine->relax({}, relaxation_sweeps(config), config.relaxation_step_radius);
   impl_->last_region.assign(cloud.size(), 0);
   impl_->samples = impl_->engine->sample_indices();
@@ -741,7 +791,7 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   }
   stats.region_cells = region.size();
   stats.region_points = candidates.size();
-  stats.added = engine.threshold_pass(candidates, impl_->config.tau, Visibility::kEarlierRank, kNoLimit, {}, "", 0.0, 0.0);
+  stats.added = select_at_tau(engine, impl_->config, candidates, {});
   // The same relaxation as the full run, over the region's samples only,
   // with the samples outside as fixed sites (so they stay bit for bit).
   if (!region.empty()) engine.relax(region, relaxation_sweeps(impl_->config), impl_->config.relaxation_step_radius);

@@ -50,6 +50,13 @@ enum class SpectralArithmetic { kFloat, kDouble };
 /// spectral_sampler.cpp).
 enum class SpectralRelaxation { kNone, kDelta };
 
+/// How the samples are chosen. kThreshold is the single pass in random order
+/// (design note 4.3: accept when Delta > tau). kGreedy is greedy maximum-Delta
+/// selection (design note 4.6: kernel farthest-point sampling, pivoted
+/// incomplete Cholesky), always taking the point the samples represent worst,
+/// with a lazy heap of upper bounds ("Greedy selection" in spectral_sampler.cpp).
+enum class SpectralSelection { kThreshold, kGreedy };
+
 /// The `resample.spectral` block. Every field is the YAML key of the same name.
 struct SpectralSamplerConfig {
   /// Positional bandwidth sigma_p in millimetres, > 0. Used only when no
@@ -109,6 +116,10 @@ struct SpectralSamplerConfig {
   /// costs the Fig. 4 feature regions ~1 dB and the incremental update three
   /// times its time (measured in issue 26's report).
   SpectralRelaxation relaxation = SpectralRelaxation::kNone;
+  /// Selection scheme ("threshold" | "greedy"). With a target, greedy takes
+  /// exactly the target count at the sigma_p the search found; without one
+  /// (and in incremental updates) it stops where the largest Delta reaches tau.
+  SpectralSelection selection = SpectralSelection::kThreshold;
   /// Relaxation sweeps (count); each visits every sample once. The sample
   /// count never changes.
   std::uint32_t relaxation_sweeps = 4;
