@@ -889,60 +889,63 @@ std::size_t SpectralEngine::greedy_select(std::span<const std::uint32_t> candida
 template <typename Real>
 std::size_t SpectralEngine::greedy_impl(std::span<const std::uint32_t> candidates, std::size_t stop_at_count,
                                         float stop_at_delta) {
-  // An entry's key is an upper bound on the candidate's Delta; `exact_at`
-  // is the sample count at which it was the exact value (kBound if it is
-  // only a bound, from an early exit). Order: larger key first, then lower
-  // rank (the seeded order settles ties, so the result depends on the seed
-  // and not on the grid layout).
-  constexpr std::uint32_t kBound = std::numeric_limits<std::uint32_t>::max();
+  // An entry's key is an upper bound on the candidate's Delta, exact at
+  // `solved_at` (the insertion count when it was solved; kNever = only the
+  // bound 1 of the start). Order: larger key first, then lower rank (the
+  // seeded order settles ties, so the result depends on the seed and not on
+  // the grid layout).
+  constexpr std::uint32_t kNever = std::numeric_limits<std::uint32_t>::max();
   struct Entry {
     Real key;
     std::uint32_t rank;
     std::uint32_t id;
-    std::uint32_t exact_at;
+    std::uint32_t solved_at;
   };
   const auto below = [](const Entry& a, const Entry& b) { return a.key < b.key || (a.key == b.key && a.rank > b.rank); };
   std::vector<Entry> heap;
   heap.reserve(candidates.size());
   // Delta <= k(x, x) = 1 before anything is known.
   for (const std::uint32_t id : candidates)
-    if (!is_sample_[id]) heap.push_back({Real(1), points_[id].rank, id, kBound});
+    if (!is_sample_[id]) heap.push_back({Real(1), points_[id].rank, id, kNever});
   std::make_heap(heap.begin(), heap.end(), below);
   const std::size_t cap = std::max<std::size_t>(config_.max_neighbours, 16);
   LocalSystem<Real> system(cap);
   const Real floor = static_cast<Real>(stop_at_delta);
   const std::size_t before = sample_count_;
-  auto inserted = static_cast<std::uint32_t>(sample_count_);
+  // Per grid cell, the insertion count after its last insertion (0 = none in
+  // this call): a solved key whose grid neighbourhood saw no insertion since
+  // is still exact, and a leading exact key is accepted without a solve.
+  std::vector<std::uint32_t> cell_changed(cells_.size(), 0u);
+  std::uint32_t inserted = 0;
+  const auto still_exact = [&](const Entry& e) {
+    if (e.solved_at == kNever) return false;
+    const KernelPoint& qp = points_[e.id];
+    const std::uint32_t c = qp.cell;
+    const std::uint32_t end = nbr_ring_end_[c * (max_rings_ + 1) + rings_for(qp.alpha)];
+    for (std::uint32_t k = nbr_begin_[c]; k < end; ++k)
+      if (cell_changed[nbr_cells_[k].cell] > e.solved_at) return false;
+    return true;
+  };
   while (sample_count_ < stop_at_count && !heap.empty()) {
     std::pop_heap(heap.begin(), heap.end(), below);
     Entry top = heap.back();
     heap.pop_back();
     if (!(top.key > floor)) break;  // every other bound is at most this one
-    // The exact value of a maximum with no sample added since is still exact.
-    if (top.exact_at != inserted) {
-      // Only whether it beats the next bound matters: the solve may stop
-      // (with an upper bound) once Delta falls strictly below it, or below
-      // the floor. nextafter makes a stopped value strictly smaller than the
-      // next key, so the loop always progresses.
-      const Real next = heap.empty() ? floor : std::max(floor, heap.front().key);
-      const Real stop = std::nextafter(next, -std::numeric_limits<Real>::infinity());
-      const Real v = delta<Real>(top.id, stop, Visibility::kAll, system);
-      if (v <= stop) {
-        heap.push_back({v, top.rank, top.id, kBound});
-        std::push_heap(heap.begin(), heap.end(), below);
-        continue;
-      }
-      top.key = v;
-      top.exact_at = inserted;
-      if (!heap.empty() && below(top, heap.front())) {  // a tie lost on rank
+    if (!still_exact(top)) {
+      // The exact Delta (a solve that stops only at the floor: an exact key
+      // stays valid until a sample lands near it, where an early-exit bound
+      // would bring the candidate back to the top again and again).
+      top.key = delta<Real>(top.id, floor, Visibility::kAll, system);
+      top.solved_at = inserted;
+      if (!(top.key > floor)) continue;  // never a sample now
+      if (!heap.empty() && below(top, heap.front())) {
         heap.push_back(top);
         std::push_heap(heap.begin(), heap.end(), below);
         continue;
       }
-      if (!(v > floor)) break;
     }
     insert_sample(top.id, static_cast<float>(top.key));
-    ++inserted;
+    cell_changed[points_[top.id].cell] = ++inserted;
   }
   counters_ += system.counters;
   return sample_count_ - before;

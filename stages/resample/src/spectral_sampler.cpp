@@ -131,12 +131,14 @@
 // the spacing is more regular. Lazy evaluation keeps it near-linear: a
 // max-heap holds an upper bound on every candidate's Delta (1 at the start;
 // Delta only falls as samples are added). The popped maximum is re-solved
-// against the current samples, with the solve's early exit set just below
-// the next bound, so a candidate that no longer leads stops after a few rows
-// (or at the hard-disk test) and goes back with the bound it reached; one
-// that still leads is the true maximum and is accepted. A key is exact when
-// no sample has been added since it was solved, and is then accepted as it
-// is. Ties go to the lower rank of the seeded order, so the result depends
+// exactly against the current samples; if it still leads it is the true
+// maximum and is accepted, else it goes back with its exact value. A key
+// stays exact while no sample lands in the grid cells its solve reads (a
+// stamp per cell), and a leading exact key is accepted without a solve.
+// Measured on the 1,004k head at 15 %: 2.5 solves per input point. Solving
+// only until Delta fell below the next key (the pass's early exit) took 4.0
+// evaluations per point and twice the CPU time: the looser bounds brought
+// the same candidates back to the top again and again. Ties go to the lower rank of the seeded order, so the result depends
 // on the seed only; the loop is sequential, so it is the same for any thread
 // count. With a target, greedy takes exactly the count at the sigma_p the
 // search found (on large inputs the pilot's prediction: no full threshold

@@ -194,7 +194,8 @@ class SpectralSampler {
   SpectralSampling operator()(const Surfels& cloud, const SampleTarget& target = {},
                               const ProgressFn& progress = {}) const;
 
-  /// One threshold pass at a fixed positional bandwidth (millimetres, > 0).
+  /// One threshold pass (or, with selection: greedy, greedy selection down
+  /// to Delta = tau) at a fixed positional bandwidth (millimetres, > 0).
   /// Returns the selection (topped_up = trimmed = 0).
   SpectralSampling at_scale(const Surfels& cloud, float sigma_p_mm, const ProgressFn& progress = {}) const;
 
@@ -224,8 +225,9 @@ struct IncrementalUpdate {
 /// grid cells that hold changed points plus `halo_cells` rings of cells around
 /// them. Samples outside that region are left exactly as they were. Inside, the
 /// same scheme as a full run (SpectralSampler::at_scale with the same config
-/// and sigma_p): the threshold pass, then the relaxation sweeps over the
-/// region's samples. Without relaxation the result equals a full re-run with
+/// and sigma_p): the threshold pass or greedy selection (`selection`, over the
+/// region's points, with the outside samples as fixed neighbours), then the
+/// relaxation sweeps over the region's samples. Without relaxation the result equals a full re-run with
 /// the new weights except where a change would have cascaded across the
 /// region border; relaxed, it has as many samples, as evenly spread, but not
 /// the same ones (tests/resample measure both).
