@@ -245,7 +245,7 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
   // Time relative to the voxel grid of the same run (issue 26's goal: <= 3x).
   if (report["head"]["methods"].contains("voxel grid")) {
     const double voxel_s = report["head"]["methods"]["voxel grid"]["seconds"].get<double>();
-    for (auto& [name, m] : report["head"]["methods"].items())
+    for (nlohmann::json& m : report["head"]["methods"])
       m["time_vs_voxel"] = voxel_s > 0.0 ? m["seconds"].get<double>() / voxel_s : 0.0;
   }
   for (PlotSpec& h : histogram) {

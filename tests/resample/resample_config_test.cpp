@@ -26,6 +26,8 @@ TEST(ResampleConfig, ShippedFileMatchesTheDefaults) {
   EXPECT_EQ(c.spectral.oversample_rel, d.oversample_rel);
   EXPECT_EQ(c.spectral.pilot_min_points, d.pilot_min_points);
   EXPECT_EQ(c.spectral.pilot_block_stride, d.pilot_block_stride);
+  EXPECT_EQ(c.spectral.selection, d.selection);
+  EXPECT_EQ(c.spectral.relaxation, d.relaxation);
   const ColorRegressionConfig r;
   EXPECT_EQ(c.color_regression.radius, r.radius);
   EXPECT_EQ(c.color_regression.tolerance_rgb, r.tolerance_rgb);
@@ -46,6 +48,12 @@ TEST(ResampleConfig, RejectsOutOfRangeAndUnknownKeys) {
   EXPECT_FACESTREAM_ERROR(
       ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    arithmetic: half\n", "t.yaml")),
       ErrorCode::kConfig, "float, double");
+  EXPECT_FACESTREAM_ERROR(
+      ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    selection: fps\n", "t.yaml")),
+      ErrorCode::kConfig, "threshold, greedy");
+  EXPECT_EQ(ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    selection: greedy\n", "t.yaml"))
+                .spectral.selection,
+            SpectralSelection::kGreedy);
 }
 
 }  // namespace
