@@ -1,12 +1,16 @@
 // `facestream eval sampling --report F.json --plot F.png` (issue 26): how
-// evenly each sampler spreads its samples. Spectral sampling with the
-// relaxation sweeps (configs/resample.yaml with relaxation: delta) and with
-// the single pass (relaxation: none), Poisson disk, voxel grid and uniform random, on
+// evenly each sampler spreads its samples. Spectral sampling by greedy
+// maximum-Delta selection (selection: greedy) alone and with 1 or 2
+// relaxation sweeps, the single pass with the relaxation sweeps
+// (relaxation: delta) and without (the old scheme), each also with the normal
+// and colour terms off (position only, head only), then Poisson disk, voxel
+// grid and uniform random, on
 //  - a flat patch of i.i.d. points: the radially averaged power spectrum and
 //    a picture of the points (how sampling papers show blue noise);
 //  - the Lee Perry-Smith head with w = 0.5 on a ball of 5 % of the points (as
 //    in the simplification benchmark): a histogram of each sample's
-//    nearest-neighbour distance over its region's hexagonal spacing, per region.
+//    nearest-neighbour distance over its region's hexagonal spacing, per
+//    region, and each method's time over the voxel grid's in the same run.
 #include <algorithm>
 #include <chrono>
 #include <cmath>
@@ -267,7 +271,7 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
 void add_eval_sampling_command(CLI::App& eval, const GlobalOptions& global) {
   auto o = std::make_shared<EvalSamplingOptions>();
   CLI::App* cmd = eval.add_subcommand(
-      "sampling", "Evenness of spectral (relaxed and single pass), Poisson disk, voxel and random sampling");
+      "sampling", "Evenness of spectral (greedy, relaxed, single pass), Poisson disk, voxel and random sampling");
   cmd->add_option("--report", o->report, "JSON report")->capture_default_str();
   cmd->add_option("--plot", o->plot, "PNG: flat-patch spectrum and points, head histograms per region")
       ->capture_default_str();

@@ -119,6 +119,11 @@ struct SpectralSamplerConfig {
   /// Selection scheme ("threshold" | "greedy"). With a target, greedy takes
   /// exactly the target count at the sigma_p the search found; without one
   /// (and in incremental updates) it stops where the largest Delta reaches tau.
+  /// Threshold by default: on the 1,004k head at 15 % greedy is more even
+  /// than the single pass (0.743 against 0.708) but less than the relaxation
+  /// (0.787), takes 3.4 times the pass's time and 3.3 times the incremental
+  /// update's CPU time, and costs the Fig. 4 feature regions 0.7 dB at 10 %
+  /// (issue 26's report).
   SpectralSelection selection = SpectralSelection::kThreshold;
   /// Relaxation sweeps (count); each visits every sample once. The sample
   /// count never changes.
