@@ -50,6 +50,13 @@ enum class SpectralArithmetic { kFloat, kDouble };
 /// spectral_sampler.cpp).
 enum class SpectralRelaxation { kNone, kDelta };
 
+/// How the samples are chosen. kThreshold is the single pass in random order
+/// (design note 4.3: accept when Delta > tau). kGreedy is greedy maximum-Delta
+/// selection (design note 4.6: kernel farthest-point sampling, pivoted
+/// incomplete Cholesky), always taking the point the samples represent worst,
+/// with a lazy heap of upper bounds ("Greedy selection" in spectral_sampler.cpp).
+enum class SpectralSelection { kThreshold, kGreedy };
+
 /// The `resample.spectral` block. Every field is the YAML key of the same name.
 struct SpectralSamplerConfig {
   /// Positional bandwidth sigma_p in millimetres, > 0. Used only when no
@@ -109,6 +116,15 @@ struct SpectralSamplerConfig {
   /// costs the Fig. 4 feature regions ~1 dB and the incremental update three
   /// times its time (measured in issue 26's report).
   SpectralRelaxation relaxation = SpectralRelaxation::kNone;
+  /// Selection scheme ("threshold" | "greedy"). With a target, greedy takes
+  /// exactly the target count at the sigma_p the search found; without one
+  /// (and in incremental updates) it stops where the largest Delta reaches tau.
+  /// Threshold by default: on the 1,004k head at 15 % greedy is more even
+  /// than the single pass (0.743 against 0.708) but less than the relaxation
+  /// (0.787), takes 3.4 times the pass's time and 3.3 times the incremental
+  /// update's CPU time, and costs the Fig. 4 feature regions 0.7 dB at 10 %
+  /// (issue 26's report).
+  SpectralSelection selection = SpectralSelection::kThreshold;
   /// Relaxation sweeps (count); each visits every sample once. The sample
   /// count never changes.
   std::uint32_t relaxation_sweeps = 4;
@@ -183,7 +199,8 @@ class SpectralSampler {
   SpectralSampling operator()(const Surfels& cloud, const SampleTarget& target = {},
                               const ProgressFn& progress = {}) const;
 
-  /// One threshold pass at a fixed positional bandwidth (millimetres, > 0).
+  /// One threshold pass (or, with selection: greedy, greedy selection down
+  /// to Delta = tau) at a fixed positional bandwidth (millimetres, > 0).
   /// Returns the selection (topped_up = trimmed = 0).
   SpectralSampling at_scale(const Surfels& cloud, float sigma_p_mm, const ProgressFn& progress = {}) const;
 
@@ -213,8 +230,9 @@ struct IncrementalUpdate {
 /// grid cells that hold changed points plus `halo_cells` rings of cells around
 /// them. Samples outside that region are left exactly as they were. Inside, the
 /// same scheme as a full run (SpectralSampler::at_scale with the same config
-/// and sigma_p): the threshold pass, then the relaxation sweeps over the
-/// region's samples. Without relaxation the result equals a full re-run with
+/// and sigma_p): the threshold pass or greedy selection (`selection`, over the
+/// region's points, with the outside samples as fixed neighbours), then the
+/// relaxation sweeps over the region's samples. Without relaxation the result equals a full re-run with
 /// the new weights except where a change would have cascaded across the
 /// region border; relaxed, it has as many samples, as evenly spread, but not
 /// the same ones (tests/resample measure both).
