@@ -288,8 +288,8 @@ TEST(StreamingPipeline, MissingSequenceOrModelIsAClearError) {
 TEST(MultiViewTracker, AModelForAnotherMarkupIsAClearError) {
   EXPECT_FACESTREAM_ERROR(aam_model_links(30, {}, "models/face30.model"), ErrorCode::kModel, "models/face30.model has 30 landmarks");
   const AamModelLinks imm = aam_model_links(58, std::vector<int>{2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14}, "imm");
-  EXPECT_EQ(std::count_if(imm.vertex_landmark.begin(), imm.vertex_landmark.end(), [](int l) { return l >= 0; }), 29)
-      << "IMM-58: the 33 one-to-one partners less the jaw's 13 ... plus none for the bridge pairs";
+  EXPECT_EQ(std::count_if(imm.vertex_landmark.begin(), imm.vertex_landmark.end(), [](int l) { return l >= 0; }), 31)
+      << "IMM-58 outside the jaw: eyes 12, brows 6, nose 5, mouth 8 one-to-one partners (the bridge's pairs tie no vertex)";
   const AamModelLinks ibug = aam_model_links(68, {}, "ibug");
   for (int l = 0; l < 68; ++l) EXPECT_EQ(ibug.vertex_landmark[static_cast<std::size_t>(l)], l);
 }
