@@ -86,7 +86,6 @@ nlohmann::json summarise(const std::vector<CameraFigures>& cams, double seconds)
 /// the local baseline.
 nlohmann::json run_local(const BenchNetworkConfig& c, std::size_t copies) {
   std::vector<CameraFigures> cams;
-  std::mutex mutex;
   std::atomic<bool> stop{false};
   std::vector<std::thread> threads;
   std::vector<std::vector<CameraFigures>> per_copy(copies);
