@@ -85,6 +85,27 @@ double median(std::vector<double> v) {
   return v.size() % 2 ? v[h] : 0.5 * (v[h - 1] + v[h]);
 }
 
+// One method's per-image costs, summarised into its medians.
+struct MethodCosts {
+  std::vector<double> fit_ms, tracked_ms, iterations, fit_cpu, tracked_cpu;
+  void add_fit(const AamEvalImage& r) {
+    fit_ms.push_back(r.fit_ms);
+    fit_cpu.push_back(r.fit_cpu_ms);
+    iterations.push_back(r.iterations);
+  }
+  void add_tracked(double ms, double cpu_ms) {
+    tracked_ms.push_back(ms);
+    tracked_cpu.push_back(cpu_ms);
+  }
+  void summarise(AamMethodResult& m) const {
+    m.fit_ms_median = median(fit_ms);
+    m.tracked_fit_ms_median = median(tracked_ms);
+    m.fit_cpu_ms_median = median(fit_cpu);
+    m.tracked_fit_cpu_ms_median = median(tracked_cpu);
+    m.iterations_median = median(iterations);
+  }
+};
+
 // The test subsets of the protocol.
 enum class Subset { kWelllit, kSpotlight, kRotated };
 
@@ -220,7 +241,7 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
     method.name = name;
     AamTrainingConfig tc = training;
     tc.variant = parse_feature_variant(name);
-    std::vector<double> fit_ms, tracked_ms, iterations, fit_cpu, tracked_cpu;
+    MethodCosts costs;
     for (int fold = 0; fold < eval.folds; ++fold) {
       std::vector<AamTrainingSample> train;
       for (const auto& e : images)
@@ -261,23 +282,17 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
             const auto t2 = Clock::now();
             const double c2 = thread_cpu_ms();
             (void)fitter.fit(e.gray, moved, 0);
-            tracked_cpu.push_back(thread_cpu_ms() - c2);
-            tracked_ms.push_back(ms_since(t2));
+            const double cpu = thread_cpu_ms() - c2;
+            costs.add_tracked(ms_since(t2), cpu);
           }
-          fit_ms.push_back(r.fit_ms);
-          fit_cpu.push_back(r.fit_cpu_ms);
-          iterations.push_back(r.iterations);
+          costs.add_fit(r);
         }
         subset_images(method, subset).push_back(r);
       });
       ++method.folds_run;
       step(fold, "aam");
     }
-    method.fit_ms_median = median(fit_ms);
-    method.tracked_fit_ms_median = median(tracked_ms);
-    method.fit_cpu_ms_median = median(fit_cpu);
-    method.tracked_fit_cpu_ms_median = median(tracked_cpu);
-    method.iterations_median = median(iterations);
+    costs.summarise(method);
     out.methods.push_back(std::move(method));
     ++method_index;
   }
@@ -286,7 +301,7 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
   for (const AamEvalMethod& extra : extra_methods) {
     AamMethodResult method;
     method.name = extra.name;
-    std::vector<double> fit_ms, tracked_ms, iterations, fit_cpu, tracked_cpu;
+    MethodCosts costs;
     for (int fold = 0; fold < eval.folds; ++fold) {
       std::vector<AamTrainingSample> train;
       for (const auto& e : images)
@@ -315,22 +330,16 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
           score(init, f.initial, e.truth);
           r.initial_nme = init.nme;
           score(r, f.landmarks.empty() ? f.initial : f.landmarks, e.truth);
-          if (f.tracked_ms >= 0) tracked_ms.push_back(f.tracked_ms);
-          if (f.tracked_cpu_ms >= 0) tracked_cpu.push_back(f.tracked_cpu_ms);
-          fit_ms.push_back(r.fit_ms);
-          fit_cpu.push_back(r.fit_cpu_ms);
-          iterations.push_back(r.iterations);
+          if (f.tracked_ms >= 0) costs.tracked_ms.push_back(f.tracked_ms);
+          if (f.tracked_cpu_ms >= 0) costs.tracked_cpu.push_back(f.tracked_cpu_ms);
+          costs.add_fit(r);
         }
         subset_images(method, subset).push_back(r);
       });
       ++method.folds_run;
       step(fold, "extra method");
     }
-    method.fit_ms_median = median(fit_ms);
-    method.tracked_fit_ms_median = median(tracked_ms);
-    method.fit_cpu_ms_median = median(fit_cpu);
-    method.tracked_fit_cpu_ms_median = median(tracked_cpu);
-    method.iterations_median = median(iterations);
+    costs.summarise(method);
     out.methods.push_back(std::move(method));
     ++method_index;
   }
