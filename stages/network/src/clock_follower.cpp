@@ -1,4 +1,5 @@
 #include "clock_follower.h"
+#include "gst_support.h"
 
 #include <algorithm>
 #include <vector>
@@ -36,6 +37,7 @@ GSocketAddress* resolve(const std::string& host, int port) {
 
 ClockFollower::ClockFollower(std::string host, int port, int poll_ms)
     : host_(std::move(host)), port_(port), poll_ms_(poll_ms), endpoint_(fmt::format("{}:{}", host_, port_)) {
+  ensure_gstreamer();  // GIO's types registered before this thread starts (gst_support.cpp says why)
   thread_ = std::thread([this] { loop(); });
 }
 

@@ -1,5 +1,7 @@
 #include "gst_support.h"
 
+#include <gio/gio.h>
+
 #include <cmath>
 #include <mutex>
 
@@ -48,7 +50,20 @@ const char* package_of(const std::string& factory) {
 
 void ensure_gstreamer() {
   static std::once_flag once;  // gst_init itself is process-wide; this only guards the call
-  std::call_once(once, [] { gst_init(nullptr, nullptr); });
+  std::call_once(once, [] {
+    gst_init(nullptr, nullptr);
+    // Register GIO's socket types here, on one thread, before any clock
+    // follower or pipeline thread exists: GLib 2.74 deadlocks when two
+    // threads register them at once (one in g_once_init_enter for
+    // GSocketAddress, the other in g_type_add_interface_static under the
+    // type lock; seen with a ClockFollower's resolve() beside udpsrc's class
+    // init under ASan).
+    g_type_ensure(G_TYPE_SOCKET_ADDRESS);
+    g_type_ensure(G_TYPE_INET_ADDRESS);
+    g_type_ensure(G_TYPE_INET_SOCKET_ADDRESS);
+    g_type_ensure(G_TYPE_SOCKET);
+    g_type_ensure(G_TYPE_RESOLVER);
+  });
 }
 
 GstElement* make_element(const char* factory, const std::string& name) {
