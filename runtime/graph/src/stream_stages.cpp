@@ -384,10 +384,17 @@ void HeadStage::process(Packet& p) {
     } else {
       expression_->reset();  // tracking resumes from a detection: no temporal prior across the gap
     }
+  }
+  publish(p);
+}
+
+// The pose and weights to draw with: this set's, or the last ones while the
+// face is lost (the model freezes at its last pose and expression).
+void HeadStage::publish(Packet& p) const {
+  if (expression_) {
     p.expression = last_expression_;
     p.frame.expression_weights = last_expression_;
   }
-  // A lost face freezes the model at its last pose (and expression).
   if (last_pose_) {
     p.pose_valid = true;
     p.pose_R = last_pose_->R;
@@ -412,17 +419,7 @@ void HeadStage::process_tracked_head(Packet& p) {
       p.frame.expression_fitted = true;
     }
   }
-  if (expression_) {
-    p.expression = last_expression_;
-    p.frame.expression_weights = last_expression_;
-  }
-  if (last_pose_) {
-    p.pose_valid = true;
-    p.pose_R = last_pose_->R;
-    p.pose_t = last_pose_->t;
-    p.frame.avatar_R = last_pose_->R;
-    p.frame.avatar_t = last_pose_->t;
-  }
+  publish(p);
 }
 
 // The 53 expression weights and pose from this set's landmarks: with two or
@@ -454,13 +451,7 @@ std::optional<ExpressionFit> HeadStage::fit_expression(const PipelineFrame& fram
       obs.pixels[static_cast<std::size_t>(k.ibug)] = ibug_from_imm(k, [&](std::size_t i) { return glm::dvec2(tracked.x[i], tracked.y[i]); });
       obs.weights[static_cast<std::size_t>(k.ibug)] = 1.0f;
     }
-    const PinholeCamera& c = cameras_[v];
-    MonoCamera mono;
-    mono.K = cv::Matx33d(c.fx, 0, c.cx, 0, c.fy, c.cy, 0, 0, 1);
-    mono.distortion.assign(c.distortion.begin(), c.distortion.end());
-    mono.R = c.R;
-    mono.t = c.t;
-    return expression_->fit_2d(obs, mono);
+    return expression_->fit_2d(obs, mono_camera(cameras_[v]));
   } catch (const Error& e) {
     metrics_.count_drop("expression_fit_failed");
     expression_->reset();

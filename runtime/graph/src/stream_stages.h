@@ -121,6 +121,7 @@ class HeadStage final : public SetStage {
  private:
   std::optional<ExpressionFit> fit_expression(const PipelineFrame& frame);
   void process_tracked_head(Packet& p);
+  void publish(Packet& p) const;
 
   std::unique_ptr<LandmarkFusion> fusion_;
   std::unique_ptr<ExpressionFitter> expression_;

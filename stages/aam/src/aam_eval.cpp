@@ -236,6 +236,13 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
     }
   };
 
+  // A fold's training images: the other folds' images of the training types.
+  const auto training_set = [&](int fold) {
+    std::vector<AamTrainingSample> train;
+    for (const auto& e : images)
+      if (e.fold != fold && contains(eval.train_types, e.sample.type)) train.push_back({e.gray, e.truth, e.detection});
+    return train;
+  };
   for (const std::string& name : eval.variants) {
     AamMethodResult method;
     method.name = name;
@@ -243,9 +250,7 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
     tc.variant = parse_feature_variant(name);
     MethodCosts costs;
     for (int fold = 0; fold < eval.folds; ++fold) {
-      std::vector<AamTrainingSample> train;
-      for (const auto& e : images)
-        if (e.fold != fold && contains(eval.train_types, e.sample.type)) train.push_back({e.gray, e.truth, e.detection});
+      const std::vector<AamTrainingSample> train = training_set(fold);
       const auto t0 = Clock::now();
       auto model = std::make_shared<const AamModel>(train_aam(train, tc));
       method.train_seconds += ms_since(t0) / 1000.0;
@@ -303,9 +308,7 @@ AamEvalReport evaluate_imm(const std::filesystem::path& imm_dir, const AamEvalCo
     method.name = extra.name;
     MethodCosts costs;
     for (int fold = 0; fold < eval.folds; ++fold) {
-      std::vector<AamTrainingSample> train;
-      for (const auto& e : images)
-        if (e.fold != fold && contains(eval.train_types, e.sample.type)) train.push_back({e.gray, e.truth, e.detection});
+      const std::vector<AamTrainingSample> train = training_set(fold);
       const auto t0 = Clock::now();
       const AamEvalImageFit fit_image = extra.train_fold(train);
       method.train_seconds += ms_since(t0) / 1000.0;
