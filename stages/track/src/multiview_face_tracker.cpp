@@ -398,14 +398,58 @@ bool MultiViewFaceTracker::acquire(std::span<const cv::Mat> frames, MultiViewFra
   });
   expression_.reset();
   if (!fit_3d(out, nullptr, true)) return false;
-  // The cold fit trusted every detected view: check each against the 3D
-  // face, then refine under the constraint (which drops the disagreeing).
-  const Pose pose{out.head_R, out.head_t};
-  const std::vector<float> weights = out.weights;
+  // The cold fit trusted every detected view's unconstrained AAM. Two ways
+  // to refine it, the one whose used views the AAMs explain better (lower
+  // mean appearance residual) wins:
+  //  - the weights at the cold pose, every AAM resumed from its cold fit
+  //    (holds when the cold pose is off by a lot: the 4-camera ring's wide
+  //    views);
+  //  - a tracked frame's passes from the cold face's projection, pose
+  //    included (the first frame of a yaw sweep: 2.8 degrees off against
+  //    8.6 the other way, 1.0-1.5 once tracking).
+  const Pose cold_pose{out.head_R, out.head_t};
+  const std::vector<float> cold_weights = out.weights;
   const std::optional<ExpressionFit> cold = expression_.previous();
-  fit_views_from_projection(frames, out, pose, weights, 0, true);
+  MultiViewFrame kept = out;
+  fit_views_from_projection(frames, kept, cold_pose, cold_weights, 0, true);
+  const bool kept_ok = fit_3d(kept, &cold_pose, false) && faces_a_used_camera({kept.head_R, kept.head_t});
+  const std::optional<ExpressionFit> kept_fit = expression_.previous();
   expression_.set_previous(cold);
-  return fit_3d(out, &pose, false) && faces_a_used_camera({out.head_R, out.head_t});
+  Pose pose = cold_pose;
+  std::vector<float> weights = cold_weights;
+  const bool refined_ok = fit_passes(frames, out, pose, weights, 0) && faces_a_used_camera(pose);
+  out.head_R = pose.R;
+  out.head_t = pose.t;
+  out.weights = weights;
+  const auto mean_residual = [](const MultiViewFrame& f) {
+    double sum = 0;
+    int n = 0;
+    for (const MultiViewView& v : f.views)
+      if (v.outcome == MultiViewView::Outcome::kUsed) {
+        sum += v.fit.residual_rms;
+        ++n;
+      }
+    return n ? sum / n : std::numeric_limits<double>::infinity();
+  };
+  if (kept_ok && (!refined_ok || mean_residual(kept) < mean_residual(out))) {
+    out = std::move(kept);
+    expression_.set_previous(kept_fit);
+  }
+  return kept_ok || refined_ok;
+}
+
+bool MultiViewFaceTracker::fit_passes(std::span<const cv::Mat> frames, MultiViewFrame& out, Pose& pose,
+                                      std::vector<float>& weights, int first_level) {
+  // Every pass's 3D fit keeps its temporal prior to the previous frame.
+  const std::optional<ExpressionFit> previous_frame = expression_.previous();
+  for (int pass = 0; pass < config_.passes; ++pass) {
+    fit_views_from_projection(frames, out, pose, weights, pass == 0 ? first_level : 0, pass > 0);
+    expression_.set_previous(previous_frame);
+    if (!fit_3d(out, &pose, pass == 0 && config_.passes > 1)) return pass > 0;
+    pose = {out.head_R, out.head_t};
+    weights = out.weights;
+  }
+  return true;
 }
 
 MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std::uint64_t frame_index) {
@@ -422,17 +466,7 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
     const std::optional<ExpressionFit> previous_frame = expression_.previous();
     Pose pose = predicted;
     std::vector<float> weights = weights_;
-    for (int pass = 0; pass < config_.passes; ++pass) {
-      fit_views_from_projection(frames, out, pose, weights, pass == 0 ? level : 0, pass > 0);
-      expression_.set_previous(previous_frame);
-      if (!fit_3d(out, &pose, pass == 0 && config_.passes > 1)) {
-        fitted = pass > 0;  // a later pass that loses every view keeps the earlier fit
-        break;
-      }
-      fitted = true;
-      pose = {out.head_R, out.head_t};
-      weights = out.weights;
-    }
+    fitted = fit_passes(frames, out, pose, weights, level);
     // A fit that jumped away from the prediction slipped off the face.
     if (fitted) {
       const double steps = static_cast<double>(std::max<std::uint64_t>(1, ahead));

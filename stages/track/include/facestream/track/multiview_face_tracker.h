@@ -213,6 +213,15 @@ class MultiViewFaceTracker {
   bool fit_3d(MultiViewFrame& out, const Pose* start, bool rigid);
   void fit_views_from_projection(std::span<const cv::Mat> frames, MultiViewFrame& out, const Pose& pose,
                                  std::span<const float> weights, int start_level, bool from_previous_fit);
+  /// The staged fit of one frame from `pose` and `weights` (updated in
+  /// place): per pass, every view's AAM under the constraint to the face's
+  /// projection, then the 3D fit (the first pass rigid when there are
+  /// several). The first pass starts each AAM at `first_level` from the
+  /// projection, later ones at the finest level from the last pass's fit.
+  /// False if the first pass leaves no view (a later one that does keeps
+  /// the earlier fit).
+  bool fit_passes(std::span<const cv::Mat> frames, MultiViewFrame& out, Pose& pose, std::vector<float>& weights,
+                  int first_level);
   bool acquire(std::span<const cv::Mat> frames, MultiViewFrame& out);
   std::optional<Pose> predict(std::uint64_t frames_ahead) const;
   bool faces_a_used_camera(const Pose& pose) const;
