@@ -5,6 +5,7 @@
 #include "facestream/runtime/streaming_pipeline.h"
 
 #include <algorithm>
+#include <array>
 #include <chrono>
 #include <cmath>
 #include <condition_variable>
@@ -27,6 +28,7 @@
 #include "facestream/runtime/tracking_accuracy.h"
 #include "facestream/track/multiview_face_tracker.h"
 #include "../gpu/private_xvfb.h"
+#include "facestream/replay/aam_training_renders.h"
 #include "facestream/replay/sequence_reader.h"
 #include "facestream/replay/virtual_rig.h"
 #include "test_support.h"
@@ -663,6 +665,147 @@ TEST(MultiViewTracker, DrivesTheAvatarThroughTheGraph) {
   EXPECT_EQ(a.tracked_views, a.views);
   EXPECT_EQ(a.expression_frames, fixture().frames);
   EXPECT_LT(a.landmark_error_px_median, 8.0);
+}
+
+// ---------------------------------------------------------------- a yaw sweep, with a 68-point AAM trained on renders
+
+// The head turns from 0 to 40 degrees of yaw in one second (a quarter of a
+// 4 s sine), neutral and without pitch, roll or sway, seen by rig-2cam's
+// cameras. The tracker's AAM is the shipped kind (68 points, DoG, trained on
+// rig renders of the held-in faces, configs/aam-training-renders.yaml) at a
+// seventh of tools/demo's images, so that it trains in seconds.
+struct SweepFixture {
+  bool ready = false;
+  std::string skip_reason;
+  std::filesystem::path model;
+  std::unique_ptr<SequenceReader> reader;
+  std::vector<std::vector<cv::Mat>> frames;
+};
+
+SweepFixture& sweep_fixture() {
+  static SweepFixture f = [] {
+    SweepFixture x;
+    if (!fixture().ready) {
+      x.skip_reason = fixture().skip_reason;
+      return x;
+    }
+    const DataRoot root = test::data_root();
+    const auto dir = test::temp_dir("yaw_sweep");
+    AamRenderConfig renders = AamRenderConfig::load(project_config_dir() / "aam-training-renders.yaml");
+    renders.count = 60;
+    renders.renders_per_face = 20;
+    render_aam_training_set(renders, dir / "renders", root, {});
+    const AamSettings aam = AamSettings::load(project_config_dir() / "aam.yaml");
+    FaceDetector detector(aam.detect);
+    std::vector<AamTrainingSample> samples;
+    for (int i = 0; i < renders.count; ++i) {
+      char stem[16];
+      std::snprintf(stem, sizeof stem, "%05d", i);
+      samples.push_back(load_training_sample(dir / "renders" / (std::string(stem) + ".png"),
+                                             dir / "renders" / (std::string(stem) + ".pts"), detector));
+    }
+    AamTrainingConfig training = aam.training;
+    training.variant = FeatureVariant::kDog;
+    training.shape.retained_variance = 0.998;  // as tools/demo: renders put most shape variance in the pose
+    x.model = dir / "rig68-dog.model";
+    train_aam(samples, training).save(x.model);
+
+    RigConfig rig = RigConfig::load(project_config_dir() / "rig-2cam.yaml");
+    rig.duration_s = 1.0;
+    rig.face.points = 60000;
+    rig.motion = RigConfig::Motion{};
+    rig.motion.yaw_deg = 40.0;
+    rig.motion.yaw_period_s = 4.0;
+    rig.motion.pitch_deg = rig.motion.roll_deg = rig.motion.sway_m = 0.0;
+    rig.pulses.clear();
+    rig.blink_interval_s = 0.0;
+    run_virtual_rig(rig, dir / "sequence", root, "yaw sweep", {});
+    x.reader = std::make_unique<SequenceReader>(dir / "sequence");
+    std::vector<CameraFrameReader> cams;
+    for (std::size_t c = 0; c < x.reader->camera_count(); ++c) cams.push_back(x.reader->open_camera(c));
+    for (std::uint64_t i = 0; i < x.reader->frame_count(0); ++i) {
+      std::vector<cv::Mat> set(cams.size());
+      for (std::size_t c = 0; c < cams.size(); ++c) EXPECT_TRUE(cams[c].read(set[c]));
+      x.frames.push_back(std::move(set));
+    }
+    x.ready = true;
+    return x;
+  }();
+  return f;
+}
+
+// Sweeping from frontal to 40 degrees of yaw, the tracker holds the face in
+// both views without re-detection, and its landmarks and pose stay within
+// issue 21's goals in every 10-degree band: landmarks <= 3 px median and
+// <= 8 px p95, rotation <= 8 degrees at worst, the acquired first frame
+// included. The median rotation goal (<= 2 degrees) needs tools/demo's
+// 400-render model (on this sweep through `facestream avatar`: 0.88 median,
+// 2.8 max); the 60 renders here hold 2-4 degrees per band, 2.7 over the
+// sweep, so that bound is 3.5.
+TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
+  SweepFixture& sw = sweep_fixture();
+  if (!sw.ready) GTEST_SKIP() << sw.skip_reason;
+  const PipelineFixture& fx = fixture();
+  const AamSettings aam = AamSettings::load(fx.avatar.aam_config);
+  IcAamFitter::Config fit = aam.fit;
+  fit.failure_residual_rms = fx.avatar.fit_failure_residual_rms;
+  const DeformableFaceModel face(fx.avatar.face, fx.avatar.face_seed, std::nullopt, test::data_root());
+  std::vector<PinholeCamera> cameras;
+  for (const SequenceCamera& c : sw.reader->description().cameras) cameras.push_back(c.camera);
+  MultiViewFaceTracker tracker(std::make_shared<const AamModel>(AamModel::load(sw.model)), fit, aam.detect,
+                               face.landmark_model(), fx.avatar.avatar.fit, cameras, fx.avatar.avatar.ignore_ibug,
+                               fx.avatar.multiview);
+  struct Band {
+    std::vector<double> landmark_px, rotation_deg;
+  };
+  std::array<Band, 4> bands;
+  std::vector<double> all_rotation;
+  std::size_t fitted = 0, detections = 0;
+  for (std::uint64_t f = 0; f < sw.frames.size(); ++f) {
+    const MultiViewFrame r = tracker.track(sw.frames[f], f);
+    const FrameGroundTruth* gt = sw.reader->ground_truth_for(f);
+    ASSERT_NE(gt, nullptr);
+    for (const MultiViewView& v : r.views) detections += v.detector_ran ? 1 : 0;
+    if (!r.fitted()) continue;
+    ++fitted;
+    const double yaw = std::abs(std::atan2(gt->head_R[2][0], gt->head_R[2][2])) * 180.0 / 3.14159265358979;
+    Band& band = bands[std::min<std::size_t>(3, static_cast<std::size_t>(yaw / 10.0))];
+    for (std::size_t c = 0; c < cameras.size(); ++c) {
+      double sum = 0;
+      int n = 0;
+      for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
+        const auto ib = static_cast<std::size_t>(k.ibug);
+        if (!gt->landmarks_visible[c][ib]) continue;
+        sum += glm::length(r.views[c].model_px[ib] - gt->landmarks_px[c][ib]);
+        ++n;
+      }
+      if (n) band.landmark_px.push_back(sum / n);
+    }
+    const glm::dmat3 d = glm::transpose(r.head_R) * gt->head_R;
+    const double deg = std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / 3.14159265358979;
+    band.rotation_deg.push_back(deg);
+    all_rotation.push_back(deg);
+  }
+  const auto quantile = [](std::vector<double> v, double q) {
+    if (v.empty()) return std::numeric_limits<double>::infinity();
+    std::sort(v.begin(), v.end());
+    return v[std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())))];
+  };
+  std::printf("yaw sweep 0-40 deg: %zu of %zu sets fitted, %zu detector runs\n", fitted, sw.frames.size(), detections);
+  for (std::size_t b = 0; b < bands.size(); ++b) {
+    const Band& band = bands[b];
+    std::printf("  yaw %2zu-%2zu deg: %zu sets, landmarks median %.2f p95 %.2f px, rotation median %.2f max %.2f deg\n",
+                10 * b, 10 * b + 10, band.rotation_deg.size(), quantile(band.landmark_px, 0.5),
+                quantile(band.landmark_px, 0.95), quantile(band.rotation_deg, 0.5), quantile(band.rotation_deg, 1.0));
+    ASSERT_FALSE(band.rotation_deg.empty()) << "the sweep passes through " << 10 * b << "-" << 10 * b + 10 << " degrees";
+    EXPECT_LE(quantile(band.landmark_px, 0.5), 3.0) << "band " << b;
+    EXPECT_LE(quantile(band.landmark_px, 0.95), 8.0) << "band " << b;
+    EXPECT_LE(quantile(band.rotation_deg, 1.0), 8.0) << "band " << b;
+  }
+  std::printf("  rotation over the sweep: median %.2f deg\n", quantile(all_rotation, 0.5));
+  EXPECT_EQ(fitted, sw.frames.size());
+  EXPECT_EQ(detections, cameras.size()) << "the cascade runs once per camera, to acquire the face";
+  EXPECT_LE(quantile(all_rotation, 0.5), 3.5) << "this 60-render model; the goal of 2 degrees is met by tools/demo's 400-render one";
 }
 
 }  // namespace
