@@ -114,6 +114,9 @@ TEST(PipelineMetrics, JsonHasTheDocumentedShape) {
   EXPECT_TRUE(j.contains("fps"));
   EXPECT_EQ(j["camera_state"]["cam0"], "running");
   EXPECT_EQ(j["stage_errors"][0], "aam: boom");
+  // All four drops came within the first second of the object's life.
+  ASSERT_EQ(j["drops_per_second"].size(), 1u);
+  EXPECT_EQ(j["drops_per_second"][0], 4);
 }
 
 }  // namespace

@@ -6,6 +6,8 @@
 
 #include <nlohmann/json.hpp>
 
+#include "facestream/core/clock.h"
+
 namespace facestream {
 
 // Bucket layout: 0..127 exact; from 128 on, octave [2^m, 2^(m+1)) (m >= 7)
@@ -145,11 +147,22 @@ void PipelineMetrics::record_frame_done(std::int64_t end_to_end_ns, std::int64_t
   ++completions_per_second_[second];
 }
 
+PipelineMetrics::PipelineMetrics(std::size_t warmup_frames) : warmup_(warmup_frames), created_ns_(monotonic_now_ns()) {}
+
 void PipelineMetrics::count_drop(std::string_view reason, std::uint64_t n) {
+  const auto second = static_cast<std::size_t>(std::max<std::int64_t>(0, monotonic_now_ns() - created_ns_) / 1'000'000'000);
   std::lock_guard lock(mutex_);
   auto it = drops_.find(reason);
   if (it == drops_.end()) it = drops_.emplace(std::string(reason), 0).first;
   it->second += n;
+  // Bounded by the run's length, like completions_per_second_.
+  if (second >= drops_per_second_.size()) drops_per_second_.resize(second + 1, 0);
+  drops_per_second_[second] += static_cast<std::uint32_t>(std::min<std::uint64_t>(n, UINT32_MAX));
+}
+
+std::vector<std::uint32_t> PipelineMetrics::drops_over_time() const {
+  std::lock_guard lock(mutex_);
+  return drops_per_second_;
 }
 
 void PipelineMetrics::set_camera_state(std::string_view camera, std::string_view state) {
@@ -236,6 +249,7 @@ nlohmann::json PipelineMetrics::to_json() const {
   j["frames"] = frames_done();
   j["drops"] = nlohmann::json::object();
   for (const auto& [reason, n] : drops()) j["drops"][reason] = n;
+  j["drops_per_second"] = drops_over_time();
   j["latency_ms"]["end_to_end"] = summary_json(end_to_end());
   for (const auto& [stage, s] : stages()) j["latency_ms"][stage] = summary_json(s);
   j["cpu_ms"] = nlohmann::json::object();

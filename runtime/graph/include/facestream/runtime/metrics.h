@@ -90,7 +90,7 @@ class LatencyRecorder {
 /// time for fps over time), so a live display can run for hours.
 class PipelineMetrics {
  public:
-  explicit PipelineMetrics(std::size_t warmup_frames = 0) : warmup_(warmup_frames) {}
+  explicit PipelineMetrics(std::size_t warmup_frames = 0);
 
   /// Latency of `stage` for one frame.
   void record_stage_ns(std::string_view stage, std::int64_t nanoseconds);
@@ -125,10 +125,14 @@ class PipelineMetrics {
   std::vector<double> fps_over_time() const;
   /// Frames per second between the first and last completion after warm-up.
   double fps() const;
+  /// Drops of every reason per one-second bucket since this object was
+  /// made (the run's start, warm-up included): whether they come at start-up
+  /// or spread over the run.
+  std::vector<std::uint32_t> drops_over_time() const;
 
   /// {"fps", "frames", "drops": {...}, "latency_ms": {"end_to_end": {min,p50,p99,max,mean,count}, STAGE: {...}},
   ///  "cpu_ms": {STAGE: {...}}, "counts": {QUANTITY: {min,p50,p99,max,mean,count}},
-  ///  "camera_state": {...}, "stage_errors": [...]}
+  ///  "drops_per_second": [...], "camera_state": {...}, "stage_errors": [...]}
   nlohmann::json to_json() const;
 
  private:
@@ -145,6 +149,8 @@ class PipelineMetrics {
   std::int64_t first_completion_ns_ = 0, last_completion_ns_ = 0;
   std::vector<std::uint32_t> completions_per_second_;  // since the first completion
   std::map<std::string, std::uint64_t, std::less<>> drops_;
+  std::int64_t created_ns_ = 0;
+  std::vector<std::uint32_t> drops_per_second_;  // since created_ns_
   std::map<std::string, std::string, std::less<>> camera_state_;
   std::vector<std::string> stage_errors_;
 };
