@@ -88,6 +88,7 @@ pipeline:
   output:
     side_by_side: true            # video: camera view with landmarks | render
     video_codec: mjpeg            # mjpeg | ffv1, in Matroska
+    video_height_px: 240          # video frame height, pixels (0: the camera's): 240 is the render's own for 640x480 cameras at scale 0.5, so nothing is upscaled; 480 cost 4.9 ms of sink CPU per set against 1.6
     window_width: 640             # --window, pixels
     window_height: 480
   avatar:

@@ -16,6 +16,7 @@
 #include <thread>
 
 #include "facestream/runtime/sync_stage.h"
+#include "../../runtime/graph/src/stream_stages.h"
 
 namespace facestream::stream {
 namespace {
@@ -413,6 +414,29 @@ TEST(InFlightGate, AdmitsUpToItsCapacityAndWakesWaitersOnLeaveAndClose) {
   gate.close();
   closed.join();
   EXPECT_THROW(InFlightGate(0), std::invalid_argument);
+}
+
+// The side-by-side video frame at a chosen height: the camera view scaled
+// down to it with its landmarks where they were, the render beside it at
+// its own size (nothing upscaled).
+TEST(SideBySide, ScalesTheCameraViewAndItsLandmarksToTheVideoHeight) {
+  const cv::Mat camera(480, 640, CV_8UC3, cv::Scalar(90, 90, 90));
+  const cv::Mat render(240, 320, CV_8UC3, cv::Scalar(255, 255, 255));
+  ViewLandmarks landmarks;
+  landmarks.tracked = true;
+  landmarks.points.x.assign(imm::kPointCount, 400.0f);  // every point on one spot
+  landmarks.points.y.assign(imm::kPointCount, 300.0f);
+  const cv::Mat small = compose_side_by_side(camera, landmarks, render, 240);
+  ASSERT_EQ(small.rows, 240);
+  ASSERT_EQ(small.cols, 640);
+  const cv::Vec3b dot = small.at<cv::Vec3b>(150, 200);  // (400, 300) at half size
+  EXPECT_GT(dot[1], 200) << "the landmarks are drawn where the camera saw them, scaled";
+  EXPECT_EQ(small.at<cv::Vec3b>(10, 10), cv::Vec3b(90, 90, 90));
+  EXPECT_EQ(small.at<cv::Vec3b>(120, 480), cv::Vec3b(255, 255, 255)) << "the render fills the right half";
+  const cv::Mat full = compose_side_by_side(camera, landmarks, render);
+  EXPECT_EQ(full.rows, 480);
+  EXPECT_EQ(full.cols, 1280);
+  EXPECT_GT(full.at<cv::Vec3b>(300, 400)[1], 200);
 }
 
 }  // namespace

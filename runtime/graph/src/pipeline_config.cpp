@@ -111,6 +111,8 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
     o->read("video_codec", c.video_codec);
     if (c.video_codec != "mjpeg" && c.video_codec != "ffv1")
       o->fail("video_codec", "unknown value '" + c.video_codec + "' (accepted: mjpeg, ffv1)");
+    o->read("video_height_px", c.video_height_px);
+    if (c.video_height_px < 0 || c.video_height_px > 4320) o->fail("video_height_px", "must be in [0, 4320] (0: the camera's height)");
     o->read("window_width", c.window_width);
     o->read("window_height", c.window_height);
     if (c.window_width < 64 || c.window_height < 64) o->fail("window_width", "windows must be at least 64x64 pixels");

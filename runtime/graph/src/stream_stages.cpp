@@ -799,12 +799,26 @@ void VideoSink::close() {
   if (writer_.isOpened()) writer_.release();
 }
 
-cv::Mat compose_side_by_side(const cv::Mat& camera_bgr, const ViewLandmarks& landmarks, const cv::Mat& render_bgr) {
-  cv::Mat left = camera_bgr.empty() ? cv::Mat(render_bgr.size(), CV_8UC3, cv::Scalar(0, 0, 0)) : camera_bgr.clone();
+cv::Mat compose_side_by_side(const cv::Mat& camera_bgr, const ViewLandmarks& landmarks, const cv::Mat& render_bgr,
+                             int height_px) {
+  cv::Mat left;
+  double s = 1.0;  // camera pixels -> left-half pixels
+  if (camera_bgr.empty()) {
+    const cv::Size size = height_px > 0 && !render_bgr.empty()
+                              ? cv::Size(std::max(1, static_cast<int>(std::lround(static_cast<double>(render_bgr.cols) * height_px / render_bgr.rows))), height_px)
+                              : render_bgr.size();
+    left = cv::Mat(size, CV_8UC3, cv::Scalar(0, 0, 0));
+  } else if (height_px > 0 && height_px != camera_bgr.rows) {
+    s = static_cast<double>(height_px) / camera_bgr.rows;
+    cv::resize(camera_bgr, left, cv::Size(std::max(1, static_cast<int>(std::lround(camera_bgr.cols * s))), height_px), 0, 0,
+               s < 1 ? cv::INTER_AREA : cv::INTER_LINEAR);
+  } else {
+    left = camera_bgr.clone();
+  }
   if (landmarks.tracked) {
     for (const imm::Range& path : imm::kPaths)
       for (std::size_t i = path.begin; i < path.begin + path.count; ++i)
-        cv::circle(left, {static_cast<int>(std::lround(landmarks.points.x[i])), static_cast<int>(std::lround(landmarks.points.y[i]))},
+        cv::circle(left, {static_cast<int>(std::lround(landmarks.points.x[i] * s)), static_cast<int>(std::lround(landmarks.points.y[i] * s))},
                    2, cv::Scalar(40, 230, 40), cv::FILLED, cv::LINE_AA);
   } else {
     cv::putText(left, "no face", {12, 28}, cv::FONT_HERSHEY_SIMPLEX, 0.8, cv::Scalar(40, 40, 230), 2, cv::LINE_AA);
@@ -817,25 +831,30 @@ cv::Mat compose_side_by_side(const cv::Mat& camera_bgr, const ViewLandmarks& lan
   return out;
 }
 
-cv::Mat display_image(const PipelineFrame& frame, std::size_t view_camera, const std::string& status) {
+cv::Mat display_image(const PipelineFrame& frame, std::size_t view_camera, const std::string& status, int height_px) {
   const auto& cam = frame.cameras.at(view_camera);
   const ViewLandmarks none;
   cv::Mat out = compose_side_by_side(cam ? cam->image : cv::Mat(),
                                      frame.landmarks.size() > view_camera ? frame.landmarks[view_camera] : none,
-                                     frame.render_bgr);
+                                     frame.render_bgr, height_px);
   draw_status(out, status);
   return out;
 }
 
-SinkStage::SinkStage(std::unique_ptr<VideoSink> video, bool side_by_side, std::size_t view_camera,
+SinkStage::SinkStage(std::unique_ptr<VideoSink> video, bool side_by_side, std::size_t view_camera, int video_height_px,
                      std::function<void(const PipelineFrame&)> on_frame)
-    : video_(std::move(video)), side_by_side_(side_by_side), view_camera_(view_camera), on_frame_(std::move(on_frame)) {}
+    : video_(std::move(video)),
+      side_by_side_(side_by_side),
+      view_camera_(view_camera),
+      video_height_px_(video_height_px),
+      on_frame_(std::move(on_frame)) {}
 
 void SinkStage::process(Packet& p) {
   if (video_) {
     video_->write(side_by_side_ ? display_image(p.frame, view_camera_,
                                                 fmt::format("latency {:.0f} ms  {} splats", p.frame.end_to_end_ns * 1e-6,
-                                                            p.frame.splats))
+                                                            p.frame.splats),
+                                                video_height_px_)
                                 : p.frame.render_bgr);
   }
   if (on_frame_) on_frame_(p.frame);

@@ -300,7 +300,8 @@ class VideoSink {
 class SinkStage final : public SetStage {
  public:
   /// `video` may be null; `view_camera` is whose image the side-by-side video shows.
-  SinkStage(std::unique_ptr<VideoSink> video, bool side_by_side, std::size_t view_camera,
+  /// `video_height_px`: the video frames' height (PipelineConfig::video_height_px).
+  SinkStage(std::unique_ptr<VideoSink> video, bool side_by_side, std::size_t view_camera, int video_height_px,
             std::function<void(const PipelineFrame&)> on_frame);
   void process(Packet& set) override;
   void close();
@@ -310,14 +311,17 @@ class SinkStage final : public SetStage {
   std::unique_ptr<VideoSink> video_;
   bool side_by_side_;
   std::size_t view_camera_;
+  int video_height_px_;
   std::function<void(const PipelineFrame&)> on_frame_;
   std::atomic<std::uint64_t> sets_done_{0};
 };
 
 /// The camera image with its tracked landmarks, next to the render.
-cv::Mat compose_side_by_side(const cv::Mat& camera_bgr, const ViewLandmarks& landmarks, const cv::Mat& render_bgr);
+/// `height_px` > 0 scales both halves to that height (0: the camera image's).
+cv::Mat compose_side_by_side(const cv::Mat& camera_bgr, const ViewLandmarks& landmarks, const cv::Mat& render_bgr,
+                             int height_px = 0);
 /// compose_side_by_side of `frame`'s camera `view_camera`, with `status` written along its bottom.
-cv::Mat display_image(const PipelineFrame& frame, std::size_t view_camera, const std::string& status);
+cv::Mat display_image(const PipelineFrame& frame, std::size_t view_camera, const std::string& status, int height_px = 0);
 /// Writes `text` on a dark band along the bottom of `image` (BGR).
 void draw_status(cv::Mat& image, const std::string& text);
 

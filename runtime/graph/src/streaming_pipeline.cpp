@@ -263,7 +263,8 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
   std::unique_ptr<stream::VideoSink> video;
   if (!options.video_out.empty()) video = std::make_unique<stream::VideoSink>(options.video_out, s.config.video_codec, s.fps);
   s.sink = std::make_unique<stream::SinkStage>(std::move(video), s.config.side_by_side,
-                                               static_cast<std::size_t>(s.config.view_camera), s.hooks.on_frame);
+                                               static_cast<std::size_t>(s.config.view_camera), s.config.video_height_px,
+                                               s.hooks.on_frame);
   facestream::report(progress, 1.0, "ready");
 }
 

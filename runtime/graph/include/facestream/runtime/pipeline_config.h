@@ -136,6 +136,11 @@ struct PipelineConfig {
   /// pipeline.output
   bool side_by_side = true;           ///< video frames: camera view with landmarks | render (else the render only)
   std::string video_codec = "mjpeg";  ///< mjpeg | ffv1 (Matroska)
+  /// Video frames' height, pixels (0: the camera image's). Side by side, the
+  /// camera view is scaled to it and the render drawn at it, so at the
+  /// render's own height nothing is upscaled and the encoder sees a quarter
+  /// of a full-size frame's pixels.
+  int video_height_px = 0;
   int window_width = 1280;            ///< --window size, pixels
   int window_height = 480;
   /// pipeline.avatar: expression-driven avatar. When enabled, the 53 ICT
