@@ -22,6 +22,8 @@ target_link_libraries(facestream PRIVATE
   facestream_resample
   facestream_features
   facestream_runtime
+  facestream_track
+  facestream_avatar
   CLI11::CLI11 spdlog::spdlog nlohmann_json::nlohmann_json ${FACESTREAM_YAML}
   facestream_flann TBB::tbb PkgConfig::LZ4
   facestream_warnings)

@@ -3,7 +3,7 @@
 //
 //   facestream aam train --variant dog [--images LIST_OR_DIR] --out MODEL
 //   facestream aam fit --model MODEL IMAGE... --out DIR [--overlay]
-//   facestream aam eval --report out/aam/report.json --plot out/aam/ced.png
+//   facestream aam eval --report out/aam/report.json --plot out/aam/ced.png [--monocular-config F.yaml]
 //   facestream aam render-training configs/aam-training-renders.yaml --out DIR
 #include <algorithm>
 #include <chrono>
@@ -26,7 +26,10 @@
 #include "facestream/core/error.h"
 #include "facestream/core/progress.h"
 #include "facestream/detect/face_detector.h"
+#include "facestream/avatar/deformable_face.h"
+#include "facestream/avatar/face_model_config.h"
 #include "facestream/replay/aam_training_renders.h"
+#include "facestream/track/monocular_face_fitter.h"
 
 namespace facestream::cli {
 
@@ -204,10 +207,60 @@ void add_fit(CLI::App& aam, std::shared_ptr<std::filesystem::path> config) {
   });
 }
 
+// configs/aam-monocular.yaml: the monocular 2D+3D rows of `aam eval`.
+struct MonocularEvalSettings {
+  MonocularFitConfig monocular;
+  ExpressionFitter::Config fit;
+  FaceModelConfig face;
+  std::vector<std::string> variants;  ///< 2D variants that get a "<variant>_2d3d" row
+
+  static MonocularEvalSettings load(const std::filesystem::path& file) {
+    const ConfigNode root = ConfigNode::load_file(file);
+    MonocularEvalSettings s;
+    s.face.model = FaceModelConfig::Model::kIct;
+    if (auto m = root.optional_child("monocular")) s.monocular = MonocularFitConfig::from_config(*m);
+    if (auto f = root.optional_child("fit")) s.fit = ExpressionFitter::Config::from_config(*f);
+    if (auto f = root.optional_child("face")) s.face = FaceModelConfig::from_config(*f, s.face);
+    if (auto e = root.optional_child("eval")) {
+      e->read("variants", s.variants);
+      for (const auto& v : s.variants) {
+        try {
+          (void)parse_feature_variant(v);
+        } catch (const Error& err) {
+          e->fail("variants", err.message());
+        }
+      }
+    }
+    root.reject_unknown_keys();
+    return s;
+  }
+};
+
+// The 2D+3D rows: one per listed variant, its 3D face built once.
+std::vector<AamEvalMethod> monocular_eval_methods(const MonocularEvalSettings& m, const AamSettings& s,
+                                                  const DataRoot& data) {
+  std::vector<AamEvalMethod> methods;
+  if (m.variants.empty()) return methods;
+  if (!has_dataset(data, "ict-facekit")) {
+    spdlog::warn("aam eval: no ict-facekit dataset under '{}': the 2D+3D rows (the 3D face) are skipped",
+                 data.path.string());
+    return methods;
+  }
+  const DeformableFaceModel face(m.face, 1, std::nullopt, data);
+  const LandmarkBlendshapeModel landmarks = face.landmark_model();
+  for (const std::string& v : m.variants) {
+    AamTrainingConfig tc = s.training;
+    tc.variant = parse_feature_variant(v);
+    methods.push_back(monocular_eval_method(v + "_2d3d", tc, s.fit, landmarks, m.fit, m.monocular));
+  }
+  return methods;
+}
+
 void add_eval(CLI::App& aam, const GlobalOptions& global, std::shared_ptr<std::filesystem::path> config) {
   struct Options {
     std::filesystem::path report;
     std::filesystem::path plot;
+    std::filesystem::path monocular = project_config_dir() / "aam-monocular.yaml";
     int threads = 1;
   };
   auto opt = std::make_shared<Options>();
@@ -216,15 +269,19 @@ void add_eval(CLI::App& aam, const GlobalOptions& global, std::shared_ptr<std::f
   cmd->add_option("--plot", opt->plot, "CED plot (PNG) to write")->required();
   cmd->add_option("--threads", opt->threads, "OpenCV threads (1 = the single-core timings the report quotes)")
       ->check(CLI::Range(1, 64));
+  cmd->add_option("--monocular-config", opt->monocular,
+                  "The monocular 2D+3D rows (default: configs/aam-monocular.yaml; its eval.variants: [] for none)");
   cmd->callback([&global, opt, config] {
     const AamSettings s = AamSettings::load(*config);
+    const MonocularEvalSettings mono = MonocularEvalSettings::load(opt->monocular);
     const std::filesystem::path imm = require_dataset(global.data_root(), "imm");
+    const std::vector<AamEvalMethod> extra = monocular_eval_methods(mono, s, global.data_root());
     cv::setNumThreads(opt->threads);
     for (const auto& f : {opt->report, opt->plot})
       if (f.has_parent_path()) std::filesystem::create_directories(f.parent_path());
     ConsoleProgress bar;
     const auto t0 = Clock::now();
-    const AamEvalReport report = evaluate_imm(imm, s.eval, s.training, s.fit, s.detect, bar.callback());
+    const AamEvalReport report = evaluate_imm(imm, s.eval, s.training, s.fit, s.detect, bar.callback(), extra);
     write_eval_report_json(report, opt->report);
     write_eval_ced_plot(report, opt->plot);
     spdlog::info("{} test images, {} without a matching detection; {:.0f} s", report.test_images,

@@ -1,1 +1,2 @@
-facestream_test(track_test SOURCES landmark_fusion_test.cpp LIBS facestream_track)
+facestream_test(track_test SOURCES landmark_fusion_test.cpp monocular_face_fitter_test.cpp LIBS facestream_track opencv_imgcodecs)
+facestream_benchmark(monocular_fit_bench SOURCES monocular_fit_bench.cpp LIBS facestream_track opencv_imgcodecs)

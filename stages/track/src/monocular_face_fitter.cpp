@@ -1,0 +1,368 @@
+// MonocularFaceFitter: the single-photo 2D+3D AAM (monocular_face_fitter.h).
+#include "facestream/track/monocular_face_fitter.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+#include <stdexcept>
+
+#include <glm/geometric.hpp>
+#include <opencv2/core.hpp>
+
+#include "facestream/core/error.h"
+
+namespace facestream {
+namespace {
+
+constexpr std::size_t kModelLandmarks = 68;
+constexpr double kDegPerRad = 57.29577951308232;
+const double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+bool finite(glm::dvec2 p) { return std::isfinite(p.x) && std::isfinite(p.y); }
+
+// Rotation by `rad` about the camera's vertical (y) axis.
+glm::dmat3 rotation_y(double rad) {
+  const double c = std::cos(rad), s = std::sin(rad);
+  glm::dmat3 r(1.0);
+  r[0][0] = c;  // glm is column-major: r[col][row]
+  r[2][0] = s;
+  r[0][2] = -s;
+  r[2][2] = c;
+  return r;
+}
+
+// The face model looks down its +z with +y up; a camera (OpenCV) looks down
+// its +z with +y down: facing the camera is a half turn about x.
+const glm::dmat3 kFacingCamera(glm::dvec3(1, 0, 0), glm::dvec3(0, -1, 0), glm::dvec3(0, 0, -1));
+
+// Yaw of a head pose in the camera: + when the face turns to the image's right.
+double yaw_deg_of(const glm::dmat3& R) {
+  const glm::dvec3 forward = R * glm::dvec3(0, 0, 1);
+  return std::atan2(forward.x, -forward.z) * kDegPerRad;
+}
+
+}  // namespace
+
+MonocularFitConfig MonocularFitConfig::from_config(const ConfigNode& node) {
+  MonocularFitConfig c;
+  node.read_in_range("focal_rel_diagonal", c.focal_rel_diagonal, ValueRange::above(0.0));
+  node.read_in_range("constraint_weight", c.constraint_weight, ValueRange::at_least(0.0));
+  node.read_in_range("passes", c.passes, ValueRange::closed(0, 4));
+  node.read("restart_yaws_deg", c.restart_yaws_deg);
+  for (double y : c.restart_yaws_deg)
+    if (!(std::abs(y) <= 80.0)) node.fail("restart_yaws_deg", fmt::format("{} is outside -80 ... 80 degrees", y));
+  node.read_in_range("restart_start_level", c.restart_start_level, ValueRange::at_least(0));
+  node.read("restart_from_box", c.restart_from_box);
+  node.read("rigid_landmarks", c.rigid_landmarks);
+  for (int l : c.rigid_landmarks)
+    if (l < 0 || l >= static_cast<int>(kModelLandmarks)) node.fail("rigid_landmarks", "iBUG indices are 0 ... 67");
+  if (c.rigid_landmarks.size() < 4) node.fail("rigid_landmarks", "need at least 4 for a pose");
+  node.read("free_shapes", c.free_shapes);
+  node.read("ignore_ibug", c.ignore_ibug);
+  for (int l : c.ignore_ibug)
+    if (l < 0 || l >= static_cast<int>(kModelLandmarks)) node.fail("ignore_ibug", "iBUG indices are 0 ... 67");
+  node.reject_unknown_keys();
+  return c;
+}
+
+MonoCamera guessed_camera(int width, int height, double focal_rel_diagonal) {
+  MonoCamera c;
+  const double f = focal_rel_diagonal * std::hypot(static_cast<double>(width), static_cast<double>(height));
+  c.K = cv::Matx33d(f, 0, 0.5 * (width - 1), 0, f, 0.5 * (height - 1), 0, 0, 1);
+  return c;
+}
+
+bool aam_shape_through(const ShapeModel& sm, std::span<const glm::dvec2> vertex_target, float clamp_sigma,
+                       Landmarks& out) {
+  const std::size_t N = sm.point_count(), n = sm.component_count();
+  if (vertex_target.size() != N) throw std::invalid_argument("aam_shape_through: one target per AAM vertex");
+  const std::vector<float>& s0 = sm.mean();
+  const std::vector<float>& basis = sm.basis();  // 4 similarity vectors, then the n modes, each 2N long
+  std::vector<std::size_t> tied;
+  for (std::size_t i = 0; i < N; ++i)
+    if (finite(vertex_target[i])) tied.push_back(i);
+  if (tied.size() < 8) return false;
+
+  // Alternate the similarity onto the targets (closed form) and the shape
+  // parameters explaining the targets mapped back into the model frame.
+  std::vector<double> p(n, 0.0), cur(2 * N);
+  Similarity T;
+  for (int round = 0; round < 3; ++round) {
+    for (std::size_t c = 0; c < 2 * N; ++c) {
+      double x = s0[c];
+      for (std::size_t i = 0; i < n; ++i) x += p[i] * basis[(4 + i) * 2 * N + c];
+      cur[c] = x;
+    }
+    glm::dvec2 mx(0.0), mt(0.0);
+    for (std::size_t i : tied) {
+      mx += glm::dvec2(cur[2 * i], cur[2 * i + 1]);
+      mt += vertex_target[i];
+    }
+    mx /= static_cast<double>(tied.size());
+    mt /= static_cast<double>(tied.size());
+    double sxx = 0, sa = 0, sb = 0;
+    for (std::size_t i : tied) {
+      const glm::dvec2 x = glm::dvec2(cur[2 * i], cur[2 * i + 1]) - mx;
+      const glm::dvec2 y = vertex_target[i] - mt;
+      sxx += glm::dot(x, x);
+      sa += x.x * y.x + x.y * y.y;
+      sb += x.x * y.y - x.y * y.x;
+    }
+    if (!(sxx > 0)) return false;
+    const double a = sa / sxx, b = sb / sxx;
+    T.a = static_cast<float>(a);
+    T.b = static_cast<float>(b);
+    T.tx = static_cast<float>(mt.x - (a * mx.x - b * mx.y));
+    T.ty = static_cast<float>(mt.y - (b * mx.x + a * mx.y));
+    if (!(T.scale() > 1e-3f)) return false;
+    if (n == 0) break;
+    std::vector<float> u;
+    u.reserve(2 * tied.size());
+    for (std::size_t i : tied) u.insert(u.end(), {static_cast<float>(vertex_target[i].x), static_cast<float>(vertex_target[i].y)});
+    T.inverse().apply(u);
+    // (BᵀB + ρΛ⁻¹)p = Bᵀ(u − s0) over the tied coordinates; ρ in model
+    // units²: a 1σ mode costs about what 1 px over 40 points does.
+    constexpr double kRidge = 1e-4;
+    cv::Mat A = cv::Mat::zeros(static_cast<int>(n), static_cast<int>(n), CV_64F);
+    cv::Mat rhs = cv::Mat::zeros(static_cast<int>(n), 1, CV_64F);
+    for (std::size_t k = 0; k < tied.size(); ++k)
+      for (std::size_t d = 0; d < 2; ++d) {
+        const std::size_t c = 2 * tied[k] + d;
+        const double r = u[2 * k + d] - s0[c];
+        for (std::size_t i = 0; i < n; ++i) {
+          const double bi = basis[(4 + i) * 2 * N + c];
+          rhs.at<double>(static_cast<int>(i)) += bi * r;
+          for (std::size_t j = 0; j <= i; ++j)
+            A.at<double>(static_cast<int>(i), static_cast<int>(j)) += bi * basis[(4 + j) * 2 * N + c];
+        }
+      }
+    for (std::size_t i = 0; i < n; ++i) {
+      for (std::size_t j = 0; j < i; ++j)
+        A.at<double>(static_cast<int>(j), static_cast<int>(i)) = A.at<double>(static_cast<int>(i), static_cast<int>(j));
+      A.at<double>(static_cast<int>(i), static_cast<int>(i)) += kRidge / std::max(1e-12, static_cast<double>(sm.eigenvalues()[i]));
+    }
+    cv::Mat sol;
+    if (!cv::solve(A, rhs, sol, cv::DECOMP_CHOLESKY)) return false;
+    for (std::size_t i = 0; i < n; ++i) {
+      const double limit = clamp_sigma * std::sqrt(sm.eigenvalues()[i]);
+      p[i] = std::clamp(sol.at<double>(static_cast<int>(i)), -limit, limit);
+    }
+  }
+  const std::vector<float> pf(p.begin(), p.end());
+  out = Landmarks::from_interleaved(sm.synthesize(T, pf));
+  return true;
+}
+
+MonocularFaceFitter::MonocularFaceFitter(std::shared_ptr<const AamModel> aam, const IcAamFitter::Config& fit,
+                                         LandmarkBlendshapeModel face, const ExpressionFitter::Config& expression,
+                                         MonocularFitConfig config, std::string_view aam_name)
+    : aam_(aam),
+      fitter_(aam, fit),
+      face_(std::move(face)),
+      expression_config_(expression),
+      config_(std::move(config)),
+      links_(aam_model_links(aam_->shape.point_count(), config_.ignore_ibug, aam_name)) {
+  if (face_.landmark_count() != kModelLandmarks)
+    throw std::invalid_argument("MonocularFaceFitter: the face model must have the 68 iBUG landmarks");
+  // A photo has no previous frame to be smooth with.
+  expression_config_.temporal_smoothing = 0.0;
+  rigid_.assign(kModelLandmarks, 0);
+  for (int l : config_.rigid_landmarks) rigid_.at(static_cast<std::size_t>(l)) = 1;
+  if (!config_.free_shapes.empty()) {
+    free_shapes_.assign(face_.shape_count(), 0);
+    for (const std::string& name : config_.free_shapes) {
+      const auto it = std::find(face_.names.begin(), face_.names.end(), name);
+      if (it == face_.names.end()) fail(ErrorCode::kConfig, "aam.monocular.free_shapes: the face model has no shape '{}'", name);
+      free_shapes_[static_cast<std::size_t>(it - face_.names.begin())] = 1;
+    }
+  }
+}
+
+std::vector<glm::dvec2> MonocularFaceFitter::project_face(const MonoCamera& camera, const Pose& pose,
+                                                          std::span<const float> weights) const {
+  const std::vector<glm::dvec3> model = weights.empty() ? face_.neutral : face_.landmarks(weights);
+  std::vector<glm::dvec2> px(model.size(), glm::dvec2(kNaN));
+  for (std::size_t l = 0; l < model.size(); ++l)
+    if (const auto p = project(camera, pose.R * model[l] + pose.t)) px[l] = *p;
+  return px;
+}
+
+std::vector<glm::dvec2> MonocularFaceFitter::vertex_targets(std::span<const glm::dvec2> model_px) const {
+  std::vector<glm::dvec2> t(links_.vertex_landmark.size(), glm::dvec2(kNaN));
+  for (std::size_t i = 0; i < t.size(); ++i)
+    if (const int l = links_.vertex_landmark[i]; l >= 0) t[i] = model_px[static_cast<std::size_t>(l)];
+  return t;
+}
+
+bool MonocularFaceFitter::fit_3d(ExpressionFitter& expression, const MonoCamera& camera, const Landmarks& aam,
+                                 const Pose* start, bool rigid, Pose& pose, std::vector<float>& weights) const {
+  Landmarks2d observed;
+  observed.pixels.assign(kModelLandmarks, glm::dvec2(kNaN));
+  observed.weights.assign(kModelLandmarks, 0.0f);
+  for (std::size_t l = 0; l < kModelLandmarks; ++l) {
+    const std::vector<int>& vs = links_.landmark_vertices[l];
+    if (vs.empty() || (rigid && !rigid_[l])) continue;
+    glm::dvec2 m(0.0);
+    for (int i : vs) m += glm::dvec2(aam.x[static_cast<std::size_t>(i)], aam.y[static_cast<std::size_t>(i)]);
+    observed.pixels[l] = m / static_cast<double>(vs.size());
+    observed.weights[l] = 1.0f;
+  }
+  try {
+    ExpressionFitter::PoseGuess guess;
+    ExpressionFitter::ViewFitOptions options;
+    if (start) {
+      guess = {start->R, start->t};
+      options.start = &guess;
+    }
+    options.pose_only = rigid;
+    options.free_shapes = free_shapes_;
+    const ExpressionFit fit = expression.fit_views(std::span(&observed, 1), std::span(&camera, 1), options);
+    pose = {fit.head_R, fit.head_t};
+    weights = fit.weights;
+    return true;
+  } catch (const Error&) {
+    return false;
+  }
+}
+
+MonocularFaceFitter::Start MonocularFaceFitter::refine(const cv::Mat& image, const MonoCamera& camera,
+                                                       ExpressionFitter& expression, Start s) const {
+  for (int pass = 0; pass < config_.passes; ++pass) {
+    const std::vector<glm::dvec2> targets = vertex_targets(project_face(camera, s.pose, s.weights));
+    AamShapeConstraint constraint;
+    if (!aam_shape_through(aam_->shape, targets, fitter_.config().shape_clamp_sigma, constraint.target)) break;
+    constraint.weight.assign(targets.size(), 0.0f);
+    for (std::size_t i = 0; i < targets.size(); ++i)
+      if (finite(targets[i])) {
+        constraint.target.x[i] = static_cast<float>(targets[i].x);
+        constraint.target.y[i] = static_cast<float>(targets[i].y);
+        constraint.weight[i] = static_cast<float>(config_.constraint_weight);
+      }
+    const AamFitResult next = fitter_.fit(image, s.aam.landmarks, 0, config_.constraint_weight > 0 ? &constraint : nullptr);
+    s.iterations += next.iterations;
+    if (next.landmarks.empty()) break;
+    s.aam = next;
+    Pose pose;
+    std::vector<float> w;
+    if (!fit_3d(expression, camera, s.aam.landmarks, &s.pose, false, pose, w)) break;
+    s.pose = pose;
+    s.weights = std::move(w);
+  }
+  return s;
+}
+
+MonocularFaceFitter::Start MonocularFaceFitter::start_from(const cv::Mat& image, const MonoCamera& camera,
+                                                           ExpressionFitter& expression, const AamFitResult& aam,
+                                                           const Pose* guess) const {
+  Start s;
+  s.aam = aam;
+  s.iterations = aam.iterations;
+  if (aam.landmarks.empty()) return s;
+  Pose pose;
+  if (guess) {
+    pose = *guess;
+  } else if (!fit_3d(expression, camera, aam.landmarks, nullptr, true, pose, s.weights)) {
+    return s;
+  }
+  if (!fit_3d(expression, camera, aam.landmarks, &pose, false, s.pose, s.weights)) return s;
+  s.ok = true;
+  return refine(image, camera, expression, std::move(s));
+}
+
+MonocularFit MonocularFaceFitter::finish(MonocularFit out, const MonoCamera& camera, std::vector<Start> starts) const {
+  std::size_t best = 0;
+  for (std::size_t h = 0; h < starts.size(); ++h) {
+    out.iterations += starts[h].iterations;
+    out.starts.push_back(starts[h].ok ? starts[h].aam : AamFitResult{});
+    if (starts[h].ok && (!starts[best].ok || starts[h].aam.residual_rms < starts[best].aam.residual_rms)) best = h;
+  }
+  if (starts.empty() || !starts[best].ok) return out;
+  const Start& win = starts[best];
+  out.aam = win.aam;
+  out.fitted_3d = true;
+  out.head_R = win.pose.R;
+  out.head_t = win.pose.t;
+  out.weights = win.weights;
+  out.model_px = project_face(camera, win.pose, win.weights);
+  out.yaw_deg = yaw_deg_of(win.pose.R);
+  out.hypothesis = static_cast<int>(best);
+  return out;
+}
+
+MonocularFit MonocularFaceFitter::fit_from_shape(const cv::Mat& image, const Landmarks& initial) const {
+  MonocularFit out;
+  out.initial = initial;
+  out.first = fitter_.fit(image, initial);
+  out.aam = out.first;
+  const MonoCamera camera = guessed_camera(image.cols, image.rows, config_.focal_rel_diagonal);
+  ExpressionFitter expression(face_, expression_config_);
+  return finish(std::move(out), camera, {start_from(image, camera, expression, out.first, nullptr)});
+}
+
+MonocularFit MonocularFaceFitter::fit(const cv::Mat& image, const cv::Rect2f& box) const {
+  MonocularFit out;
+  out.initial = fitter_.initial_shape(box);
+  out.first = fitter_.fit_from_box(image, box);
+  out.aam = out.first;
+  const MonoCamera camera = guessed_camera(image.cols, image.rows, config_.focal_rel_diagonal);
+  ExpressionFitter expression(face_, expression_config_);
+  std::vector<Start> starts;
+  starts.push_back(start_from(image, camera, expression, out.first, nullptr));
+  if (!starts.front().ok) {
+    out.iterations = out.first.iterations;
+    return out;  // no 3D fit of the first shape: the plain 2D fit
+  }
+  // Restarts: the neutral 3D face turned to each yaw about its landmark
+  // centroid, which stays where the first fit put it (and, with
+  // restart_from_box, where the box's initial shape puts it: a first fit
+  // that slid off the face takes its restarts with it).
+  glm::dvec3 centroid(0.0);
+  for (const glm::dvec3& p : face_.neutral) centroid += p;
+  centroid /= static_cast<double>(face_.neutral.size());
+  const Pose& first_pose = starts.front().pose;
+  std::vector<glm::dvec3> centres{first_pose.R * centroid + first_pose.t};
+  if (config_.restart_from_box) {
+    Pose box_pose;
+    std::vector<float> unused;
+    if (fit_3d(expression, camera, out.initial, nullptr, true, box_pose, unused))
+      centres.push_back(box_pose.R * centroid + box_pose.t);
+  }
+  const std::vector<float> zero(face_.shape_count(), 0.0f);
+  for (const glm::dvec3& centre : centres)
+    for (double yaw : config_.restart_yaws_deg) {
+      Pose pose;
+      pose.R = rotation_y(-yaw / kDegPerRad) * kFacingCamera;
+      pose.t = centre - pose.R * centroid;
+      Landmarks init;
+      if (!aam_shape_through(aam_->shape, vertex_targets(project_face(camera, pose, zero)),
+                             fitter_.config().shape_clamp_sigma, init)) {
+        starts.emplace_back();
+        continue;
+      }
+      starts.push_back(start_from(image, camera, expression, fitter_.fit(image, init, config_.restart_start_level), &pose));
+    }
+  return finish(std::move(out), camera, std::move(starts));
+}
+
+AamEvalMethod monocular_eval_method(std::string name, const AamTrainingConfig& training, const IcAamFitter::Config& fit,
+                                    const LandmarkBlendshapeModel& face, const ExpressionFitter::Config& expression,
+                                    const MonocularFitConfig& config) {
+  AamEvalMethod method;
+  method.name = name;
+  method.train_fold = [=](const std::vector<AamTrainingSample>& train) {
+    auto model = std::make_shared<const AamModel>(train_aam(train, training));
+    auto fitter = std::make_shared<const MonocularFaceFitter>(model, fit, face, expression, config, name);
+    return AamEvalImageFit([fitter](const cv::Mat& gray, const cv::Rect2f& box) {
+      const MonocularFit m = fitter->fit(gray, box);
+      AamEvalFit f;
+      f.initial = m.initial;
+      f.landmarks = m.aam.landmarks;
+      f.iterations = m.iterations;
+      f.failed = m.aam.failed;
+      return f;
+    });
+  };
+  return method;
+}
+
+}  // namespace facestream
