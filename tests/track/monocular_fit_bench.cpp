@@ -7,9 +7,16 @@
 //   nme_from_truth: the 2D AAM started at the ground-truth shape (its own
 //                   fixed point: what no initialisation can beat),
 // and the 2D+3D fit's error over the 13 jaw points and the 45 others.
+// BM_ModelFileFold3 does the same for a trained model file named by
+// $FACESTREAM_BENCH_AAM (e.g. the render-trained 68-point model, whose
+// renders never show persons 31-40: fold 3 is its only clean fold), its
+// 68 points scored as IMM-58 through imm58_from_ibug68, on rotated and on
+// welllit (types 1, 2, 6).
 // Run: build/bench/monocular_fit_bench (needs IMM and ICT FaceKit; prints
 // figures only; one iteration per fold and variant).
 #include <cmath>
+#include <cstdlib>
+#include <memory>
 
 #include <benchmark/benchmark.h>
 #include <opencv2/core.hpp>
@@ -32,6 +39,22 @@ double nme(const Landmarks& fit, const Landmarks& truth, std::size_t first = 0, 
                     truth.y[imm::kLeftEyeOuterCorner] - truth.y[imm::kRightEyeOuterCorner]);
 }
 
+// The fitter of configs/aam-monocular.yaml for `aam` (ignore: the iBUG
+// landmarks left untied, configs' for IMM-58, none for a 68-point model).
+std::unique_ptr<MonocularFaceFitter> make_fitter(std::shared_ptr<const AamModel> aam, const AamSettings& settings,
+                                                 const DataRoot& root) {
+  FaceModelConfig face_config;
+  face_config.model = FaceModelConfig::Model::kIct;
+  face_config.points = 1000;
+  face_config.texture_px = 128;
+  const DeformableFaceModel face(face_config, 1, std::nullopt, root);
+  const ConfigNode mono = ConfigNode::load_file(project_config_dir() / "aam-monocular.yaml");
+  MonocularFitConfig config = MonocularFitConfig::from_config(mono.child("monocular"));
+  if (aam->shape.point_count() != imm::kPointCount) config.ignore_ibug.clear();
+  return std::make_unique<MonocularFaceFitter>(aam, settings.fit, face.landmark_model(),
+                                               ExpressionFitter::Config::from_config(mono.child("fit")), config);
+}
+
 void BM_ImmRotatedFold(benchmark::State& state) {
   cv::setNumThreads(1);
   const DataRoot root = resolve_data_root();
@@ -50,15 +73,7 @@ void BM_ImmRotatedFold(benchmark::State& state) {
   AamTrainingConfig training = settings.training;
   training.variant = static_cast<FeatureVariant>(state.range(1));
   auto aam = std::make_shared<const AamModel>(train_aam(test::as_training_detected(train, detector), training));
-  FaceModelConfig face_config;
-  face_config.model = FaceModelConfig::Model::kIct;
-  face_config.points = 1000;
-  face_config.texture_px = 128;
-  const DeformableFaceModel face(face_config, 1, std::nullopt, root);
-  const ConfigNode mono = ConfigNode::load_file(project_config_dir() / "aam-monocular.yaml");
-  const MonocularFaceFitter fitter(aam, settings.fit, face.landmark_model(),
-                                   ExpressionFitter::Config::from_config(mono.child("fit")),
-                                   MonocularFitConfig::from_config(mono.child("monocular")));
+  const std::unique_ptr<MonocularFaceFitter> fitter = make_fitter(aam, settings, root);
   const std::vector<test::ImmImage> tests = test::load_imm(root.path / "imm", 10 * fold + 1, 10 * fold + 10, {3, 4});
   double box = 0, both = 0, truth = 0, jaw = 0, rest = 0;
   int n = 0;
@@ -68,12 +83,12 @@ void BM_ImmRotatedFold(benchmark::State& state) {
       for (const cv::Rect2f& b : detector.detect(im.gray))
         if (!detection && detection_matches_shape(b, im.truth)) detection = b;
       if (!detection) continue;
-      const MonocularFit m = fitter.fit(im.gray, *detection);
+      const MonocularFit m = fitter->fit(im.gray, *detection);
       box += nme(m.first.landmarks, im.truth);
       both += nme(m.aam.landmarks, im.truth);
       jaw += nme(m.aam.landmarks, im.truth, imm::kJaw.begin, imm::kJaw.begin + imm::kJaw.count);
       rest += nme(m.aam.landmarks, im.truth, imm::kJaw.begin + imm::kJaw.count, imm::kPointCount);
-      truth += nme(fitter.fitter().fit(im.gray, im.truth).landmarks, im.truth);
+      truth += nme(fitter->fitter().fit(im.gray, im.truth).landmarks, im.truth);
       ++n;
     }
   }
@@ -85,6 +100,48 @@ void BM_ImmRotatedFold(benchmark::State& state) {
   state.counters["nme_2d3d_jaw"] = jaw / n;
   state.counters["nme_2d3d_not_jaw"] = rest / n;
 }
+void BM_ModelFileFold3(benchmark::State& state) {
+  cv::setNumThreads(1);
+  const DataRoot root = resolve_data_root();
+  const char* file = std::getenv("FACESTREAM_BENCH_AAM");
+  if (!file || !has_dataset(root, "imm") || !has_dataset(root, "ict-facekit")) {
+    state.SkipWithError("needs $FACESTREAM_BENCH_AAM (a model file) and the IMM and ICT FaceKit datasets");
+    return;
+  }
+  const AamSettings settings = AamSettings::load(project_config_dir() / "aam.yaml");
+  FaceDetector detector(settings.detect);
+  auto aam = std::make_shared<const AamModel>(AamModel::load(file));
+  const auto fitter = make_fitter(aam, settings, root);
+  const auto as_imm = [&](const Landmarks& l) {
+    if (l.size() == imm::kPointCount) return l;
+    const auto p = imm58_from_ibug68([&](std::size_t i) { return glm::dvec2(l.x[i], l.y[i]); });
+    Landmarks out;
+    for (const glm::dvec2& q : p) out.x.push_back(static_cast<float>(q.x)), out.y.push_back(static_cast<float>(q.y));
+    return out;
+  };
+  const bool rotated = state.range(0) == 1;
+  double box = 0, both = 0;
+  int n = 0;
+  for (auto _ : state) {
+    for (const test::ImmImage& im :
+         test::load_imm(root.path / "imm", 31, 40, rotated ? std::vector<int>{3, 4} : std::vector<int>{1, 2, 6})) {
+      std::optional<cv::Rect2f> detection;
+      for (const cv::Rect2f& b : detector.detect(im.gray))
+        if (!detection && detection_matches_shape(b, im.truth)) detection = b;
+      if (!detection) continue;
+      const MonocularFit m = fitter->fit(im.gray, *detection);
+      box += nme(as_imm(m.first.landmarks), im.truth);
+      both += nme(as_imm(m.aam.landmarks), im.truth);
+      ++n;
+    }
+  }
+  state.SetLabel(rotated ? "rotated" : "welllit");
+  state.counters["images"] = n;
+  state.counters["nme_box"] = box / n;
+  state.counters["nme_2d3d"] = both / n;
+}
+BENCHMARK(BM_ModelFileFold3)->DenseRange(0, 1)->Iterations(1)->Unit(benchmark::kSecond);
+
 BENCHMARK(BM_ImmRotatedFold)
     ->ArgsProduct({{0, 1, 2, 3}, {static_cast<int>(FeatureVariant::kDog), static_cast<int>(FeatureVariant::kIgo)}})
     ->Iterations(1)
