@@ -258,6 +258,7 @@ MonocularFaceFitter::Start MonocularFaceFitter::start_from(const cv::Mat& image,
   s.aam = aam;
   s.iterations = aam.iterations;
   if (aam.landmarks.empty()) return s;
+  expression.reset();  // each start from the neutral weights, not the last start's
   Pose pose;
   if (guess) {
     pose = *guess;
@@ -296,7 +297,8 @@ MonocularFit MonocularFaceFitter::fit_from_shape(const cv::Mat& image, const Lan
   out.aam = out.first;
   const MonoCamera camera = guessed_camera(image.cols, image.rows, config_.focal_rel_diagonal);
   ExpressionFitter expression(face_, expression_config_);
-  return finish(std::move(out), camera, {start_from(image, camera, expression, out.first, nullptr)});
+  std::vector<Start> starts{start_from(image, camera, expression, out.first, nullptr)};
+  return finish(std::move(out), camera, std::move(starts));
 }
 
 MonocularFit MonocularFaceFitter::fit(const cv::Mat& image, const cv::Rect2f& box) const {
@@ -324,6 +326,7 @@ MonocularFit MonocularFaceFitter::fit(const cv::Mat& image, const cv::Rect2f& bo
   if (config_.restart_from_box) {
     Pose box_pose;
     std::vector<float> unused;
+    expression.reset();
     if (fit_3d(expression, camera, out.initial, nullptr, true, box_pose, unused))
       centres.push_back(box_pose.R * centroid + box_pose.t);
   }

@@ -14,18 +14,21 @@
 //      the head pose (SQPnP, then Levenberg–Marquardt on the rigid
 //      landmarks) and pose + weights on all tied landmarks
 //      (ExpressionFitter::fit_views with one camera).
-//   2. Starts ("hypotheses"): the first fit's shape, and the 3D face
-//      projected at the first fit's position and depth with the head turned
-//      to each of restart_yaws_deg (about the camera's vertical axis). From
-//      each, `passes` rounds of: the AAM under the constraint
+//   2. Starts ("hypotheses"): the first fit's shape, and the neutral 3D
+//      face projected at the first fit's position and depth (and, with
+//      restart_from_box, at the box's initial shape's) with the head turned
+//      to each of restart_yaws_deg (about the camera's vertical axis), each
+//      AAM fitted from there. From each, `passes` rounds of: the AAM under
+//      the constraint
 //      K·‖s₂D − P(s₃D)‖² towards the current projection (AamShapeConstraint;
 //      the projection's untied vertices completed by the AAM's shape model),
 //      then pose + weights refitted to the new shape.
 //   3. The start whose final AAM has the lowest appearance residual wins; its
 //      AAM shape is the result (the 3D fit and the projection come with it).
 // A turned face that the frontal box initialises badly is re-initialised
-// from a 3D face already turned: the restarts are what the constraint
-// alone cannot give (a constrained fit from a wrong start stays near it).
+// from a 3D face already turned. On IMM's rotated photos (README, "One
+// turned photo") the restarts are what lowers the error; the constraint
+// alone moves it by less than 0.001 NME.
 //
 // Inputs: an 8-bit grey or BGR image and a Viola–Jones box of the face.
 // Output: MonocularFit. Thread safety: fit() is const and keeps no state
