@@ -87,7 +87,7 @@ TEST(PlotPalette, VariantsShownTogetherHaveDistinctColours) {
   // The groups that share a plot: aam eval's methods, bench render's methods
   // and the paper, the Fig. 4 methods, bench pipeline's camera counts.
   const std::vector<std::vector<std::string>> groups{
-      {"intensity", "dog", "canny", "igo", "dog_lcn", "opencv_facemark_aam"},
+      {"intensity", "dog", "canny", "igo", "dog_lcn", "opencv_facemark_aam", "dog_2d3d", "igo_2d3d"},
       {"splat", "points", "compute", "paper"},
       {"original", "feature_adaptive", "uniform", "random"},
       {"1 cam", "2 cam", "4 cam", "soak"}};

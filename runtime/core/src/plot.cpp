@@ -35,6 +35,8 @@ constexpr std::array kPalette{
     VariantColour{"igo", 0xCC79A7},                  // reddish purple
     VariantColour{"dog_lcn", 0x56B4E9},              // sky blue: DoG + local contrast normalisation
     VariantColour{"opencv_facemark_aam", 0x6B6B6B},  // grey: the reference, not ours
+    VariantColour{"dog_2d3d", 0x999933},             // olive: the monocular 2D+3D fit on DoG
+    VariantColour{"igo_2d3d", 0x332288},             // indigo: the same on IGO
     // bench render: the splatting methods and Kim et al.'s Table 2.
     VariantColour{"splat", 0x332288},    // indigo
     VariantColour{"points", 0xE69F00},   // orange
