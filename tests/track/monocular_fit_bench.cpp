@@ -5,7 +5,9 @@
 //   nme_box:        the 2D AAM from the Viola–Jones box (the eval's 2D row),
 //   nme_2d3d:       the monocular 2D+3D fit (configs/aam-monocular.yaml),
 //   nme_from_truth: the 2D AAM started at the ground-truth shape (its own
-//                   fixed point: what no initialisation can beat),
+//                   fixed point near the truth: a floor for any start),
+//   nme_2d3d_from_truth: the 2D+3D fit's rounds from there (fit_from_shape:
+//                   what the constraint does at that fixed point),
 // and the 2D+3D fit's error over the 13 jaw points and the 45 others.
 // BM_ModelFileFold3 does the same for a trained model file named by
 // $FACESTREAM_BENCH_AAM (e.g. the render-trained 68-point model, whose
@@ -75,7 +77,7 @@ void BM_ImmRotatedFold(benchmark::State& state) {
   auto aam = std::make_shared<const AamModel>(train_aam(test::as_training_detected(train, detector), training));
   const std::unique_ptr<MonocularFaceFitter> fitter = make_fitter(aam, settings, root);
   const std::vector<test::ImmImage> tests = test::load_imm(root.path / "imm", 10 * fold + 1, 10 * fold + 10, {3, 4});
-  double box = 0, both = 0, truth = 0, jaw = 0, rest = 0;
+  double box = 0, both = 0, truth = 0, both_truth = 0, jaw = 0, rest = 0;
   int n = 0;
   for (auto _ : state) {
     for (const test::ImmImage& im : tests) {
@@ -89,6 +91,7 @@ void BM_ImmRotatedFold(benchmark::State& state) {
       jaw += nme(m.aam.landmarks, im.truth, imm::kJaw.begin, imm::kJaw.begin + imm::kJaw.count);
       rest += nme(m.aam.landmarks, im.truth, imm::kJaw.begin + imm::kJaw.count, imm::kPointCount);
       truth += nme(fitter->fitter().fit(im.gray, im.truth).landmarks, im.truth);
+      both_truth += nme(fitter->fit_from_shape(im.gray, im.truth).aam.landmarks, im.truth);
       ++n;
     }
   }
@@ -97,6 +100,7 @@ void BM_ImmRotatedFold(benchmark::State& state) {
   state.counters["nme_box"] = box / n;
   state.counters["nme_2d3d"] = both / n;
   state.counters["nme_from_truth"] = truth / n;
+  state.counters["nme_2d3d_from_truth"] = both_truth / n;
   state.counters["nme_2d3d_jaw"] = jaw / n;
   state.counters["nme_2d3d_not_jaw"] = rest / n;
 }
