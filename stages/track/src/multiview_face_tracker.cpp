@@ -1,5 +1,6 @@
 #include "facestream/track/multiview_face_tracker.h"
 
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -12,6 +13,7 @@
 #include "facestream/aam/landmarks.h"
 #include "facestream/core/clock.h"
 #include "facestream/core/error.h"
+#include "facestream/track/monocular_face_fitter.h"
 
 namespace facestream {
 namespace {
@@ -162,96 +164,18 @@ double MultiViewFaceTracker::face_scale_px(std::span<const glm::dvec2> model_px)
 
 bool MultiViewFaceTracker::shape_from_projection(std::size_t v, std::span<const glm::dvec2> model_px,
                                                  Landmarks& shape) const {
-  const ShapeModel& sm = aam_->shape;
-  const std::size_t N = sm.point_count(), n = sm.component_count();
-  const std::vector<float>& s0 = sm.mean();
-  const std::vector<float>& basis = sm.basis();
+  const std::size_t N = aam_->shape.point_count();
   const PinholeCamera& cam = cameras_[v];
-  // The tied vertices whose partners land in the image.
-  std::vector<std::size_t> tied;
-  std::vector<glm::dvec2> target;
+  // The tied vertices whose partners land in the image; the rest are free.
+  std::vector<glm::dvec2> target(N, glm::dvec2(kNaN));
   for (std::size_t i = 0; i < N; ++i) {
     const int l = links_.vertex_landmark[i];
     if (l < 0) continue;
     const glm::dvec2 p = model_px[static_cast<std::size_t>(l)];
     if (!finite(p) || p.x < 0 || p.y < 0 || p.x > cam.width - 1 || p.y > cam.height - 1) continue;
-    tied.push_back(i);
-    target.push_back(p);
+    target[i] = p;
   }
-  if (tied.size() < 8) return false;
-
-  // Alternate: the similarity taking the current model-frame shape onto
-  // the targets (closed form), then the shape parameters explaining the
-  // targets mapped back into the model frame (ridge on p²/λ: a weak prior
-  // that fills the free vertices plausibly).
-  std::vector<double> p(n, 0.0);
-  Similarity T;
-  std::vector<double> cur(2 * N);
-  for (int round = 0; round < 3; ++round) {
-    for (std::size_t c = 0; c < 2 * N; ++c) {
-      double x = s0[c];
-      for (std::size_t i = 0; i < n; ++i) x += p[i] * basis[(4 + i) * 2 * N + c];
-      cur[c] = x;
-    }
-    glm::dvec2 mx(0.0), mt(0.0);
-    for (std::size_t k = 0; k < tied.size(); ++k) {
-      mx += glm::dvec2(cur[2 * tied[k]], cur[2 * tied[k] + 1]);
-      mt += target[k];
-    }
-    mx /= static_cast<double>(tied.size());
-    mt /= static_cast<double>(tied.size());
-    double sxx = 0, sa = 0, sb = 0;
-    for (std::size_t k = 0; k < tied.size(); ++k) {
-      const glm::dvec2 x = glm::dvec2(cur[2 * tied[k]], cur[2 * tied[k] + 1]) - mx;
-      const glm::dvec2 y = target[k] - mt;
-      sxx += glm::dot(x, x);
-      sa += x.x * y.x + x.y * y.y;
-      sb += x.x * y.y - x.y * y.x;
-    }
-    if (!(sxx > 0)) return false;
-    const double a = sa / sxx, b = sb / sxx;
-    T.a = static_cast<float>(a);
-    T.b = static_cast<float>(b);
-    T.tx = static_cast<float>(mt.x - (a * mx.x - b * mx.y));
-    T.ty = static_cast<float>(mt.y - (b * mx.x + a * mx.y));
-    if (!(T.scale() > 1e-3f)) return false;
-    if (n == 0) break;
-    // Targets in the model frame: u = T⁻¹(target).
-    const Similarity Ti = T.inverse();
-    std::vector<float> u(2 * tied.size());
-    for (std::size_t k = 0; k < tied.size(); ++k) {
-      u[2 * k] = static_cast<float>(target[k].x);
-      u[2 * k + 1] = static_cast<float>(target[k].y);
-    }
-    Ti.apply(u);
-    // Normal equations (BᵀB + ρΛ⁻¹)p = Bᵀ(u − s0) over the tied coordinates.
-    constexpr double kRidge = 1e-4;  // model units²: a 1σ mode costs like ~1 px over 40 points
-    cv::Mat A = cv::Mat::zeros(static_cast<int>(n), static_cast<int>(n), CV_64F);
-    cv::Mat rhs = cv::Mat::zeros(static_cast<int>(n), 1, CV_64F);
-    for (std::size_t k = 0; k < tied.size(); ++k)
-      for (int d = 0; d < 2; ++d) {
-        const std::size_t c = 2 * tied[k] + static_cast<std::size_t>(d);
-        const double r = u[2 * k + static_cast<std::size_t>(d)] - s0[c];
-        for (std::size_t i = 0; i < n; ++i) {
-          const double bi = basis[(4 + i) * 2 * N + c];
-          rhs.at<double>(static_cast<int>(i)) += bi * r;
-          for (std::size_t j = 0; j <= i; ++j) A.at<double>(static_cast<int>(i), static_cast<int>(j)) += bi * basis[(4 + j) * 2 * N + c];
-        }
-      }
-    for (std::size_t i = 0; i < n; ++i) {
-      for (std::size_t j = 0; j < i; ++j) A.at<double>(static_cast<int>(j), static_cast<int>(i)) = A.at<double>(static_cast<int>(i), static_cast<int>(j));
-      A.at<double>(static_cast<int>(i), static_cast<int>(i)) += kRidge / std::max(1e-12, static_cast<double>(sm.eigenvalues()[i]));
-    }
-    cv::Mat sol;
-    if (!cv::solve(A, rhs, sol, cv::DECOMP_CHOLESKY)) return false;
-    for (std::size_t i = 0; i < n; ++i) {
-      const double limit = fitter_.config().shape_clamp_sigma * std::sqrt(sm.eigenvalues()[i]);
-      p[i] = std::clamp(sol.at<double>(static_cast<int>(i)), -limit, limit);
-    }
-  }
-  std::vector<float> pf(p.begin(), p.end());
-  shape = Landmarks::from_interleaved(sm.synthesize(T, pf));
-  return true;
+  return aam_shape_through(aam_->shape, target, fitter_.config().shape_clamp_sigma, shape);
 }
 
 double MultiViewFaceTracker::disagreement(const Landmarks& aam, std::span<const glm::dvec2> model_px) const {
