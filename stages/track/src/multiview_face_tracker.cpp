@@ -1,6 +1,5 @@
 #include "facestream/track/multiview_face_tracker.h"
 
-
 #include <algorithm>
 #include <cmath>
 #include <limits>
