@@ -502,34 +502,42 @@ TEST(StreamingPipeline, AvatarWindowShowsAFace) {
 
 // ---------------------------------------------------------------- the multi-view 3D tracker on the same recording
 
+// Every set of `reader`'s recording, decoded: sets[frame][camera].
+std::vector<std::vector<cv::Mat>> decode_sets(const SequenceReader& reader) {
+  std::vector<std::vector<cv::Mat>> out;
+  std::vector<CameraFrameReader> cams;
+  for (std::size_t c = 0; c < reader.camera_count(); ++c) cams.push_back(reader.open_camera(c));
+  for (std::uint64_t f = 0; f < reader.frame_count(0); ++f) {
+    std::vector<cv::Mat> set(cams.size());
+    for (std::size_t c = 0; c < cams.size(); ++c) EXPECT_TRUE(cams[c].read(set[c]));
+    out.push_back(std::move(set));
+  }
+  return out;
+}
+
 // All frames of the recording, decoded once.
 const std::vector<std::vector<cv::Mat>>& recording_frames() {
-  static const std::vector<std::vector<cv::Mat>> frames = [] {
-    std::vector<std::vector<cv::Mat>> out;
-    const SequenceReader& reader = *fixture().reader;
-    std::vector<CameraFrameReader> cams;
-    for (std::size_t c = 0; c < reader.camera_count(); ++c) cams.push_back(reader.open_camera(c));
-    for (std::uint64_t f = 0; f < fixture().frames; ++f) {
-      std::vector<cv::Mat> set(cams.size());
-      for (std::size_t c = 0; c < cams.size(); ++c) EXPECT_TRUE(cams[c].read(set[c]));
-      out.push_back(std::move(set));
-    }
-    return out;
-  }();
+  static const std::vector<std::vector<cv::Mat>> frames = decode_sets(*fixture().reader);
   return frames;
 }
 
-std::unique_ptr<MultiViewFaceTracker> make_multiview_tracker() {
+// The avatar config's multi-view tracker for `reader`'s cameras, fitting `aam_model`.
+std::unique_ptr<MultiViewFaceTracker> make_multiview_tracker(const SequenceReader& reader,
+                                                             const std::filesystem::path& aam_model) {
   const PipelineFixture& fx = fixture();
   const AamSettings aam = AamSettings::load(fx.avatar.aam_config);
   IcAamFitter::Config fit = aam.fit;
   fit.failure_residual_rms = fx.avatar.fit_failure_residual_rms;
   const DeformableFaceModel face(fx.avatar.face, fx.avatar.face_seed, std::nullopt, test::data_root());
   std::vector<PinholeCamera> cameras;
-  for (const SequenceCamera& c : fx.reader->description().cameras) cameras.push_back(c.camera);
-  return std::make_unique<MultiViewFaceTracker>(std::make_shared<const AamModel>(AamModel::load(fx.avatar.aam_model)),
-                                                fit, aam.detect, face.landmark_model(), fx.avatar.avatar.fit, cameras,
+  for (const SequenceCamera& c : reader.description().cameras) cameras.push_back(c.camera);
+  return std::make_unique<MultiViewFaceTracker>(std::make_shared<const AamModel>(AamModel::load(aam_model)), fit,
+                                                aam.detect, face.landmark_model(), fx.avatar.avatar.fit, cameras,
                                                 fx.avatar.avatar.ignore_ibug, fx.avatar.multiview);
+}
+
+std::unique_ptr<MultiViewFaceTracker> make_multiview_tracker() {
+  return make_multiview_tracker(*fixture().reader, fixture().avatar.aam_model);
 }
 
 // Median over frames of the mean distance (px) between the tracker's
@@ -721,13 +729,7 @@ SweepFixture& sweep_fixture() {
     rig.blink_interval_s = 0.0;
     run_virtual_rig(rig, dir / "sequence", root, "yaw sweep", {});
     x.reader = std::make_unique<SequenceReader>(dir / "sequence");
-    std::vector<CameraFrameReader> cams;
-    for (std::size_t c = 0; c < x.reader->camera_count(); ++c) cams.push_back(x.reader->open_camera(c));
-    for (std::uint64_t i = 0; i < x.reader->frame_count(0); ++i) {
-      std::vector<cv::Mat> set(cams.size());
-      for (std::size_t c = 0; c < cams.size(); ++c) EXPECT_TRUE(cams[c].read(set[c]));
-      x.frames.push_back(std::move(set));
-    }
+    x.frames = decode_sets(*x.reader);
     x.ready = true;
     return x;
   }();
@@ -745,16 +747,9 @@ SweepFixture& sweep_fixture() {
 TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
   SweepFixture& sw = sweep_fixture();
   if (!sw.ready) GTEST_SKIP() << sw.skip_reason;
-  const PipelineFixture& fx = fixture();
-  const AamSettings aam = AamSettings::load(fx.avatar.aam_config);
-  IcAamFitter::Config fit = aam.fit;
-  fit.failure_residual_rms = fx.avatar.fit_failure_residual_rms;
-  const DeformableFaceModel face(fx.avatar.face, fx.avatar.face_seed, std::nullopt, test::data_root());
-  std::vector<PinholeCamera> cameras;
-  for (const SequenceCamera& c : sw.reader->description().cameras) cameras.push_back(c.camera);
-  MultiViewFaceTracker tracker(std::make_shared<const AamModel>(AamModel::load(sw.model)), fit, aam.detect,
-                               face.landmark_model(), fx.avatar.avatar.fit, cameras, fx.avatar.avatar.ignore_ibug,
-                               fx.avatar.multiview);
+  const auto tracker_ptr = make_multiview_tracker(*sw.reader, sw.model);
+  MultiViewFaceTracker& tracker = *tracker_ptr;
+  const std::size_t camera_count = tracker.camera_count();
   struct Band {
     std::vector<double> landmark_px, rotation_deg;
   };
@@ -770,7 +765,7 @@ TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
     ++fitted;
     const double yaw = std::abs(std::atan2(gt->head_R[2][0], gt->head_R[2][2])) * 180.0 / 3.14159265358979;
     Band& band = bands[std::min<std::size_t>(3, static_cast<std::size_t>(yaw / 10.0))];
-    for (std::size_t c = 0; c < cameras.size(); ++c) {
+    for (std::size_t c = 0; c < camera_count; ++c) {
       double sum = 0;
       int n = 0;
       for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
@@ -804,7 +799,7 @@ TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
   }
   std::printf("  rotation over the sweep: median %.2f deg\n", quantile(all_rotation, 0.5));
   EXPECT_EQ(fitted, sw.frames.size());
-  EXPECT_EQ(detections, cameras.size()) << "the cascade runs once per camera, to acquire the face";
+  EXPECT_EQ(detections, camera_count) << "the cascade runs once per camera, to acquire the face";
   EXPECT_LE(quantile(all_rotation, 0.5), 3.5) << "this 60-render model; the goal of 2 degrees is met by tools/demo's 400-render one";
 }
 
