@@ -18,11 +18,15 @@ resample:
     oversample_rel: 0.0          # aim the search this fraction above the target, then trim, fraction
     pilot_min_points: 200000     # inputs this large first predict sigma_p from a pilot on a block subset, count (0 = never)
     pilot_block_stride: 4        # pilot: one spatial block in this many takes part, count (>= 2)
-    selection: threshold         # threshold (single pass in random order, accept Delta > tau) | greedy (largest Delta first, issue 26, see README)
+    selection: threshold         # threshold (single pass in random order, accept Delta > tau) | greedy (largest Delta first) | elimination (most crowded out first); issue 26, see README
     relaxation: none             # after the pass: none (the single pass) | delta (sweeps towards larger Delta, issue 26: more even, see README)
     relaxation_sweeps: 4         # sweeps over every sample, count (converges in ~4 on the head)
     relaxation_step_radius: 0.8  # farthest move of one sweep, kernel units (distance / (sigma_p w)); 0.4: evenness at 15 % -0.06
     relaxation_sharpness: 5.0    # repulsion exp(-s d^2), per kernel unit^2 (2 = first-order Delta, which is 0.02 less even)
+    elimination_reach: 1.35      # elimination: reach of the crowding weight (1 - d/reach)^8, kernel units (<= neighbourhood_radius)
+    elimination_limit_rel: 0.6   # elimination: pairs closer than this fraction of the reach weigh as if that far, fraction in [0, 1)
+    elimination_stop_spacing: 0.975 # elimination without a target (incremental): stop when the most crowded sample weighs one neighbour this far, kernel units (< reach)
+    elimination_pool_fraction: 1.0 # elimination: fraction of the input points that start as samples, fraction in (0, 1]
   color_regression:              # eq. 5
     radius: 2.5                  # neighbourhood, kernel units of the position and normal terms
     tolerance_rgb: 1.0e-4        # stop when no channel moves more than this, sRGB units on [0, 1]

@@ -47,6 +47,7 @@ struct EvalSamplingOptions {
   double patch_side_mm = 100.0;
   double patch_ratio = 0.10;
   std::uint64_t patch_seed = 1;
+  std::vector<std::string> only;  ///< keep the methods whose name contains one of these (empty = all)
 };
 
 /// A sampler under comparison: a name for the legend and the selection.
@@ -76,6 +77,9 @@ std::vector<Method> methods(const ResampleConfig& config) {
   // position-only evenness of the issue-26 goals).
   for (const bool position_only : {false, true}) {
     const std::string suffix = position_only ? ", position only" : "";
+    out.push_back({"spectral elimination" + suffix, spectral(variant(kElimination, 0, position_only)), position_only});
+    out.push_back({"spectral elimination + 1 sweep" + suffix, spectral(variant(kElimination, 1, position_only)), position_only});
+    out.push_back({"spectral elimination + 2 sweeps" + suffix, spectral(variant(kElimination, 2, position_only)), position_only});
     out.push_back({"spectral greedy" + suffix, spectral(variant(kGreedy, 0, position_only)), position_only});
     out.push_back({"spectral greedy + 1 sweep" + suffix, spectral(variant(kGreedy, 1, position_only)), position_only});
     out.push_back({"spectral greedy + 2 sweeps" + suffix, spectral(variant(kGreedy, 2, position_only)), position_only});
@@ -120,7 +124,11 @@ void style_series(std::vector<PlotSeries>& series) {
 
 void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
   const ResampleConfig config = ResampleConfig::load(o.config);
-  const std::vector<Method> all = methods(config);
+  std::vector<Method> all = methods(config);
+  if (!o.only.empty())
+    std::erase_if(all, [&o](const Method& m) {
+      return std::none_of(o.only.begin(), o.only.end(), [&m](const std::string& s) { return m.name.find(s) != std::string::npos; });
+    });
   nlohmann::json report;
   report["config"] = o.config.string();
   report["evenness_definition"] = "mean nearest-neighbour distance / sqrt(2 A / (sqrt(3) N))";
@@ -286,6 +294,7 @@ void add_eval_sampling_command(CLI::App& eval, const GlobalOptions& global) {
   cmd->add_option("--patch-side-mm", o->patch_side_mm, "Side of the flat patch, millimetres")
       ->check(CLI::PositiveNumber)
       ->capture_default_str();
+  cmd->add_option("--methods", o->only, "Only the methods whose name contains one of these (default: all)");
   cmd->add_option("--patch-ratio", o->patch_ratio, "Kept fraction of the patch")->check(CLI::Range(1e-6, 1.0))->capture_default_str();
   cmd->callback([o, &global] { run_eval_sampling(*o, global.data_root()); });
 }

@@ -28,6 +28,10 @@ TEST(ResampleConfig, ShippedFileMatchesTheDefaults) {
   EXPECT_EQ(c.spectral.pilot_block_stride, d.pilot_block_stride);
   EXPECT_EQ(c.spectral.selection, d.selection);
   EXPECT_EQ(c.spectral.relaxation, d.relaxation);
+  EXPECT_EQ(c.spectral.elimination_reach, d.elimination_reach);
+  EXPECT_EQ(c.spectral.elimination_limit_rel, d.elimination_limit_rel);
+  EXPECT_EQ(c.spectral.elimination_stop_spacing, d.elimination_stop_spacing);
+  EXPECT_EQ(c.spectral.elimination_pool_fraction, d.elimination_pool_fraction);
   const ColorRegressionConfig r;
   EXPECT_EQ(c.color_regression.radius, r.radius);
   EXPECT_EQ(c.color_regression.tolerance_rgb, r.tolerance_rgb);
@@ -54,6 +58,20 @@ TEST(ResampleConfig, RejectsOutOfRangeAndUnknownKeys) {
   EXPECT_EQ(ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    selection: greedy\n", "t.yaml"))
                 .spectral.selection,
             SpectralSelection::kGreedy);
+  EXPECT_EQ(ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    selection: elimination\n", "t.yaml"))
+                .spectral.selection,
+            SpectralSelection::kElimination);
+  // The elimination's pairs must fit in the neighbourhood the grid covers,
+  // and its stop spacing inside its reach.
+  EXPECT_FACESTREAM_ERROR(ResampleConfig::from_config(ConfigNode::parse(
+                              "resample:\n  spectral:\n    neighbourhood_radius: 2\n    elimination_reach: 2.5\n", "t.yaml")),
+                          ErrorCode::kConfig, "elimination_reach");
+  EXPECT_FACESTREAM_ERROR(ResampleConfig::from_config(ConfigNode::parse(
+                              "resample:\n  spectral:\n    elimination_stop_spacing: 1.5\n", "t.yaml")),
+                          ErrorCode::kConfig, "elimination_stop_spacing");
+  EXPECT_FACESTREAM_ERROR(ResampleConfig::from_config(ConfigNode::parse(
+                              "resample:\n  spectral:\n    elimination_pool_fraction: 0\n", "t.yaml")),
+                          ErrorCode::kConfig, "elimination_pool_fraction");
 }
 
 }  // namespace

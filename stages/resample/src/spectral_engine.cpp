@@ -951,6 +951,190 @@ std::size_t SpectralEngine::greedy_impl(std::span<const std::uint32_t> candidate
   return sample_count_ - before;
 }
 
+namespace {
+
+/// An entry of a pool point's neighbour list in eliminate(): the neighbour's
+/// place in the pool and the crowding weight the pair adds to both.
+struct CrowdingPair {
+  std::uint32_t neighbour;
+  float weight;
+};
+
+/// splitmix64 finaliser of (seed, index): a point's pool membership depends
+/// on the seed and its input index alone.
+inline double pool_draw(std::uint64_t seed, std::uint32_t input_index) {
+  std::uint64_t h = seed * 0x9e3779b97f4a7c15ull + input_index;
+  h = (h ^ (h >> 30)) * 0xbf58476d1ce4e5b9ull;
+  h = (h ^ (h >> 27)) * 0x94d049bb133111ebull;
+  h ^= h >> 31;
+  return static_cast<double>(h >> 11) * 0x1.0p-53;
+}
+
+}  // namespace
+
+std::size_t SpectralEngine::eliminate(std::span<const std::uint32_t> candidates, std::size_t stop_at_count,
+                                      float stop_at_spacing, float pool_fraction) {
+  constexpr std::uint32_t kNotInPool = std::numeric_limits<std::uint32_t>::max();
+  if (pool_slot_.size() != points_.size()) pool_slot_.assign(points_.size(), kNotInPool);
+  // The pool in local order (by grid cell): consecutive weight queries then
+  // read the same few cells, where the candidates' processing order sent
+  // every query to other cells (cache misses were most of the weight pass).
+  // The result does not depend on this order: the heap's order is total.
+  std::vector<std::uint32_t> pool;
+  pool.reserve(candidates.size());
+  const double fraction = pool_fraction;
+  for (const std::uint32_t id : candidates)
+    if (!is_sample_[id] && (fraction >= 1.0 || pool_draw(config_.seed, input_of_[id]) < fraction)) pool.push_back(id);
+  radix_sort(pool, static_cast<std::uint32_t>(std::bit_width(points_.size())));
+  for (std::uint32_t i = 0; i < pool.size(); ++i) pool_slot_[pool[i]] = i;
+  const std::size_t m = pool.size();
+  last_elimination_weight_ = 0.0;
+  if (m == 0) return 0;
+
+  // Crowding weight of a pair at squared kernel distance d2 (< reach^2).
+  const float reach = config_.elimination_reach, reach2 = reach * reach;
+  const float d_min = config_.elimination_limit_rel * reach;
+  const auto crowding = [reach, d_min](float d2) {
+    const float u = 1.0f - std::max(std::sqrt(d2), d_min) / reach;
+    const float u2 = u * u, u4 = u2 * u2;
+    return u4 * u4;
+  };
+
+  // Weights and neighbour lists, in parallel over fixed blocks of the pool
+  // (so the lists come out in pool order whatever the thread count). Each
+  // point's sum runs over its neighbours sorted by rank: the weights do not
+  // depend on the grid layout or on the slot order of a cell.
+  constexpr std::size_t kBlock = 2048;
+  const std::size_t blocks = (m + kBlock - 1) / kBlock;
+  std::vector<std::vector<CrowdingPair>> block_pairs(blocks);
+  std::vector<std::uint32_t> list_end(m);  // per pool point: end of its list within its block
+  std::vector<double> weight(m);
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, blocks, 1), [&](const tbb::blocked_range<std::size_t>& r) {
+    struct Found {
+      std::uint32_t rank;
+      std::uint32_t neighbour;  // pool place, or kNotInPool for a fixed sample
+      float weight;
+    };
+    std::vector<Found> found;
+    for (std::size_t b = r.begin(); b != r.end(); ++b) {
+      std::vector<CrowdingPair>& out = block_pairs[b];
+      for (std::size_t i = b * kBlock; i < std::min(m, (b + 1) * kBlock); ++i) {
+        const KernelPoint& qp = points_[pool[i]];
+        found.clear();
+        // Farthest positional reach: the pair's scale is at least the query's.
+        const float reach_m2 = reach2 / qp.alpha;
+        const BallAgainstCells ball(*this, qp, reach_m2);
+        const std::uint32_t c = qp.cell;
+        const std::uint32_t end = nbr_ring_end_[c * (max_rings_ + 1) + rings_for(radius2_ / reach_m2)];
+        for (std::uint32_t k = nbr_begin_[c]; k < end; ++k) {
+          const NeighbourCell nb = nbr_cells_[k];
+          if (k != nbr_begin_[c] && ball.misses(nb)) continue;
+          // Pool points of the cell.
+          for (std::uint32_t j = cell_begin_[nb.cell]; j < cell_begin_[nb.cell + 1]; ++j) {
+            const std::uint32_t slot = pool_slot_[j];
+            if (slot == kNotInPool || j == pool[i]) continue;
+            const KernelPoint& jp = points_[j];
+            const float dx = jp.p[0] - qp.p[0], dy = jp.p[1] - qp.p[1], dz = jp.p[2] - qp.p[2];
+            const float dp2 = dx * dx + dy * dy + dz * dz;
+            if (dp2 >= reach_m2) continue;
+            const SampleAttributes a{{jp.n[0], jp.n[1], jp.n[2]}, {jp.c[0], jp.c[1], jp.c[2]}};
+            const float d2 = add_attribute_d2(std::max(qp.alpha, jp.alpha) * dp2, a, qp);
+            if (d2 < reach2) found.push_back({jp.rank, slot, crowding(d2)});
+          }
+          // The current samples of the cell: fixed neighbours.
+          const CellInfo& cell = cells_[nb.cell];
+          for (std::uint32_t s = cell.begin; s < cell.begin + cell.count; ++s) {
+            const SamplePosition& sp = slot_positions_[s];
+            const float dx = sp.p[0] - qp.p[0], dy = sp.p[1] - qp.p[1], dz = sp.p[2] - qp.p[2];
+            const float dp2 = dx * dx + dy * dy + dz * dz;
+            if (dp2 >= reach_m2) continue;
+            const float alpha_s = points_[local_order_[sp.rank]].alpha;
+            const float d2 = add_attribute_d2(std::max(qp.alpha, alpha_s) * dp2, slot_attributes_[s], qp);
+            if (d2 < reach2) found.push_back({sp.rank, kNotInPool, crowding(d2)});
+          }
+        }
+        std::sort(found.begin(), found.end(), [](const Found& x, const Found& y) { return x.rank < y.rank; });
+        double sum = 0.0;
+        for (const Found& f : found) {
+          sum += f.weight;
+          if (f.neighbour != kNotInPool) out.push_back({f.neighbour, f.weight});
+        }
+        weight[i] = sum;
+        list_end[i] = static_cast<std::uint32_t>(out.size());
+      }
+    }
+  });
+  // Lists of all blocks back to back (offsets by a prefix over the blocks).
+  std::vector<std::size_t> block_offset(blocks + 1, 0);
+  for (std::size_t b = 0; b < blocks; ++b) block_offset[b + 1] = block_offset[b] + block_pairs[b].size();
+  const auto list = [&](std::size_t i) {
+    const std::size_t b = i / kBlock;
+    const std::size_t begin = i % kBlock == 0 ? 0 : list_end[i - 1];
+    return std::span<const CrowdingPair>(block_pairs[b].data() + begin, list_end[i] - begin);
+  };
+  counters_.evaluations += m;
+  counters_.gathered += block_offset[blocks];
+
+  // Indexed 4-ary max-heap of the pool places by (weight, rank): the most
+  // crowded first, ties to the higher rank (the seeded order settles them).
+  // The keys sit in the entries, four children to a cache line: the heap
+  // walks were most of the time with keys looked up by place.
+  struct alignas(16) Entry {
+    double weight;
+    std::uint32_t rank;
+    std::uint32_t place;
+  };
+  const auto above = [](const Entry& a, const Entry& b) {
+    return a.weight > b.weight || (a.weight == b.weight && a.rank > b.rank);
+  };
+  std::vector<Entry> heap(m);
+  std::vector<std::uint32_t> where(m);
+  for (std::uint32_t i = 0; i < m; ++i) heap[i] = {weight[i], points_[pool[i]].rank, i};
+  std::size_t size = m;
+  const auto sift_down = [&](std::size_t at) {
+    const Entry item = heap[at];
+    while (true) {
+      const std::size_t first = 4 * at + 1;
+      if (first >= size) break;
+      std::size_t best = first;
+      const std::size_t last = std::min(first + 4, size);
+      for (std::size_t k = first + 1; k < last; ++k)
+        if (above(heap[k], heap[best])) best = k;
+      if (!above(heap[best], item)) break;
+      heap[at] = heap[best];
+      where[heap[at].place] = static_cast<std::uint32_t>(at);
+      at = best;
+    }
+    heap[at] = item;
+    where[item.place] = static_cast<std::uint32_t>(at);
+  };
+  for (std::size_t k = m; k-- > 0;) sift_down(k);
+  std::vector<std::uint8_t> alive(m, 1);
+  // Below this weight no sample has a neighbour closer than stop_at_spacing
+  // (a single one at that distance weighs this much); -1: no such stop.
+  const double floor = stop_at_spacing > 0.0f ? static_cast<double>(crowding(stop_at_spacing * stop_at_spacing)) : -1.0;
+  while (size > 0 && sample_count_ + size > stop_at_count && heap[0].weight > floor) {
+    const std::uint32_t top = heap[0].place;
+    alive[top] = 0;
+    heap[0] = heap[--size];
+    if (size > 0) sift_down(0);
+    for (const CrowdingPair& p : list(top)) {
+      if (!alive[p.neighbour]) continue;
+      // Weights only fall: the entry moves down.
+      const std::size_t at = where[p.neighbour];
+      heap[at].weight -= p.weight;
+      sift_down(at);
+    }
+  }
+  last_elimination_weight_ = size > 0 ? heap[0].weight : 0.0;
+  const std::size_t added = size;
+  for (std::size_t i = 0; i < m; ++i) {
+    if (alive[i]) insert_sample(pool[i], 0.0f);
+    pool_slot_[pool[i]] = kNotInPool;
+  }
+  return added;
+}
+
 float relaxation_cutoff(const SpectralSamplerConfig& config) {
   // exp(-sharpness d^2) < 1e-4 beyond: a neighbour there moves no decision.
   return std::sqrt(std::log(1e4f) / config.relaxation_sharpness);

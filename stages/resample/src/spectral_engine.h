@@ -232,6 +232,24 @@ class SpectralEngine {
   /// for any thread count. Returns the samples added.
   std::size_t greedy_select(std::span<const std::uint32_t> candidates, std::size_t stop_at_count, float stop_at_delta);
 
+  /// Weighted sample elimination ("Sample elimination" in
+  /// spectral_sampler.cpp): the pool points of `candidates` (local ids, not
+  /// yet samples; a point is in the pool when a hash of the seed and its
+  /// input index falls below `pool_fraction`) all start as
+  /// samples, each weighted by its crowding sum_j (1 - max(d, d_min) / d_max)^8
+  /// over the pool points and the current samples within d_max (kernel
+  /// units, the pair's mean positional scale); the most crowded pool point
+  /// (ties: higher rank) is removed and its neighbours' weights lowered,
+  /// until sample_count() would drop below `stop_at_count` or the largest
+  /// weight is at or below that of one neighbour at `stop_at_spacing` kernel
+  /// units (<= 0: no such stop). The current samples stay (fixed
+  /// neighbours). Sequential after a parallel weight pass whose sums run in
+  /// rank order, so the same for any thread count. Returns the samples added.
+  std::size_t eliminate(std::span<const std::uint32_t> candidates, std::size_t stop_at_count, float stop_at_spacing,
+                        float pool_fraction);
+  /// Largest crowding weight left when the last eliminate() stopped (0 if none).
+  double last_elimination_weight() const { return last_elimination_weight_; }
+
   /// Relaxation sweeps ("Relaxation" in spectral_sampler.cpp): each sweep
   /// moves every sample of `region_cells` (empty = every cell), one by one,
   /// to the point of the region within `step_radius` (kernel units at the
@@ -366,6 +384,10 @@ class SpectralEngine {
   std::uint32_t relax_sweep_ = 0;
   std::size_t sample_count_ = 0;
   EngineCounters counters_;
+  // eliminate(): per point, its place in the current pool (kNotInPool
+  // outside a call; reset through the pool list, so a call costs the region).
+  std::vector<std::uint32_t> pool_slot_;
+  double last_elimination_weight_ = 0.0;
 };
 
 }  // namespace facestream::resample_detail

@@ -452,6 +452,11 @@ void for_each_ranged_setting(Config& c, F&& f) {
   f("pilot_block_stride", c.pilot_block_stride, ValueRange::at_least(2));
   f("relaxation_sweeps", c.relaxation_sweeps, ValueRange::at_most(1000));
   f("relaxation_sharpness", c.relaxation_sharpness, ValueRange::open_closed(0, 100));
+  // The elimination's pairs must lie inside the neighbourhood the grid covers.
+  f("elimination_reach", c.elimination_reach, ValueRange::open_closed(0, c.neighbourhood_radius));
+  f("elimination_limit_rel", c.elimination_limit_rel, ValueRange{0.0, 1.0, false, true});
+  f("elimination_stop_spacing", c.elimination_stop_spacing, ValueRange::open(0, c.elimination_reach));
+  f("elimination_pool_fraction", c.elimination_pool_fraction, ValueRange::open_closed(0, 1));
   // The step plus the kernel's reach must stay inside the neighbourhood the
   // relaxation gathers: at most neighbourhood_radius − sqrt(ln(1e4) / sharpness).
   f("relaxation_step_radius", c.relaxation_step_radius,
@@ -475,6 +480,8 @@ std::uint32_t relaxation_sweeps(const SpectralSamplerConfig& c) {
 std::size_t select_at_tau(SpectralEngine& engine, const SpectralSamplerConfig& c,
                           std::span<const std::uint32_t> candidates, const ProgressFn& progress) {
   if (c.selection == SpectralSelection::kGreedy) return engine.greedy_select(candidates, kNoLimit, c.tau);
+  if (c.selection == SpectralSelection::kElimination)
+    return engine.eliminate(candidates, 0, c.elimination_stop_spacing, c.elimination_pool_fraction);
   return engine.threshold_pass(candidates, c.tau, Visibility::kEarlierRank, kNoLimit, progress, "spectral sampling",
                                0.0, 1.0);
 }
@@ -492,7 +499,9 @@ SpectralSamplerConfig SpectralSamplerConfig::from_config(const ConfigNode& node)
   node.read("pilot_min_points", c.pilot_min_points);
   node.read_enum("relaxation", c.relaxation, {{"none", SpectralRelaxation::kNone}, {"delta", SpectralRelaxation::kDelta}});
   node.read_enum("selection", c.selection,
-                 {{"threshold", SpectralSelection::kThreshold}, {"greedy", SpectralSelection::kGreedy}});
+                 {{"threshold", SpectralSelection::kThreshold},
+                  {"greedy", SpectralSelection::kGreedy},
+                  {"elimination", SpectralSelection::kElimination}});
   for_each_ranged_setting(c, [&node](const char* key, auto& value, const ValueRange& range) {
     node.read_in_range(key, value, range);
   });
@@ -618,9 +627,10 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
   double lo_sigma = 0.0, hi_sigma = 0.0;  // lo: too many samples; hi: too few (0 = unknown)
   const double passes = config_.target_max_passes + 1.0;
   const bool greedy = config_.selection == SpectralSelection::kGreedy;
-  // Greedy takes the exact count itself, so it needs only a sigma_p: the
-  // pilot's prediction suffices where there was one.
-  const bool search = !greedy || headroom != SpectralEngine::kPredictedHeadroom;
+  const bool elimination = config_.selection == SpectralSelection::kElimination;
+  // Greedy and elimination take the exact count themselves, so they need
+  // only a sigma_p: the pilot's prediction suffices where there was one.
+  const bool search = !(greedy || elimination) || headroom != SpectralEngine::kPredictedHeadroom;
   for (std::uint32_t pass = 0; search && pass < config_.target_max_passes; ++pass) {
     if (!engine->rescale(static_cast<float>(sigma)))
       engine = std::make_unique<SpectralEngine>(cloud, config_, static_cast<float>(sigma), order);
@@ -645,12 +655,21 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
     engine->greedy_select(all_candidates(*engine), final_count, -1.0f);
     phases.record("greedy", engine.get(), static_cast<float>(engine->sigma_p_m() * 1e3));
     report(progress, 1.0, "spectral greedy selection");
+  } else if (elimination) {
+    engine->clear_samples();
+    report(progress, (passes - 1.0) / passes, "spectral sample elimination");
+    engine->eliminate(all_candidates(*engine), final_count, -1.0f, config_.elimination_pool_fraction);
+    // A pool smaller than the count: all of it stays, and the rest is
+    // eliminated from the other points, with the pool as fixed neighbours.
+    if (engine->sample_count() < final_count) engine->eliminate(all_candidates(*engine), final_count, -1.0f, 1.0f);
+    phases.record("eliminate", engine.get(), static_cast<float>(engine->sigma_p_m() * 1e3));
+    report(progress, 1.0, "spectral sample elimination");
   }
   out.sigma_p_mm = static_cast<float>(engine->sigma_p_m() * 1e3);
   out.threshold_count = engine->sample_count();
 
-  if (greedy) {
-    // Greedy stopped at the exact count.
+  if (greedy || elimination) {
+    // Greedy and elimination stopped at the exact count.
   } else if (engine->sample_count() < final_count) {
     // Top-up: rejected points in processing order against all samples, with a
     // threshold lowered step by step until the count is reached.

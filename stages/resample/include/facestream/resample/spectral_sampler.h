@@ -55,7 +55,11 @@ enum class SpectralRelaxation { kNone, kDelta };
 /// selection (design note 4.6: kernel farthest-point sampling, pivoted
 /// incomplete Cholesky), always taking the point the samples represent worst,
 /// with a lazy heap of upper bounds ("Greedy selection" in spectral_sampler.cpp).
-enum class SpectralSelection { kThreshold, kGreedy };
+/// kElimination is weighted sample elimination in the kernel space (Yuksel,
+/// "Sample Elimination for Generating Poisson Disk Sample Sets", EG 2015):
+/// every input point starts as a sample and the most crowded one is removed
+/// until the count is reached ("Sample elimination" in spectral_sampler.cpp).
+enum class SpectralSelection { kThreshold, kGreedy, kElimination };
 
 /// The `resample.spectral` block. Every field is the YAML key of the same name.
 struct SpectralSamplerConfig {
@@ -136,6 +140,27 @@ struct SpectralSamplerConfig {
   /// it moves, per squared kernel unit, > 0: 2 is the first-order Delta
   /// (sum of k^2); sharper weighs the nearest neighbours more.
   float relaxation_sharpness = 5.0f;
+  /// Elimination: reach d_max of the crowding weight (1 - d / d_max)^8, in
+  /// kernel units (the pair's distance with the mean of the two positional
+  /// scales), in (0, neighbourhood_radius]. It should be about the final
+  /// spacing: 1.35 is the hexagonal spacing of the density the threshold
+  /// pass reaches at tau = 0.7 (0.63 samples per kernel unit squared).
+  float elimination_reach = 1.35f;
+  /// Elimination: weight limiting (Yuksel's d_min): pairs closer than this
+  /// fraction of the reach weigh as if this far apart, in [0, 1). 0 = off.
+  float elimination_limit_rel = 0.6f;
+  /// Elimination without a target (at_scale, incremental updates): stop when
+  /// the most crowded sample weighs no more than one neighbour at this
+  /// distance, kernel units, in (0, elimination_reach). With a target the
+  /// count decides; 0.975 lies between where the 15 % run on the head (0.95)
+  /// and the 10 % run on a flat patch (0.99) ended, so a fixed-scale run at
+  /// the searched sigma_p keeps the target's count to within ~10 %.
+  float elimination_stop_spacing = 0.975f;
+  /// Elimination: the fraction of the input points that start as samples
+  /// (chosen by a hash of the seed and the point index, so the same points
+  /// in a full run and in any incremental region), in (0, 1]. Smaller is
+  /// faster and less even.
+  float elimination_pool_fraction = 1.0f;
 
   /// Reads the keys of a `resample.spectral` mapping; errors name file:line: key.
   static SpectralSamplerConfig from_config(const ConfigNode& node);
