@@ -322,6 +322,14 @@ void BM_Incremental5PercentGreedy(benchmark::State& state) {
   incremental_5_percent(state, c);
 }
 
+/// Weighted sample elimination (issue 26), arg = relaxation sweeps after it.
+void BM_Incremental5PercentElimination(benchmark::State& state) {
+  SpectralSamplerConfig c = old_scheme();
+  c.selection = SpectralSelection::kElimination;
+  if (state.range(0) > 0) c.relaxation = SpectralRelaxation::kDelta, c.relaxation_sweeps = static_cast<std::uint32_t>(state.range(0));
+  incremental_5_percent(state, c);
+}
+
 /// Peak RSS of the process after the 1M spectral run (the cloud included).
 void BM_PeakRss(benchmark::State& state) {
   const Surfels* cloud = head();
@@ -357,6 +365,7 @@ BENCHMARK(BM_CgalWlop)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillis
 BENCHMARK(BM_Incremental5Percent)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Incremental5PercentOldScheme)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Incremental5PercentGreedy)->Arg(0)->Arg(2)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Incremental5PercentElimination)->Arg(0)->Arg(2)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 
 }  // namespace
 }  // namespace facestream

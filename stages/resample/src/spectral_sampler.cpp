@@ -147,6 +147,37 @@
 // pass's maximal coverage). An incremental update runs it over the region's
 // points with the samples outside as fixed neighbours.
 //
+// Sample elimination (issue 26)
+// -----------------------------
+// `selection: elimination` is weighted sample elimination (C. Yuksel, "Sample
+// Elimination for Generating Poisson Disk Sample Sets", Eurographics 2015)
+// with the paper's kernel distance: every input point starts as a sample with
+// the crowding weight W_i = sum_j (1 - max(d_ij, d_min) / d_max)^8 over the
+// others within d_max = `elimination_reach`; the most crowded one (ties: the
+// higher rank) is removed and its neighbours' weights lowered, until the count
+// is reached. d_ij is the kernel distance with the larger of the pair's two
+// positional factors 1 / (sigma_p w)^2 (symmetric, so a removal subtracts what
+// it added; the feature side's scale, as a feature query sees the pair in A2);
+// the normal and colour terms enter as in the pass, so w = 0.5 regions and
+// colour edges keep their extra samples. d_min = `elimination_limit_rel` d_max
+// is Yuksel's weight limiting (pairs closer than d_min all weigh alike), which
+// keeps the elimination from only pulling apart the closest pairs: on a flat
+// patch at 10 % it lifts the evenness from 0.756 to 0.806 (a reference
+// implementation in 2-D gave 0.764 and 0.826). d_max = 1.35 is the hexagonal
+// spacing of the pass's density at tau = 0.7 (rho = 0.63), so sigma_p keeps
+// its meaning: with a target the pilot's sigma_p is used (as for greedy) and
+// the elimination stops at the count; at a fixed scale and in incremental
+// updates it stops when the most crowded sample weighs no more than one
+// neighbour at `elimination_stop_spacing`. Measured and rejected: d_max 1.6
+// or 2 (d_min then reaches the final spacing, the weights tie and it clusters:
+// 0.767, 0.336), d_min = 0.5 d_max (0.764); a pool of half the points is
+// faster but starves the w = 0.5 regions (head density ratio 2.41). The
+// weights come from a parallel pass over the pool in grid-cell order, each
+// sum in rank order; the removals are sequential (an indexed 4-ary heap whose
+// order is total), so the result is the same for any thread count and pool
+// order. An incremental update runs it over the region's points with the
+// samples outside as fixed neighbours that add weight but are never removed.
+//
 // Parallelism and determinism
 // ---------------------------
 // The pass is defined sequentially, in processing order. It runs in batches of

@@ -127,7 +127,9 @@ struct SpectralSamplerConfig {
   /// than the single pass (0.743 against 0.708) but less than the relaxation
   /// (0.787), takes 3.4 times the pass's time and 3.3 times the incremental
   /// update's CPU time, and costs the Fig. 4 feature regions 0.7 dB at 10 %
-  /// (issue 26's report).
+  /// (issue 26's report). Elimination with two relaxation sweeps is as even
+  /// as the relaxation (0.786 against 0.787) at 2.7 times its time, and
+  /// keeps ~3.1x the density where w = 0.5 (the pass: 3.5x).
   SpectralSelection selection = SpectralSelection::kThreshold;
   /// Relaxation sweeps (count); each visits every sample once. The sample
   /// count never changes.
