@@ -179,7 +179,9 @@ struct SampleTarget {
 /// Time and work of one phase of a SpectralSampler call (diagnostics: they
 /// say where the time goes and never influence the selection).
 struct SpectralPhase {
-  std::string name;                 ///< "validate", "area", "pilot", "grid", "pass", "greedy", "eliminate", "top-up", "trim", "relax" or "output"
+  /// "validate", "area", "pilot", "grid", "pass", "greedy", "eliminate",
+  /// "top-up", "trim", "relax" or "output"
+  std::string name;
   double seconds = 0.0;             ///< wall time
   double cpu_seconds = 0.0;         ///< CPU time of the whole process (all threads) during the phase
   float sigma_p_mm = 0.0f;          ///< bandwidth of a pass (0 for other phases)
