@@ -217,6 +217,32 @@ class FetchData(unittest.TestCase):
         self.assertIn(f"alpha/alpha.zip: alpha.zip is not in {offline}", run.stderr)
         self.assertEqual(self.server.requests, [])
 
+    def test_fresh_clone_fills_its_empty_default_root_from_the_mirror(self):
+        # What tools/demo and tools/test do on a fresh clone: no --data, no
+        # FACESTREAM_DATA, `--only-missing`, and a clone whose ../shared does
+        # not exist. The copy of the script makes dir/clone the repository, so
+        # the default root is dir/shared/data.
+        clone_tools = self.dir / "clone" / "tools"
+        clone_tools.mkdir(parents=True)
+        (clone_tools / "fetch-data").write_bytes(FETCH.read_bytes())
+        default_root = self.dir / "shared" / "data"
+        env = {k: v for k, v in os.environ.items() if k != "FACESTREAM_DATA"}
+        env["FACESTREAM_DATA_MIRROR"] = self.mirror
+        command = [sys.executable, str(clone_tools / "fetch-data"), "--catalog", str(CATALOG), "--only-missing"]
+        run = subprocess.run(command, env=env, capture_output=True, text=True, timeout=60)
+        print(run.stdout, run.stderr, sep="\n")
+        self.assertEqual(run.returncode, 0)
+        self.assertIn(f"all datasets in place under {default_root}", run.stdout)
+        self.data = default_root
+        self.assert_in_place("alpha", ["one.txt", "two.txt"])
+        self.assert_in_place("beta", ["a.txt", "data.txt"])
+        self.assertEqual(sorted(path for path, _ in self.server.requests),
+                         ["/alpha/alpha.zip", "/beta/a.txt", "/beta/data.txt"])
+        served = len(self.server.requests)
+        again = subprocess.run(command, env=env, capture_output=True, text=True, timeout=60)
+        self.assertEqual(again.returncode, 0)
+        self.assertEqual(len(self.server.requests), served, "--only-missing leaves datasets in place alone")
+
     def test_never_writes_into_the_repository(self):
         inside = REPO / "build" / "fetch-data-test-must-not-exist"
         run = subprocess.run([sys.executable, str(FETCH), "--catalog", str(CATALOG), "--data", str(inside)],
