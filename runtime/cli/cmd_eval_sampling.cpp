@@ -112,10 +112,18 @@ void weight_a_ball(Surfels& cloud) {
   for (const std::uint32_t i : ball) cloud.weights[i] = 0.5f;
 }
 
-/// Distinct colours come from gnuplot's line types by series order; the dash
-/// types make the curves distinguishable in grey too.
+/// The palette key of a sampler: its name up to any " (...)" (variant_rgb
+/// names "spectral + relaxation", not each sweep count).
+std::string method_variant(const std::string& title) { return title.substr(0, title.find(" (")); }
+
+/// Each sampler in its palette colour and, by its position, its own dash
+/// pattern: the same in every panel, so that one legend panel names them all.
 void style_series(std::vector<PlotSeries>& series) {
-  for (std::size_t s = 0; s < series.size(); ++s) series[s].dash_type = static_cast<int>(s) + 1;
+  for (std::size_t s = 0; s < series.size(); ++s) {
+    series[s].variant = method_variant(series[s].title);
+    series[s].style_slot = static_cast<int>(s);
+    series[s].dash_type = 0;
+  }
 }
 
 void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
@@ -139,7 +147,7 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
                                o.patch_points);
   spectrum.x_label = "frequency (cycles / mm)";
   spectrum.y_label = "power (1 = white noise)";
-  spectrum.key_inside = true;
+  spectrum.legend = LegendPlace::kNone;  // the legend panel names the samplers
   spectrum.y_range = std::pair{0.0, 2.5};
   const double window_mm = std::min(o.patch_side_mm, 12.0 * hex_mm);  // the picture: a corner of the patch
   const double max_frequency = 3.0 / hex_mm;
@@ -163,13 +171,15 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
     curve.y = p.power;
     spectrum.series.push_back(std::move(curve));
     PlotSeries dots;
-    dots.title = fmt::format("evenness {:.3f}", metrics.mean_spacing_rel);
+    dots.title = m.name;
+    dots.variant = method_variant(m.name);
     dots.style = PlotStyle::kPoints;
     dots.point_size = 0.45;
     for (const glm::vec3& q : samples.positions)
       if (q.x * 1e3 < window_mm && q.y * 1e3 < window_mm) dots.x.push_back(q.x * 1e3), dots.y.push_back(q.y * 1e3);
     PlotSpec picture;
-    picture.title = m.name;
+    picture.title = fmt::format("{}: evenness {:.3f}", m.name, metrics.mean_spacing_rel);
+    picture.legend = LegendPlace::kNone;  // one sampler per picture: the title names it
     picture.x_label = "x (mm)";
     picture.y_label = "y (mm)";
     picture.series = {dots};
@@ -208,7 +218,7 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
     histogram[r].title = fmt::format("Head, {} of {} points: {}", head_count, head.size(), region_names[r]);
     histogram[r].x_label = "nearest-neighbour distance / region hexagonal spacing (1)";
     histogram[r].y_label = "fraction of the region's samples per 0.025";
-    histogram[r].key_inside = true;
+    histogram[r].legend = LegendPlace::kNone;
   }
   for (const Method& m : all) {
     const auto t0 = std::chrono::steady_clock::now();
@@ -257,8 +267,23 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
                                   [](const PlotSeries& s) { return s.title.find("position only") != std::string::npos; }),
                    h.series.end());
     style_series(h.series);
-    panels.push_back(std::move(h));
   }
+  // One legend for the three line panels, which cover every corner of their
+  // data: each sampler with its evenness in both head regions.
+  PlotSpec legend;
+  legend.legend_only = true;
+  legend.title = "Samplers (head evenness: skin, feature ball)";
+  for (const Method& m : all) {
+    if (m.position_only) continue;  // not in the line panels either
+    const nlohmann::json& regions = report["head"]["methods"][m.name]["regions"];
+    PlotSeries entry(fmt::format("{}: {:.3f}, {:.3f}", m.name, regions[region_names[0]]["evenness"].get<double>(),
+                                 regions[region_names[1]]["evenness"].get<double>()),
+                     {}, {}, PlotStyle::kLines, method_variant(m.name));
+    entry.style_slot = static_cast<int>(legend.series.size());
+    legend.series.push_back(std::move(entry));
+  }
+  for (PlotSpec& h : histogram) panels.push_back(std::move(h));
+  panels.push_back(std::move(legend));
   for (PlotSpec& p : pictures) panels.push_back(std::move(p));
   write_json_report(o.report, report);
   std::filesystem::create_directories(o.plot.parent_path().empty() ? "." : o.plot.parent_path());

@@ -172,6 +172,7 @@ void write_accuracy_plots(const AccuracyTraces& traces, const std::vector<ShapeE
     panel.x_label = "recording frame";
     panel.y_label = "weight";
     panel.y_range = std::pair{0.0, 1.0};  // one scale for every panel: a small weight looks small
+    panel.legend = LegendPlace::kAbove;    // a weight may be anywhere in 0..1: no corner is free
     // The same two colours in every panel: true first, fitted second.
     PlotSeries truth("true", {}, {}, PlotStyle::kLines, "truth");
     truth.dash_type = 2;

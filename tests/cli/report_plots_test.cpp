@@ -58,12 +58,12 @@ TEST(ReportPlots, AamEvalCedHasEveryMethodInEverySubset) {
     m.name = name;
     m.welllit_metrics.ced_nme = ced_steps(median, 40);
     m.spotlight_metrics.ced_nme = ced_steps(1.4 * median, 20);
-    m.rotated_metrics.ced_nme = ced_steps(1.6 * median, 20);  // a dark tint of the variant: 15 distinct curves
+    m.rotated_metrics.ced_nme = ced_steps(1.6 * median, 20);
     report.methods.push_back(m);
   }
   const auto png = plot_path("aam_eval_ced.png");
   write_eval_ced_plot(report, png);
-  EXPECT_GT(png_size(png).width, 960);  // the legend beside the 960 px of data
+  EXPECT_EQ(png_size(png).width, 3 * 620);  // one panel per subset, the five methods in each
   EXPECT_EQ(png_size(png).height, 600);
 }
 

@@ -71,6 +71,29 @@ TEST(Plot, HeatMapGridWritesAPngOfTheRequestedSize) {
   EXPECT_THROW(write_heatmap_grid_png({h}, 1, 400, 300, dir / "bad.png"), std::invalid_argument);
 }
 
+// Small multiples whose data fill every corner: the panels draw no key
+// (kNone), one legend-only panel (series without data) names their series,
+// and a panel after it gets its axes back. gnuplot accepts all of it.
+TEST(Plot, GridWithALegendPanelAndKeylessPanels) {
+  const auto dir = test::temp_dir("plot");
+  PlotSpec data;
+  data.title = "spectrum";
+  data.x_label = "frequency (cycles / mm)";
+  data.y_label = "power (1 = white noise)";
+  data.legend = LegendPlace::kNone;
+  data.series.push_back({"greedy (0.8)", {0, 1, 2}, {0, 1, 0.5}, PlotStyle::kLines, "spectral greedy"});
+  data.series.push_back({"voxel (0.7)", {0, 1, 2}, {1, 0, 0.5}, PlotStyle::kSteps, "voxel grid"});
+  PlotSpec legend;
+  legend.legend_only = true;
+  legend.title = "samplers";
+  legend.series.push_back({"greedy: 0.8", {}, {}, PlotStyle::kLines, "spectral greedy"});
+  legend.series.push_back({"voxel: 0.7", {}, {}, PlotStyle::kSteps, "voxel grid"});
+  PlotSpec above = data;
+  above.legend = LegendPlace::kAbove;
+  write_plot_grid_png({data, legend, above}, 3, 900, 300, dir / "grid.png");
+  EXPECT_EQ(png_size(dir / "grid.png"), std::make_pair(900, 300));
+}
+
 TEST(Plot, MismatchedSeriesIsAPreconditionError) {
   PlotSpec spec;
   spec.series.push_back({"a", {0, 1}, {0}, PlotStyle::kLines, "", PlotShade::kBase});

@@ -53,6 +53,15 @@ constexpr std::array kPalette{
     // run / avatar --plot: tracking traces against the recording's truth.
     VariantColour{"truth", 0x000000},     // black: the reference
     VariantColour{"estimate", 0x0072B2},  // blue
+    // eval sampling: the samplers compared (the name up to any " (...)").
+    VariantColour{"spectral greedy", 0x0072B2},             // blue
+    VariantColour{"spectral greedy + 1 sweep", 0x56B4E9},   // sky blue
+    VariantColour{"spectral greedy + 2 sweeps", 0x009E73},  // bluish green
+    VariantColour{"spectral + relaxation", 0xCC79A7},       // reddish purple
+    VariantColour{"spectral, single pass", 0xD55E00},       // vermilion: the shipped scheme
+    VariantColour{"Poisson disk", 0x882255},                // wine
+    VariantColour{"voxel grid", 0xE69F00},                  // orange
+    VariantColour{"uniform random", 0x6B6B6B},              // grey
 };
 
 // Colours for series whose variant is not in the table, taken in order,
@@ -79,9 +88,10 @@ std::string quoted(const std::string& text) {
 
 std::string colour_text(std::uint32_t rgb) { return fmt::format("'#{:06X}'", rgb); }
 
-// The "with ..." clause of series number `index` (its position in the plot),
+// The "with ..." clause of the series at `position` in the plot (or at its style_slot),
 // drawn in `rgb`; hatched bars draw their hatch in `hatch_rgb`.
-std::string style_clause(const PlotSeries& series, std::size_t index, std::uint32_t rgb, std::uint32_t hatch_rgb) {
+std::string style_clause(const PlotSeries& series, std::size_t position, std::uint32_t rgb, std::uint32_t hatch_rgb) {
+  const std::size_t index = series.style_slot >= 0 ? static_cast<std::size_t>(series.style_slot) : position;
   const std::string lc = "lc rgb " + colour_text(rgb);
   const std::string dt = series.dash_type > 0 ? fmt::format("dt {}", series.dash_type)
                                               : fmt::format("dt {}", kDashes[index % kDashes.size()]);
@@ -144,6 +154,8 @@ const char* key_position(LegendPlace place) {
     case LegendPlace::kBottomLeft: return "inside left bottom";
     case LegendPlace::kBottomRight: return "inside right bottom";
     case LegendPlace::kBeside: return "outside right top";
+    case LegendPlace::kAbove: return "tmargin center horizontal";
+    case LegendPlace::kNone: break;
   }
   return "inside right top";
 }
@@ -170,6 +182,23 @@ std::uint32_t shaded_rgb(std::uint32_t rgb, PlotShade shade) {
 
 namespace {
 
+// A grid cell that holds only the key of spec's series: no border, ticks or
+// data (each series is plotted as NaN, which draws nothing but its key entry).
+void emit_legend_panel(std::ostringstream& script, const PlotSpec& spec, const std::vector<std::uint32_t>& colours) {
+  script << "unset border\nunset xtics\nunset ytics\nunset grid\nunset xlabel\nunset ylabel\nunset logscale\n";
+  script << "set title " << quoted(spec.title) << " noenhanced\n";
+  script << "set xrange [0:1]\nset yrange [0:1]\nunset rmargin\nset size noratio\n";
+  script << "set key inside center center noenhanced box samplen 4 spacing 1.4 width 2\n";
+  script << "plot ";
+  for (std::size_t s = 0; s < spec.series.size(); ++s) {
+    PlotSeries series = spec.series[s];
+    if (series.style == PlotStyle::kBars) series.style = PlotStyle::kBoxes;
+    script << (s ? ", " : "") << "NaN with " << style_clause(series, s, colours[s], colours[s]) << " title "
+           << quoted(series.title);
+  }
+  script << "\n";
+}
+
 // The gnuplot commands of one plot, its data blocks named $<prefix><series>.
 // Everything an earlier panel of a multiplot may have set is set again.
 // `canvas_width`: the width the plot is drawn in (for a legend beside it).
@@ -183,19 +212,30 @@ void emit_plot(std::ostringstream& script, const PlotSpec& spec, const std::stri
       if (series.y.size() != spec.categories.size())
         precondition_failed("write_plot_png: bar series '{}' has {} values for {} categories", series.title,
                             series.y.size(), spec.categories.size());
-    } else if (series.x.size() != series.y.size()) {
+    } else if (series.x.size() != series.y.size() && !spec.legend_only) {
       precondition_failed("write_plot_png: series '{}' has {} x and {} y values", series.title, series.x.size(),
                           series.y.size());
     }
   }
   const std::vector<std::uint32_t> colours = series_colours(spec, png);
   const bool beside = spec.legend == LegendPlace::kBeside && !spec.key_inside;
+  if (spec.legend_only) {
+    emit_legend_panel(script, spec, colours);
+    return;
+  }
+  script << "set border\nset xtics\nset ytics\n";  // a legend panel before this one unset them
   script << "set title " << quoted(spec.title) << " noenhanced\n";
   script << "set xlabel " << quoted(spec.x_label) << " noenhanced\n";
   script << "set ylabel " << quoted(spec.y_label) << " noenhanced\n";
   script << (bars ? "set grid ytics\n" : "set grid\n");
-  script << "set key " << (spec.key_inside ? "inside right top" : key_position(spec.legend))
-         << " noenhanced box opaque samplen 4 spacing 1.15\n";
+  const LegendPlace place = beside || spec.legend != LegendPlace::kBeside ? spec.legend : LegendPlace::kTopRight;
+  // `width 2`: gnuplot's estimate of the text width at a grid's smaller
+  // font falls short, and a long entry ran out of the box.
+  if (place == LegendPlace::kNone)
+    script << "unset key\n";
+  else
+    script << "set key " << key_position(place) << " noenhanced box opaque samplen 4 spacing 1.15"
+           << (beside ? "" : " width 2") << "\n";
   // A legend beside the data gets its own strip of canvas: the data area
   // ends where it would end without a legend.
   if (beside) script << "set rmargin at screen " << (spec.width_px - 30.0) / canvas_width << "\n";

@@ -11,6 +11,7 @@
 #include <fstream>
 #include <memory>
 
+#include <fmt/ranges.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/face.hpp>
 #include <opencv2/imgcodecs.hpp>
@@ -505,37 +506,45 @@ void write_eval_report_json(const AamEvalReport& report, const std::filesystem::
 }
 
 void write_eval_ced_plot(const AamEvalReport& report, const std::filesystem::path& png) {
-  PlotSpec spec;
-  spec.title = fmt::format("IMM, {} folds by subject: cumulative error distribution (spotlight: light tint, rotated: dark)",
-                           report.config.folds);
-  spec.x_label = "NME: mean landmark error / outer-eye-corner distance (unitless)";
-  spec.y_label = "fraction of detected test images (0-1)";
-  spec.x_range = std::make_pair(0.0, static_cast<double>(report.config.ced_max_nme));
-  spec.y_range = std::make_pair(0.0, 1.0);
-  // Ten curves whose tails reach any corner (a diverged fit never reaches 1):
-  // the key goes beside the data.
-  spec.legend = LegendPlace::kBeside;
-  for (const auto& m : report.methods) {
-    for (int subset = 0; subset < 3; ++subset) {
+  // One panel per subset, the methods in each: fifteen curves in one plot
+  // needed tints and repeated dash patterns to stay apart. A method keeps its
+  // colour (variant_rgb) and its dash pattern in every panel.
+  const AamEvalConfig& c = report.config;
+  const std::string subsets[3] = {fmt::format("well-lit (IMM types {})", fmt::join(c.welllit_types, ", ")),
+                                  fmt::format("spotlight (IMM types {})", fmt::join(c.spotlight_types, ", ")),
+                                  fmt::format("rotated (IMM types {})", fmt::join(c.rotated_types, ", "))};
+  std::vector<PlotSpec> panels;
+  for (int subset = 0; subset < 3; ++subset) {
+    PlotSpec spec;
+    spec.title = fmt::format("IMM, {} folds by subject: CED, {}", c.folds, subsets[subset]);
+    spec.x_label = "NME: mean landmark error / outer-eye-corner distance (unitless)";
+    spec.y_label = "fraction of detected test images (0-1)";
+    spec.x_range = std::make_pair(0.0, static_cast<double>(c.ced_max_nme));
+    spec.y_range = std::make_pair(0.0, 1.0);
+    spec.legend = LegendPlace::kBottomRight;  // a CED rises at the left and stays high: the bottom right is free
+    for (std::size_t k = 0; k < report.methods.size(); ++k) {
+      const AamMethodResult& m = report.methods[k];
       const AamSubsetMetrics& s = subset == 0 ? m.welllit_metrics : subset == 1 ? m.spotlight_metrics : m.rotated_metrics;
       if (s.ced_nme.empty()) continue;
       PlotSeries series;
-      series.title = fmt::format("{}, {}", m.name, subset == 0 ? "well-lit" : subset == 1 ? "spotlight" : "rotated");
+      series.title = m.name;
       series.variant = m.name;
-      series.shade = subset == 0 ? PlotShade::kBase : subset == 1 ? PlotShade::kLight : PlotShade::kDark;
       series.style = PlotStyle::kSteps;
+      series.style_slot = static_cast<int>(k);  // the method's dash pattern, the same in every panel
       series.x.push_back(0.0);
       series.y.push_back(0.0);
       for (std::size_t i = 0; i < s.ced_nme.size(); ++i) {
         series.x.push_back(s.ced_nme[i]);
         series.y.push_back((i + 1.0) / s.ced_nme.size());
       }
-      series.x.push_back(report.config.ced_max_nme);
+      series.x.push_back(c.ced_max_nme);
       series.y.push_back(series.y.back());
       spec.series.push_back(std::move(series));
     }
+    if (!spec.series.empty()) panels.push_back(std::move(spec));
   }
-  write_plot_png(spec, png);
+  if (panels.empty()) fail(ErrorCode::kIo, "no CED to plot into {}: no method has a fitted test image", png.string());
+  write_plot_grid_png(panels, static_cast<int>(panels.size()), 620 * static_cast<int>(panels.size()), 600, png);
 }
 
 }  // namespace facestream

@@ -38,8 +38,12 @@ enum class PlotStyle {
 
 /// Where the legend goes. Inside positions cover the data only where the
 /// caller knows it is empty (a CED rises to the top left, so its bottom right
-/// is free); kBeside widens the canvas so the data area keeps its size.
-enum class LegendPlace { kTopLeft, kTopRight, kBottomLeft, kBottomRight, kBeside };
+/// is free); kBeside widens the canvas so the data area keeps its size;
+/// kAbove is one row between the title and the data, for grid panels whose
+/// data may fill any corner (a grid panel cannot widen its canvas: kBeside
+/// there falls back to the top right inside); kNone draws no legend (a grid
+/// panel whose series another panel's legend_only key names).
+enum class LegendPlace { kTopLeft, kTopRight, kBottomLeft, kBottomRight, kBeside, kAbove, kNone };
 
 /// Tint of a variant's colour, for the same variant under another condition
 /// (IMM spotlight vs well-lit images, fast vs realtime replay): kBase is the
@@ -64,6 +68,11 @@ struct PlotSeries {
   /// gnuplot dash type of lines (1 = solid, 2.. = dashes and dots); 0 = the
   /// plot's own pattern for this series' position (every series its own).
   int dash_type = 0;
+  /// The dash pattern and point type of this plot position instead of the
+  /// series' own position (when dash_type is 0): a variant shown in several
+  /// panels, some of which lack other variants, keeps its pattern in all of
+  /// them. -1 = the series' own position.
+  int style_slot = -1;
   /// Point size of kPoints / kLinesPoints (gnuplot ps); 0 = the default.
   double point_size = 0.0;
 };
@@ -82,7 +91,11 @@ struct PlotSpec {
   int width_px = 960;   ///< of the canvas without a kBeside legend
   int height_px = 600;
   bool equal_axes = false;  ///< one unit on x as long as on y (point pictures)
-  bool key_inside = false;  ///< legend inside the plot area (grid panels)
+  /// A grid panel that is only the legend of its series (no axes, no data
+  /// drawn; the series may be empty), for panels that share one set of
+  /// series and have no empty corner for a key of their own.
+  bool legend_only = false;
+  bool key_inside = false;  ///< no legend beside the data (grid panels): `legend` kBeside becomes the top right inside
 };
 
 /// variant_rgb: the colour (0xRRGGBB) every plot and image panel uses for
@@ -90,7 +103,8 @@ struct PlotSpec {
 /// opencv_facemark_aam; render methods splat/points/compute and the paper's
 /// row "paper"; simplification methods feature_adaptive/uniform/random;
 /// pipeline runs by camera count "1 cam", "2 cam", "4 cam", and "soak";
-/// tracking traces "truth" and "estimate").
+/// tracking traces "truth" and "estimate"; eval sampling's samplers
+/// "spectral greedy" … "uniform random").
 /// Returns std::nullopt for a name not in the table; write_plot_png then
 /// gives that series a spare colour no other series of the plot has.
 std::optional<std::uint32_t> variant_rgb(std::string_view variant);

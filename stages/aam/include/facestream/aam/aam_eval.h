@@ -144,8 +144,10 @@ AamSubsetMetrics subset_metrics(const std::vector<AamEvalImage>& images);
 /// {...}, "opencv_facemark_aam": {...}, ...}). Throws Error(kIo) naming the file.
 void write_eval_report_json(const AamEvalReport& report, const std::filesystem::path& file);
 
-/// Draws the CED curves (every method; welllit, spotlight and rotated) into a PNG via
-/// write_plot_png. Throws Error(kIo) naming the file.
+/// Draws the CED curves into a PNG of one panel per subset (welllit,
+/// spotlight, rotated; 620 x 600 px each), every method in each, via
+/// write_plot_grid_png. Throws Error(kIo) naming the file (also when no
+/// method has a CED).
 void write_eval_ced_plot(const AamEvalReport& report, const std::filesystem::path& png);
 
 }  // namespace facestream
