@@ -108,6 +108,16 @@ void write_pipeline_plots(const std::vector<PipelinePlotRun>& runs, const std::f
     }
     if (!s.x.empty()) fps.series.push_back(std::move(s));
   }
+  // From 0 fps and 0 s: a drop reads as a drop, and a run with one window
+  // (a loaded machine) is one dot at 0 s rather than at the centre of a
+  // made-up -1 … 1 s axis.
+  double top_fps = 1.0, last_s = 1.0;
+  for (const PlotSeries& s : fps.series) {
+    for (const double y : s.y) top_fps = std::max(top_fps, y);
+    last_s = std::max(last_s, s.x.back());
+  }
+  fps.x_range = std::pair{0.0, last_s};
+  fps.y_range = std::pair{0.0, std::ceil(top_fps * 1.1)};
   if (!fps.series.empty()) write_plot_png(fps, dir / "fps_over_time.png");
 
   PlotSpec rss;
