@@ -228,7 +228,7 @@ void emit_plot(std::ostringstream& script, const PlotSpec& spec, const std::stri
   script << "set xlabel " << quoted(spec.x_label) << " noenhanced\n";
   script << "set ylabel " << quoted(spec.y_label) << " noenhanced\n";
   script << (bars ? "set grid ytics\n" : "set grid\n");
-  const LegendPlace place = beside || spec.legend != LegendPlace::kBeside ? spec.legend : LegendPlace::kTopRight;
+  const LegendPlace place = (beside || spec.legend != LegendPlace::kBeside) ? spec.legend : LegendPlace::kTopRight;
   // `width 2`: gnuplot's estimate of the text width at a grid's smaller
   // font falls short, and a long entry ran out of the box.
   if (place == LegendPlace::kNone)
