@@ -82,7 +82,10 @@ void write_pipeline_plots(const std::vector<PipelinePlotRun>& runs, const std::f
   PlotSpec stages;
   stages.title = "Per-stage latency p50, one bar per run";
   stages.x_label = "pipeline stage, in graph order";
-  stages.y_label = "p50 latency, ms";
+  stages.y_label = "p50 latency, ms (log scale)";
+  // Log scale: stages span 0.01 ms (sync) to seconds (a background
+  // re-sampling); on a linear axis the slowest one flattened every other bar.
+  stages.log_y = true;
   stages.legend = LegendPlace::kBeside;
   stages.categories = stage_order(runs);
   for (const PipelinePlotRun& r : runs) {
