@@ -63,8 +63,9 @@ TEST(ReportPlots, AamEvalCedHasEveryMethodInEverySubset) {
   }
   const auto png = plot_path("aam_eval_ced.png");
   write_eval_ced_plot(report, png);
-  EXPECT_EQ(png_size(png).width, 3 * 620);  // one panel per subset, the five methods in each
-  EXPECT_EQ(png_size(png).height, 600);
+  // One panel per subset, the five methods in each, and the legend: 2 x 2.
+  EXPECT_EQ(png_size(png).width, 2 * 640);
+  EXPECT_EQ(png_size(png).height, 2 * 480);
 }
 
 TEST(ReportPlots, BenchRenderFpsAgainstSplatCount) {

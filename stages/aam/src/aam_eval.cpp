@@ -508,7 +508,9 @@ void write_eval_report_json(const AamEvalReport& report, const std::filesystem::
 void write_eval_ced_plot(const AamEvalReport& report, const std::filesystem::path& png) {
   // One panel per subset, the methods in each: fifteen curves in one plot
   // needed tints and repeated dash patterns to stay apart. A method keeps its
-  // colour (variant_rgb) and its dash pattern in every panel.
+  // colour (variant_rgb) and its dash pattern in every panel, and one legend
+  // panel names them: a method that fails a subset stays low across the whole
+  // panel, so no corner is free for a key.
   const AamEvalConfig& c = report.config;
   const std::string subsets[3] = {fmt::format("well-lit (IMM types {})", fmt::join(c.welllit_types, ", ")),
                                   fmt::format("spotlight (IMM types {})", fmt::join(c.spotlight_types, ", ")),
@@ -521,7 +523,7 @@ void write_eval_ced_plot(const AamEvalReport& report, const std::filesystem::pat
     spec.y_label = "fraction of detected test images (0-1)";
     spec.x_range = std::make_pair(0.0, static_cast<double>(c.ced_max_nme));
     spec.y_range = std::make_pair(0.0, 1.0);
-    spec.legend = LegendPlace::kBottomRight;  // a CED rises at the left and stays high: the bottom right is free
+    spec.legend = LegendPlace::kNone;
     for (std::size_t k = 0; k < report.methods.size(); ++k) {
       const AamMethodResult& m = report.methods[k];
       const AamSubsetMetrics& s = subset == 0 ? m.welllit_metrics : subset == 1 ? m.spotlight_metrics : m.rotated_metrics;
@@ -544,7 +546,18 @@ void write_eval_ced_plot(const AamEvalReport& report, const std::filesystem::pat
     if (!spec.series.empty()) panels.push_back(std::move(spec));
   }
   if (panels.empty()) fail(ErrorCode::kIo, "no CED to plot into {}: no method has a fitted test image", png.string());
-  write_plot_grid_png(panels, static_cast<int>(panels.size()), 620 * static_cast<int>(panels.size()), 600, png);
+  PlotSpec legend;
+  legend.legend_only = true;
+  legend.title = "AAM variants and OpenCV's FacemarkAAM";
+  for (std::size_t k = 0; k < report.methods.size(); ++k) {
+    PlotSeries entry(report.methods[k].name, {}, {}, PlotStyle::kSteps, report.methods[k].name);
+    entry.style_slot = static_cast<int>(k);
+    legend.series.push_back(std::move(entry));
+  }
+  panels.push_back(std::move(legend));
+  const int columns = 2;  // well-lit | spotlight over rotated | legend
+  const int rows = (static_cast<int>(panels.size()) + columns - 1) / columns;
+  write_plot_grid_png(panels, columns, 640 * columns, 480 * rows, png);
 }
 
 }  // namespace facestream

@@ -145,8 +145,8 @@ AamSubsetMetrics subset_metrics(const std::vector<AamEvalImage>& images);
 void write_eval_report_json(const AamEvalReport& report, const std::filesystem::path& file);
 
 /// Draws the CED curves into a PNG of one panel per subset (welllit,
-/// spotlight, rotated; 620 x 600 px each), every method in each, via
-/// write_plot_grid_png. Throws Error(kIo) naming the file (also when no
+/// spotlight, rotated), every method in each, and a legend panel, two
+/// columns of 640 x 480 px panels, via write_plot_grid_png. Throws Error(kIo) naming the file (also when no
 /// method has a CED).
 void write_eval_ced_plot(const AamEvalReport& report, const std::filesystem::path& png);
 
