@@ -82,7 +82,10 @@ void write_pipeline_plots(const std::vector<PipelinePlotRun>& runs, const std::f
   PlotSpec stages;
   stages.title = "Per-stage latency p50, one bar per run";
   stages.x_label = "pipeline stage, in graph order";
-  stages.y_label = "p50 latency, ms";
+  stages.y_label = "p50 latency, ms (log scale)";
+  // Log scale: stages span 0.01 ms (sync) to seconds (a background
+  // re-sampling); on a linear axis the slowest one flattened every other bar.
+  stages.log_y = true;
   stages.legend = LegendPlace::kBeside;
   stages.categories = stage_order(runs);
   for (const PipelinePlotRun& r : runs) {
@@ -108,6 +111,16 @@ void write_pipeline_plots(const std::vector<PipelinePlotRun>& runs, const std::f
     }
     if (!s.x.empty()) fps.series.push_back(std::move(s));
   }
+  // From 0 fps and 0 s: a drop reads as a drop, and a run with one window
+  // (a loaded machine) is one dot at 0 s rather than at the centre of a
+  // made-up -1 … 1 s axis.
+  double top_fps = 1.0, last_s = 1.0;
+  for (const PlotSeries& s : fps.series) {
+    for (const double y : s.y) top_fps = std::max(top_fps, y);
+    last_s = std::max(last_s, s.x.back());
+  }
+  fps.x_range = std::pair{0.0, last_s};
+  fps.y_range = std::pair{0.0, std::ceil(top_fps * 1.1)};
   if (!fps.series.empty()) write_plot_png(fps, dir / "fps_over_time.png");
 
   PlotSpec rss;
@@ -172,6 +185,7 @@ void write_accuracy_plots(const AccuracyTraces& traces, const std::vector<ShapeE
     panel.x_label = "recording frame";
     panel.y_label = "weight";
     panel.y_range = std::pair{0.0, 1.0};  // one scale for every panel: a small weight looks small
+    panel.legend = LegendPlace::kAbove;    // a weight may be anywhere in 0..1: no corner is free
     // The same two colours in every panel: true first, fitted second.
     PlotSeries truth("true", {}, {}, PlotStyle::kLines, "truth");
     truth.dash_type = 2;
