@@ -68,7 +68,8 @@ facestream_fuzz_target(fuzz_aam_model SOURCES fuzz_aam_model.cpp ${aam_loader_co
 # before them is GStreamer's own).
 set(network_src ${PROJECT_SOURCE_DIR}/stages/network/src)
 if(FACESTREAM_FUZZ)
-  set(depayloaded_frame_code ${network_src}/depayloaded_frame.cpp ${network_src}/rtp_frame_loss_counter.cpp)
+  set(depayloaded_frame_code ${network_src}/depayloaded_frame.cpp ${network_src}/rtp_frame_loss_counter.cpp
+      ${network_src}/rtp_format_check.cpp)
   set(depayloaded_frame_libs facestream_core opencv_core opencv_imgcodecs)
 else()
   set(depayloaded_frame_code "")

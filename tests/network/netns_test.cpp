@@ -60,16 +60,24 @@ class NetnsTest : public ::testing::Test {
       d.source = "tests/network";
       d.cameras.push_back(test::synthetic_camera(fmt::format("cam{}", k), kWidth, kHeight, PixelFormat::kBgr24, 30.0, 0.0));
       test::write_synthetic_sequence(dir_ / fmt::format("seq{}", k), d, 90);
-      std::ofstream(dir_ / fmt::format("send{}.yaml", k))
-          << fmt::format("send:\n  source:\n    sequence: {}\n    loop: true\n  receiver_host: 10.77.{}.1\n"
-                         "  first_port: {}\n  clock_port: 5100\n  encoding: {}\n  test_clock_offset_ms: {}\n"
-                         "  test_clock_drift_ppm: {}\n",
-                         (dir_ / fmt::format("seq{}", k)).string(), k, 5000 + 2 * k, to_string(kHosts[k].encoding),
-                         kHosts[k].offset_ms, kHosts[k].drift_ppm);
+      write_send_config(k, dir_ / fmt::format("seq{}", k), dir_ / fmt::format("send{}.yaml", k));
     }
+    // Capture host 0 restarted with another camera resolution (a caps change).
+    SequenceDescription big;
+    big.source = "tests/network";
+    big.cameras.push_back(test::synthetic_camera("cam0", 2 * kWidth, 2 * kHeight, PixelFormat::kBgr24, 30.0, 0.0));
+    test::write_synthetic_sequence(dir_ / "seq0-big", big, 30);
+    write_send_config(0, dir_ / "seq0-big", dir_ / "send0-big.yaml");
     // This process becomes the processing host: every socket and thread it
     // creates from here on lives in the receiver namespace.
     if (!lab_->enter_receiver()) skip_reason_ = "cannot enter the receiver namespace";
+  }
+  static void write_send_config(int k, const std::filesystem::path& sequence, const std::filesystem::path& file) {
+    std::ofstream(file) << fmt::format(
+        "send:\n  source:\n    sequence: {}\n    loop: true\n  receiver_host: 10.77.{}.1\n"
+        "  first_port: {}\n  clock_port: 5100\n  encoding: {}\n  test_clock_offset_ms: {}\n"
+        "  test_clock_drift_ppm: {}\n",
+        sequence.string(), k, 5000 + 2 * k, to_string(kHosts[k].encoding), kHosts[k].offset_ms, kHosts[k].drift_ppm);
   }
   static void TearDownTestSuite() {
     delete lab_;
@@ -96,8 +104,9 @@ class NetnsTest : public ::testing::Test {
       got_.cv.notify_all();
     });
   }
-  std::unique_ptr<SenderProcess> start_sender(int k) {
-    return std::make_unique<SenderProcess>(lab_->sender(k), FACESTREAM_BINARY, dir_ / fmt::format("send{}.yaml", k));
+  std::unique_ptr<SenderProcess> start_sender(int k, const std::string& config = "") {
+    return std::make_unique<SenderProcess>(lab_->sender(k), FACESTREAM_BINARY,
+                                           dir_ / (config.empty() ? fmt::format("send{}.yaml", k) : config));
   }
   /// Waits until camera `camera` delivered `n` frames after `after_ns`; returns the first such frame's arrival.
   std::optional<std::int64_t> wait_frames(std::size_t camera, std::size_t n, std::int64_t after_ns,
@@ -214,6 +223,44 @@ TEST_F(NetnsTest, APartitionOfThreeSecondsHealsWithinOneSecond) {
   EXPECT_GE(receiver->stats(0).network_lost, 60u) << "the frames sent into the partition are lost and counted";
 }
 
+// A capture host restarted with another camera resolution than the
+// receiver's config says (a caps change mid-stream): its frames are dropped
+// and counted as format_mismatch, naming what it streams, never delivered;
+// the other camera never stops; restarted in the configured format, it is
+// back within 1 s of its first packet.
+TEST_F(NetnsTest, ASenderRestartedWithAnotherResolutionIsAFormatMismatchUntilItIsBack) {
+  auto receiver = start_receiver();
+  auto s0 = start_sender(0), s1 = start_sender(1);
+  ASSERT_TRUE(wait_frames(0, 15, 0, 8s));
+  s0->kill(SIGKILL);
+  s0 = start_sender(0, "send0-big.yaml");
+  const std::int64_t restarted = s0->started_ns();
+  const auto deadline = std::chrono::steady_clock::now() + 8s;
+  while (receiver->stats(0).format_mismatch < 20 && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(50ms);
+  const ReceiverStats mismatched = receiver->stats(0);
+  EXPECT_GE(mismatched.format_mismatch, 20u) << "rejected " << receiver->rejected_packets();
+  EXPECT_NE(receiver->format_mismatch_reason(0).find("320×240 jpeg"), std::string::npos) << receiver->format_mismatch_reason(0);
+  EXPECT_EQ(mismatched.undecodable, 0u);
+  EXPECT_TRUE(wait_frames(1, 30, restarted, 2s)) << "cam1 stopped with cam0's caps change";
+  {
+    std::lock_guard lock(got_.mutex);
+    for (const ReceivedFrame& f : got_.frames) {
+      EXPECT_FALSE(f.camera == 0 && f.arrival_ns > restarted + 200'000'000) << "a frame of the wrong size was delivered";
+    }
+  }
+  s0->kill(SIGKILL);
+  s0 = start_sender(0);
+  const std::optional<std::int64_t> back = wait_frames(0, 1, s0->started_ns(), 3s);
+  ASSERT_TRUE(back) << "cam0 never came back in its configured format";
+  const std::int64_t returned = receiver->stats(0).packets_resumed_ns;
+  std::printf("[netns] caps change: %llu frames format_mismatch (%s); back in format %.0f ms after its sender's first packet\n",
+              static_cast<unsigned long long>(mismatched.format_mismatch), receiver->format_mismatch_reason(0).c_str(),
+              returned > s0->started_ns() ? static_cast<double>(*back - returned) / 1e6 : -1.0);
+  if (returned > s0->started_ns()) {
+    EXPECT_LT(static_cast<double>(*back - returned) / 1e6, 1000.0);
+  }
+}
+
 // A capture host that never starts: its camera delivers nothing, the
 // others stream as usual (its sink never prerolls: it must not hold the
 // pipeline back, which it did before appsink's async was turned off).
@@ -250,8 +297,8 @@ TEST_F(NetnsTest, GarbageDatagramsAreDroppedAndCounted) {
       std::this_thread::sleep_for(200us);  // paced: a burst would overflow the socket buffers, not test the receiver
     }
   }
-  // Well-formed RTP of an unknown sender (payload type 96, two in sequence
-  // to pass rtpbin's probation) with garbage payload: reaches the
+  // Well-formed RTP of an unknown sender (cam0's JPEG payload type, two in
+  // sequence to pass rtpbin's probation) with garbage payload: reaches the
   // depayloader, whose output must fail to decode, not crash.
   sockaddr_in to{};
   to.sin_family = AF_INET;
@@ -261,7 +308,7 @@ TEST_F(NetnsTest, GarbageDatagramsAreDroppedAndCounted) {
     std::vector<std::uint8_t> p(200);
     for (auto& b : p) b = static_cast<std::uint8_t>(rng());
     p[0] = 0x80;
-    p[1] = static_cast<std::uint8_t>(96 | (seq % 4 == 3 ? 0x80 : 0));
+    p[1] = static_cast<std::uint8_t>(payload_type(RtpEncoding::kJpeg) | (seq % 4 == 3 ? 0x80 : 0));
     p[2] = static_cast<std::uint8_t>(seq >> 8);
     p[3] = static_cast<std::uint8_t>(seq);
     const std::uint32_t ts = 3000u * (seq / 4u);

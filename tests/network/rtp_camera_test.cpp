@@ -5,6 +5,7 @@
 
 #include <chrono>
 #include <condition_variable>
+#include <functional>
 #include <mutex>
 #include <thread>
 
@@ -143,6 +144,110 @@ void send_and_receive(RtpEncoding encoding, int base_port) {
 
 TEST(RtpCamera, RawFramesArriveWithTheirCaptureTimesOverLoopback) { send_and_receive(RtpEncoding::kRaw, 47200); }
 TEST(RtpCamera, JpegFramesArriveWithTheirCaptureTimesOverLoopback) { send_and_receive(RtpEncoding::kJpeg, 47300); }
+
+/// Sends 30 fps frames of `format` for `duration` (or until `done`).
+void stream_frames(RtpCameraSender& sender, const StreamFormat& format, std::chrono::milliseconds duration,
+                   const std::function<bool()>& done) {
+  cv::Mat image(format.height_px, format.width_px, CV_8UC3, cv::Scalar(40, 90, 160));
+  const auto start = std::chrono::steady_clock::now();
+  for (int i = 0; std::chrono::steady_clock::now() - start < duration && !done(); ++i) {
+    std::this_thread::sleep_until(start + std::chrono::milliseconds(33 * i));
+    sender.push(0, image, sender.clock_at(monotonic_now_ns()));
+  }
+}
+
+// A capture host restarted with another format than the receiver's config
+// (a caps change mid-stream): its frames are dropped and counted as
+// format_mismatch with what it streams named, never delivered cropped,
+// half-stale or as "undecodable"; when it streams the configured format
+// again, frames are back.
+void survive_a_format_change(const StreamFormat& configured, const StreamFormat& sent, int base_port,
+                             const std::string& named) {
+  ReceiveConfig rc;
+  rc.cameras.push_back({"cam0", base_port, "127.0.0.1", base_port + 10, configured});
+  Collected got;
+  RtpCameraReceiver receiver(rc, [&](ReceivedFrame&& f) { got.add(std::move(f)); });
+  SendConfig sc;
+  sc.first_port = base_port;
+  sc.clock_port = base_port + 10;
+  {
+    sc.encoding = sent.encoding;
+    RtpCameraSender wrong(sc, {sent});
+    stream_frames(wrong, sent, std::chrono::seconds(4), [&] { return receiver.stats(0).format_mismatch >= 10; });
+  }
+  const ReceiverStats st = receiver.stats(0);
+  EXPECT_GE(st.format_mismatch, 10u) << "unsynced " << st.unsynced << ", lost " << st.network_lost << ", rejected "
+                                     << receiver.rejected_packets();
+  EXPECT_EQ(st.frames, 0u) << "a frame of the wrong format was delivered";
+  EXPECT_EQ(st.undecodable, 0u);
+  EXPECT_EQ(receiver.rejected_packets(), 0u) << "a sender of the other encoding is not garbage";
+  EXPECT_NE(receiver.format_mismatch_reason(0).find(named), std::string::npos) << receiver.format_mismatch_reason(0);
+  std::printf("[caps] %s: %llu frames format_mismatch: %s\n", named.c_str(), static_cast<unsigned long long>(st.format_mismatch),
+              receiver.format_mismatch_reason(0).c_str());
+  sc.encoding = configured.encoding;
+  RtpCameraSender right(sc, {configured});
+  stream_frames(right, configured, std::chrono::seconds(4), [&] { return got.wait_for(10, std::chrono::milliseconds(0)); });
+  EXPECT_TRUE(got.wait_for(10, std::chrono::seconds(1))) << "the camera never came back in its configured format";
+  std::lock_guard lock(got.mutex);
+  for (const ReceivedFrame& f : got.frames) EXPECT_EQ(f.image.size(), cv::Size(configured.width_px, configured.height_px));
+}
+
+TEST(RtpCamera, AJpegSenderOfAnotherResolutionIsAFormatMismatch) {
+  survive_a_format_change({RtpEncoding::kJpeg, 160, 120, 30}, {RtpEncoding::kJpeg, 320, 240, 30}, 47400, "320×240 jpeg");
+}
+TEST(RtpCamera, ALargerRawFrameIsAFormatMismatchNotACrop) {
+  survive_a_format_change({RtpEncoding::kRaw, 160, 120, 30}, {RtpEncoding::kRaw, 200, 150, 30}, 47500, "200×150 raw");
+}
+TEST(RtpCamera, ASmallerRawFrameIsAFormatMismatchNotAHalfStaleImage) {
+  survive_a_format_change({RtpEncoding::kRaw, 160, 120, 30}, {RtpEncoding::kRaw, 160, 96, 30}, 47600, "160×96 raw");
+}
+TEST(RtpCamera, ASenderOfTheOtherEncodingIsAFormatMismatch) {
+  survive_a_format_change({RtpEncoding::kJpeg, 160, 120, 30}, {RtpEncoding::kRaw, 160, 120, 30}, 47700, "raw frames");
+}
+
+/// RFC 4175 payload of one line segment (BGR): extended sequence number, one line header, the pixels.
+std::vector<std::uint8_t> raw_segment(int line, int offset_px, int pixels) {
+  std::vector<std::uint8_t> p{0, 0, static_cast<std::uint8_t>((3 * pixels) >> 8), static_cast<std::uint8_t>(3 * pixels),
+                              static_cast<std::uint8_t>(line >> 8), static_cast<std::uint8_t>(line),
+                              static_cast<std::uint8_t>(offset_px >> 8), static_cast<std::uint8_t>(offset_px)};
+  p.resize(p.size() + 3 * static_cast<std::size_t>(pixels));
+  return p;
+}
+
+TEST(RtpFormatCheck, JudgesRawFramesByTheirLinesAndJpegByItsHeader) {
+  RtpFormatCheck raw({RtpEncoding::kRaw, 8, 2, 30});
+  // Right size: two lines of 8 pixels, the marker on the last.
+  EXPECT_FALSE(raw.observe(0, false, raw_segment(0, 0, 8)));
+  EXPECT_FALSE(raw.observe(0, true, raw_segment(1, 0, 8)));
+  // Wider: a segment past the 8th pixel.
+  EXPECT_FALSE(raw.observe(3000, false, raw_segment(0, 0, 10)));
+  const auto wide = raw.observe(3000, true, raw_segment(1, 0, 10));
+  ASSERT_TRUE(wide);
+  EXPECT_EQ(wide->rtp_time, 3000u);
+  EXPECT_NE(wide->what.find("10×2 raw"), std::string::npos) << wide->what;
+  // Shorter: the marker comes on line 0.
+  const auto short_frame = raw.observe(6000, true, raw_segment(0, 0, 8));
+  ASSERT_TRUE(short_frame);
+  EXPECT_NE(short_frame->what.find("8×1 raw"), std::string::npos) << short_frame->what;
+  // A frame whose marker packet was lost is judged by what came, when the next begins.
+  // A frame whose marker packet was lost is judged by what came, when the
+  // next begins: not at all for one that fit so far, a mismatch for a wide one.
+  EXPECT_FALSE(raw.observe(9000, false, raw_segment(0, 0, 8)));
+  EXPECT_FALSE(raw.observe(12000, false, raw_segment(0, 0, 10)));
+  const auto lost_marker = raw.observe(15000, false, raw_segment(0, 0, 8));
+  ASSERT_TRUE(lost_marker);
+  EXPECT_EQ(lost_marker->rtp_time, 12000u);
+
+  RtpFormatCheck jpeg({RtpEncoding::kJpeg, 160, 120, 30});
+  std::vector<std::uint8_t> header{0, 0, 0, 0, 1, 90, 160 / 8, 120 / 8};
+  EXPECT_FALSE(jpeg.observe(0, true, header));
+  header[6] = 320 / 8;
+  header[7] = 240 / 8;
+  const auto big = jpeg.observe(3000, true, header);
+  ASSERT_TRUE(big);
+  EXPECT_NE(big->what.find("320×240 jpeg"), std::string::npos) << big->what;
+  EXPECT_FALSE(jpeg.observe(6000, true, std::vector<std::uint8_t>{1, 2}));  // too short to judge: the depayloader's to drop
+}
 
 }  // namespace
 }  // namespace facestream::network

@@ -145,7 +145,7 @@ class NetworkFrameSource final : public FrameSource {
  public:
   NetworkFrameSource(const network::ReceiveConfig& config, std::uint64_t frame_limit, PipelineMetrics& metrics)
       : config_(config), limit_(frame_limit), metrics_(metrics), counted_(config.cameras.size()),
-        emitted_(config.cameras.size(), 0) {
+        last_mismatch_ns_(config.cameras.size()), emitted_(config.cameras.size(), 0) {
     receiver_ = std::make_unique<network::RtpCameraReceiver>(config, [this](network::ReceivedFrame&& f) { queue(std::move(f)); });
   }
 
@@ -208,22 +208,32 @@ class NetworkFrameSource final : public FrameSource {
   }
 
   // Camera states as for V4L2 ("running" while frames come, "retrying"
-  // while a capture host is silent for stall_timeout_ms) and the
-  // receiver's counters as drops.
+  // while a capture host is silent for stall_timeout_ms), "wrong_format"
+  // while its host streams frames of another size or encoding than
+  // configured (a caps change: they are dropped, with one stage error
+  // naming both formats per episode), and the receiver's counters as drops.
   void update_states(std::vector<std::string>& state) {
     const std::int64_t now = monotonic_now_ns();
     for (std::size_t c = 0; c < config_.cameras.size(); ++c) {
       const std::optional<std::int64_t> last = receiver_->last_frame_ns(c);
       const bool fresh = last && static_cast<double>(now - *last) < config_.stall_timeout_ms * 1e6;
-      const std::string s = fresh ? "running" : "retrying";
-      if (s != state[c]) {
-        metrics_.set_camera_state(config_.cameras[c].id, s);
-        state[c] = s;
-      }
       const network::ReceiverStats st = receiver_->stats(c);
       network::ReceiverStats& was = counted_[c];
+      if (st.format_mismatch > was.format_mismatch) last_mismatch_ns_[c] = now;
+      const bool mismatching = last_mismatch_ns_[c] && static_cast<double>(now - *last_mismatch_ns_[c]) < config_.stall_timeout_ms * 1e6;
+      const std::string s = fresh ? "running" : mismatching ? "wrong_format" : "retrying";
+      if (s != state[c]) {
+        metrics_.set_camera_state(config_.cameras[c].id, s);
+        if (s == "wrong_format")
+          metrics_.record_stage_error("source", fmt::format("network camera {}: its host streams {}; frames dropped (network_format_mismatch) "
+                                                            "until it streams the configured format",
+                                                            config_.cameras[c].id, receiver_->format_mismatch_reason(c)));
+        state[c] = s;
+      }
       if (st.network_lost > was.network_lost) metrics_.count_drop("network_lost", st.network_lost - was.network_lost);
       if (st.unsynced > was.unsynced) metrics_.count_drop("network_unsynced", st.unsynced - was.unsynced);
+      if (st.format_mismatch > was.format_mismatch)
+        metrics_.count_drop("network_format_mismatch", st.format_mismatch - was.format_mismatch);
       for (std::uint64_t i = was.undecodable; i < st.undecodable; ++i)
         metrics_.record_stage_error("decode", fmt::format("network camera {}: a frame that does not decode", config_.cameras[c].id));
       was = st;
@@ -234,6 +244,7 @@ class NetworkFrameSource final : public FrameSource {
   std::uint64_t limit_;
   PipelineMetrics& metrics_;
   std::vector<network::ReceiverStats> counted_;  // what was already counted into metrics_
+  std::vector<std::optional<std::int64_t>> last_mismatch_ns_;  // when each camera's format_mismatch last grew
   std::vector<std::uint64_t> emitted_;
   std::mutex mutex_;
   std::condition_variable cv_;

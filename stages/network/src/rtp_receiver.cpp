@@ -20,7 +20,6 @@ namespace {
 
 using detail::make_element;
 
-constexpr guint kPayloadType = 96;              // the payloaders' default dynamic type, set by the sender
 constexpr std::size_t kFramesRemembered = 8;    // RTP time → sender time pairs kept per stream
 constexpr std::size_t kStreamsRemembered = 4;   // SSRCs followed per camera
 
@@ -40,10 +39,10 @@ bool payload_starts_frame(RtpEncoding encoding, const std::uint8_t* payload, std
 GstCaps* rtp_caps(const StreamFormat& f) {
   if (f.encoding == RtpEncoding::kJpeg)
     return gst_caps_new_simple("application/x-rtp", "media", G_TYPE_STRING, "video", "clock-rate", G_TYPE_INT, 90000,
-                               "encoding-name", G_TYPE_STRING, "JPEG", "payload", G_TYPE_INT, kPayloadType, nullptr);
+                               "encoding-name", G_TYPE_STRING, "JPEG", "payload", G_TYPE_INT, int{payload_type(f.encoding)}, nullptr);
   const std::string w = std::to_string(f.width_px), h = std::to_string(f.height_px);
   return gst_caps_new_simple("application/x-rtp", "media", G_TYPE_STRING, "video", "clock-rate", G_TYPE_INT, 90000,
-                             "encoding-name", G_TYPE_STRING, "RAW", "payload", G_TYPE_INT, kPayloadType, "sampling",
+                             "encoding-name", G_TYPE_STRING, "RAW", "payload", G_TYPE_INT, int{payload_type(f.encoding)}, "sampling",
                              G_TYPE_STRING, "BGR", "depth", G_TYPE_STRING, "8", "width", G_TYPE_STRING, w.c_str(),
                              "height", G_TYPE_STRING, h.c_str(), nullptr);
 }
@@ -62,11 +61,14 @@ struct RtpCameraReceiver::Impl {
     struct Stream {
       std::uint32_t ssrc = 0;
       RtpFrameLossCounter loss;
+      RtpFormatCheck format;
       std::vector<std::pair<std::uint32_t, std::int64_t>> recent;  // RTP time → sender capture time
     };
     mutable std::mutex mutex;   // the fields below: the probe and the sink run on different streaming threads
     std::vector<Stream> streams;                // the last few SSRCs seen, newest last
     std::vector<std::int64_t> damaged_ns;       // sender capture times of damaged frames
+    std::vector<std::int64_t> mismatched_ns;    // sender capture times of frames of another format
+    std::string mismatch_reason;                // the last one's
     ReceiverStats stats;
     std::optional<std::int64_t> last_frame_ns;
     std::optional<std::int64_t> last_packet_ns;
@@ -88,6 +90,8 @@ struct RtpCameraReceiver::Impl {
   GstPadProbeReturn on_rtp_packet(Channel& ch, GstBuffer* buffer);
   void on_sample(Channel& ch, GstSample* sample);
   void note_packet(Channel& ch, std::size_t bytes);
+  void note_mismatch(Channel& ch, const Channel::Stream& stream, const RtpFormatCheck::Mismatch& m);
+  void note_foreign_encoding(Channel& ch, std::uint8_t pt, bool marker);
   std::optional<std::int64_t> sender_time(GstBuffer* buffer) const;
 };
 
@@ -108,6 +112,22 @@ void RtpCameraReceiver::Impl::note_packet(Channel& ch, std::size_t bytes) {
   ch.last_packet_ns = now;
 }
 
+// RTP of the other encoding than the camera's (its payload type): the
+// sender's config disagrees with ours. Counted once per frame (its marker
+// packet), dropped before rtpbin.
+void RtpCameraReceiver::Impl::note_foreign_encoding(Channel& ch, std::uint8_t pt, bool marker) {
+  note_packet(ch, 0);
+  if (!marker) return;
+  const RtpEncoding sent = pt == payload_type(RtpEncoding::kJpeg) ? RtpEncoding::kJpeg : RtpEncoding::kRaw;
+  const std::string what = fmt::format("{} frames (RTP payload type {}), the stream is {}", to_string(sent), pt,
+                                       to_string(ch.camera.format.encoding));
+  std::lock_guard lock(ch.mutex);
+  ++ch.stats.format_mismatch;
+  if (ch.mismatch_reason != what)
+    spdlog::warn("network camera {}: the sender streams {}; its frames are dropped (format_mismatch)", ch.camera.id, what);
+  ch.mismatch_reason = what;
+}
+
 // Packets leaving the jitter buffer, in order: sequence gaps are frames lost.
 GstPadProbeReturn RtpCameraReceiver::Impl::on_rtp_packet(Channel& ch, GstBuffer* buffer) {
   GstRTPBuffer rtp = GST_RTP_BUFFER_INIT;
@@ -116,17 +136,16 @@ GstPadProbeReturn RtpCameraReceiver::Impl::on_rtp_packet(Channel& ch, GstBuffer*
   p.sequence = gst_rtp_buffer_get_seq(&rtp);
   p.rtp_time = gst_rtp_buffer_get_timestamp(&rtp);
   p.marker = gst_rtp_buffer_get_marker(&rtp);
-  p.frame_start = payload_starts_frame(ch.camera.format.encoding, static_cast<const std::uint8_t*>(gst_rtp_buffer_get_payload(&rtp)),
-                                       gst_rtp_buffer_get_payload_len(&rtp));
+  const std::span payload(static_cast<const std::uint8_t*>(gst_rtp_buffer_get_payload(&rtp)), gst_rtp_buffer_get_payload_len(&rtp));
+  p.frame_start = payload_starts_frame(ch.camera.format.encoding, payload.data(), payload.size());
   const std::uint32_t ssrc = gst_rtp_buffer_get_ssrc(&rtp);
-  gst_rtp_buffer_unmap(&rtp);
   const std::optional<std::int64_t> at = sender_time(buffer);
   std::lock_guard lock(ch.mutex);
   auto stream = std::find_if(ch.streams.begin(), ch.streams.end(), [&](const Channel::Stream& s) { return s.ssrc == ssrc; });
   if (stream == ch.streams.end()) {  // a (re)started sender: a new numbering
     if (!ch.streams.empty()) spdlog::info("network camera {}: new stream (SSRC {:08x})", ch.camera.id, ssrc);
     if (ch.streams.size() == kStreamsRemembered) ch.streams.erase(ch.streams.begin());
-    ch.streams.push_back({ssrc, RtpFrameLossCounter(ch.ticks_per_frame()), {}});
+    ch.streams.push_back({ssrc, RtpFrameLossCounter(ch.ticks_per_frame()), RtpFormatCheck(ch.camera.format), {}});
     stream = ch.streams.end() - 1;
     ++ch.stats.streams;
   }
@@ -136,12 +155,30 @@ GstPadProbeReturn RtpCameraReceiver::Impl::on_rtp_packet(Channel& ch, GstBuffer*
     recent.emplace_back(p.rtp_time, *at);
   }
   ch.stats.network_lost += stream->loss.observe(p);
+  const std::optional<RtpFormatCheck::Mismatch> mismatch = stream->format.observe(p.rtp_time, p.marker, payload);
+  gst_rtp_buffer_unmap(&rtp);
+  if (mismatch) note_mismatch(ch, *stream, *mismatch);
   for (const auto& [rtp_time, sender_ns] : recent)
     if (stream->loss.damaged(rtp_time) && std::find(ch.damaged_ns.begin(), ch.damaged_ns.end(), sender_ns) == ch.damaged_ns.end()) {
       if (ch.damaged_ns.size() == kFramesRemembered) ch.damaged_ns.erase(ch.damaged_ns.begin());
       ch.damaged_ns.push_back(sender_ns);
     }
   return GST_PAD_PROBE_OK;
+}
+
+// A frame of another format than the camera's: counted once, and its
+// depayloaded output (cropped or half-stale for raw, another size for JPEG)
+// dropped in on_sample. Called with ch.mutex held.
+void RtpCameraReceiver::Impl::note_mismatch(Channel& ch, const Channel::Stream& stream, const RtpFormatCheck::Mismatch& m) {
+  ++ch.stats.format_mismatch;
+  if (ch.mismatch_reason != m.what)
+    spdlog::warn("network camera {}: the sender streams {}; its frames are dropped (format_mismatch)", ch.camera.id, m.what);
+  ch.mismatch_reason = m.what;
+  for (const auto& [rtp_time, sender_ns] : stream.recent)
+    if (rtp_time == m.rtp_time) {
+      if (ch.mismatched_ns.size() == kFramesRemembered) ch.mismatched_ns.erase(ch.mismatched_ns.begin());
+      ch.mismatched_ns.push_back(sender_ns);
+    }
 }
 
 void RtpCameraReceiver::Impl::on_sample(Channel& ch, GstSample* sample) {
@@ -151,6 +188,8 @@ void RtpCameraReceiver::Impl::on_sample(Channel& ch, GstSample* sample) {
   const std::optional<detail::ClockFollower::Estimate> offset = ch.clock->offset_at(local_now);
   {
     std::lock_guard lock(ch.mutex);
+    if (sender_ns && std::find(ch.mismatched_ns.begin(), ch.mismatched_ns.end(), *sender_ns) != ch.mismatched_ns.end())
+      return;  // counted as format_mismatch
     if (!sender_ns || !offset || static_cast<double>(offset->uncertainty_ns) > config.clock_max_error_ms * 1e6) {
       ++ch.stats.unsynced;  // no sender report yet, or the sender's clock not yet followed
       return;
@@ -219,11 +258,17 @@ void RtpCameraReceiver::Impl::add_channel(GstElement* rtpbin, Channel& ch) {
     GstBuffer* b = GST_PAD_PROBE_INFO_BUFFER(info);
     GstRTPBuffer rtp = GST_RTP_BUFFER_INIT;
     if (b && gst_rtp_buffer_map(b, GST_MAP_READ, &rtp)) {
-      const bool ours = gst_rtp_buffer_get_payload_type(&rtp) == kPayloadType;
+      const std::uint8_t pt = gst_rtp_buffer_get_payload_type(&rtp);
+      const bool marker = gst_rtp_buffer_get_marker(&rtp);
       gst_rtp_buffer_unmap(&rtp);
-      if (ours) {
+      const RtpEncoding expected = c->camera.format.encoding;
+      if (pt == payload_type(expected)) {
         c->owner->note_packet(*c, gst_buffer_get_size(b));
         return GST_PAD_PROBE_OK;
+      }
+      if (pt == payload_type(expected == RtpEncoding::kJpeg ? RtpEncoding::kRaw : RtpEncoding::kJpeg)) {
+        c->owner->note_foreign_encoding(*c, pt, marker);  // a sender of the other encoding: not garbage
+        return GST_PAD_PROBE_DROP;
       }
     }
     c->owner->rejected.fetch_add(1, std::memory_order_relaxed);
@@ -344,6 +389,12 @@ std::optional<std::int64_t> RtpCameraReceiver::last_frame_ns(std::size_t camera)
   const auto& ch = *impl_->channels.at(camera);
   std::lock_guard lock(ch.mutex);
   return ch.last_frame_ns;
+}
+
+std::string RtpCameraReceiver::format_mismatch_reason(std::size_t camera) const {
+  const auto& ch = *impl_->channels.at(camera);
+  std::lock_guard lock(ch.mutex);
+  return ch.mismatch_reason;
 }
 
 std::uint64_t RtpCameraReceiver::rejected_packets() const { return impl_->rejected.load(std::memory_order_relaxed); }

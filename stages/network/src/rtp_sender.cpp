@@ -60,7 +60,7 @@ void RtpCameraSender::Impl::add_camera(GstElement* rtpbin, std::size_t k) {
     pay = make_element("rtpvrawpay", fmt::format("pay{}", k));
     chain.push_back(pay);
   }
-  g_object_set(pay, "mtu", static_cast<guint>(config.mtu_bytes), "pt", 96u, nullptr);
+  g_object_set(pay, "mtu", static_cast<guint>(config.mtu_bytes), "pt", static_cast<guint>(payload_type(f.encoding)), nullptr);
   const int port = config.first_port + 2 * static_cast<int>(k);
   GstElement* rtp_sink = make_element("udpsink", fmt::format("rtpsink{}", k));
   GstElement* rtcp_sink = make_element("udpsink", fmt::format("rtcpsink{}", k));

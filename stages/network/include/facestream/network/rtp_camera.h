@@ -93,6 +93,42 @@ class RtpFrameLossCounter {
   std::uint64_t lost_frames_ = 0;
 };
 
+/// RTP payload type of an encoding: 26 for JPEG (RFC 3551's static type),
+/// 96 (dynamic) for raw. Distinct, so that a receiver tells a sender that
+/// switched encodings from one that did not.
+std::uint8_t payload_type(RtpEncoding encoding) noexcept;
+
+/// Whether a stream's frames have the format the receiver expects, from
+/// the RTP payload headers alone (before the depayloader makes a frame of
+/// them): RFC 2435's width and height for JPEG, RFC 4175's line numbers and
+/// offsets for raw (a larger frame has lines or pixels outside the stream,
+/// a smaller one ends before its last pixel). A raw frame of another size
+/// would otherwise depayload silently into a cropped or half-stale image.
+class RtpFormatCheck {
+ public:
+  explicit RtpFormatCheck(StreamFormat expected);
+  /// A frame that is not of the expected format.
+  struct Mismatch {
+    std::uint32_t rtp_time = 0;
+    std::string what;  ///< what the sender streams, e.g. "a 320×240 jpeg frame"
+  };
+  /// Records a packet's payload as it leaves the jitter buffer (in order).
+  /// Returns the verdict on a frame that ended (marker bit, or a new
+  /// timestamp after a frame whose marker was lost) and was not of the
+  /// expected format; nullopt otherwise.
+  std::optional<Mismatch> observe(std::uint32_t rtp_time, bool marker, std::span<const std::uint8_t> payload);
+
+ private:
+  /// The verdict on the frame seen so far; `by_marker`: its last packet came.
+  std::optional<Mismatch> finish(bool by_marker);
+  StreamFormat expected_;
+  std::optional<std::uint32_t> frame_;  // the RTP time of the frame being seen
+  bool bad_ = false;                    // a packet of it lay outside the expected format
+  int width_seen_px_ = 0;               // raw: the frame's extent so far
+  int height_seen_px_ = 0;
+  bool ended_at_last_pixel_ = false;    // raw: the last segment seen ended at the stream's last pixel
+};
+
 /// `send:` of configs/send.yaml: the capture host.
 struct SendConfig {
   /// Where frames come from: a recorded sequence replayed in realtime as if
@@ -182,6 +218,9 @@ struct ReceiverStats {
   std::uint64_t frames = 0;          ///< delivered to on_frame
   std::uint64_t network_lost = 0;    ///< never arrived or arrived incomplete
   std::uint64_t undecodable = 0;     ///< depayloaded but not a valid frame (decode_depayloaded_frame threw)
+  /// Frames of another format than the configured one (a sender
+  /// restarted with another resolution or encoding), dropped whole.
+  std::uint64_t format_mismatch = 0;
   std::uint64_t unsynced = 0;        ///< arrived while the capture time could not be mapped (no sender report yet, or the clock not within clock_max_error_ms)
   std::uint64_t streams = 0;         ///< sender streams (SSRCs) seen: 1 + reconnections (+ forged ones)
   /// Local CLOCK_MONOTONIC of the first RTP packet after the last silence of
@@ -216,6 +255,10 @@ class RtpCameraReceiver {
   ReceiverStats stats(std::size_t camera) const;
   /// Local CLOCK_MONOTONIC of the camera's last delivered frame (nullopt: none yet).
   std::optional<std::int64_t> last_frame_ns(std::size_t camera) const;
+  /// What the camera's sender streams instead of its configured format,
+  /// as of its last mismatched frame (e.g. "a 320×240 jpeg frame, the
+  /// stream is 160×120 jpeg"); empty when none was ever seen. Thread-safe.
+  std::string format_mismatch_reason(std::size_t camera) const;
   /// UDP datagrams the ports received that were not RTP/RTCP of a camera
   /// (garbage), dropped. Thread-safe.
   std::uint64_t rejected_packets() const;
