@@ -19,3 +19,24 @@ if(FACESTREAM_SANITIZE)  # GStreamer's process-lifetime registry (see tests/CMak
   set_tests_properties(NetworkNamespaces PROPERTIES
     ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1")
 endif()
+
+# Packet faults (netem: loss, jitter and the reordering it brings) on a
+# capture host's link, in namespaces inside the vivid VM: the host kernel
+# has no sch_netem, Debian's has (tools/vivid-vm --module). Dynamically
+# linked against only what it calls (the VM lends the host's /usr); one
+# process plays every host, so no CLI has to be loaded under emulation.
+pkg_get_variable(GST_PLUGINS_DIR gstreamer-1.0 pluginsdir)
+add_executable(network_netem_test netem_test.cpp)
+target_include_directories(network_netem_test PRIVATE ${PROJECT_SOURCE_DIR}/tests/support)
+target_link_libraries(network_netem_test PRIVATE facestream_network facestream_network_netns GTest::gtest fmt::fmt
+  facestream_warnings)
+target_compile_definitions(network_netem_test PRIVATE FACESTREAM_GST_PLUGINS_DIR="${GST_PLUGINS_DIR}")
+target_link_options(network_netem_test PRIVATE -Wl,--as-needed)
+add_test(NAME network_netem
+         COMMAND ${PROJECT_SOURCE_DIR}/tools/vivid-vm --binary $<TARGET_FILE:network_netem_test>
+                 --module veth --module sch_netem --cache ${CMAKE_BINARY_DIR}/vivid-vm --timeout 240)
+set_tests_properties(network_netem PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "net;vm")
+if(FACESTREAM_SANITIZE)  # GStreamer's process-lifetime registry (see tests/CMakeLists.txt)
+  set_tests_properties(network_netem PROPERTIES
+    ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1")
+endif()

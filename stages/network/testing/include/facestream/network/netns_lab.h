@@ -14,6 +14,10 @@
 
 namespace facestream::network {
 
+/// iproute2's ip: $FACESTREAM_IP, else `ip` on PATH (in the vivid VM,
+/// whose shell runs busybox's own ip for a bare `ip`, the host's /usr/bin/ip).
+std::string iproute2_ip();
+
 /// The namespaces: one receiver, `hosts` senders; removed on destruction.
 class NetnsLab {
  public:
@@ -45,6 +49,11 @@ class NetnsLab {
   std::string rx_;
   std::vector<std::string> tx_;
 };
+
+/// Moves the calling thread into network namespace `name` (one of a lab's):
+/// the sockets it creates from then on, and the threads it starts, live
+/// there. False when it cannot.
+bool enter_netns(const std::string& name);
 
 /// `facestream send CONFIG` running in sender namespace `netns`; SIGTERM
 /// on destruction.
