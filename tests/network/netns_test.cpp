@@ -25,6 +25,7 @@
 #include "facestream/core/clock.h"
 #include "facestream/network/netns_lab.h"
 #include "facestream/network/rtp_camera.h"
+#include "facestream/replay/sequence_reader.h"
 #include "sequence_fixtures.h"
 
 namespace facestream::network {
@@ -261,6 +262,68 @@ TEST_F(NetnsTest, ASenderRestartedWithAnotherResolutionIsAFormatMismatchUntilItI
   }
 }
 
+// `facestream record` on the processing host (the receiver namespace),
+// recording both capture hosts: a sequence that reads back with every
+// frame the cameras sent, the raw camera's bit for bit, each stamped with
+// its capture instant on this host's clock (the hosts' offsets undone), so
+// that it replays in the rhythm it was captured in.
+TEST_F(NetnsTest, RecordWritesNetworkCamerasWithTheirCaptureTimes) {
+  const std::filesystem::path config = dir_ / "record.yaml", out = dir_ / "recorded";
+  std::ofstream(config) << fmt::format(
+      "network:\n  jitter_latency_ms: 20\n  width_px: {}\n  height_px: {}\n  fps: 30\n  cameras:\n"
+      "    - {{id: cam0, port: 5000, clock_host: 10.77.0.2, clock_port: 5100, encoding: jpeg}}\n"
+      "    - {{id: cam1, port: 5002, clock_host: 10.77.1.2, clock_port: 5100, encoding: raw}}\n",
+      kWidth, kHeight);
+  auto s0 = start_sender(0), s1 = start_sender(1);
+  const std::int64_t before = monotonic_now_ns();
+  const std::string cmd = fmt::format("timeout 30 {} netns exec {} {} --log-level warn record {} --out {} --frames 45",
+                                      iproute2_ip(), lab_->receiver(), FACESTREAM_BINARY, config.string(), out.string());
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const std::int64_t after = monotonic_now_ns();
+  SequenceReader reader(out);
+  ASSERT_EQ(reader.camera_count(), 2u);
+  for (std::size_t c = 0; c < 2; ++c) {
+    ASSERT_GE(reader.frame_count(c), 45u) << "camera " << c;
+    const std::vector<FrameTimestamp>& ts = reader.timestamps(c);
+    CameraFrameReader frames = reader.open_camera(c);
+    cv::Mat image;
+    // Which frame of the sender's looped 90-frame recording each one is,
+    // unwrapped across the loop: the capture times must keep the sender's
+    // rhythm (30 fps, give or take its replay's own lateness).
+    std::vector<std::int64_t> index;
+    double worst_psnr = 1e9, worst_rhythm_ms = 0;
+    for (std::size_t i = 0; frames.read(image); ++i) {
+      EXPECT_GE(ts[i].capture_time_ns, before - 1'000'000'000) << "camera " << c << " frame " << i;
+      EXPECT_LE(ts[i].capture_time_ns, after) << "a capture time after the recording ended: camera " << c << " frame " << i;
+      double best = 0;
+      std::int64_t best_k = -1;
+      for (std::int64_t k = 0; k < 90; ++k) {
+        const double psnr = cv::PSNR(image, test::synthetic_frame(0, static_cast<std::uint64_t>(k), kWidth, kHeight, CV_8UC3));
+        if (psnr > best) best = psnr, best_k = k;
+      }
+      worst_psnr = std::min(worst_psnr, best);
+      if (kHosts[c].encoding == RtpEncoding::kRaw) {
+        EXPECT_TRUE(test::identical(image, test::synthetic_frame(0, static_cast<std::uint64_t>(best_k), kWidth, kHeight, CV_8UC3)))
+            << "raw frame " << i << " is not a frame the camera sent";
+      }
+      if (!index.empty())
+        while (best_k < index.back()) best_k += 90;
+      index.push_back(best_k);
+      if (i > 0) {
+        const double expected_ms = static_cast<double>(index[i] - index[i - 1]) * 1000.0 / 30.0;
+        const double got_ms = static_cast<double>(ts[i].capture_time_ns - ts[i - 1].capture_time_ns) / 1e6;
+        worst_rhythm_ms = std::max(worst_rhythm_ms, std::abs(got_ms - expected_ms));
+      }
+    }
+    std::printf("[netns] record cam%zu (%s): %llu frames, worst match %.1f dB, rhythm off by <= %.1f ms\n", c,
+                std::string(to_string(kHosts[c].encoding)).c_str(), static_cast<unsigned long long>(reader.frame_count(c)),
+                worst_psnr, worst_rhythm_ms);
+    // JPEG at quality 90 with 4:2:0 chroma keeps this noisy test pattern at ~25 dB.
+    EXPECT_GT(worst_psnr, 20.0) << "camera " << c << ": a recorded frame that is none the camera sent";
+    EXPECT_LT(worst_rhythm_ms, 25.0) << "camera " << c << ": capture times out of the sender's rhythm";
+  }
+}
+
 // A capture host that never starts: its camera delivers nothing, the
 // others stream as usual (its sink never prerolls: it must not hold the
 // pipeline back, which it did before appsink's async was turned off).
@@ -298,8 +361,9 @@ TEST_F(NetnsTest, GarbageDatagramsAreDroppedAndCounted) {
     }
   }
   // Well-formed RTP of an unknown sender (cam0's JPEG payload type, two in
-  // sequence to pass rtpbin's probation) with garbage payload: reaches the
-  // depayloader, whose output must fail to decode, not crash.
+  // sequence to pass rtpbin's probation) with garbage payload: its random
+  // JPEG headers make it a format mismatch, or it reaches the depayloader,
+  // whose output must fail to decode; never a crash.
   sockaddr_in to{};
   to.sin_family = AF_INET;
   to.sin_port = htons(5000);
@@ -323,8 +387,9 @@ TEST_F(NetnsTest, GarbageDatagramsAreDroppedAndCounted) {
   EXPECT_TRUE(wait_frames(0, 20, after, 3s)) << "cam0 stopped after the garbage";
   EXPECT_TRUE(wait_frames(1, 20, after, 3s)) << "cam1 stopped after the garbage";
   EXPECT_GE(receiver->rejected_packets(), static_cast<std::uint64_t>(sent));
-  std::printf("[netns] %d garbage datagrams sent, %llu rejected; forged stream: %llu undecodable frames\n", sent,
-              static_cast<unsigned long long>(receiver->rejected_packets()),
+  std::printf("[netns] %d garbage datagrams sent, %llu rejected; forged stream: %llu format_mismatch, %llu undecodable frames\n",
+              sent, static_cast<unsigned long long>(receiver->rejected_packets()),
+              static_cast<unsigned long long>(receiver->stats(0).format_mismatch),
               static_cast<unsigned long long>(receiver->stats(0).undecodable));
 }
 
