@@ -8,6 +8,7 @@ send:
   source:
     sequence: out/demo/sequence
     # capture_config: configs/capture.yaml
+    cameras: []      # sequence: ids of its cameras this host sends, in port order; [] = all
     loop: true       # sequence: start again at the end
     frames: 0        # frames per camera, 0 = all (live: until stopped)
     max_lateness_ms: 66  # sequence: a frame this late is skipped like a camera overrun; 0 = never

@@ -5,6 +5,8 @@
 // V4L2 devices (source.capture_config, the capture.yaml schema) or a
 // recorded sequence replayed in its recorded rhythm (source.sequence), so a
 // rig can be tested without cameras. Ctrl-C or SIGTERM stops it.
+#include <algorithm>
+#include <optional>
 #include <thread>
 
 #include <opencv2/imgproc.hpp>
@@ -35,9 +37,24 @@ using network::StreamFormat;
 /// as a live camera overruns, so a slow host never sends old frames.
 void send_sequence(const SendConfig& config, const std::atomic<bool>& stop) {
   SequenceReader reader(config.sequence);
+  const std::vector<SequenceCamera>& cams = reader.description().cameras;
+  // Sequence camera → this host's camera (RTP port), or none when not sent.
+  std::vector<std::optional<std::size_t>> stream_of(cams.size());
   std::vector<StreamFormat> formats;
-  for (const SequenceCamera& c : reader.description().cameras)
-    formats.push_back({config.encoding, c.camera.width, c.camera.height, c.fps});
+  const auto add = [&](std::size_t c) {
+    stream_of[c] = formats.size();
+    formats.push_back({config.encoding, cams[c].camera.width, cams[c].camera.height, cams[c].fps});
+  };
+  if (config.cameras.empty()) {
+    for (std::size_t c = 0; c < cams.size(); ++c) add(c);
+  } else {
+    for (const std::string& id : config.cameras) {
+      const auto it = std::find_if(cams.begin(), cams.end(), [&](const SequenceCamera& c) { return c.camera.id == id; });
+      if (it == cams.end())
+        fail(ErrorCode::kConfig, "send.source.cameras: {} has no camera '{}'", config.sequence.string(), id);
+      add(static_cast<std::size_t>(it - cams.begin()));
+    }
+  }
   RtpCameraSender sender(config, formats);
   SteadyReplayClock clock;
   ReplaySource::Config rc;
@@ -51,9 +68,10 @@ void send_sequence(const SendConfig& config, const std::atomic<bool>& stop) {
   while (!stop.load(std::memory_order_relaxed)) {
     std::optional<ReplayFrame> f = replay.next();
     if (!f) break;
+    if (!stream_of[f->camera]) continue;
     cv::Mat bgr = f->image;
     if (bgr.channels() == 1) cv::cvtColor(f->image, bgr, cv::COLOR_GRAY2BGR);
-    sender.push(f->camera, bgr, sender.clock_at(f->delivered_ns));
+    sender.push(*stream_of[f->camera], bgr, sender.clock_at(f->delivered_ns));
     ++sent;
   }
   spdlog::info("send: {} frames sent from {} ({} skipped late)", sent, config.sequence.string(), replay.stats().skipped_late);

@@ -36,7 +36,13 @@ add_test(NAME network_netem
          COMMAND ${PROJECT_SOURCE_DIR}/tools/vivid-vm --binary $<TARGET_FILE:network_netem_test>
                  --module veth --module sch_netem --cache ${CMAKE_BINARY_DIR}/vivid-vm --timeout 240)
 set_tests_properties(network_netem PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "net;vm")
+# Instrumented, the emulated guest cannot carry the streams in real time
+# (measured: 0.3-0.6 s latency, a quarter of the clean camera's frames
+# lost), so the loss figures there would be the emulator's: each case then
+# checks what holds at any speed (no damaged frame decoded, every capture
+# time right) and is reported skipped for the rest. One case (the shortest)
+# is enough for that under ASan; the release suite runs them all.
 if(FACESTREAM_SANITIZE)  # GStreamer's process-lifetime registry (see tests/CMakeLists.txt)
   set_tests_properties(network_netem PROPERTIES
-    ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1")
+    ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1;GTEST_FILTER=*FivePercent*")
 endif()

@@ -283,8 +283,12 @@ TEST(NetworkConfig, SendNeedsExactlyOneSource) {
   EXPECT_THROW((void)SendConfig::from_config(both), Error);
   const ConfigNode bad_encoding = ConfigNode::parse("send:\n  source:\n    sequence: a\n  encoding: h264\n", "send.yaml");
   EXPECT_THROW((void)SendConfig::from_config(bad_encoding), Error);
-  const ConfigNode fine = ConfigNode::parse("send:\n  source:\n    sequence: a\n  encoding: raw\n", "send.yaml");
+  const ConfigNode fine = ConfigNode::parse("send:\n  source:\n    sequence: a\n    cameras: [cam1]\n  encoding: raw\n", "send.yaml");
   EXPECT_EQ(SendConfig::from_config(fine).encoding, RtpEncoding::kRaw);
+  EXPECT_EQ(SendConfig::from_config(fine).cameras, std::vector<std::string>{"cam1"});
+  // A V4L2 host lists its cameras in its capture config, not here.
+  const ConfigNode live_cameras = ConfigNode::parse("send:\n  source:\n    capture_config: b\n    cameras: [cam1]\n", "send.yaml");
+  EXPECT_THROW((void)SendConfig::from_config(live_cameras), Error);
 }
 
 }  // namespace

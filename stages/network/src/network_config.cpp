@@ -24,6 +24,8 @@ SendConfig SendConfig::from_config(const ConfigNode& root) {
     src.fail("sequence", "set exactly one of sequence (a recording replayed as live cameras) and capture_config (V4L2)");
   if (!c.sequence.empty()) c.sequence = resolve_project_path(c.sequence);
   if (!c.capture_config.empty()) c.capture_config = resolve_project_path(c.capture_config);
+  src.read("cameras", c.cameras);
+  if (!c.cameras.empty() && c.sequence.empty()) src.fail("cameras", "selects cameras of a sequence; capture_config lists its own");
   src.read("loop", c.loop);
   src.read("frames", c.frames);
   src.read_in_range("max_lateness_ms", c.max_lateness_ms, ValueRange::at_least(0));

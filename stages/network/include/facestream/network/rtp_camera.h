@@ -136,6 +136,9 @@ struct SendConfig {
   /// section). Exactly one is set.
   std::filesystem::path sequence;
   std::filesystem::path capture_config;
+  /// sequence: the ids of its cameras this host sends (in this order:
+  /// camera k goes to first_port + 2k); empty = every camera.
+  std::vector<std::string> cameras;
   bool loop = false;            ///< sequence: start again at the end
   /// sequence: a frame this late (milliseconds past its recorded time) is
   /// skipped, as a live camera overruns; 0 = send every frame however late.
