@@ -103,6 +103,9 @@ void send_and_receive(RtpEncoding encoding, int base_port) {
   const StreamFormat format{encoding, 160, 120, 30};
   ReceiveConfig rc;
   rc.cameras.push_back({"cam0", base_port, "127.0.0.1", base_port + 10, format});
+  // Far more than loopback needs: on a machine loaded by a parallel ctest
+  // (the VM tests take both cores), a 20 ms buffer dropped a raw frame.
+  rc.jitter_latency_ms = 200;
   Collected got;
   RtpCameraReceiver receiver(rc, [&](ReceivedFrame&& f) { got.add(std::move(f)); });
   SendConfig sc;
