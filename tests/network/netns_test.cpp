@@ -253,12 +253,16 @@ TEST_F(NetnsTest, ASenderRestartedWithAnotherResolutionIsAFormatMismatchUntilItI
   s0 = start_sender(0);
   const std::optional<std::int64_t> back = wait_frames(0, 1, s0->started_ns(), 3s);
   ASSERT_TRUE(back) << "cam0 never came back in its configured format";
-  const std::int64_t returned = receiver->stats(0).packets_resumed_ns;
-  std::printf("[netns] caps change: %llu frames format_mismatch (%s); back in format %.0f ms after its sender's first packet\n",
+  // Its first packet is known only after a silence of stall_timeout_ms; a
+  // restart quicker than that is measured from the process start instead.
+  const std::int64_t resumed = receiver->stats(0).packets_resumed_ns;
+  const bool first_packet_known = resumed > s0->started_ns();
+  const double back_ms = static_cast<double>(*back - (first_packet_known ? resumed : s0->started_ns())) / 1e6;
+  std::printf("[netns] caps change: %llu frames format_mismatch (%s); back in format %.0f ms after %s\n",
               static_cast<unsigned long long>(mismatched.format_mismatch), receiver->format_mismatch_reason(0).c_str(),
-              returned > s0->started_ns() ? static_cast<double>(*back - returned) / 1e6 : -1.0);
-  if (returned > s0->started_ns()) {
-    EXPECT_LT(static_cast<double>(*back - returned) / 1e6, 1000.0);
+              back_ms, first_packet_known ? "its sender's first packet" : "its sender was started");
+  if (first_packet_known) {
+    EXPECT_LT(back_ms, 1000.0);
   }
 }
 
