@@ -25,6 +25,7 @@
 #include "facestream/core/clock.h"
 #include "facestream/network/netns_lab.h"
 #include "facestream/network/rtp_camera.h"
+#include "facestream/replay/sequence_reader.h"
 #include "sequence_fixtures.h"
 
 namespace facestream::network {
@@ -60,16 +61,24 @@ class NetnsTest : public ::testing::Test {
       d.source = "tests/network";
       d.cameras.push_back(test::synthetic_camera(fmt::format("cam{}", k), kWidth, kHeight, PixelFormat::kBgr24, 30.0, 0.0));
       test::write_synthetic_sequence(dir_ / fmt::format("seq{}", k), d, 90);
-      std::ofstream(dir_ / fmt::format("send{}.yaml", k))
-          << fmt::format("send:\n  source:\n    sequence: {}\n    loop: true\n  receiver_host: 10.77.{}.1\n"
-                         "  first_port: {}\n  clock_port: 5100\n  encoding: {}\n  test_clock_offset_ms: {}\n"
-                         "  test_clock_drift_ppm: {}\n",
-                         (dir_ / fmt::format("seq{}", k)).string(), k, 5000 + 2 * k, to_string(kHosts[k].encoding),
-                         kHosts[k].offset_ms, kHosts[k].drift_ppm);
+      write_send_config(k, dir_ / fmt::format("seq{}", k), dir_ / fmt::format("send{}.yaml", k));
     }
+    // Capture host 0 restarted with another camera resolution (a caps change).
+    SequenceDescription big;
+    big.source = "tests/network";
+    big.cameras.push_back(test::synthetic_camera("cam0", 2 * kWidth, 2 * kHeight, PixelFormat::kBgr24, 30.0, 0.0));
+    test::write_synthetic_sequence(dir_ / "seq0-big", big, 30);
+    write_send_config(0, dir_ / "seq0-big", dir_ / "send0-big.yaml");
     // This process becomes the processing host: every socket and thread it
     // creates from here on lives in the receiver namespace.
     if (!lab_->enter_receiver()) skip_reason_ = "cannot enter the receiver namespace";
+  }
+  static void write_send_config(int k, const std::filesystem::path& sequence, const std::filesystem::path& file) {
+    std::ofstream(file) << fmt::format(
+        "send:\n  source:\n    sequence: {}\n    loop: true\n  receiver_host: 10.77.{}.1\n"
+        "  first_port: {}\n  clock_port: 5100\n  encoding: {}\n  test_clock_offset_ms: {}\n"
+        "  test_clock_drift_ppm: {}\n",
+        sequence.string(), k, 5000 + 2 * k, to_string(kHosts[k].encoding), kHosts[k].offset_ms, kHosts[k].drift_ppm);
   }
   static void TearDownTestSuite() {
     delete lab_;
@@ -96,8 +105,9 @@ class NetnsTest : public ::testing::Test {
       got_.cv.notify_all();
     });
   }
-  std::unique_ptr<SenderProcess> start_sender(int k) {
-    return std::make_unique<SenderProcess>(lab_->sender(k), FACESTREAM_BINARY, dir_ / fmt::format("send{}.yaml", k));
+  std::unique_ptr<SenderProcess> start_sender(int k, const std::string& config = "") {
+    return std::make_unique<SenderProcess>(lab_->sender(k), FACESTREAM_BINARY,
+                                           dir_ / (config.empty() ? fmt::format("send{}.yaml", k) : config));
   }
   /// Waits until camera `camera` delivered `n` frames after `after_ns`; returns the first such frame's arrival.
   std::optional<std::int64_t> wait_frames(std::size_t camera, std::size_t n, std::int64_t after_ns,
@@ -214,6 +224,110 @@ TEST_F(NetnsTest, APartitionOfThreeSecondsHealsWithinOneSecond) {
   EXPECT_GE(receiver->stats(0).network_lost, 60u) << "the frames sent into the partition are lost and counted";
 }
 
+// A capture host restarted with another camera resolution than the
+// receiver's config says (a caps change mid-stream): its frames are dropped
+// and counted as format_mismatch, naming what it streams, never delivered;
+// the other camera never stops; restarted in the configured format, it is
+// back within 1 s of its first packet.
+TEST_F(NetnsTest, ASenderRestartedWithAnotherResolutionIsAFormatMismatchUntilItIsBack) {
+  auto receiver = start_receiver();
+  auto s0 = start_sender(0), s1 = start_sender(1);
+  ASSERT_TRUE(wait_frames(0, 15, 0, 8s));
+  s0->kill(SIGKILL);
+  s0 = start_sender(0, "send0-big.yaml");
+  const std::int64_t restarted = s0->started_ns();
+  const auto deadline = std::chrono::steady_clock::now() + 8s;
+  while (receiver->stats(0).format_mismatch < 20 && std::chrono::steady_clock::now() < deadline) std::this_thread::sleep_for(50ms);
+  const ReceiverStats mismatched = receiver->stats(0);
+  EXPECT_GE(mismatched.format_mismatch, 20u) << "rejected " << receiver->rejected_packets();
+  EXPECT_NE(receiver->format_mismatch_reason(0).find("320×240 jpeg"), std::string::npos) << receiver->format_mismatch_reason(0);
+  EXPECT_EQ(mismatched.undecodable, 0u);
+  EXPECT_TRUE(wait_frames(1, 30, restarted, 2s)) << "cam1 stopped with cam0's caps change";
+  {
+    std::lock_guard lock(got_.mutex);
+    for (const ReceivedFrame& f : got_.frames) {
+      EXPECT_FALSE(f.camera == 0 && f.arrival_ns > restarted + 200'000'000) << "a frame of the wrong size was delivered";
+    }
+  }
+  s0->kill(SIGKILL);
+  s0 = start_sender(0);
+  const std::optional<std::int64_t> back = wait_frames(0, 1, s0->started_ns(), 3s);
+  ASSERT_TRUE(back) << "cam0 never came back in its configured format";
+  // Its first packet is known only after a silence of stall_timeout_ms; a
+  // restart quicker than that is measured from the process start instead.
+  const std::int64_t resumed = receiver->stats(0).packets_resumed_ns;
+  const bool first_packet_known = resumed > s0->started_ns();
+  const double back_ms = static_cast<double>(*back - (first_packet_known ? resumed : s0->started_ns())) / 1e6;
+  std::printf("[netns] caps change: %llu frames format_mismatch (%s); back in format %.0f ms after %s\n",
+              static_cast<unsigned long long>(mismatched.format_mismatch), receiver->format_mismatch_reason(0).c_str(),
+              back_ms, first_packet_known ? "its sender's first packet" : "its sender was started");
+  if (first_packet_known) {
+    EXPECT_LT(back_ms, 1000.0);
+  }
+}
+
+// `facestream record` on the processing host (the receiver namespace),
+// recording both capture hosts: a sequence that reads back with every
+// frame the cameras sent, the raw camera's bit for bit, each stamped with
+// its capture instant on this host's clock (the hosts' offsets undone), so
+// that it replays in the rhythm it was captured in.
+TEST_F(NetnsTest, RecordWritesNetworkCamerasWithTheirCaptureTimes) {
+  const std::filesystem::path config = dir_ / "record.yaml", out = dir_ / "recorded";
+  std::ofstream(config) << fmt::format(
+      "network:\n  jitter_latency_ms: 20\n  width_px: {}\n  height_px: {}\n  fps: 30\n  cameras:\n"
+      "    - {{id: cam0, port: 5000, clock_host: 10.77.0.2, clock_port: 5100, encoding: jpeg}}\n"
+      "    - {{id: cam1, port: 5002, clock_host: 10.77.1.2, clock_port: 5100, encoding: raw}}\n",
+      kWidth, kHeight);
+  auto s0 = start_sender(0), s1 = start_sender(1);
+  const std::int64_t before = monotonic_now_ns();
+  const std::string cmd = fmt::format("timeout 30 {} netns exec {} {} --log-level warn record {} --out {} --frames 45",
+                                      iproute2_ip(), lab_->receiver(), FACESTREAM_BINARY, config.string(), out.string());
+  ASSERT_EQ(std::system(cmd.c_str()), 0) << cmd;
+  const std::int64_t after = monotonic_now_ns();
+  SequenceReader reader(out);
+  ASSERT_EQ(reader.camera_count(), 2u);
+  for (std::size_t c = 0; c < 2; ++c) {
+    ASSERT_GE(reader.frame_count(c), 45u) << "camera " << c;
+    const std::vector<FrameTimestamp>& ts = reader.timestamps(c);
+    CameraFrameReader frames = reader.open_camera(c);
+    cv::Mat image;
+    // Which frame of the sender's looped 90-frame recording each one is,
+    // unwrapped across the loop: the capture times must keep the sender's
+    // rhythm (30 fps, give or take its replay's own lateness).
+    std::vector<std::int64_t> index;
+    double worst_psnr = 1e9, worst_rhythm_ms = 0;
+    for (std::size_t i = 0; frames.read(image); ++i) {
+      EXPECT_GE(ts[i].capture_time_ns, before - 1'000'000'000) << "camera " << c << " frame " << i;
+      EXPECT_LE(ts[i].capture_time_ns, after) << "a capture time after the recording ended: camera " << c << " frame " << i;
+      double best = 0;
+      std::int64_t best_k = -1;
+      for (std::int64_t k = 0; k < 90; ++k) {
+        const double psnr = cv::PSNR(image, test::synthetic_frame(0, static_cast<std::uint64_t>(k), kWidth, kHeight, CV_8UC3));
+        if (psnr > best) best = psnr, best_k = k;
+      }
+      worst_psnr = std::min(worst_psnr, best);
+      if (kHosts[c].encoding == RtpEncoding::kRaw) {
+        EXPECT_TRUE(test::identical(image, test::synthetic_frame(0, static_cast<std::uint64_t>(best_k), kWidth, kHeight, CV_8UC3)))
+            << "raw frame " << i << " is not a frame the camera sent";
+      }
+      if (!index.empty())
+        while (best_k < index.back()) best_k += 90;
+      index.push_back(best_k);
+      if (i > 0) {
+        const double expected_ms = static_cast<double>(index[i] - index[i - 1]) * 1000.0 / 30.0;
+        const double got_ms = static_cast<double>(ts[i].capture_time_ns - ts[i - 1].capture_time_ns) / 1e6;
+        worst_rhythm_ms = std::max(worst_rhythm_ms, std::abs(got_ms - expected_ms));
+      }
+    }
+    std::printf("[netns] record cam%zu (%s): %llu frames, worst match %.1f dB, rhythm off by <= %.1f ms\n", c,
+                std::string(to_string(kHosts[c].encoding)).c_str(), static_cast<unsigned long long>(reader.frame_count(c)),
+                worst_psnr, worst_rhythm_ms);
+    // JPEG at quality 90 with 4:2:0 chroma keeps this noisy test pattern at ~25 dB.
+    EXPECT_GT(worst_psnr, 20.0) << "camera " << c << ": a recorded frame that is none the camera sent";
+    EXPECT_LT(worst_rhythm_ms, 25.0) << "camera " << c << ": capture times out of the sender's rhythm";
+  }
+}
+
 // A capture host that never starts: its camera delivers nothing, the
 // others stream as usual (its sink never prerolls: it must not hold the
 // pipeline back, which it did before appsink's async was turned off).
@@ -250,9 +364,10 @@ TEST_F(NetnsTest, GarbageDatagramsAreDroppedAndCounted) {
       std::this_thread::sleep_for(200us);  // paced: a burst would overflow the socket buffers, not test the receiver
     }
   }
-  // Well-formed RTP of an unknown sender (payload type 96, two in sequence
-  // to pass rtpbin's probation) with garbage payload: reaches the
-  // depayloader, whose output must fail to decode, not crash.
+  // Well-formed RTP of an unknown sender (cam0's JPEG payload type, two in
+  // sequence to pass rtpbin's probation) with garbage payload: its random
+  // JPEG headers make it a format mismatch, or it reaches the depayloader,
+  // whose output must fail to decode; never a crash.
   sockaddr_in to{};
   to.sin_family = AF_INET;
   to.sin_port = htons(5000);
@@ -261,7 +376,7 @@ TEST_F(NetnsTest, GarbageDatagramsAreDroppedAndCounted) {
     std::vector<std::uint8_t> p(200);
     for (auto& b : p) b = static_cast<std::uint8_t>(rng());
     p[0] = 0x80;
-    p[1] = static_cast<std::uint8_t>(96 | (seq % 4 == 3 ? 0x80 : 0));
+    p[1] = static_cast<std::uint8_t>(payload_type(RtpEncoding::kJpeg) | (seq % 4 == 3 ? 0x80 : 0));
     p[2] = static_cast<std::uint8_t>(seq >> 8);
     p[3] = static_cast<std::uint8_t>(seq);
     const std::uint32_t ts = 3000u * (seq / 4u);
@@ -276,8 +391,9 @@ TEST_F(NetnsTest, GarbageDatagramsAreDroppedAndCounted) {
   EXPECT_TRUE(wait_frames(0, 20, after, 3s)) << "cam0 stopped after the garbage";
   EXPECT_TRUE(wait_frames(1, 20, after, 3s)) << "cam1 stopped after the garbage";
   EXPECT_GE(receiver->rejected_packets(), static_cast<std::uint64_t>(sent));
-  std::printf("[netns] %d garbage datagrams sent, %llu rejected; forged stream: %llu undecodable frames\n", sent,
-              static_cast<unsigned long long>(receiver->rejected_packets()),
+  std::printf("[netns] %d garbage datagrams sent, %llu rejected; forged stream: %llu format_mismatch, %llu undecodable frames\n",
+              sent, static_cast<unsigned long long>(receiver->rejected_packets()),
+              static_cast<unsigned long long>(receiver->stats(0).format_mismatch),
               static_cast<unsigned long long>(receiver->stats(0).undecodable));
 }
 
