@@ -523,7 +523,8 @@ const std::vector<std::vector<cv::Mat>>& recording_frames() {
 
 // The avatar config's multi-view tracker for `reader`'s cameras, fitting `aam_model`.
 std::unique_ptr<MultiViewFaceTracker> make_multiview_tracker(const SequenceReader& reader,
-                                                             const std::filesystem::path& aam_model) {
+                                                             const std::filesystem::path& aam_model,
+                                                             const MultiViewTrackerConfig& config) {
   const PipelineFixture& fx = fixture();
   const AamSettings aam = AamSettings::load(fx.avatar.aam_config);
   IcAamFitter::Config fit = aam.fit;
@@ -533,11 +534,11 @@ std::unique_ptr<MultiViewFaceTracker> make_multiview_tracker(const SequenceReade
   for (const SequenceCamera& c : reader.description().cameras) cameras.push_back(c.camera);
   return std::make_unique<MultiViewFaceTracker>(std::make_shared<const AamModel>(AamModel::load(aam_model)), fit,
                                                 aam.detect, face.landmark_model(), fx.avatar.avatar.fit, cameras,
-                                                fx.avatar.avatar.ignore_ibug, fx.avatar.multiview);
+                                                fx.avatar.avatar.ignore_ibug, config);
 }
 
 std::unique_ptr<MultiViewFaceTracker> make_multiview_tracker() {
-  return make_multiview_tracker(*fixture().reader, fixture().avatar.aam_model);
+  return make_multiview_tracker(*fixture().reader, fixture().avatar.aam_model, fixture().avatar.multiview);
 }
 
 // Median over frames of the mean distance (px) between the tracker's
@@ -578,6 +579,9 @@ std::vector<TrackedError> run_multiview(MultiViewFaceTracker& tracker, std::vect
     std::vector<cv::Mat> set = frames[f];
     bool any = false;
     for (std::size_t c = 0; c < set.size(); ++c) {
+      // A copy to edit: Mat copies share pixels, and `image = Mat::zeros(...)`
+      // writes into them (it blanked the shared recording for later tests).
+      if (image_for) set[c] = set[c].clone();
       if (image_for && !image_for(f, c, set[c])) set[c] = cv::Mat();
       any = any || !set[c].empty();
     }
@@ -597,15 +601,15 @@ TEST(MultiViewTracker, FollowsTheRecordingInBothViews) {
   const auto tracker = make_multiview_tracker();
   std::vector<MultiViewFrame> frames;
   const std::vector<TrackedError> e = run_multiview(*tracker, &frames);
-  std::size_t fitted = 0, detections = 0;
+  std::size_t fitted = 0, acquisitions = 0;
   for (const MultiViewFrame& r : frames) {
     fitted += r.fitted() ? 1 : 0;
-    for (const MultiViewView& v : r.views) detections += v.detector_ran ? 1 : 0;
+    acquisitions += r.state == MultiViewFrame::State::kAcquired ? 1 : 0;
   }
-  std::printf("multi-view: %zu of %zu sets fitted, %zu detector runs; landmark error median %.2f / %.2f px\n", fitted,
-              frames.size(), detections, e[0].median(), e[1].median());
+  std::printf("multi-view: %zu of %zu sets fitted, %zu acquisitions; landmark error median %.2f / %.2f px\n", fitted,
+              frames.size(), acquisitions, e[0].median(), e[1].median());
   EXPECT_EQ(fitted, frames.size());
-  EXPECT_EQ(detections, 2u) << "the cascade runs once per camera, to acquire the face";
+  EXPECT_EQ(acquisitions, 1u) << "the face is acquired once (the periodic cascade check never contradicts it)";
   EXPECT_LT(e[0].median(), 8.0);
   EXPECT_LT(e[1].median(), 8.0);
 }
@@ -618,13 +622,13 @@ TEST(MultiViewTracker, BridgesFiveDroppedFramesWithoutRedetection) {
   std::vector<MultiViewFrame> frames;
   const std::vector<TrackedError> e =
       run_multiview(*tracker, &frames, [](std::uint64_t f, std::size_t, cv::Mat&) { return f < 8 || f > 12; });
-  std::size_t detections_after_gap = 0;
+  std::size_t acquisitions_after_gap = 0;
   for (std::size_t i = 8; i < frames.size(); ++i)
-    for (const MultiViewView& v : frames[i].views) detections_after_gap += v.detector_ran ? 1 : 0;
+    acquisitions_after_gap += frames[i].state == MultiViewFrame::State::kAcquired ? 1 : 0;
   std::printf("after 5 dropped frames: state %d, landmark error median %.2f / %.2f px\n", static_cast<int>(frames[8].state),
               e[0].median(), e[1].median());
   EXPECT_EQ(frames[8].state, MultiViewFrame::State::kTracking) << "the first set after the gap is tracked, not re-acquired";
-  EXPECT_EQ(detections_after_gap, 0u);
+  EXPECT_EQ(acquisitions_after_gap, 0u);
   EXPECT_LT(e[0].median(), 8.0);
 }
 
@@ -654,6 +658,29 @@ TEST(MultiViewTracker, OneCameraLosingTheFaceLeavesTheOtherTracked) {
   EXPECT_LT(occluded[0].median(), 1.5 * clear[0].median() + 1.0);
   EXPECT_TRUE(frames.back().fitted());
   EXPECT_EQ(frames.back().views[1].outcome, MultiViewView::Outcome::kUsed) << "the lost view is back";
+}
+
+// The periodic cascade check (verify_every_frames) raises no false alarm on
+// a face that is tracked well: checked in every frame, it never sends the
+// tracker back to the cascade, and the error is the unchecked run's.
+TEST(MultiViewTracker, TheCascadeCheckLeavesAGoodTrackAlone) {
+  REQUIRE_FIXTURE();
+  MultiViewTrackerConfig every_frame = fx.avatar.multiview;
+  every_frame.verify_every_frames = 1;
+  const auto checked = make_multiview_tracker(*fx.reader, fx.avatar.aam_model, every_frame);
+  std::vector<MultiViewFrame> frames;
+  const std::vector<TrackedError> e = run_multiview(*checked, &frames);
+  std::size_t acquisitions = 0, checks = 0;
+  for (const MultiViewFrame& r : frames) {
+    acquisitions += r.state == MultiViewFrame::State::kAcquired ? 1 : 0;
+    for (const MultiViewView& v : r.views) checks += v.detector_ran ? 1 : 0;
+  }
+  const std::vector<TrackedError> plain = run_multiview(*make_multiview_tracker(), nullptr);
+  std::printf("cascade check every frame: %zu cascade runs, %zu acquisitions; error median %.2f px (%.2f unchecked)\n",
+              checks, acquisitions, e[0].median(), plain[0].median());
+  EXPECT_EQ(acquisitions, 1u);
+  EXPECT_GE(checks, frames.size()) << "the check ran in every tracked frame";
+  EXPECT_NEAR(e[0].median(), plain[0].median(), 1e-9);
 }
 
 // The same recording through the streaming graph with method: multiview:
@@ -747,7 +774,7 @@ SweepFixture& sweep_fixture() {
 TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
   SweepFixture& sw = sweep_fixture();
   if (!sw.ready) GTEST_SKIP() << sw.skip_reason;
-  const auto tracker_ptr = make_multiview_tracker(*sw.reader, sw.model);
+  const auto tracker_ptr = make_multiview_tracker(*sw.reader, sw.model, fixture().avatar.multiview);
   MultiViewFaceTracker& tracker = *tracker_ptr;
   const std::size_t camera_count = tracker.camera_count();
   struct Band {
@@ -755,12 +782,12 @@ TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
   };
   std::array<Band, 4> bands;
   std::vector<double> all_rotation;
-  std::size_t fitted = 0, detections = 0;
+  std::size_t fitted = 0, acquisitions = 0;
   for (std::uint64_t f = 0; f < sw.frames.size(); ++f) {
     const MultiViewFrame r = tracker.track(sw.frames[f], f);
     const FrameGroundTruth* gt = sw.reader->ground_truth_for(f);
     ASSERT_NE(gt, nullptr);
-    for (const MultiViewView& v : r.views) detections += v.detector_ran ? 1 : 0;
+    acquisitions += r.state == MultiViewFrame::State::kAcquired ? 1 : 0;
     if (!r.fitted()) continue;
     ++fitted;
     const double yaw = std::abs(std::atan2(gt->head_R[2][0], gt->head_R[2][2])) * 180.0 / 3.14159265358979;
@@ -786,7 +813,7 @@ TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
     std::sort(v.begin(), v.end());
     return v[std::min(v.size() - 1, static_cast<std::size_t>(q * static_cast<double>(v.size())))];
   };
-  std::printf("yaw sweep 0-40 deg: %zu of %zu sets fitted, %zu detector runs\n", fitted, sw.frames.size(), detections);
+  std::printf("yaw sweep 0-40 deg: %zu of %zu sets fitted, %zu acquisitions\n", fitted, sw.frames.size(), acquisitions);
   for (std::size_t b = 0; b < bands.size(); ++b) {
     const Band& band = bands[b];
     std::printf("  yaw %2zu-%2zu deg: %zu sets, landmarks median %.2f p95 %.2f px, rotation median %.2f max %.2f deg\n",
@@ -799,7 +826,7 @@ TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
   }
   std::printf("  rotation over the sweep: median %.2f deg\n", quantile(all_rotation, 0.5));
   EXPECT_EQ(fitted, sw.frames.size());
-  EXPECT_EQ(detections, camera_count) << "the cascade runs once per camera, to acquire the face";
+  EXPECT_EQ(acquisitions, 1u) << "the face is acquired once, never lost";
   EXPECT_LE(quantile(all_rotation, 0.5), 3.5) << "this 60-render model; the goal of 2 degrees is met by tools/demo's 400-render one";
 }
 

@@ -86,6 +86,10 @@ MultiViewTrackerConfig MultiViewTrackerConfig::from_config(const ConfigNode& nod
   node.read_in_range("passes", c.passes, ValueRange::closed(1, 4));
   node.read_in_range("max_disagreement_rel_iod", c.max_disagreement_rel_iod, ValueRange::above(0.0));
   node.read_in_range("coast_frames", c.coast_frames, ValueRange::at_least(0));
+  node.read_in_range("verify_every_frames", c.verify_every_frames, ValueRange::at_least(0));
+  node.read_in_range("verify_max_offset_rel", c.verify_max_offset_rel, ValueRange::above(0.0));
+  node.read_in_range("verify_min_facing_cos", c.verify_min_facing_cos, ValueRange::closed(-1.0, 1.0));
+
   node.read_in_range("velocity_damping", c.velocity_damping, ValueRange::closed(0.0, 1.0));
   node.read_in_range("reacquire_start_level", c.reacquire_start_level, ValueRange::at_least(0));
   node.read("rigid_landmarks", c.rigid_landmarks);
@@ -132,6 +136,7 @@ MultiViewFaceTracker::MultiViewFaceTracker(std::shared_ptr<const AamModel> aam, 
     mono_.push_back(mono_camera(c));
     detectors_.push_back(std::make_unique<FaceDetector>(detect));
   }
+  frontal_cascade_only_ = detect.profile_cascade_path.empty();
 }
 
 MultiViewFaceTracker::~MultiViewFaceTracker() = default;
@@ -282,6 +287,46 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
   return ok;
 }
 
+bool MultiViewFaceTracker::detection_agrees(std::span<const cv::Mat> frames, MultiViewFrame& out) {
+  // The camera the face turns to most, among those with a frame and the
+  // face in view: the frontal cascade's best chance.
+  const glm::dvec3 forward = out.head_R * glm::dvec3(0, 0, 1);
+  std::optional<std::size_t> best;
+  double best_cos = -2.0;
+  for (std::size_t v = 0; v < cameras_.size(); ++v) {
+    if (v >= frames.size() || frames[v].empty() || out.views[v].model_px.empty()) continue;
+    const glm::dvec3 to_camera = glm::normalize(cameras_[v].center() - out.head_t);
+    const double c = glm::dot(forward, to_camera);
+    if (c > best_cos) {
+      best_cos = c;
+      best = v;
+    }
+  }
+  if (!best) return true;
+  const std::vector<glm::dvec2>& px = out.views[*best].model_px;
+  glm::dvec2 lo(std::numeric_limits<double>::infinity()), hi(-std::numeric_limits<double>::infinity());
+  for (const glm::dvec2& p : px)
+    if (finite(p)) {
+      lo = glm::min(lo, p);
+      hi = glm::max(hi, p);
+    }
+  if (!(hi.x > lo.x && hi.y > lo.y)) return true;
+  // The whole frame: a face that slid far has left any search window
+  // around its projection (detect_near missed 1 run in 6 on a loaded
+  // machine). Any detection at the face agrees (another person may be in
+  // view); no detection at all decides nothing (the frontal cascade misses
+  // turned faces).
+  out.views[*best].detector_ran = true;
+  const std::vector<cv::Rect2f> faces = detectors_[*best]->detect(frames[*best]);
+  const glm::dvec2 centre = 0.5 * (lo + hi);
+  for (const cv::Rect2f& f : faces) {
+    const glm::dvec2 box_centre(f.x + 0.5 * f.width, f.y + 0.5 * f.height);
+    if (glm::length(centre - box_centre) <= config_.verify_max_offset_rel * f.width)
+      return frontal_cascade_only_ ? best_cos >= config_.verify_min_facing_cos : true;
+  }
+  return faces.empty();
+}
+
 bool MultiViewFaceTracker::faces_a_used_camera(const Pose& pose) const {
   // The model looks along +z: the face is seen by a camera in front of it.
   const glm::dvec3 forward = pose.R * glm::dvec3(0, 0, 1);
@@ -385,7 +430,8 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
   if (last_) {
     const std::uint64_t ahead = frame_index - last_index_;
     const Pose predicted = *predict(ahead);
-    const int level = coasted_ > 0 ? config_.reacquire_start_level : 0;
+    // After a gap the prediction is further off: start coarser, as after coasting.
+    const int level = coasted_ > 0 || ahead > 2 ? config_.reacquire_start_level : 0;
     const std::optional<ExpressionFit> previous_frame = expression_.previous();
     Pose pose = predicted;
     std::vector<float> weights = weights_;
@@ -397,6 +443,18 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
       if (turn_deg > config_.max_step_deg * steps || glm::length(pose.t - predicted.t) > config_.max_step_m * steps)
         fitted = false;
       if (fitted && !faces_a_used_camera(pose)) fitted = false;
+    }
+    // Now and then, the cascade near the face: a contradiction means the
+    // face slid off the head, and the search starts again in this frame.
+    if (fitted && config_.verify_every_frames > 0 &&
+        frame_index >= verified_index_ + static_cast<std::uint64_t>(config_.verify_every_frames)) {
+      verified_index_ = frame_index;
+      out.head_R = pose.R;
+      out.head_t = pose.t;
+      if (!detection_agrees(frames, out)) {
+        fitted = false;
+        coasted_ = config_.coast_frames;  // no coasting on a face known to be wrong
+      }
     }
     if (fitted) {
       out.head_R = pose.R;
@@ -428,6 +486,7 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
       return out;
     }
     out.state = MultiViewFrame::State::kAcquired;
+    verified_index_ = frame_index;
     before_last_.reset();
     last_.reset();
   }

@@ -123,6 +123,23 @@ struct MultiViewTrackerConfig {
   /// multiview.coast_frames: frames the prediction carries the face with no
   /// view accepted before it counts as lost, ≥ 0.
   int coast_frames = 8;
+  /// multiview.verify_every_frames: every this many frames a tracked face is
+  /// checked against the cascade in the camera it faces most, ≥ 0 (0: never).
+  /// The AAMs follow the 3D face they are tied to, so a face that slid off
+  /// the head (after frame gaps on a loaded machine) passes every residual
+  /// and disagreement test; a detection elsewhere is what shows it.
+  int verify_every_frames = 15;
+  /// multiview.verify_max_offset_rel: the face is lost when the cascade finds
+  /// faces in that camera's frame but none centred within this of the
+  /// projected face's centre, relative to the detection's width, > 0.
+  /// Finding no face decides nothing (the frontal cascade misses turned faces).
+  double verify_max_offset_rel = 0.35;
+  /// multiview.verify_min_facing_cos: ... or when the frontal cascade finds the
+  /// face there while the fitted face turns further from that camera than
+  /// this (cosine), [-1, 1]: a frontal detection says the face looks at the
+  /// camera, and a turn about the face's own centre moves no box. Not
+  /// applied with a profile cascade (detect.profile_cascade_path).
+  double verify_min_facing_cos = 0.77;
   /// multiview.velocity_damping: fraction of the last frame-to-frame motion
   /// the prediction extrapolates, [0, 1] (0: the last pose).
   double velocity_damping = 0.8;
@@ -148,7 +165,7 @@ struct MultiViewView {
   AamFitResult fit;                      ///< the view's last AAM fit (image pixels)
   std::vector<glm::dvec2> model_px;      ///< the fitted 3D face's 68 landmarks in this image (empty: not projected)
   double disagreement_px = 0.0;          ///< RMS AAM − projection over the tied vertices
-  bool detector_ran = false;
+  bool detector_ran = false;             ///< the cascade ran in this view (acquisition or the periodic check)
   std::int64_t cpu_ns = 0;               ///< thread CPU time of this view's AAM work
 };
 
@@ -225,10 +242,14 @@ class MultiViewFaceTracker {
   bool acquire(std::span<const cv::Mat> frames, MultiViewFrame& out);
   std::optional<Pose> predict(std::uint64_t frames_ahead) const;
   bool faces_a_used_camera(const Pose& pose) const;
+  /// The periodic check (verify_every_frames): false if a cascade detection
+  /// in the camera the fitted face turns to most contradicts it.
+  bool detection_agrees(std::span<const cv::Mat> frames, MultiViewFrame& out);
 
   std::shared_ptr<const AamModel> aam_;
   IcAamFitter fitter_;
   std::vector<std::unique_ptr<FaceDetector>> detectors_;
+  bool frontal_cascade_only_ = true;  ///< no profile cascade: a detection is a face turned to the camera
   LandmarkBlendshapeModel face_;
   ExpressionFitter expression_;
   std::vector<PinholeCamera> cameras_;
@@ -243,6 +264,7 @@ class MultiViewFaceTracker {
   std::optional<Pose> before_last_;  ///< the one before (for the velocity)
   std::uint64_t last_index_ = 0;     ///< frame of last_
   std::uint64_t last_step_ = 1;      ///< frames between before_last_ and last_
+  std::uint64_t verified_index_ = 0; ///< frame of the last detection check (or acquisition)
   std::optional<std::uint64_t> previous_index_;
   std::vector<float> weights_;       ///< the last fitted weights
   int coasted_ = 0;                  ///< frames since the last accepted fit
