@@ -37,7 +37,7 @@ pipeline:
       max_step_m: 0.02            # ... or moving further than this per frame, metres
       min_facing_cos: 0.17        # a fit facing away from every camera (cosine) slipped
       coast_frames: 8             # frames the prediction carries a face no view fits before the cascade searches again
-      verify_every_frames: 15       # frames between checks of a tracked face against the cascade (0: never): the AAMs follow the 3D face, so a face that slid off the head passes every other test; loaded realtime rig-2cam, 6 runs each: landmark medians 2.2-6.3 px with it and the coarser start after gaps, 3-56 px (3 runs) with neither
+      verify_every_frames: 15       # frames between checks of a tracked face against the cascade (0: never): the AAMs follow the 3D face, so a face that slid off the head passes every other test; it runs beside tracking, costing no drops; loaded realtime rig-2cam, 6 runs: landmark medians 2.1-6.7 px with it and the coarser start after gaps, 3-56 px (3 runs) with neither
       verify_max_offset_rel: 0.35   # lost if the cascade finds faces but none centred within this of the projected face, fraction of the detection's width
       verify_min_facing_cos: 0.77   # ... or finds it there while the fit turns further than this (cosine, ~40 deg) from that camera: a frontal detection looks at the camera
       velocity_damping: 0.8       # fraction of the last frame-to-frame motion the prediction extrapolates, [0, 1]

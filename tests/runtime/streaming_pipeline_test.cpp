@@ -661,8 +661,9 @@ TEST(MultiViewTracker, OneCameraLosingTheFaceLeavesTheOtherTracked) {
 }
 
 // The periodic cascade check (verify_every_frames) raises no false alarm on
-// a face that is tracked well: checked in every frame, it never sends the
-// tracker back to the cascade, and the error is the unchecked run's.
+// a face that is tracked well: asked in every frame (a new check starts when
+// the last has answered), it never sends the tracker back to the cascade,
+// and the error is the unchecked run's.
 TEST(MultiViewTracker, TheCascadeCheckLeavesAGoodTrackAlone) {
   REQUIRE_FIXTURE();
   MultiViewTrackerConfig every_frame = fx.avatar.multiview;
@@ -679,7 +680,7 @@ TEST(MultiViewTracker, TheCascadeCheckLeavesAGoodTrackAlone) {
   std::printf("cascade check every frame: %zu cascade runs, %zu acquisitions; error median %.2f px (%.2f unchecked)\n",
               checks, acquisitions, e[0].median(), plain[0].median());
   EXPECT_EQ(acquisitions, 1u);
-  EXPECT_GE(checks, frames.size()) << "the check ran in every tracked frame";
+  EXPECT_GE(checks, 2u) << "checks ran, one after another";
   EXPECT_NEAR(e[0].median(), plain[0].median(), 1e-9);
 }
 

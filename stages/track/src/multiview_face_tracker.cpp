@@ -1,6 +1,7 @@
 #include "facestream/track/multiview_face_tracker.h"
 
 #include <algorithm>
+#include <chrono>
 #include <cmath>
 #include <limits>
 #include <stdexcept>
@@ -137,6 +138,7 @@ MultiViewFaceTracker::MultiViewFaceTracker(std::shared_ptr<const AamModel> aam, 
     detectors_.push_back(std::make_unique<FaceDetector>(detect));
   }
   frontal_cascade_only_ = detect.profile_cascade_path.empty();
+  check_detector_ = std::make_unique<FaceDetector>(detect);
 }
 
 MultiViewFaceTracker::~MultiViewFaceTracker() = default;
@@ -148,6 +150,7 @@ void MultiViewFaceTracker::reset() {
   weights_.clear();
   coasted_ = 0;
   expression_.reset();
+  check_ = {};  // a check of the face forgotten here would judge the next one (waits for it to finish)
 }
 
 std::vector<glm::dvec2> MultiViewFaceTracker::project_face(std::size_t v, const Pose& pose,
@@ -287,7 +290,7 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
   return ok;
 }
 
-bool MultiViewFaceTracker::detection_agrees(std::span<const cv::Mat> frames, MultiViewFrame& out) {
+void MultiViewFaceTracker::start_check(std::span<const cv::Mat> frames, MultiViewFrame& out) {
   // The camera the face turns to most, among those with a frame and the
   // face in view: the frontal cascade's best chance.
   const glm::dvec3 forward = out.head_R * glm::dvec3(0, 0, 1);
@@ -302,29 +305,32 @@ bool MultiViewFaceTracker::detection_agrees(std::span<const cv::Mat> frames, Mul
       best = v;
     }
   }
-  if (!best) return true;
-  const std::vector<glm::dvec2>& px = out.views[*best].model_px;
+  if (!best) return;
   glm::dvec2 lo(std::numeric_limits<double>::infinity()), hi(-std::numeric_limits<double>::infinity());
-  for (const glm::dvec2& p : px)
+  for (const glm::dvec2& p : out.views[*best].model_px)
     if (finite(p)) {
       lo = glm::min(lo, p);
       hi = glm::max(hi, p);
     }
-  if (!(hi.x > lo.x && hi.y > lo.y)) return true;
+  if (!(hi.x > lo.x && hi.y > lo.y)) return;
+  out.views[*best].detector_ran = true;
   // The whole frame: a face that slid far has left any search window
   // around its projection (detect_near missed 1 run in 6 on a loaded
   // machine). Any detection at the face agrees (another person may be in
   // view); no detection at all decides nothing (the frontal cascade misses
   // turned faces).
-  out.views[*best].detector_ran = true;
-  const std::vector<cv::Rect2f> faces = detectors_[*best]->detect(frames[*best]);
-  const glm::dvec2 centre = 0.5 * (lo + hi);
-  for (const cv::Rect2f& f : faces) {
-    const glm::dvec2 box_centre(f.x + 0.5 * f.width, f.y + 0.5 * f.height);
-    if (glm::length(centre - box_centre) <= config_.verify_max_offset_rel * f.width)
-      return frontal_cascade_only_ ? best_cos >= config_.verify_min_facing_cos : true;
-  }
-  return faces.empty();
+  const bool facing_applies = frontal_cascade_only_;
+  const double max_offset_rel = config_.verify_max_offset_rel, min_facing_cos = config_.verify_min_facing_cos;
+  check_ = std::async(std::launch::async, [detector = check_detector_.get(), image = frames[*best].clone(),
+                                           centre = 0.5 * (lo + hi), best_cos, facing_applies, max_offset_rel,
+                                           min_facing_cos] {
+    const std::vector<cv::Rect2f> faces = detector->detect(image);
+    for (const cv::Rect2f& f : faces) {
+      const glm::dvec2 box_centre(f.x + 0.5 * f.width, f.y + 0.5 * f.height);
+      if (glm::length(centre - box_centre) <= max_offset_rel * f.width) return !facing_applies || best_cos >= min_facing_cos;
+    }
+    return faces.empty();
+  });
 }
 
 bool MultiViewFaceTracker::faces_a_used_camera(const Pose& pose) const {
@@ -444,17 +450,19 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
         fitted = false;
       if (fitted && !faces_a_used_camera(pose)) fitted = false;
     }
-    // Now and then, the cascade near the face: a contradiction means the
-    // face slid off the head, and the search starts again in this frame.
-    if (fitted && config_.verify_every_frames > 0 &&
+    // Now and then, the cascade on the face (start_check): a contradiction
+    // means the face slid off the head, and the search starts again in
+    // this frame. The answer comes some frames after its question.
+    if (fitted && check_.valid() && check_.wait_for(std::chrono::seconds(0)) == std::future_status::ready && !check_.get()) {
+      fitted = false;
+      coasted_ = config_.coast_frames;  // no coasting on a face known to be wrong
+    }
+    if (fitted && config_.verify_every_frames > 0 && !check_.valid() &&
         frame_index >= verified_index_ + static_cast<std::uint64_t>(config_.verify_every_frames)) {
       verified_index_ = frame_index;
       out.head_R = pose.R;
       out.head_t = pose.t;
-      if (!detection_agrees(frames, out)) {
-        fitted = false;
-        coasted_ = config_.coast_frames;  // no coasting on a face known to be wrong
-      }
+      start_check(frames, out);
     }
     if (fitted) {
       out.head_R = pose.R;

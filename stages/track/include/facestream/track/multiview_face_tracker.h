@@ -42,6 +42,7 @@
 #pragma once
 
 #include <cstdint>
+#include <future>
 #include <memory>
 #include <optional>
 #include <span>
@@ -242,14 +243,18 @@ class MultiViewFaceTracker {
   bool acquire(std::span<const cv::Mat> frames, MultiViewFrame& out);
   std::optional<Pose> predict(std::uint64_t frames_ahead) const;
   bool faces_a_used_camera(const Pose& pose) const;
-  /// The periodic check (verify_every_frames): false if a cascade detection
-  /// in the camera the fitted face turns to most contradicts it.
-  bool detection_agrees(std::span<const cv::Mat> frames, MultiViewFrame& out);
+  /// Starts the periodic check (verify_every_frames) of `out`'s fitted face
+  /// in the camera it turns to most: the cascade runs on a copy of that
+  /// frame beside track() (it costs ~15 ms, several tracked frames' worth),
+  /// and check_ turns false if a detection contradicts the face.
+  void start_check(std::span<const cv::Mat> frames, MultiViewFrame& out);
 
   std::shared_ptr<const AamModel> aam_;
   IcAamFitter fitter_;
   std::vector<std::unique_ptr<FaceDetector>> detectors_;
   bool frontal_cascade_only_ = true;  ///< no profile cascade: a detection is a face turned to the camera
+  std::unique_ptr<FaceDetector> check_detector_;  ///< the periodic check's own: it runs beside track()
+  std::future<bool> check_;  ///< the check in flight (declared after its detector: destroyed first, waiting for it)
   LandmarkBlendshapeModel face_;
   ExpressionFitter expression_;
   std::vector<PinholeCamera> cameras_;
