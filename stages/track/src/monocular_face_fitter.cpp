@@ -18,8 +18,6 @@ constexpr std::size_t kModelLandmarks = 68;
 constexpr double kDegPerRad = 57.29577951308232;
 const double kNaN = std::numeric_limits<double>::quiet_NaN();
 
-bool finite(glm::dvec2 p) { return std::isfinite(p.x) && std::isfinite(p.y); }
-
 // Rotation by `rad` about the camera's vertical (y) axis.
 glm::dmat3 rotation_y(double rad) {
   const double c = std::cos(rad), s = std::sin(rad);
@@ -72,87 +70,6 @@ MonoCamera guessed_camera(int width, int height, double focal_rel_diagonal) {
   return c;
 }
 
-bool aam_shape_through(const ShapeModel& sm, std::span<const glm::dvec2> vertex_target, float clamp_sigma,
-                       Landmarks& out) {
-  const std::size_t N = sm.point_count(), n = sm.component_count();
-  if (vertex_target.size() != N) throw std::invalid_argument("aam_shape_through: one target per AAM vertex");
-  const std::vector<float>& s0 = sm.mean();
-  const std::vector<float>& basis = sm.basis();  // 4 similarity vectors, then the n modes, each 2N long
-  std::vector<std::size_t> tied;
-  for (std::size_t i = 0; i < N; ++i)
-    if (finite(vertex_target[i])) tied.push_back(i);
-  if (tied.size() < 8) return false;
-
-  // Alternate the similarity onto the targets (closed form) and the shape
-  // parameters explaining the targets mapped back into the model frame.
-  std::vector<double> p(n, 0.0), cur(2 * N);
-  Similarity T;
-  for (int round = 0; round < 3; ++round) {
-    for (std::size_t c = 0; c < 2 * N; ++c) {
-      double x = s0[c];
-      for (std::size_t i = 0; i < n; ++i) x += p[i] * basis[(4 + i) * 2 * N + c];
-      cur[c] = x;
-    }
-    glm::dvec2 mx(0.0), mt(0.0);
-    for (std::size_t i : tied) {
-      mx += glm::dvec2(cur[2 * i], cur[2 * i + 1]);
-      mt += vertex_target[i];
-    }
-    mx /= static_cast<double>(tied.size());
-    mt /= static_cast<double>(tied.size());
-    double sxx = 0, sa = 0, sb = 0;
-    for (std::size_t i : tied) {
-      const glm::dvec2 x = glm::dvec2(cur[2 * i], cur[2 * i + 1]) - mx;
-      const glm::dvec2 y = vertex_target[i] - mt;
-      sxx += glm::dot(x, x);
-      sa += x.x * y.x + x.y * y.y;
-      sb += x.x * y.y - x.y * y.x;
-    }
-    if (!(sxx > 0)) return false;
-    const double a = sa / sxx, b = sb / sxx;
-    T.a = static_cast<float>(a);
-    T.b = static_cast<float>(b);
-    T.tx = static_cast<float>(mt.x - (a * mx.x - b * mx.y));
-    T.ty = static_cast<float>(mt.y - (b * mx.x + a * mx.y));
-    if (!(T.scale() > 1e-3f)) return false;
-    if (n == 0) break;
-    std::vector<float> u;
-    u.reserve(2 * tied.size());
-    for (std::size_t i : tied) u.insert(u.end(), {static_cast<float>(vertex_target[i].x), static_cast<float>(vertex_target[i].y)});
-    T.inverse().apply(u);
-    // (BᵀB + ρΛ⁻¹)p = Bᵀ(u − s0) over the tied coordinates; ρ in model
-    // units²: a 1σ mode costs about what 1 px over 40 points does.
-    constexpr double kRidge = 1e-4;
-    cv::Mat A = cv::Mat::zeros(static_cast<int>(n), static_cast<int>(n), CV_64F);
-    cv::Mat rhs = cv::Mat::zeros(static_cast<int>(n), 1, CV_64F);
-    for (std::size_t k = 0; k < tied.size(); ++k)
-      for (std::size_t d = 0; d < 2; ++d) {
-        const std::size_t c = 2 * tied[k] + d;
-        const double r = u[2 * k + d] - s0[c];
-        for (std::size_t i = 0; i < n; ++i) {
-          const double bi = basis[(4 + i) * 2 * N + c];
-          rhs.at<double>(static_cast<int>(i)) += bi * r;
-          for (std::size_t j = 0; j <= i; ++j)
-            A.at<double>(static_cast<int>(i), static_cast<int>(j)) += bi * basis[(4 + j) * 2 * N + c];
-        }
-      }
-    for (std::size_t i = 0; i < n; ++i) {
-      for (std::size_t j = 0; j < i; ++j)
-        A.at<double>(static_cast<int>(j), static_cast<int>(i)) = A.at<double>(static_cast<int>(i), static_cast<int>(j));
-      A.at<double>(static_cast<int>(i), static_cast<int>(i)) += kRidge / std::max(1e-12, static_cast<double>(sm.eigenvalues()[i]));
-    }
-    cv::Mat sol;
-    if (!cv::solve(A, rhs, sol, cv::DECOMP_CHOLESKY)) return false;
-    for (std::size_t i = 0; i < n; ++i) {
-      const double limit = clamp_sigma * std::sqrt(sm.eigenvalues()[i]);
-      p[i] = std::clamp(sol.at<double>(static_cast<int>(i)), -limit, limit);
-    }
-  }
-  const std::vector<float> pf(p.begin(), p.end());
-  out = Landmarks::from_interleaved(sm.synthesize(T, pf));
-  return true;
-}
-
 MonocularFaceFitter::MonocularFaceFitter(std::shared_ptr<const AamModel> aam, const IcAamFitter::Config& fit,
                                          LandmarkBlendshapeModel face, const ExpressionFitter::Config& expression,
                                          MonocularFitConfig config, std::string_view aam_name)
@@ -168,14 +85,7 @@ MonocularFaceFitter::MonocularFaceFitter(std::shared_ptr<const AamModel> aam, co
   expression_config_.temporal_smoothing = 0.0;
   rigid_.assign(kModelLandmarks, 0);
   for (int l : config_.rigid_landmarks) rigid_.at(static_cast<std::size_t>(l)) = 1;
-  if (!config_.free_shapes.empty()) {
-    free_shapes_.assign(face_.shape_count(), 0);
-    for (const std::string& name : config_.free_shapes) {
-      const auto it = std::find(face_.names.begin(), face_.names.end(), name);
-      if (it == face_.names.end()) fail(ErrorCode::kConfig, "aam.monocular.free_shapes: the face model has no shape '{}'", name);
-      free_shapes_[static_cast<std::size_t>(it - face_.names.begin())] = 1;
-    }
-  }
+  free_shapes_ = free_shape_mask(face_, config_.free_shapes, "aam.monocular.free_shapes");
 }
 
 std::vector<glm::dvec2> MonocularFaceFitter::project_face(const MonoCamera& camera, const Pose& pose,
@@ -187,26 +97,10 @@ std::vector<glm::dvec2> MonocularFaceFitter::project_face(const MonoCamera& came
   return px;
 }
 
-std::vector<glm::dvec2> MonocularFaceFitter::vertex_targets(std::span<const glm::dvec2> model_px) const {
-  std::vector<glm::dvec2> t(links_.vertex_landmark.size(), glm::dvec2(kNaN));
-  for (std::size_t i = 0; i < t.size(); ++i)
-    if (const int l = links_.vertex_landmark[i]; l >= 0) t[i] = model_px[static_cast<std::size_t>(l)];
-  return t;
-}
-
 bool MonocularFaceFitter::fit_3d(ExpressionFitter& expression, const MonoCamera& camera, const Landmarks& aam,
                                  const Pose* start, bool rigid, Pose& pose, std::vector<float>& weights) const {
-  Landmarks2d observed;
-  observed.pixels.assign(kModelLandmarks, glm::dvec2(kNaN));
-  observed.weights.assign(kModelLandmarks, 0.0f);
-  for (std::size_t l = 0; l < kModelLandmarks; ++l) {
-    const std::vector<int>& vs = links_.landmark_vertices[l];
-    if (vs.empty() || (rigid && !rigid_[l])) continue;
-    glm::dvec2 m(0.0);
-    for (int i : vs) m += glm::dvec2(aam.x[static_cast<std::size_t>(i)], aam.y[static_cast<std::size_t>(i)]);
-    observed.pixels[l] = m / static_cast<double>(vs.size());
-    observed.weights[l] = 1.0f;
-  }
+  const Landmarks2d observed =
+      observed_model_landmarks(links_, aam, rigid ? std::span<const std::uint8_t>(rigid_) : std::span<const std::uint8_t>());
   try {
     ExpressionFitter::PoseGuess guess;
     ExpressionFitter::ViewFitOptions options;
@@ -228,16 +122,11 @@ bool MonocularFaceFitter::fit_3d(ExpressionFitter& expression, const MonoCamera&
 MonocularFaceFitter::Start MonocularFaceFitter::refine(const cv::Mat& image, const MonoCamera& camera,
                                                        ExpressionFitter& expression, Start s) const {
   for (int pass = 0; pass < config_.passes; ++pass) {
-    const std::vector<glm::dvec2> targets = vertex_targets(project_face(camera, s.pose, s.weights));
-    AamShapeConstraint constraint;
-    if (!aam_shape_through(aam_->shape, targets, fitter_.config().shape_clamp_sigma, constraint.target)) break;
-    constraint.weight.assign(targets.size(), 0.0f);
-    for (std::size_t i = 0; i < targets.size(); ++i)
-      if (finite(targets[i])) {
-        constraint.target.x[i] = static_cast<float>(targets[i].x);
-        constraint.target.y[i] = static_cast<float>(targets[i].y);
-        constraint.weight[i] = static_cast<float>(config_.constraint_weight);
-      }
+    const std::vector<glm::dvec2> targets = aam_vertex_targets(links_, project_face(camera, s.pose, s.weights));
+    Landmarks completed;
+    if (!aam_shape_through(aam_->shape, targets, fitter_.config().shape_clamp_sigma, completed)) break;
+    const AamShapeConstraint constraint =
+        tied_constraint(std::move(completed), targets, static_cast<float>(config_.constraint_weight));
     const AamFitResult next = fitter_.fit(image, s.aam.landmarks, 0, config_.constraint_weight > 0 ? &constraint : nullptr);
     s.iterations += next.iterations;
     if (next.landmarks.empty()) break;
@@ -337,7 +226,7 @@ MonocularFit MonocularFaceFitter::fit(const cv::Mat& image, const cv::Rect2f& bo
       pose.R = rotation_y(-yaw / kDegPerRad) * kFacingCamera;
       pose.t = centre - pose.R * centroid;
       Landmarks init;
-      if (!aam_shape_through(aam_->shape, vertex_targets(project_face(camera, pose, zero)),
+      if (!aam_shape_through(aam_->shape, aam_vertex_targets(links_, project_face(camera, pose, zero)),
                              fitter_.config().shape_clamp_sigma, init)) {
         starts.emplace_back();
         continue;

@@ -13,7 +13,6 @@
 #include "facestream/aam/landmarks.h"
 #include "facestream/core/clock.h"
 #include "facestream/core/error.h"
-#include "facestream/track/monocular_face_fitter.h"
 
 namespace facestream {
 namespace {
@@ -42,35 +41,6 @@ glm::dvec3 rotation_log(const glm::dmat3& R) {
 }
 
 }  // namespace
-
-AamModelLinks aam_model_links(std::size_t aam_points, std::span<const int> ignore_model_landmarks,
-                              std::string_view model_name) {
-  const auto ignored = [&](int l) {
-    return std::find(ignore_model_landmarks.begin(), ignore_model_landmarks.end(), l) != ignore_model_landmarks.end();
-  };
-  AamModelLinks links;
-  links.vertex_landmark.assign(aam_points, -1);
-  links.landmark_vertices.assign(kModelLandmarks, {});
-  if (aam_points == imm::kPointCount) {
-    for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
-      if (ignored(k.ibug)) continue;
-      links.landmark_vertices[static_cast<std::size_t>(k.ibug)] = k.imm;
-      if (k.imm.size() == 1) links.vertex_landmark[static_cast<std::size_t>(k.imm.front())] = k.ibug;
-    }
-  } else if (aam_points == kModelLandmarks) {
-    for (int l = 0; l < static_cast<int>(kModelLandmarks); ++l) {
-      if (ignored(l)) continue;
-      links.vertex_landmark[static_cast<std::size_t>(l)] = l;
-      links.landmark_vertices[static_cast<std::size_t>(l)] = {l};
-    }
-  } else {
-    fail(ErrorCode::kModel,
-         "{} has {} landmarks per face; the multi-view tracker knows the IMM-58 and iBUG-68 markups (train the AAM on "
-         "one of them)",
-         model_name, aam_points);
-  }
-  return links;
-}
 
 MonoCamera mono_camera(const PinholeCamera& c) {
   MonoCamera m;
@@ -124,15 +94,7 @@ MultiViewFaceTracker::MultiViewFaceTracker(std::shared_ptr<const AamModel> aam, 
     throw std::invalid_argument("MultiViewFaceTracker: the face model must have the 68 iBUG landmarks");
   rigid_.assign(kModelLandmarks, 0);
   for (int l : config_.rigid_landmarks) rigid_.at(static_cast<std::size_t>(l)) = 1;
-  if (!config_.free_shapes.empty()) {
-    free_shapes_.assign(face_.shape_count(), 0);
-    for (const std::string& name : config_.free_shapes) {
-      const auto it = std::find(face_.names.begin(), face_.names.end(), name);
-      if (it == face_.names.end())
-        fail(ErrorCode::kConfig, "pipeline.tracking.multiview.free_shapes: the face model has no shape '{}'", name);
-      free_shapes_[static_cast<std::size_t>(it - face_.names.begin())] = 1;
-    }
-  }
+  free_shapes_ = free_shape_mask(face_, config_.free_shapes, "pipeline.tracking.multiview.free_shapes");
   for (const PinholeCamera& c : cameras_) {
     mono_.push_back(mono_camera(c));
     detectors_.push_back(std::make_unique<FaceDetector>(detect));
@@ -171,17 +133,11 @@ double MultiViewFaceTracker::face_scale_px(std::span<const glm::dvec2> model_px)
 
 bool MultiViewFaceTracker::shape_from_projection(std::size_t v, std::span<const glm::dvec2> model_px,
                                                  Landmarks& shape) const {
-  const std::size_t N = aam_->shape.point_count();
   const PinholeCamera& cam = cameras_[v];
   // The tied vertices whose partners land in the image; the rest are free.
-  std::vector<glm::dvec2> target(N, glm::dvec2(kNaN));
-  for (std::size_t i = 0; i < N; ++i) {
-    const int l = links_.vertex_landmark[i];
-    if (l < 0) continue;
-    const glm::dvec2 p = model_px[static_cast<std::size_t>(l)];
-    if (!finite(p) || p.x < 0 || p.y < 0 || p.x > cam.width - 1 || p.y > cam.height - 1) continue;
-    target[i] = p;
-  }
+  std::vector<glm::dvec2> target = aam_vertex_targets(links_, model_px);
+  for (glm::dvec2& p : target)
+    if (finite(p) && (p.x < 0 || p.y < 0 || p.x > cam.width - 1 || p.y > cam.height - 1)) p = glm::dvec2(kNaN);
   return aam_shape_through(aam_->shape, target, fitter_.config().shape_clamp_sigma, shape);
 }
 
@@ -215,17 +171,8 @@ void MultiViewFaceTracker::fit_views_from_projection(std::span<const cv::Mat> fr
       view.cpu_ns += thread_cpu_now_ns() - cpu0;
       return;
     }
-    AamShapeConstraint constraint;
-    constraint.target = projected;
-    constraint.weight.assign(projected.size(), 0.0f);
-    for (std::size_t i = 0; i < projected.size(); ++i) {
-      const int l = links_.vertex_landmark[i];
-      if (l < 0) continue;
-      const glm::dvec2 p = view.model_px[static_cast<std::size_t>(l)];
-      constraint.target.x[i] = static_cast<float>(p.x);
-      constraint.target.y[i] = static_cast<float>(p.y);
-      constraint.weight[i] = static_cast<float>(config_.constraint_weight);
-    }
+    const AamShapeConstraint constraint =
+        tied_constraint(projected, aam_vertex_targets(links_, view.model_px), static_cast<float>(config_.constraint_weight));
     const bool resume = from_previous_fit && !view.fit.landmarks.empty() && view.outcome != MultiViewView::Outcome::kNoFrame &&
                         view.outcome != MultiViewView::Outcome::kOutside;
     const Landmarks& init = resume ? view.fit.landmarks : projected;
@@ -248,20 +195,15 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
   std::vector<Landmarks2d> observed(cameras_.size());
   std::size_t used = 0;
   for (std::size_t v = 0; v < cameras_.size(); ++v) {
-    Landmarks2d& o = observed[v];
-    o.pixels.assign(kModelLandmarks, glm::dvec2(kNaN));
-    o.weights.assign(kModelLandmarks, 0.0f);
     const MultiViewView& view = out.views[v];
-    if (view.outcome != MultiViewView::Outcome::kUsed) continue;
-    ++used;
-    for (std::size_t l = 0; l < kModelLandmarks; ++l) {
-      const std::vector<int>& vs = links_.landmark_vertices[l];
-      if (vs.empty() || (rigid && !rigid_[l])) continue;
-      glm::dvec2 m(0.0);
-      for (int i : vs) m += glm::dvec2(view.fit.landmarks.x[static_cast<std::size_t>(i)], view.fit.landmarks.y[static_cast<std::size_t>(i)]);
-      o.pixels[l] = m / static_cast<double>(vs.size());
-      o.weights[l] = 1.0f;
+    if (view.outcome != MultiViewView::Outcome::kUsed) {
+      observed[v].pixels.assign(kModelLandmarks, glm::dvec2(kNaN));
+      observed[v].weights.assign(kModelLandmarks, 0.0f);
+      continue;
     }
+    ++used;
+    observed[v] = observed_model_landmarks(links_, view.fit.landmarks, rigid ? std::span<const std::uint8_t>(rigid_)
+                                                                             : std::span<const std::uint8_t>());
   }
   out.views_used = used;
   bool ok = false;

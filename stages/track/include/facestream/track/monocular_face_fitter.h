@@ -115,15 +115,6 @@ struct MonocularFit {
 /// image: focal `focal_rel_diagonal` × the diagonal, centred, no distortion.
 MonoCamera guessed_camera(int width, int height, double focal_rel_diagonal);
 
-/// A full AAM shape whose vertices `vertex_target[i]` (NaN: free) it passes
-/// as close as the shape model allows: the similarity and the shape
-/// parameters (ridge-regularised by the eigenvalues, clamped to
-/// ±clamp_sigma·√λ) that best explain the targets, by alternation. The free
-/// vertices follow the shape model. Returns false with fewer than 8 targets
-/// or a degenerate fit.
-bool aam_shape_through(const ShapeModel& shape, std::span<const glm::dvec2> vertex_target, float clamp_sigma,
-                       Landmarks& out);
-
 class MonocularFaceFitter {
  public:
   /// `face`: the 3D model at its 68 landmarks. Throws Error(kModel) naming
@@ -168,8 +159,6 @@ class MonocularFaceFitter {
   /// `out` completed by the start with the lowest appearance residual.
   MonocularFit finish(MonocularFit out, const MonoCamera& camera, std::vector<Start> starts) const;
   std::vector<glm::dvec2> project_face(const MonoCamera& camera, const Pose& pose, std::span<const float> weights) const;
-  /// The AAM vertex targets of a projection (NaN for untied vertices).
-  std::vector<glm::dvec2> vertex_targets(std::span<const glm::dvec2> model_px) const;
   /// Pose (+ weights unless `rigid`) fitted to an AAM shape; false if it throws.
   bool fit_3d(ExpressionFitter& expression, const MonoCamera& camera, const Landmarks& aam, const Pose* start,
               bool rigid, Pose& pose, std::vector<float>& weights) const;

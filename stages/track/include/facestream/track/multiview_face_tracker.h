@@ -60,28 +60,9 @@
 #include "facestream/core/config.h"
 #include "facestream/detect/face_detector.h"
 #include "facestream/geometry/camera.h"
+#include "facestream/track/aam_model_links.h"
 
 namespace facestream {
-
-/// How an AAM's vertices meet the 3D model's landmarks.
-struct AamModelLinks {
-  /// Per AAM vertex: the model landmark it coincides with, or −1 (free:
-  /// no partner, or its partner is the mean of several vertices).
-  std::vector<int> vertex_landmark;
-  /// Per model landmark: the AAM vertices whose mean observes it (empty:
-  /// not observed).
-  std::vector<std::vector<int>> landmark_vertices;
-  /// Two model landmarks whose distance is the face's scale in pixels (the
-  /// outer eye corners).
-  int scale_landmarks[2] = {36, 45};
-};
-
-/// The links for an AAM of `aam_points` vertices against the 68 iBUG model
-/// landmarks: 58 (IMM) through imm_to_ibug68(), 68 one to one. Landmarks in
-/// `ignore_model_landmarks` are neither constrained nor observed. Throws
-/// Error(kModel) naming `model_name` for any other markup.
-AamModelLinks aam_model_links(std::size_t aam_points, std::span<const int> ignore_model_landmarks,
-                              std::string_view model_name);
 
 /// The camera in MonoCamera's (OpenCV) form.
 MonoCamera mono_camera(const PinholeCamera& camera);
