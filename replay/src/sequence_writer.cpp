@@ -22,6 +22,7 @@ extern "C" {
 
 #include "av_support.h"
 #include "facestream/core/error.h"
+#include "facestream/core/jpeg_header.h"
 #include "timestamps_file.h"
 
 namespace facestream {
@@ -119,31 +120,6 @@ std::int64_t avio_seek(void* opaque, std::int64_t offset, int whence) {
   whence &= ~AVSEEK_FORCE;
   const off_t result = ::lseek(fd, offset, whence);
   return result < 0 ? AVERROR(errno) : result;
-}
-
-// Width and height from a JPEG's SOFn marker, or nullopt if none is found
-// before the scan data.
-std::optional<std::pair<int, int>> jpeg_size(std::span<const std::uint8_t> jpeg) {
-  if (jpeg.size() < 4 || jpeg[0] != 0xFF || jpeg[1] != 0xD8) return std::nullopt;
-  std::size_t i = 2;
-  while (i + 4 <= jpeg.size()) {
-    if (jpeg[i] != 0xFF) return std::nullopt;
-    const std::uint8_t marker = jpeg[i + 1];
-    if (marker == 0xFF) {  // fill byte
-      ++i;
-      continue;
-    }
-    const std::size_t length = (std::size_t{jpeg[i + 2]} << 8) | jpeg[i + 3];
-    const bool is_sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
-    if (is_sof && i + 9 <= jpeg.size()) {
-      const int height = (jpeg[i + 5] << 8) | jpeg[i + 6];
-      const int width = (jpeg[i + 7] << 8) | jpeg[i + 8];
-      return std::pair{width, height};
-    }
-    if (marker == 0xDA) return std::nullopt;  // start of scan without a frame header
-    i += 2 + length;
-  }
-  return std::nullopt;
 }
 
 }  // namespace
@@ -498,7 +474,7 @@ std::uint64_t SequenceWriter::write_compressed_frame(std::size_t camera, std::sp
   if (w.camera.pixel_format != PixelFormat::kMjpeg)
     precondition_failed("SequenceWriter::write_compressed_frame: camera '{}' is {}, not mjpeg", cam.id,
                         to_string(w.camera.pixel_format));
-  const auto size = jpeg_size(jpeg);
+  const auto size = jpeg_frame_size(jpeg);
   if (!size) precondition_failed("SequenceWriter::write_compressed_frame: camera '{}': not a JPEG with a frame header", cam.id);
   if (size->first != cam.width || size->second != cam.height)
     precondition_failed("SequenceWriter::write_compressed_frame: camera '{}' expects {}x{}, the JPEG is {}x{}", cam.id,

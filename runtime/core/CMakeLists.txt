@@ -9,7 +9,8 @@ add_library(facestream_core
   src/progress.cpp
   src/plot.cpp
   src/plot_svg.cpp
-  src/heap.cpp)
+  src/heap.cpp
+  src/jpeg_header.cpp)
 target_include_directories(facestream_core PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/include)
 target_link_libraries(facestream_core
   PUBLIC fmt::fmt

@@ -5,42 +5,10 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "facestream/core/error.h"
+#include "facestream/core/jpeg_header.h"
 #include "facestream/network/rtp_camera.h"
 
 namespace facestream::network {
-namespace {
-
-// The frame size a JPEG's start-of-frame segment declares (baseline,
-// progressive, lossless, any SOFn), or nullopt if the markers run out first.
-// Read before decoding, so that a frame claiming 65535×65535 pixels is
-// refused before the decoder allocates for it.
-std::optional<std::pair<int, int>> jpeg_frame_size(std::span<const std::uint8_t> b) {
-  std::size_t i = 2;  // after SOI
-  while (i + 4 <= b.size()) {
-    if (b[i] != 0xFF) return std::nullopt;
-    const std::uint8_t marker = b[i + 1];
-    if (marker == 0xFF) {  // fill byte
-      ++i;
-      continue;
-    }
-    if (marker == 0x01 || (marker >= 0xD0 && marker <= 0xD9)) {  // no length field
-      i += 2;
-      continue;
-    }
-    const std::size_t length = static_cast<std::size_t>(b[i + 2]) << 8 | b[i + 3];
-    const bool sof = marker >= 0xC0 && marker <= 0xCF && marker != 0xC4 && marker != 0xC8 && marker != 0xCC;
-    if (sof) {
-      if (length < 7 || i + 9 > b.size()) return std::nullopt;
-      const int height = b[i + 5] << 8 | b[i + 6], width = b[i + 7] << 8 | b[i + 8];
-      return std::pair{width, height};
-    }
-    if (length < 2) return std::nullopt;
-    i += 2 + length;
-  }
-  return std::nullopt;
-}
-
-}  // namespace
 
 std::string_view to_string(RtpEncoding encoding) noexcept { return encoding == RtpEncoding::kRaw ? "raw" : "jpeg"; }
 
@@ -57,6 +25,8 @@ cv::Mat decode_depayloaded_frame(std::span<const std::uint8_t> bytes, const Stre
   // JPEG: the start and end markers first, so that obvious garbage never reaches the decoder.
   if (bytes.size() < 4 || bytes[0] != 0xFF || bytes[1] != 0xD8)
     fail(ErrorCode::kFormat, "camera {}: a JPEG frame of {} bytes without a start-of-image marker", camera, bytes.size());
+  // The declared size first: a frame claiming 65535×65535 pixels is refused
+  // before the decoder allocates for it.
   const std::optional<std::pair<int, int>> declared = jpeg_frame_size(bytes);
   if (!declared)
     fail(ErrorCode::kFormat, "camera {}: a JPEG frame of {} bytes without a readable frame header", camera, bytes.size());
