@@ -43,6 +43,8 @@ pipeline:
       max_step_deg: 6             # a fit turning further from the prediction than this per frame slipped, degrees
       max_step_m: 0.02            # ... or moving further than this per frame, metres
       min_facing_cos: 0.17        # a fit facing away from every camera (cosine) slipped
+      view_min_facing_cos: 0.5     # a camera seeing the face turned further than this (cosine, 60 deg) is not fitted: the AAM is trained to ~45 deg, and beyond it follows the 3D face and drags the pose
+      view_full_facing_cos: 0.77   # ... and counts fully in the 3D fit only within this (cosine, 40 deg), fading in between; 4-camera ring, fast: rotation median 3.32 -> 2.50 deg, max 25.9 -> 11.6
       coast_frames: 8             # frames the prediction carries a face no view fits before the cascade searches again
       verify_every_frames: 15       # frames between checks of a tracked face against the cascade (0: never): the AAMs follow the 3D face, so a face that slid off the head passes every other test; it runs beside tracking, costing no drops; loaded realtime rig-2cam, 6 runs: landmark medians 2.1-6.7 px with it and the coarser start after gaps, 3-56 px (3 runs) with neither
       verify_max_offset_rel: 0.35   # lost if the cascade finds faces but none centred within this of the projected face, fraction of the detection's width

@@ -684,6 +684,57 @@ TEST(MultiViewTracker, TheCascadeCheckLeavesAGoodTrackAlone) {
   EXPECT_NEAR(e[0].median(), plain[0].median(), 1e-9);
 }
 
+// A camera that sees the face turned further than view_min_facing_cos is
+// left out of the fit (a 2D AAM far beyond its training poses still follows
+// the 3D face it is tied to, and drags the pose), and the other camera
+// carries the track alone. The threshold is put between the two cameras'
+// true viewing angles, so the test knows which view must go.
+TEST(MultiViewTracker, ACameraTheFaceTurnsAwayFromIsLeftOut) {
+  REQUIRE_FIXTURE();
+  const SequenceReader& reader = *fx.reader;
+  const auto viewing_cos = [&](const FrameGroundTruth& gt, std::size_t c) {
+    const glm::dvec3 forward = gt.head_R * glm::dvec3(0, 0, 1);
+    return glm::dot(forward, glm::normalize(reader.description().cameras[c].camera.center() - gt.head_t));
+  };
+  // The median over frames of each camera's viewing cosine: the camera the
+  // face turns from is the one with the lower.
+  std::array<std::vector<double>, 2> cosines;
+  for (std::uint64_t f = 0; f < recording_frames().size(); ++f)
+    if (const FrameGroundTruth* gt = reader.ground_truth_for(f))
+      for (std::size_t c = 0; c < 2; ++c) cosines[c].push_back(viewing_cos(*gt, c));
+  for (auto& v : cosines) std::sort(v.begin(), v.end());
+  const std::size_t away = cosines[0][cosines[0].size() / 2] < cosines[1][cosines[1].size() / 2] ? 0 : 1;
+  const double cut = 0.5 * (cosines[away][cosines[away].size() / 2] + cosines[1 - away][cosines[1 - away].size() / 2]);
+  MultiViewTrackerConfig config = fx.avatar.multiview;
+  config.view_min_facing_cos = cut;
+  config.view_full_facing_cos = cut;
+  const auto tracker = make_multiview_tracker(reader, fx.avatar.aam_model, config);
+  std::vector<MultiViewFrame> frames;
+  const std::vector<TrackedError> e = run_multiview(*tracker, &frames);
+  std::size_t fitted = 0, left_out = 0, must_leave = 0, used_while_away = 0;
+  for (std::size_t i = 0; i < frames.size(); ++i) {
+    const MultiViewFrame& r = frames[i];
+    fitted += r.fitted() ? 1 : 0;
+    if (r.state != MultiViewFrame::State::kTracking) continue;  // acquisition fits every detected view
+    const FrameGroundTruth* gt = reader.ground_truth_for(i);
+    if (!gt) continue;
+    // The gate judges the predicted pose; a margin of ~3 degrees keeps the
+    // test off the frames where prediction and truth straddle the cut.
+    if (viewing_cos(*gt, away) < cut - 0.03) {
+      ++must_leave;
+      used_while_away += r.views[away].outcome == MultiViewView::Outcome::kUsed ? 1 : 0;
+    }
+    left_out += r.views[away].outcome == MultiViewView::Outcome::kTurnedAway ? 1 : 0;
+  }
+  std::printf("facing cut %.3f (camera %zu turned from): %zu of %zu sets fitted; the view left out in %zu tracked sets, "
+              "used in %zu of the %zu well past the cut; camera %zu error median %.2f px\n",
+              cut, away, fitted, frames.size(), left_out, used_while_away, must_leave, 1 - away, e[1 - away].median());
+  EXPECT_EQ(fitted, frames.size()) << "the other camera carries the track";
+  EXPECT_GT(must_leave, 0u);
+  EXPECT_EQ(used_while_away, 0u);
+  EXPECT_LT(e[1 - away].median(), 8.0);
+}
+
 // The same recording through the streaming graph with method: multiview:
 // every view is placed, and the avatar's weights come out of the 3D fit.
 TEST(MultiViewTracker, DrivesTheAvatarThroughTheGraph) {

@@ -72,6 +72,8 @@ MultiViewTrackerConfig MultiViewTrackerConfig::from_config(const ConfigNode& nod
   node.read_in_range("max_step_deg", c.max_step_deg, ValueRange::above(0.0));
   node.read_in_range("max_step_m", c.max_step_m, ValueRange::above(0.0));
   node.read_in_range("min_facing_cos", c.min_facing_cos, ValueRange::closed(-1.0, 1.0));
+  node.read_in_range("view_min_facing_cos", c.view_min_facing_cos, ValueRange::closed(-1.0, 1.0));
+  node.read_in_range("view_full_facing_cos", c.view_full_facing_cos, ValueRange::closed(-1.0, 1.0));
   node.reject_unknown_keys();
   return c;
 }
@@ -165,6 +167,14 @@ void MultiViewFaceTracker::fit_views_from_projection(std::span<const cv::Mat> fr
     }
     const std::int64_t cpu0 = thread_cpu_now_ns();
     view.model_px = project_face(v, pose, weights);
+    const double facing = facing_cos(v, pose);
+    if (facing < config_.view_min_facing_cos) {
+      view.outcome = MultiViewView::Outcome::kTurnedAway;
+      view.cpu_ns += thread_cpu_now_ns() - cpu0;
+      return;
+    }
+    const double fade = config_.view_full_facing_cos - config_.view_min_facing_cos;
+    view.facing_weight = fade > 0 ? std::clamp((facing - config_.view_min_facing_cos) / fade, 0.0, 1.0) : 1.0;
     Landmarks projected;
     if (!shape_from_projection(v, view.model_px, projected)) {
       view.outcome = MultiViewView::Outcome::kOutside;
@@ -204,6 +214,7 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
     ++used;
     observed[v] = observed_model_landmarks(links_, view.fit.landmarks, rigid ? std::span<const std::uint8_t>(rigid_)
                                                                              : std::span<const std::uint8_t>());
+    for (float& w : observed[v].weights) w *= static_cast<float>(view.facing_weight);
   }
   out.views_used = used;
   bool ok = false;
@@ -235,13 +246,11 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
 void MultiViewFaceTracker::start_check(std::span<const cv::Mat> frames, MultiViewFrame& out) {
   // The camera the face turns to most, among those with a frame and the
   // face in view: the frontal cascade's best chance.
-  const glm::dvec3 forward = out.head_R * glm::dvec3(0, 0, 1);
   std::optional<std::size_t> best;
   double best_cos = -2.0;
   for (std::size_t v = 0; v < cameras_.size(); ++v) {
     if (v >= frames.size() || frames[v].empty() || out.views[v].model_px.empty()) continue;
-    const glm::dvec3 to_camera = glm::normalize(cameras_[v].center() - out.head_t);
-    const double c = glm::dot(forward, to_camera);
+    const double c = facing_cos(v, {out.head_R, out.head_t});
     if (c > best_cos) {
       best_cos = c;
       best = v;
@@ -275,13 +284,15 @@ void MultiViewFaceTracker::start_check(std::span<const cv::Mat> frames, MultiVie
   });
 }
 
-bool MultiViewFaceTracker::faces_a_used_camera(const Pose& pose) const {
+double MultiViewFaceTracker::facing_cos(std::size_t v, const Pose& pose) const {
   // The model looks along +z: the face is seen by a camera in front of it.
   const glm::dvec3 forward = pose.R * glm::dvec3(0, 0, 1);
-  for (std::size_t v = 0; v < cameras_.size(); ++v) {
-    const glm::dvec3 to_camera = cameras_[v].center() - pose.t;
-    if (glm::dot(forward, to_camera) > config_.min_facing_cos * glm::length(to_camera)) return true;
-  }
+  return glm::dot(forward, glm::normalize(cameras_[v].center() - pose.t));
+}
+
+bool MultiViewFaceTracker::faces_a_used_camera(const Pose& pose) const {
+  for (std::size_t v = 0; v < cameras_.size(); ++v)
+    if (facing_cos(v, pose) > config_.min_facing_cos) return true;
   return false;
 }
 

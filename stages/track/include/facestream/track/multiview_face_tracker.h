@@ -102,6 +102,21 @@ struct MultiViewTrackerConfig {
   /// direction to the camera) is a failed fit: a 2D fit of the back of a
   /// head is a fit gone wrong, [-1, 1].
   double min_facing_cos = 0.17;
+  /// multiview.view_min_facing_cos: a camera that sees the face turned
+  /// further from it than this (cosine between the face's forward axis and
+  /// the direction to the camera, at the frame's starting pose) is not
+  /// fitted, [-1, 1] (-1: every view). The 2D AAM is trained on faces turned
+  /// up to ~45°; fitted far beyond that it still follows the 3D face it is
+  /// tied to, so it passes the disagreement test and drags the pose: the
+  /// 4-camera ring's outer camera, seeing the face at 65-80°, turned the fit
+  /// 20° short of the head and slid it 3.5 cm sideways.
+  double view_min_facing_cos = 0.5;
+  /// multiview.view_full_facing_cos: between view_min_facing_cos and this
+  /// cosine a fitted view's landmarks count in the 3D fit with a weight
+  /// rising linearly from 0 to 1, so a view fades out as the face turns
+  /// away instead of switching off in one frame, [-1, 1] (≤
+  /// view_min_facing_cos: full weight everywhere it is fitted).
+  double view_full_facing_cos = 0.77;
   /// multiview.coast_frames: frames the prediction carries the face with no
   /// view accepted before it counts as lost, ≥ 0.
   int coast_frames = 8;
@@ -139,6 +154,7 @@ struct MultiViewView {
   enum class Outcome {
     kNoFrame,       ///< no image from this camera
     kOutside,       ///< the 3D face does not project into the image
+    kTurnedAway,    ///< the face turns further from this camera than view_min_facing_cos
     kFitFailed,     ///< the AAM failed (residual or shape)
     kDisagrees,     ///< the AAM shape is too far from the 3D face's projection
     kUsed,          ///< the view is in the 3D fit
@@ -147,6 +163,7 @@ struct MultiViewView {
   AamFitResult fit;                      ///< the view's last AAM fit (image pixels)
   std::vector<glm::dvec2> model_px;      ///< the fitted 3D face's 68 landmarks in this image (empty: not projected)
   double disagreement_px = 0.0;          ///< RMS AAM − projection over the tied vertices
+  double facing_weight = 1.0;            ///< the view's weight in the 3D fit (view_full_facing_cos), [0, 1]
   bool detector_ran = false;             ///< the cascade ran in this view (acquisition or the periodic check)
   std::int64_t cpu_ns = 0;               ///< thread CPU time of this view's AAM work
 };
@@ -224,6 +241,9 @@ class MultiViewFaceTracker {
   bool acquire(std::span<const cv::Mat> frames, MultiViewFrame& out);
   std::optional<Pose> predict(std::uint64_t frames_ahead) const;
   bool faces_a_used_camera(const Pose& pose) const;
+  /// Cosine between the face's forward axis at `pose` and the direction from
+  /// the face to camera v: 1 looking straight at it, 0 in profile.
+  double facing_cos(std::size_t v, const Pose& pose) const;
   /// Starts the periodic check (verify_every_frames) of `out`'s fitted face
   /// in the camera it turns to most: the cascade runs on a copy of that
   /// frame beside track() (it costs ~15 ms, several tracked frames' worth),
