@@ -1,5 +1,5 @@
 // `facestream run CONFIG [--realtime|--fast] [--loop] [--frames N] [--window]
-// [--out FILE.mkv|DIR] [--metrics FILE.json] [--plot DIR]`: the streaming pipeline (runtime/graph,
+// [--out FILE.mkv|DIR] [--metrics FILE.json] [--plot DIR] [--truth DIR]`: the streaming pipeline (runtime/graph,
 // StreamingPipeline) from a recorded sequence or live V4L2 cameras to the
 // splat renderer, with the rendered video, a window and the metrics as
 // outputs. Ctrl-C stops it cleanly: the frames in flight finish, the video
@@ -34,6 +34,7 @@ struct RunOptions {
   std::filesystem::path out;
   std::filesystem::path metrics;
   std::filesystem::path plot;
+  std::filesystem::path truth;
 };
 
 void print_summary(const PipelineSummary& s, const PipelineMetrics& m) {
@@ -76,7 +77,18 @@ void run_pipeline(RunOptions o, const GlobalOptions& global, bool avatar) {
   std::unique_ptr<SequenceReader> truth_reader;
   std::unique_ptr<TrackingAccuracy> accuracy;
   PipelineHooks hooks;
-  if (config.source.kind == PipelineConfig::Source::Kind::kReplay) {
+  if (!o.truth.empty()) {
+    // Network cameras streaming a recording (`facestream send` replaying
+    // it): their frames carry the recording's frame numbers.
+    truth_reader = std::make_unique<SequenceReader>(o.truth);
+    if (truth_reader->ground_truth().empty())
+      fail(ErrorCode::kInput, "--truth {}: the recording has no ground truth", o.truth.string());
+    if (config.source.kind == PipelineConfig::Source::Kind::kNetwork) {
+      std::vector<std::string> ids;
+      for (const auto& c : config.source.network.cameras) ids.push_back(c.id);
+      require_same_cameras(*truth_reader, ids, "--truth " + o.truth.string());
+    }
+  } else if (config.source.kind == PipelineConfig::Source::Kind::kReplay) {
     truth_reader = std::make_unique<SequenceReader>(config.source.sequence);
     if (truth_reader->ground_truth().empty()) truth_reader.reset();
   }
@@ -135,6 +147,9 @@ void add_pipeline_options(CLI::App* cmd, const std::shared_ptr<RunOptions>& o) {
   cmd->add_flag("--window", o->window, "Show the render in a window (needs an X display)");
   cmd->add_option("--out", o->out, "Rendered video: FILE.mkv (Matroska) or a directory for PNG frames");
   cmd->add_option("--metrics", o->metrics, "Write the metrics JSON here");
+  cmd->add_option("--truth", o->truth, "A recording whose ground truth the run is measured against (the accuracy block): "
+                  "for network cameras streaming it (`facestream send` replaying it; same camera ids in the same order); "
+                  "a replay source's own recording by default")->check(CLI::ExistingDirectory);
   cmd->add_option("--plot", o->plot, "Directory for PNG plots (latency histogram, stage breakdown, fps over time; on a recording with ground "
                   "truth also head-rotation error and expression weights per frame)");
 }

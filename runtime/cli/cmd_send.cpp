@@ -71,7 +71,8 @@ void send_sequence(const SendConfig& config, const std::atomic<bool>& stop) {
     if (!stream_of[f->camera]) continue;
     cv::Mat bgr = f->image;
     if (bgr.channels() == 1) cv::cvtColor(f->image, bgr, cv::COLOR_GRAY2BGR);
-    sender.push(*stream_of[f->camera], bgr, sender.clock_at(f->delivered_ns));
+    sender.push(*stream_of[f->camera], bgr, sender.clock_at(f->delivered_ns),
+                {static_cast<std::uint32_t>(f->frame_index), static_cast<std::uint32_t>(f->loop_pass)});
     ++sent;
   }
   spdlog::info("send: {} frames sent from {} ({} skipped late)", sent, config.sequence.string(), replay.stats().skipped_late);
@@ -97,7 +98,7 @@ void send_v4l2(const SendConfig& config, const std::atomic<bool>& stop) {
           std::optional<capture::CapturedFrame> f = camera.grab();
           if (!f) continue;
           try {
-            sender.push(k, capture::decode_to_bgr(*f), sender.clock_at(f->capture_time_ns));
+            sender.push(k, capture::decode_to_bgr(*f), sender.clock_at(f->capture_time_ns), {f->device_sequence, 0});
             ++n;
           } catch (const std::exception& e) {
             spdlog::warn("send: camera {}: frame {} not sent: {}", cams[k].id, f->seq, e.what());

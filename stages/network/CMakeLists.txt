@@ -2,7 +2,7 @@
 # capture times on the sender's clock; facestream/network/rtp_camera.h).
 pkg_check_modules(GSTREAMER REQUIRED IMPORTED_TARGET gstreamer-1.0 gstreamer-net-1.0 gstreamer-rtp-1.0
                   gstreamer-app-1.0 gio-2.0)
-add_library(facestream_network src/depayloaded_frame.cpp src/rtp_frame_loss_counter.cpp src/rtp_format_check.cpp src/network_config.cpp
+add_library(facestream_network src/depayloaded_frame.cpp src/source_frame.cpp src/rtp_frame_loss_counter.cpp src/rtp_format_check.cpp src/network_config.cpp
             src/gst_support.cpp src/clock_follower.cpp src/rtp_sender.cpp src/rtp_receiver.cpp)
 target_include_directories(facestream_network PUBLIC $<BUILD_INTERFACE:${CMAKE_CURRENT_SOURCE_DIR}/include>)
 target_link_libraries(facestream_network PUBLIC facestream_core opencv_core

@@ -83,7 +83,7 @@ class SenderHost {
       for (int i = 0; !stop_.load(); ++i) {
         std::this_thread::sleep_until(start + std::chrono::microseconds(static_cast<std::int64_t>(1e6 / kFps) * i));
         image.setTo(cv::Scalar(i % 256, 90, 160));
-        sender.push(0, image, sender.clock_at(monotonic_now_ns()));
+        sender.push(0, image, sender.clock_at(monotonic_now_ns()), {static_cast<std::uint32_t>(i), 0});
         pushed_.fetch_add(1);
       }
       std::this_thread::sleep_for(100ms);  // the last frames on their way

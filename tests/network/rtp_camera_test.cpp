@@ -99,6 +99,9 @@ struct Collected {
   }
 };
 
+// (1) Frames pushed at 30 fps arrive; (2) each one's sender time is a pushed
+// stamp and its mapped capture time that stamp's true instant within 1 ms;
+// (3) each carries the SourceFrame it was pushed with.
 void send_and_receive(RtpEncoding encoding, int base_port) {
   const StreamFormat format{encoding, 160, 120, 30};
   ReceiveConfig rc;
@@ -121,7 +124,7 @@ void send_and_receive(RtpEncoding encoding, int base_port) {
     std::this_thread::sleep_until(start + std::chrono::milliseconds(33 * i));
     const std::int64_t now = monotonic_now_ns();
     true_capture.push_back(now);
-    sender.push(0, image, sender.clock_at(now));
+    sender.push(0, image, sender.clock_at(now), {static_cast<std::uint32_t>(i) + 1000, 2});
   }
   const bool arrived = got.wait_for(10, std::chrono::seconds(3));
   const ReceiverStats st = receiver.stats(0);
@@ -133,16 +136,34 @@ void send_and_receive(RtpEncoding encoding, int base_port) {
     // The sender time is one of the pushed stamps (RTP's 90 kHz: 11 µs, rounded twice),
     // and the mapped time that stamp's true instant, within 1 ms.
     std::int64_t sent_off = INT64_MAX, mapped_off = INT64_MAX;
-    for (std::int64_t t : true_capture) {
-      sent_off = std::min(sent_off, std::abs(sender.clock_at(t) - f.sender_capture_ns));
+    std::size_t sent_as = 0;
+    for (std::size_t i = 0; i < true_capture.size(); ++i) {
+      const std::int64_t t = true_capture[i];
+      if (std::abs(sender.clock_at(t) - f.sender_capture_ns) < sent_off) {
+        sent_off = std::abs(sender.clock_at(t) - f.sender_capture_ns);
+        sent_as = i;
+      }
       mapped_off = std::min(mapped_off, std::abs(t - f.capture_ns));
     }
     EXPECT_LT(sent_off, 50'000) << "the sender time is off by " << sent_off << " ns";
+    // (3) and it carries the number it was pushed with (the RTP header extension).
+    ASSERT_TRUE(f.source.has_value());
+    EXPECT_EQ(*f.source, (SourceFrame{static_cast<std::uint32_t>(sent_as) + 1000, 2}));
     EXPECT_LT(mapped_off, 1'000'000) << "mapped capture time off by " << mapped_off << " ns";
     EXPECT_LE(f.capture_ns, f.arrival_ns);
   }
   EXPECT_EQ(receiver.stats(0).network_lost, 0u);
   EXPECT_EQ(receiver.rejected_packets(), 0u);
+}
+
+// The frame number's 8 bytes: big-endian loop pass, then index (by hand:
+// pass 0x01020304, index 0xA0B0C0D0); any other length is not one.
+TEST(SourceFrame, RoundTripsThroughItsEightBigEndianBytes) {
+  const SourceFrame f{0xA0B0C0D0u, 0x01020304u};
+  const std::array<std::uint8_t, 8> b = encode_source_frame(f);
+  EXPECT_EQ(b, (std::array<std::uint8_t, 8>{0x01, 0x02, 0x03, 0x04, 0xA0, 0xB0, 0xC0, 0xD0}));
+  EXPECT_EQ(decode_source_frame(b), f);
+  EXPECT_FALSE(decode_source_frame(std::span(b).first(7)).has_value());
 }
 
 TEST(RtpCamera, RawFramesArriveWithTheirCaptureTimesOverLoopback) { send_and_receive(RtpEncoding::kRaw, 47200); }
@@ -155,7 +176,7 @@ void stream_frames(RtpCameraSender& sender, const StreamFormat& format, std::chr
   const auto start = std::chrono::steady_clock::now();
   for (int i = 0; std::chrono::steady_clock::now() - start < duration && !done(); ++i) {
     std::this_thread::sleep_until(start + std::chrono::milliseconds(33 * i));
-    sender.push(0, image, sender.clock_at(monotonic_now_ns()));
+    sender.push(0, image, sender.clock_at(monotonic_now_ns()), {static_cast<std::uint32_t>(i), 0});
   }
 }
 

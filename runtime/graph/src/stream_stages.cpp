@@ -168,7 +168,12 @@ class NetworkFrameSource final : public FrameSource {
         if (limit_ != 0 && emitted_[f.camera] >= limit_) continue;
         PipelineCameraFrame frame;
         frame.camera = f.camera;
-        frame.frame_index = f.frame_index;
+        // The capture host's numbering (a replayed recording's frame index
+        // and pass), as a local replay numbers its frames: frames lost on
+        // the way are gaps to the tracker, and a recording's ground truth
+        // matches; else the frames as they came.
+        frame.frame_index = f.source ? f.source->index : f.frame_index;
+        frame.loop_pass = f.source ? f.source->loop_pass : 0;
         frame.capture_ns = f.capture_ns;
         // The capture instant on this host's clock, as V4L2 frames have it:
         // the network's delay then counts as latency.

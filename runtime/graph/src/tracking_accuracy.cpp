@@ -4,10 +4,13 @@
 #include <cmath>
 #include <numeric>
 
+#include <fmt/format.h>
+#include <fmt/ranges.h>
 #include <glm/geometric.hpp>
 #include <nlohmann/json.hpp>
 
 #include "facestream/aam/landmarks.h"
+#include "facestream/core/error.h"
 
 namespace facestream {
 namespace {
@@ -65,6 +68,14 @@ std::optional<double> neutral_max_off_weight(const std::vector<std::vector<doubl
       worst = std::max(worst.value_or(fitted[f][k]), fitted[f][k]);
   }
   return worst;
+}
+
+void require_same_cameras(const SequenceReader& truth, const std::vector<std::string>& camera_ids, const std::string& what) {
+  std::vector<std::string> recorded;
+  for (const SequenceCamera& c : truth.description().cameras) recorded.push_back(c.camera.id);
+  if (recorded != camera_ids)
+    fail(ErrorCode::kConfig, "{}: the recording's cameras are [{}], the pipeline's [{}]: they must be the same, in the same order",
+         what, fmt::join(recorded, ", "), fmt::join(camera_ids, ", "));
 }
 
 TrackingAccuracy::TrackingAccuracy(const SequenceReader& reader, std::vector<std::string> expression_names)

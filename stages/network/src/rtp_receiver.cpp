@@ -62,7 +62,12 @@ struct RtpCameraReceiver::Impl {
       std::uint32_t ssrc = 0;
       RtpFrameLossCounter loss;
       RtpFormatCheck format;
-      std::vector<std::pair<std::uint32_t, std::int64_t>> recent;  // RTP time → sender capture time
+      struct Frame {
+        std::uint32_t rtp_time = 0;
+        std::int64_t sender_ns = 0;         // its capture time on the sender's clock
+        std::optional<SourceFrame> source;  // its number at the sender (the packets' extension)
+      };
+      std::vector<Frame> recent;  // the last few frames' packets seen
     };
     mutable std::mutex mutex;   // the fields below: the probe and the sink run on different streaming threads
     std::vector<Stream> streams;                // the last few SSRCs seen, newest last
@@ -140,6 +145,11 @@ GstPadProbeReturn RtpCameraReceiver::Impl::on_rtp_packet(Channel& ch, GstBuffer*
   p.frame_start = payload_starts_frame(ch.camera.format.encoding, payload.data(), payload.size());
   const std::uint32_t ssrc = gst_rtp_buffer_get_ssrc(&rtp);
   const std::optional<std::int64_t> at = sender_time(buffer);
+  std::optional<SourceFrame> source;
+  gpointer ext = nullptr;
+  guint ext_size = 0;
+  if (gst_rtp_buffer_get_extension_onebyte_header(&rtp, kSourceFrameExtensionId, 0, &ext, &ext_size))
+    source = decode_source_frame({static_cast<const std::uint8_t*>(ext), ext_size});
   std::lock_guard lock(ch.mutex);
   auto stream = std::find_if(ch.streams.begin(), ch.streams.end(), [&](const Channel::Stream& s) { return s.ssrc == ssrc; });
   if (stream == ch.streams.end()) {  // a (re)started sender: a new numbering
@@ -150,18 +160,20 @@ GstPadProbeReturn RtpCameraReceiver::Impl::on_rtp_packet(Channel& ch, GstBuffer*
     ++ch.stats.streams;
   }
   auto& recent = stream->recent;
-  if (at && (recent.empty() || recent.back().first != p.rtp_time)) {
+  if (at && (recent.empty() || recent.back().rtp_time != p.rtp_time)) {
     if (recent.size() == kFramesRemembered) recent.erase(recent.begin());
-    recent.emplace_back(p.rtp_time, *at);
+    recent.push_back({p.rtp_time, *at, source});
+  } else if (!recent.empty() && recent.back().rtp_time == p.rtp_time && !recent.back().source) {
+    recent.back().source = source;
   }
   ch.stats.network_lost += stream->loss.observe(p);
   const std::optional<RtpFormatCheck::Mismatch> mismatch = stream->format.observe(p.rtp_time, p.marker, payload);
   gst_rtp_buffer_unmap(&rtp);
   if (mismatch) note_mismatch(ch, *stream, *mismatch);
-  for (const auto& [rtp_time, sender_ns] : recent)
-    if (stream->loss.damaged(rtp_time) && std::find(ch.damaged_ns.begin(), ch.damaged_ns.end(), sender_ns) == ch.damaged_ns.end()) {
+  for (const Channel::Stream::Frame& r : recent)
+    if (stream->loss.damaged(r.rtp_time) && std::find(ch.damaged_ns.begin(), ch.damaged_ns.end(), r.sender_ns) == ch.damaged_ns.end()) {
       if (ch.damaged_ns.size() == kFramesRemembered) ch.damaged_ns.erase(ch.damaged_ns.begin());
-      ch.damaged_ns.push_back(sender_ns);
+      ch.damaged_ns.push_back(r.sender_ns);
     }
   return GST_PAD_PROBE_OK;
 }
@@ -174,10 +186,10 @@ void RtpCameraReceiver::Impl::note_mismatch(Channel& ch, const Channel::Stream& 
   if (ch.mismatch_reason != m.what)
     spdlog::warn("network camera {}: the sender streams {}; its frames are dropped (format_mismatch)", ch.camera.id, m.what);
   ch.mismatch_reason = m.what;
-  for (const auto& [rtp_time, sender_ns] : stream.recent)
-    if (rtp_time == m.rtp_time) {
+  for (const Channel::Stream::Frame& r : stream.recent)
+    if (r.rtp_time == m.rtp_time) {
       if (ch.mismatched_ns.size() == kFramesRemembered) ch.mismatched_ns.erase(ch.mismatched_ns.begin());
-      ch.mismatched_ns.push_back(sender_ns);
+      ch.mismatched_ns.push_back(r.sender_ns);
     }
 }
 
@@ -199,6 +211,14 @@ void RtpCameraReceiver::Impl::on_sample(Channel& ch, GstSample* sample) {
   ReceivedFrame f;
   f.camera = ch.index;
   f.sender_capture_ns = *sender_ns;
+  {
+    // Its packets went through on_rtp_packet just before (same stream:
+    // newest last), where their frame number was read.
+    std::lock_guard lock(ch.mutex);
+    for (auto s = ch.streams.rbegin(); s != ch.streams.rend() && !f.source; ++s)
+      for (const Channel::Stream::Frame& r : s->recent)
+        if (r.sender_ns == *sender_ns) f.source = r.source;
+  }
   // The sender's clock minus ours, now: it maps the capture instant onto
   // CLOCK_MONOTONIC (estimated per frame, so a drift is followed).
   f.capture_ns = *sender_ns - offset->offset_ns;

@@ -1,9 +1,12 @@
+#include <algorithm>
 #include <cmath>
+#include <deque>
 #include <mutex>
 
 #include <fmt/format.h>
 #include <gst/app/gstappsrc.h>
 #include <gst/net/gstnettimeprovider.h>
+#include <gst/rtp/gstrtpbuffer.h>
 #include <spdlog/spdlog.h>
 
 #include "facestream/core/error.h"
@@ -23,11 +26,40 @@ struct RtpCameraSender::Impl {
   std::vector<GstElement*> sources;  // appsrc per camera (owned by the pipeline)
   GstNetTimeProvider* time_provider = nullptr;
   std::vector<std::mutex> push_mutexes;
+  /// Per camera: the frames pushed and not yet payloaded, by presentation
+  /// time (the capture instant, which every packet of a frame keeps through
+  /// encoder and payloader), so the payloader's packets can be numbered.
+  struct Numbering {
+    std::mutex mutex;
+    std::deque<std::pair<GstClockTime, SourceFrame>> pending;
+  };
+  std::vector<Numbering> numbering;
 
-  explicit Impl(std::size_t n) : push_mutexes(n) {}
+  explicit Impl(std::size_t n) : push_mutexes(n), numbering(n) {}
   void build();
   void add_camera(GstElement* rtpbin, std::size_t k);
+  /// Adds the SourceFrame extension to one RTP packet of camera k (writable).
+  void number_packet(std::size_t k, GstBuffer* packet);
 };
+
+// Frames the appsrc dropped (leaky) never reach the payloader: their
+// entries are older than the packet's and go when it is looked up.
+void RtpCameraSender::Impl::number_packet(std::size_t k, GstBuffer* packet) {
+  const GstClockTime pts = GST_BUFFER_PTS(packet);
+  std::optional<SourceFrame> source;
+  {
+    Numbering& n = numbering[k];
+    std::lock_guard lock(n.mutex);
+    while (!n.pending.empty() && n.pending.front().first < pts) n.pending.pop_front();
+    if (!n.pending.empty() && n.pending.front().first == pts) source = n.pending.front().second;
+  }
+  if (!source) return;
+  GstRTPBuffer rtp = GST_RTP_BUFFER_INIT;
+  if (!gst_rtp_buffer_map(packet, GST_MAP_READWRITE, &rtp)) return;
+  const std::array<std::uint8_t, 8> data = encode_source_frame(*source);
+  gst_rtp_buffer_add_extension_onebyte_header(&rtp, kSourceFrameExtensionId, data.data(), data.size());
+  gst_rtp_buffer_unmap(&rtp);
+}
 
 void RtpCameraSender::Impl::add_camera(GstElement* rtpbin, std::size_t k) {
   const StreamFormat& f = cameras[k];
@@ -60,7 +92,32 @@ void RtpCameraSender::Impl::add_camera(GstElement* rtpbin, std::size_t k) {
     pay = make_element("rtpvrawpay", fmt::format("pay{}", k));
     chain.push_back(pay);
   }
-  g_object_set(pay, "mtu", static_cast<guint>(config.mtu_bytes), "pt", static_cast<guint>(payload_type(f.encoding)), nullptr);
+  // The frame number (added below, after the payloader) must fit in mtu_bytes too.
+  g_object_set(pay, "mtu", static_cast<guint>(config.mtu_bytes - kSourceFrameExtensionBytes), "pt",
+               static_cast<guint>(payload_type(f.encoding)), nullptr);
+  struct Probe {
+    Impl* self;
+    std::size_t k;
+  };
+  // Payloaders push single packets or lists of them (rtpjpegpay a frame's
+  // packets in one list): each packet gets its frame's number.
+  auto number = [](GstPad*, GstPadProbeInfo* info, gpointer data) -> GstPadProbeReturn {
+    const auto* p = static_cast<const Probe*>(data);
+    if (info->type & GST_PAD_PROBE_TYPE_BUFFER) {
+      GstBuffer* b = gst_buffer_make_writable(GST_PAD_PROBE_INFO_BUFFER(info));
+      GST_PAD_PROBE_INFO_DATA(info) = b;
+      p->self->number_packet(p->k, b);
+    } else if (info->type & GST_PAD_PROBE_TYPE_BUFFER_LIST) {
+      GstBufferList* list = gst_buffer_list_make_writable(GST_PAD_PROBE_INFO_BUFFER_LIST(info));
+      GST_PAD_PROBE_INFO_DATA(info) = list;
+      for (guint i = 0; i < gst_buffer_list_length(list); ++i) p->self->number_packet(p->k, gst_buffer_list_get_writable(list, i));
+    }
+    return GST_PAD_PROBE_OK;
+  };
+  GstPad* pay_src = gst_element_get_static_pad(pay, "src");
+  gst_pad_add_probe(pay_src, static_cast<GstPadProbeType>(GST_PAD_PROBE_TYPE_BUFFER | GST_PAD_PROBE_TYPE_BUFFER_LIST), number,
+                    new Probe{this, k}, [](gpointer d) { delete static_cast<Probe*>(d); });
+  gst_object_unref(pay_src);
   const int port = config.first_port + 2 * static_cast<int>(k);
   GstElement* rtp_sink = make_element("udpsink", fmt::format("rtpsink{}", k));
   GstElement* rtcp_sink = make_element("udpsink", fmt::format("rtcpsink{}", k));
@@ -136,7 +193,7 @@ std::int64_t RtpCameraSender::clock_at(std::int64_t monotonic_ns) const {
   return detail::host_clock_at(monotonic_ns, impl_->offset_ns, impl_->config.test_clock_drift_ppm);
 }
 
-void RtpCameraSender::push(std::size_t camera, const cv::Mat& bgr, std::int64_t capture_ns) {
+void RtpCameraSender::push(std::size_t camera, const cv::Mat& bgr, std::int64_t capture_ns, SourceFrame source) {
   if (camera >= impl_->cameras.size()) fail(ErrorCode::kInput, "send: camera {} of {}", camera, impl_->cameras.size());
   const StreamFormat& f = impl_->cameras[camera];
   if (bgr.type() != CV_8UC3 || bgr.cols != f.width_px || bgr.rows != f.height_px)
@@ -155,6 +212,15 @@ void RtpCameraSender::push(std::size_t camera, const cv::Mat& bgr, std::int64_t 
   GST_BUFFER_PTS(buffer) = static_cast<GstClockTime>(capture_ns);
   GST_BUFFER_DURATION(buffer) = static_cast<GstClockTime>(1e9 / f.fps);
   std::lock_guard lock(impl_->push_mutexes[camera]);
+  {
+    // Bounded: frames the appsrc drops leave entries that the next
+    // payloaded packet clears (number_packet); a stalled pipeline keeps
+    // only the newest few.
+    Impl::Numbering& n = impl_->numbering[camera];
+    std::lock_guard numbering_lock(n.mutex);
+    if (n.pending.size() >= 16) n.pending.pop_front();
+    n.pending.emplace_back(GST_BUFFER_PTS(buffer), source);
+  }
   gst_app_src_push_buffer(GST_APP_SRC(impl_->sources[camera]), buffer);  // takes the buffer
 }
 

@@ -7,6 +7,8 @@
 #include <sys/wait.h>
 #include <unistd.h>
 
+#include <cmath>
+#include <cstdio>
 #include <cstdlib>
 
 #include <fmt/format.h>
@@ -20,7 +22,68 @@ namespace {
 
 int run_quiet(const std::string& command) { return std::system((command + " >/dev/null 2>&1").c_str()); }
 
+constexpr const char* kLossTable = "facestream_loss";
+
+/// The first number after `key` in `text`, 0 when absent.
+std::uint64_t number_after(const std::string& text, const std::string& key) {
+  const std::size_t at = text.find(key);
+  return at == std::string::npos ? 0 : std::strtoull(text.c_str() + at + key.size(), nullptr, 10);
+}
+
+/// stdout of `command`.
+std::string output_of(const std::string& command) {
+  std::string out;
+  if (FILE* p = popen((command + " 2>/dev/null").c_str(), "r")) {
+    char buf[512];
+    while (std::size_t n = std::fread(buf, 1, sizeof buf, p)) out.append(buf, n);
+    pclose(p);
+  }
+  return out;
+}
+
 }  // namespace
+
+std::string nftables_nft() {
+  const char* nft = std::getenv("FACESTREAM_NFT");
+  return nft && *nft ? nft : "nft";
+}
+
+bool NetnsLab::set_receiver_loss(double percent, std::string& why) {
+  if (!created_) return why = "no namespaces", false;
+  if (!(percent >= 0 && percent <= 100)) return why = fmt::format("loss {} % is outside [0, 100]", percent), false;
+  const std::string in_rx = iproute2_ip() + " netns exec " + rx_ + " " + nftables_nft();
+  if (loss_table_) {
+    run_quiet(fmt::format("{} delete table inet {}", in_rx, kLossTable));
+    loss_table_ = false;
+  }
+  if (percent == 0) return true;
+  // Two rules: one counts every UDP datagram, the next drops a random
+  // `percent` of them (numgen draws per packet, 1 in 10000 steps).
+  const long per_10000 = std::lround(percent * 100);
+  const std::string rules = fmt::format(
+      "add table inet {0}\nadd chain inet {0} input {{ type filter hook input priority 0; policy accept; }}\n"
+      "add rule inet {0} input meta l4proto udp counter\n"
+      "add rule inet {0} input meta l4proto udp numgen random mod 10000 < {1} counter drop\n",
+      kLossTable, per_10000);
+  if (run_quiet(fmt::format("printf '{}' | {} -f -", rules, in_rx)) != 0)
+    return why = fmt::format("`{} -f -` in {} failed (nftables missing, or the kernel has no nf_tables)", nftables_nft(), rx_),
+           false;
+  loss_table_ = true;
+  return true;
+}
+
+std::uint64_t NetnsLab::receiver_dropped_datagrams() const {
+  if (!loss_table_) return 0;
+  const std::string rules = output_of(fmt::format("{} netns exec {} {} list table inet {}", iproute2_ip(), rx_, nftables_nft(), kLossTable));
+  const std::size_t drop_rule = rules.find("numgen");
+  return drop_rule == std::string::npos ? 0 : number_after(rules.substr(drop_rule), "counter packets ");
+}
+
+std::uint64_t NetnsLab::receiver_seen_datagrams() const {
+  if (!loss_table_) return 0;
+  return number_after(output_of(fmt::format("{} netns exec {} {} list table inet {}", iproute2_ip(), rx_, nftables_nft(), kLossTable)),
+                      "counter packets ");
+}
 
 std::string iproute2_ip() {
   const char* ip = std::getenv("FACESTREAM_IP");

@@ -89,6 +89,12 @@ std::optional<double> neutral_max_off_weight(const std::vector<std::vector<doubl
                                              const std::vector<std::vector<double>>& fitted, double off_below,
                                              std::size_t& neutral_frames);
 
+/// Checks that `camera_ids` (a pipeline's cameras, in its order) are the
+/// recording's cameras in the recording's order: TrackingAccuracy compares
+/// the pipeline's view c with the recording's camera c. Throws
+/// Error(kConfig) naming `what` (e.g. "--truth DIR") and both lists.
+void require_same_cameras(const SequenceReader& truth, const std::vector<std::string>& camera_ids, const std::string& what);
+
 /// Thread-safe accumulator (the pipeline's sink calls add()). Every fitted
 /// frame keeps its fitted and true weights (for pearson_r, the neutral frames
 /// and the plots): ~0.9 kB per frame with 53 shapes, so a long looped replay

@@ -16,11 +16,28 @@
 //    A sender whose clock is offset or drifting is therefore mapped right:
 //    both the reports and the network clock speak its clock.
 //
+// Frame numbers: every packet carries its frame's number at the capture
+// host (SourceFrame: the recording's frame index and loop pass when a
+// sequence is replayed, the V4L2 sequence number live) in an RFC 8285
+// one-byte RTP header extension (id kSourceFrameExtensionId, 8 bytes; a
+// receiver that does not know it skips it). A recording's ground truth is
+// matched by frame index, and this is what makes it match across RTP.
+// Mapping the received capture time back onto the recording's timestamps
+// instead would need an anchor no frame carries: a replayed frame's capture
+// instant is when the sender's replay delivered it (its start instant on the
+// sender's clock plus the recorded offset plus up to max_lateness_ms), so the
+// receiver would have to guess which frame the first one it saw was, and
+// the first frames are exactly those that go missing (network_unsynced
+// until the first sender report, network_lost under loss); a live camera
+// has no recording to map to at all. The number costs 16 bytes a packet
+// (taken out of mtu_bytes, so packets stay within it).
+//
 // Frames that never arrived are found from RTP sequence-number gaps
 // (RtpFrameLossCounter) and counted as `network_lost`; a frame that lost
 // any of its packets is dropped whole, never shown torn.
 #pragma once
 
+#include <array>
 #include <atomic>
 #include <cstdint>
 #include <filesystem>
@@ -92,6 +109,24 @@ class RtpFrameLossCounter {
   std::vector<std::uint32_t> damaged_;  // the last few damaged frames' RTP times
   std::uint64_t lost_frames_ = 0;
 };
+
+/// A frame's number at its capture host, carried in every RTP packet of it
+/// (see the file comment).
+struct SourceFrame {
+  std::uint32_t index = 0;      ///< a replayed recording's frame index, or the V4L2 sequence number
+  std::uint32_t loop_pass = 0;  ///< a looped replay's pass (0 on the first; always 0 live)
+  bool operator==(const SourceFrame&) const = default;
+};
+/// RFC 8285 one-byte header extension element id of SourceFrame (1..14;
+/// both ends are facestream's, no SDP negotiates it).
+inline constexpr std::uint8_t kSourceFrameExtensionId = 1;
+/// What the extension adds to a packet: the 4-byte extension header, the
+/// element's 1-byte header and 8 bytes of data, padded to 32-bit words.
+inline constexpr int kSourceFrameExtensionBytes = 16;
+/// The element's 8 data bytes (big-endian loop_pass, then index), and back.
+std::array<std::uint8_t, 8> encode_source_frame(const SourceFrame& frame) noexcept;
+/// nullopt unless `bytes` is exactly 8 long.
+std::optional<SourceFrame> decode_source_frame(std::span<const std::uint8_t> bytes) noexcept;
 
 /// RTP payload type of an encoding: 26 for JPEG (RFC 3551's static type),
 /// 96 (dynamic) for raw. Distinct, so that a receiver tells a sender that
@@ -208,8 +243,10 @@ class RtpCameraSender {
   /// CLOCK_MONOTONIC instant `monotonic_ns`: stamp frames with it.
   std::int64_t clock_at(std::int64_t monotonic_ns) const;
   /// Sends `bgr` (CV_8UC3 of the camera's size) captured at `capture_ns` on
-  /// this host's clock (clock_at of the capture instant).
-  void push(std::size_t camera, const cv::Mat& bgr, std::int64_t capture_ns);
+  /// this host's clock (clock_at of the capture instant), every packet of it
+  /// numbered `source` (see SourceFrame). Capture times must differ from
+  /// frame to frame of a camera (they tell the frames' packets apart).
+  void push(std::size_t camera, const cv::Mat& bgr, std::int64_t capture_ns, SourceFrame source);
 
  private:
   struct Impl;
@@ -239,6 +276,8 @@ struct ReceivedFrame {
   std::int64_t capture_ns = 0;       ///< capture instant on local CLOCK_MONOTONIC
   std::int64_t sender_capture_ns = 0;///< the same instant on the sender's clock
   std::int64_t arrival_ns = 0;       ///< local CLOCK_MONOTONIC when it was delivered
+  /// Its number at the capture host (nullopt: the sender numbers no frames).
+  std::optional<SourceFrame> source;
   cv::Mat image;                     ///< BGR, the stream's size
 };
 

@@ -14,6 +14,9 @@
 
 namespace facestream::network {
 
+/// nftables' nft: $FACESTREAM_NFT, else `nft` on PATH.
+std::string nftables_nft();
+
 /// iproute2's ip: $FACESTREAM_IP, else `ip` on PATH (in the vivid VM,
 /// whose shell runs busybox's own ip for a bare `ip`, the host's /usr/bin/ip).
 std::string iproute2_ip();
@@ -37,6 +40,18 @@ class NetnsLab {
   /// Back to the namespace the process started in.
   void leave_receiver();
 
+  /// Drops `percent` % (in [0, 100], 0.01 steps) of the UDP datagrams
+  /// arriving in the receiver namespace, at random (an nftables input rule,
+  /// `numgen random`): real loss on the wire path, in the kernel, for hosts
+  /// whose kernel lacks sch_netem; RTP, RTCP and the clock's answers alike,
+  /// as a lossy link loses them. 0 removes the rule. False, saying why, when
+  /// it cannot (no `nft`, $FACESTREAM_NFT, or a kernel without nf_tables).
+  bool set_receiver_loss(double percent, std::string& why);
+  /// UDP datagrams set_receiver_loss's rule has dropped so far (0 without it).
+  std::uint64_t receiver_dropped_datagrams() const;
+  /// UDP datagrams the rule has seen (dropped or not).
+  std::uint64_t receiver_seen_datagrams() const;
+
   const std::string& receiver() const noexcept { return rx_; }
   const std::string& sender(std::size_t k) const { return tx_.at(k); }
   /// Addresses on link k: the receiver's and sender k's.
@@ -45,6 +60,7 @@ class NetnsLab {
 
  private:
   bool created_ = false;
+  bool loss_table_ = false;
   int home_ns_ = -1;
   std::string rx_;
   std::vector<std::string> tx_;
