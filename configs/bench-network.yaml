@@ -12,3 +12,13 @@ bench_network:
   jitter_latency_ms: 20         # the receiver's jitter buffer, milliseconds
   jpeg_quality: 90
   out: out/bench/network.json
+  # Tracking accuracy on the remote cameras against local (`accuracy` in the
+  # report): the pipeline below on the sequence replayed locally in realtime,
+  # then from a capture host sending its cameras (JPEG) with each loss below
+  # dropped at random on the receiver's side of the wire (nftables: the host
+  # kernel has no sch_netem); measured against the sequence's ground truth.
+  accuracy:
+    pipeline_config: configs/avatar-replay.yaml  # "" = leave the case out
+    duration_s: 20              # tracked per run (the remote one's clock warm-up, ~0.3 s, included), seconds
+    loss_percent: [0, 1]        # a remote run per value: UDP datagrams dropped at random, percent
+    speed: 1                    # the sender's replay speed, (0, 1]; below 1 the local run tracks the same frames in fast mode (for a machine too loaded for realtime)

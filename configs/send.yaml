@@ -10,6 +10,7 @@ send:
     # capture_config: configs/capture.yaml
     cameras: []      # sequence: ids of its cameras this host sends, in port order; [] = all
     loop: true       # sequence: start again at the end
+    speed: 1         # sequence: replay speed, (0, 1]; below 1 the cameras' fps is fps x speed (the receiver's config must say so)
     frames: 0        # frames per camera, 0 = all (live: until stopped)
     max_lateness_ms: 66  # sequence: a frame this late is skipped like a camera overrun; 0 = never
   # The processing host (an IP address or a name).

@@ -5,6 +5,16 @@
 // (sender queue, payloading, veth, jitter buffer, depayloading, decoding);
 // locally, a realtime replay's due time to its delivery (decoding, late
 // frames). "Added" latency is the difference. Needs root (namespaces).
+//
+// The accuracy case (bench_network.accuracy) runs the tracking pipeline
+// (its pipeline_config, e.g. the avatar's) on the recording twice over:
+// replayed locally in realtime, and from a capture host (a real `facestream
+// send` in a sender namespace, every camera, JPEG) with each
+// of loss_percent dropped at random on the receiver's side of the wire (an
+// nftables rule: this kernel has no sch_netem). Each run's `accuracy` block
+// is against the recording's ground truth (network frames carry the
+// recording's frame numbers), with the remote/local ratios and the drops by
+// reason: under loss only network_lost should grow.
 #include <algorithm>
 #include <fstream>
 #include <mutex>
@@ -23,6 +33,9 @@
 #include "facestream/network/rtp_camera.h"
 #include "facestream/replay/replay_source.h"
 #include "facestream/replay/sequence_reader.h"
+#include "facestream/runtime/pipeline_config.h"
+#include "facestream/runtime/streaming_pipeline.h"
+#include "facestream/runtime/tracking_accuracy.h"
 
 namespace facestream::cli {
 namespace {
@@ -35,6 +48,19 @@ struct BenchNetworkConfig {
   double duration_s = 8, warmup_s = 2, jitter_latency_ms = 20;
   int jpeg_quality = 90;
   std::filesystem::path out = "out/bench/network.json";
+  /// bench_network.accuracy: tracking on remote cameras against local.
+  struct Accuracy {
+    std::filesystem::path pipeline_config;  ///< "" = no accuracy case
+    double duration_s = 20;                 ///< tracked per run, seconds (the senders' clock warm-up included)
+    std::vector<double> loss_percent{0, 1}; ///< a remote run per value, [0, 100]
+    /// The sender's replay speed, (0, 1] (send.source.speed). Below 1 the
+    /// remote cameras run at fps × speed, slow enough for a loaded machine
+    /// to track every frame that arrives, and the local run tracks every
+    /// frame too (fast mode, the same frames), so the two differ by what
+    /// the network does to the frames (JPEG, loss), not by the machine's
+    /// load; 1: both in realtime, every drop of a busy machine included.
+    double speed = 1.0;
+  } accuracy;
 
   static BenchNetworkConfig load(const std::filesystem::path& file) {
     const ConfigNode root = ConfigNode::load_file(file);
@@ -49,9 +75,19 @@ struct BenchNetworkConfig {
     n.read_in_range("jitter_latency_ms", c.jitter_latency_ms, ValueRange::closed(0, 1000));
     n.read_in_range("jpeg_quality", c.jpeg_quality, ValueRange::closed(1, 100));
     n.read("out", c.out);
+    if (n.has("accuracy")) {
+      const ConfigNode a = n.child("accuracy");
+      a.read("pipeline_config", c.accuracy.pipeline_config);
+      a.read_in_range("duration_s", c.accuracy.duration_s, ValueRange::above(0));
+      a.read("loss_percent", c.accuracy.loss_percent);
+      a.read_in_range("speed", c.accuracy.speed, ValueRange::open_closed(0, 1));
+      for (double l : c.accuracy.loss_percent)
+        if (!(l >= 0 && l <= 100)) a.fail("loss_percent", fmt::format("{} is outside [0, 100]", l));
+    }
     root.reject_unknown_keys();
     c.sequence = resolve_project_path(c.sequence);
     c.out = resolve_project_path(c.out);
+    if (!c.accuracy.pipeline_config.empty()) c.accuracy.pipeline_config = resolve_project_path(c.accuracy.pipeline_config);
     return c;
   }
 };
@@ -177,7 +213,123 @@ nlohmann::json run_remote(const BenchNetworkConfig& c, const std::string& encodi
   return j;
 }
 
-void run_bench_network(const std::filesystem::path& config_file) {
+/// One tracking run of `config` for `seconds` (stopped then): its metrics
+/// report with the `accuracy` block against `truth`.
+nlohmann::json track_for(const PipelineConfig& config, const SequenceReader& truth, double seconds, const DataRoot& data,
+                         const PipelineRunOptions& run, const std::function<void()>& started = {}) {
+  std::unique_ptr<TrackingAccuracy> accuracy;
+  PipelineHooks hooks;
+  hooks.on_frame = [&accuracy](const PipelineFrame& f) { if (accuracy) accuracy->add(f); };
+  StreamingPipeline pipeline(config, run, data, hooks);
+  accuracy = std::make_unique<TrackingAccuracy>(truth, pipeline.expression_names());
+  if (started) started();
+  std::atomic<bool> stop{false};
+  std::thread timer([&] {
+    const auto until = std::chrono::steady_clock::now() + std::chrono::duration<double>(seconds);
+    while (!stop.load() && std::chrono::steady_clock::now() < until) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+    stop = true;
+  });
+  pipeline.run(&stop);
+  stop = true;
+  timer.join();
+  nlohmann::json r = pipeline.report();
+  r["accuracy"] = accuracy->to_json();
+  return r;
+}
+
+/// The figures of an accuracy block compared remote against local: lower is better for each.
+constexpr const char* kAccuracyFigures[] = {"landmark_error_px_median", "landmark_error_px_p95", "head_rotation_error_deg_median",
+                                           "head_position_error_m_median", "most_active_mean_abs_error"};
+
+nlohmann::json accuracy_ratio(const nlohmann::json& remote, const nlohmann::json& local) {
+  nlohmann::json j;
+  for (const char* k : kAccuracyFigures) {
+    if (!remote.contains(k) || !local.contains(k)) continue;
+    const double l = local[k].get<double>(), r = remote[k].get<double>();
+    j[k] = l > 0 ? nlohmann::json(r / l) : nlohmann::json(nullptr);
+  }
+  return j;
+}
+
+/// The accuracy case (see the file comment).
+nlohmann::json run_accuracy(const BenchNetworkConfig& c, NetnsLab& lab, const std::filesystem::path& work, const DataRoot& data) {
+  const SequenceReader truth(c.sequence);
+  if (truth.ground_truth().empty()) fail(ErrorCode::kInput, "bench_network.sequence {}: no ground truth", c.sequence.string());
+  PipelineConfig base = PipelineConfig::load(c.accuracy.pipeline_config);
+  nlohmann::json j;
+  j["pipeline_config"] = c.accuracy.pipeline_config.string();
+  j["duration_s"] = c.accuracy.duration_s;
+  PipelineConfig local = base;
+  local.source.kind = PipelineConfig::Source::Kind::kReplay;
+  local.source.sequence = c.sequence;
+  j["speed"] = c.accuracy.speed;
+  PipelineRunOptions local_run;
+  const bool realtime = c.accuracy.speed == 1.0;
+  local_run.realtime = realtime;
+  local_run.loop = realtime;
+  // Fast: the frames the remote cameras send in duration_s, every one.
+  if (!realtime) local_run.frames = static_cast<std::uint64_t>(c.accuracy.duration_s * truth.description().cameras[0].fps * c.accuracy.speed);
+  spdlog::info("bench network: accuracy, local replay ({}) ...",
+               realtime ? fmt::format("realtime, {:.0f} s", c.accuracy.duration_s) : fmt::format("fast, {} frames", *local_run.frames));
+  j["local"] = track_for(local, truth, realtime ? c.accuracy.duration_s : 1e9, data, local_run);
+  // One capture host sends every camera of the recording (JPEG): one
+  // replay paces them all, so frame k of each camera is captured at the same
+  // instant, as on the rig. Two hosts replaying one camera each start their
+  // replays apart (process start-up, tens to hundreds of milliseconds on a
+  // loaded machine), so their frames k are not simultaneous and the sync
+  // pairs different recorded instants: a fault of that test set-up, not of
+  // the network, which tracking would show as error.
+  PipelineConfig remote = base;
+  remote.source.kind = PipelineConfig::Source::Kind::kNetwork;
+  remote.source.calibration = c.sequence;
+  remote.source.network.jitter_latency_ms = c.jitter_latency_ms;
+  remote.source.network.cameras.clear();
+  const auto& cams = truth.description().cameras;
+  for (std::size_t k = 0; k < cams.size(); ++k)
+    remote.source.network.cameras.push_back({cams[k].camera.id, 5000 + 2 * static_cast<int>(k), NetnsLab::sender_address(0), 5100,
+                                             {RtpEncoding::kJpeg, cams[k].camera.width, cams[k].camera.height, cams[k].fps * c.accuracy.speed}});
+  const std::filesystem::path send_config = work / "send-accuracy.yaml";
+  std::ofstream(send_config) << fmt::format(
+      "send:\n  source:\n    sequence: {}\n    loop: true\n    speed: {}\n  receiver_host: {}\n  first_port: 5000\n"
+      "  clock_port: 5100\n  encoding: jpeg\n  jpeg_quality: {}\n",
+      c.sequence.string(), c.accuracy.speed, NetnsLab::receiver_address(0), c.jpeg_quality);
+  PipelineRunOptions remote_run;
+  remote_run.loop = true;
+  const std::filesystem::path binary = std::filesystem::canonical("/proc/self/exe");
+  for (double loss : c.accuracy.loss_percent) {
+    std::string why;
+    if (!lab.set_receiver_loss(loss, why)) fail(ErrorCode::kDevice, "bench network: cannot inject {} % loss: {}", loss, why);
+    spdlog::info("bench network: accuracy, the remote cameras, {} % loss ({:.0f} s) ...", loss, c.accuracy.duration_s);
+    std::unique_ptr<SenderProcess> sender;
+    nlohmann::json r = track_for(remote, truth, c.accuracy.duration_s, data, remote_run,
+                                 [&] { sender = std::make_unique<SenderProcess>(lab.sender(0), binary, send_config); });
+    const std::uint64_t seen = lab.receiver_seen_datagrams(), dropped = lab.receiver_dropped_datagrams();
+    sender.reset();
+    r["loss_percent"] = loss;
+    r["datagrams"] = {{"seen", seen}, {"dropped", dropped},
+                      {"dropped_percent", seen ? 100.0 * static_cast<double>(dropped) / static_cast<double>(seen) : 0.0}};
+    r["accuracy_ratio_to_local"] = accuracy_ratio(r["accuracy"], j["local"]["accuracy"]);
+    j["remote"].push_back(r);
+  }
+  std::string why;
+  lab.set_receiver_loss(0, why);
+  return j;
+}
+
+/// One line per accuracy run.
+void log_accuracy(const std::string& name, const nlohmann::json& r) {
+  const nlohmann::json& a = r["accuracy"];
+  std::string drops;
+  for (const auto& [reason, n] : r["drops"].items()) drops += fmt::format(" {} {}", reason, n.get<std::uint64_t>());
+  spdlog::info("bench network: {:<14} {:5.1f} fps, views {}/{}, landmarks {:.2f} px (p95 {:.2f}), rotation {:.2f} deg, "
+               "position {:.1f} mm, weights {:.3f}; drops:{}",
+               name, r["fps"].get<double>(), a["tracked_views"].get<std::size_t>(), a["views"].get<std::size_t>(),
+               a["landmark_error_px_median"].get<double>(), a["landmark_error_px_p95"].get<double>(),
+               a["head_rotation_error_deg_median"].get<double>(), a["head_position_error_m_median"].get<double>() * 1000,
+               a.value("most_active_mean_abs_error", 0.0), drops.empty() ? " none" : drops);
+}
+
+void run_bench_network(const std::filesystem::path& config_file, const DataRoot& data) {
   const BenchNetworkConfig c = BenchNetworkConfig::load(config_file);
   if (!std::filesystem::exists(c.sequence / "sequence.yaml"))
     fail(ErrorCode::kIo, "no recorded sequence at {} (tools/demo records one)", c.sequence.string());
@@ -200,6 +352,7 @@ void run_bench_network(const std::filesystem::path& config_file) {
     r["added_latency_p99_ms"] = r["latency_ms"]["p99"].get<double>() - local_p99;
     report["network"][e] = r;
   }
+  if (!c.accuracy.pipeline_config.empty()) report["accuracy"] = run_accuracy(c, lab, work, data);
   std::filesystem::remove_all(work);
   std::filesystem::create_directories(c.out.parent_path());
   std::ofstream(c.out) << report.dump(2) << "\n";
@@ -215,6 +368,17 @@ void run_bench_network(const std::filesystem::path& config_file) {
   };
   line("local", report["local"]);
   for (const std::string& e : c.encodings) line(e, report["network"][e]);
+  if (report.contains("accuracy")) {
+    log_accuracy("local", report["accuracy"]["local"]);
+    for (const nlohmann::json& r : report["accuracy"]["remote"]) {
+      log_accuracy(fmt::format("remote {:g} %", r["loss_percent"].get<double>()), r);
+      std::string ratios;
+      for (const auto& [k, v] : r["accuracy_ratio_to_local"].items())
+        ratios += v.is_null() ? fmt::format(" {} -", k) : fmt::format(" {} {:.2f}", k, v.get<double>());
+      spdlog::info("bench network:   remote/local:{}; {:.2f} % of datagrams dropped", ratios,
+                   r["datagrams"]["dropped_percent"].get<double>());
+    }
+  }
   spdlog::info("bench network: wrote {}", c.out.string());
 }
 
@@ -224,7 +388,7 @@ void add_bench_network_command(CLI::App& bench, const GlobalOptions& global) {
   auto config = std::make_shared<std::filesystem::path>("configs/bench-network.yaml");
   CLI::App* cmd = bench.add_subcommand("network", "Remote cameras over veth (network namespaces, root) against local replay");
   cmd->add_option("config", *config, "bench config (configs/bench-network.yaml)")->check(CLI::ExistingFile);
-  cmd->callback([config] { run_bench_network(*config); });
+  cmd->callback([config, &global] { run_bench_network(*config, global.data_root()); });
 }
 
 }  // namespace facestream::cli

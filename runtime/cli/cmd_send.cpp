@@ -31,6 +31,26 @@ using network::RtpCameraSender;
 using network::SendConfig;
 using network::StreamFormat;
 
+/// CLOCK_MONOTONIC slowed down by `speed` ∈ (0, 1] from the moment it is
+/// made: a replay paced on it runs at `speed` times the recorded rhythm.
+/// Thread-safe (the replay's decoders read it).
+class SlowedReplayClock final : public ReplayClock {
+ public:
+  explicit SlowedReplayClock(double speed) : speed_(speed), start_ns_(monotonic_now_ns()) {}
+  std::int64_t now_ns() override {
+    return start_ns_ + static_cast<std::int64_t>(static_cast<double>(monotonic_now_ns() - start_ns_) * speed_);
+  }
+  void sleep_until_ns(std::int64_t deadline_ns) override {
+    const auto real = start_ns_ + static_cast<std::int64_t>(static_cast<double>(deadline_ns - start_ns_) / speed_);
+    const std::int64_t wait = real - monotonic_now_ns();
+    if (wait > 0) std::this_thread::sleep_for(std::chrono::nanoseconds(wait));
+  }
+
+ private:
+  double speed_;
+  std::int64_t start_ns_;
+};
+
 /// A recording replayed as live cameras, in its recorded rhythm: a frame is
 /// "captured" when the replay delivers it (stamped with that instant on this
 /// host's clock), and one later than max_lateness_ms is skipped undecoded,
@@ -43,7 +63,7 @@ void send_sequence(const SendConfig& config, const std::atomic<bool>& stop) {
   std::vector<StreamFormat> formats;
   const auto add = [&](std::size_t c) {
     stream_of[c] = formats.size();
-    formats.push_back({config.encoding, cams[c].camera.width, cams[c].camera.height, cams[c].fps});
+    formats.push_back({config.encoding, cams[c].camera.width, cams[c].camera.height, cams[c].fps * config.speed});
   };
   if (config.cameras.empty()) {
     for (std::size_t c = 0; c < cams.size(); ++c) add(c);
@@ -56,7 +76,10 @@ void send_sequence(const SendConfig& config, const std::atomic<bool>& stop) {
     }
   }
   RtpCameraSender sender(config, formats);
-  SteadyReplayClock clock;
+  SteadyReplayClock steady;
+  SlowedReplayClock slowed(config.speed);
+  const bool slow = config.speed != 1.0;
+  ReplayClock& clock = slow ? static_cast<ReplayClock&>(slowed) : steady;
   ReplaySource::Config rc;
   rc.mode = ReplayMode::kRealtime;
   rc.loop = config.loop ? ReplayLoop::kLoop : ReplayLoop::kOnce;
@@ -71,7 +94,8 @@ void send_sequence(const SendConfig& config, const std::atomic<bool>& stop) {
     if (!stream_of[f->camera]) continue;
     cv::Mat bgr = f->image;
     if (bgr.channels() == 1) cv::cvtColor(f->image, bgr, cv::COLOR_GRAY2BGR);
-    sender.push(*stream_of[f->camera], bgr, sender.clock_at(f->delivered_ns),
+    // Slowed, the replay's times run slow: the capture instant is the real one.
+    sender.push(*stream_of[f->camera], bgr, sender.clock_at(slow ? monotonic_now_ns() : f->delivered_ns),
                 {static_cast<std::uint32_t>(f->frame_index), static_cast<std::uint32_t>(f->loop_pass)});
     ++sent;
   }

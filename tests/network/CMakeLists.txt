@@ -46,3 +46,19 @@ if(FACESTREAM_SANITIZE)  # GStreamer's process-lifetime registry (see tests/CMak
   set_tests_properties(network_netem PROPERTIES
     ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1;GTEST_FILTER=*FivePercent*")
 endif()
+
+# Tracking accuracy on network cameras against local replay (issue 23's
+# goal), the streaming pipeline on a short rig recording sent from a sender
+# namespace, with and without 1 % loss (nftables): root, the ict-facekit and
+# imm datasets and headless GL, else skipped (exit 77).
+add_executable(network_netns_tracking_test netns_tracking_test.cpp)
+target_link_libraries(network_netns_tracking_test PRIVATE facestream_test_support facestream_runtime facestream_replay
+  facestream_network_netns fmt::fmt facestream_warnings)
+target_compile_definitions(network_netns_tracking_test PRIVATE FACESTREAM_BINARY="$<TARGET_FILE:facestream>")
+add_dependencies(network_netns_tracking_test facestream)
+add_test(NAME NetworkTracking COMMAND network_netns_tracking_test --ctest-skip-exit-code)
+set_tests_properties(NetworkTracking PROPERTIES LABELS "net;gl" SKIP_RETURN_CODE 77 TIMEOUT 300)
+if(FACESTREAM_SANITIZE)  # GStreamer's and Mesa's process-lifetime state (see tests/CMakeLists.txt)
+  set_tests_properties(NetworkTracking PROPERTIES
+    ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1")
+endif()

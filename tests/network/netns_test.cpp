@@ -17,10 +17,12 @@
 #include <fstream>
 #include <mutex>
 #include <random>
+#include <cmath>
 #include <thread>
 
 #include <fmt/format.h>
 #include <gtest/gtest.h>
+#include <opencv2/core.hpp>
 
 #include "facestream/core/clock.h"
 #include "facestream/network/netns_lab.h"
@@ -99,7 +101,7 @@ class NetnsTest : public ::testing::Test {
   }
   std::unique_ptr<RtpCameraReceiver> start_receiver() {
     return std::make_unique<RtpCameraReceiver>(receive_config(), [this](ReceivedFrame&& f) {
-      f.image.release();
+      if (!keep_images_) f.image.release();
       std::lock_guard lock(got_.mutex);
       got_.frames.push_back(std::move(f));
       got_.cv.notify_all();
@@ -129,6 +131,7 @@ class NetnsTest : public ::testing::Test {
     return count >= n ? first : std::nullopt;
   }
 
+  bool keep_images_ = false;
   static inline NetnsLab* lab_ = nullptr;
   static inline std::string skip_reason_;
   static inline std::filesystem::path dir_;
@@ -339,6 +342,113 @@ TEST_F(NetnsTest, ASenderThatNeverStartsLeavesTheOthersStreaming) {
                                          << " unsynced, " << receiver->stats(1).rtp_bytes << " bytes, " << before.frames;
   EXPECT_EQ(receiver->stats(0).frames, 0u);
   EXPECT_FALSE(receiver->last_frame_ns(0).has_value());
+}
+
+/// PSNR of `a` against `b` (same size and type), dB; 99 when identical.
+double psnr_db(const cv::Mat& a, const cv::Mat& b) {
+  const double mse = cv::norm(a, b, cv::NORM_L2SQR) / static_cast<double>(a.total() * a.channels());
+  return mse == 0 ? 99.0 : 10.0 * std::log10(255.0 * 255.0 / mse);
+}
+
+/// The frames of `camera` delivered after `after_ns`, each camera's in order.
+std::vector<const ReceivedFrame*> frames_of(const std::vector<ReceivedFrame>& all, std::size_t camera, std::int64_t after_ns) {
+  std::vector<const ReceivedFrame*> out;
+  for (const ReceivedFrame& f : all)
+    if (f.camera == camera && f.arrival_ns > after_ns) out.push_back(&f);
+  return out;
+}
+
+// Every frame carries its number in the recording (SourceFrame, an RTP
+// header extension): (1) cam1's raw frames are bit for bit the recording's
+// frame of that number; (2) cam0's JPEG frames are nearer to it than to
+// either neighbour (each synthetic frame has its own noise); (3) within a
+// replay pass the numbers only grow.
+TEST_F(NetnsTest, EveryFrameCarriesItsFrameNumberInTheRecording) {
+  keep_images_ = true;
+  auto receiver = start_receiver();
+  auto s0 = start_sender(0), s1 = start_sender(1);
+  ASSERT_TRUE(wait_frames(0, 40, 0, 8s));
+  ASSERT_TRUE(wait_frames(1, 40, 0, 8s));
+  std::lock_guard lock(got_.mutex);
+  for (std::size_t c = 0; c < 2; ++c) {
+    std::optional<SourceFrame> last;
+    for (const ReceivedFrame* f : frames_of(got_.frames, c, 0)) {
+      ASSERT_TRUE(f->source.has_value()) << "camera " << c << " frame " << f->frame_index << " carries no number";
+      const std::uint32_t i = f->source->index;
+      ASSERT_LT(i, 90u);
+      if (last && last->loop_pass == f->source->loop_pass) {
+        EXPECT_GT(i, last->index) << "camera " << c;
+      }
+      last = f->source;
+      const cv::Mat truth = test::synthetic_frame(0, i, kWidth, kHeight, CV_8UC3);
+      if (kHosts[c].encoding == RtpEncoding::kRaw) {
+        EXPECT_TRUE(test::identical(f->image, truth)) << "camera " << c << " frame numbered " << i;
+      } else if (i > 0 && i + 1 < 90) {
+        const double at = psnr_db(f->image, truth);
+        EXPECT_GT(at, psnr_db(f->image, test::synthetic_frame(0, i - 1, kWidth, kHeight, CV_8UC3)) + 1.0) << "frame " << i;
+        EXPECT_GT(at, psnr_db(f->image, test::synthetic_frame(0, i + 1, kWidth, kHeight, CV_8UC3)) + 1.0) << "frame " << i;
+      }
+    }
+  }
+}
+
+// 1 % of the datagrams dropped at random on the receiver's side of the wire
+// (nftables; this kernel has no sch_netem): (1) frames are lost, and counted
+// as network_lost (a 160×120 raw frame is ~42 packets: a third of them);
+// (2) every lost frame is a gap in the delivered frames' numbers (a frame the
+// sender skipped on a loaded machine is a gap too, but not lost); (3)
+// nothing else breaks: no frame is undecodable or of another format, both
+// cameras keep streaming, and each delivered raw frame is whole (bit for bit
+// the recording's).
+TEST_F(NetnsTest, OnePercentPacketLossIsCountedAsNetworkLostAndNothingElse) {
+  std::string why;
+  if (!lab_->set_receiver_loss(1.0, why)) GTEST_SKIP() << why;
+  keep_images_ = true;
+  auto receiver = start_receiver();
+  auto s0 = start_sender(0), s1 = start_sender(1);
+  const bool streaming = wait_frames(0, 20, 0, 8s) && wait_frames(1, 10, 0, 8s);
+  std::vector<ReceiverStats> before{receiver->stats(0), receiver->stats(1)};
+  const std::int64_t t0 = monotonic_now_ns();
+  std::this_thread::sleep_for(3s);
+  std::vector<ReceiverStats> after{receiver->stats(0), receiver->stats(1)};
+  const std::uint64_t seen = lab_->receiver_seen_datagrams(), dropped = lab_->receiver_dropped_datagrams();
+  s0.reset();
+  s1.reset();
+  receiver.reset();
+  lab_->set_receiver_loss(0, why);
+  ASSERT_TRUE(streaming) << "cam0 " << before[0].frames << " frames, cam1 " << before[1].frames;
+  EXPECT_GT(dropped, 0u);
+  std::lock_guard lock(got_.mutex);
+  std::uint64_t lost_all = 0;
+  for (std::size_t c = 0; c < 2; ++c) {
+    const std::uint64_t lost = after[c].network_lost - before[c].network_lost;
+    lost_all += lost;
+    std::uint64_t gaps = 0;
+    std::optional<SourceFrame> last;
+    const std::vector<const ReceivedFrame*> frames = frames_of(got_.frames, c, t0);
+    for (const ReceivedFrame* f : frames) {
+      ASSERT_TRUE(f->source.has_value());
+      if (last && last->loop_pass == f->source->loop_pass) gaps += f->source->index - last->index - 1;
+      if (last && last->loop_pass != f->source->loop_pass) gaps += (89 - last->index) + f->source->index;
+      last = f->source;
+      if (kHosts[c].encoding == RtpEncoding::kRaw) {
+        EXPECT_TRUE(test::identical(f->image, test::synthetic_frame(0, f->source->index, kWidth, kHeight, CV_8UC3)))
+            << "a damaged frame was delivered (camera " << c << ")";
+      }
+    }
+    std::printf("[netns] 1 %% loss, cam%zu (%s): %zu frames delivered in 3 s, %llu network_lost, %llu gaps in the numbers\n", c,
+                std::string(to_string(kHosts[c].encoding)).c_str(), frames.size(), static_cast<unsigned long long>(lost),
+                static_cast<unsigned long long>(gaps));
+    // The gaps count whole frames between two delivered ones; the lost
+    // count can include the frame in flight at either end of the window.
+    EXPECT_LE(lost, gaps + 2) << "camera " << c;
+    EXPECT_GE(frames.size(), 20u) << "camera " << c << " stopped streaming under loss";
+    EXPECT_EQ(after[c].undecodable, before[c].undecodable) << "camera " << c;
+    EXPECT_EQ(after[c].format_mismatch, before[c].format_mismatch) << "camera " << c;
+  }
+  EXPECT_GT(lost_all, 0u);
+  std::printf("[netns] 1 %% loss: %llu of %llu datagrams dropped (%.2f %%)\n", static_cast<unsigned long long>(dropped),
+              static_cast<unsigned long long>(seen), seen ? 100.0 * static_cast<double>(dropped) / static_cast<double>(seen) : 0.0);
 }
 
 // Garbage datagrams to every receiving port, from a capture host: dropped

@@ -27,6 +27,8 @@ SendConfig SendConfig::from_config(const ConfigNode& root) {
   src.read("cameras", c.cameras);
   if (!c.cameras.empty() && c.sequence.empty()) src.fail("cameras", "selects cameras of a sequence; capture_config lists its own");
   src.read("loop", c.loop);
+  src.read_in_range("speed", c.speed, ValueRange::open_closed(0, 1));
+  if (c.speed != 1.0 && c.sequence.empty()) src.fail("speed", "slows a replayed sequence; V4L2 cameras run at their own rate");
   src.read("frames", c.frames);
   src.read_in_range("max_lateness_ms", c.max_lateness_ms, ValueRange::at_least(0));
   s.read("receiver_host", c.receiver_host);

@@ -175,6 +175,12 @@ struct SendConfig {
   /// camera k goes to first_port + 2k); empty = every camera.
   std::vector<std::string> cameras;
   bool loop = false;            ///< sequence: start again at the end
+  /// sequence: replay speed, (0, 1]: 1 = the recorded rhythm; 0.25 = a
+  /// quarter of it (a 30 fps recording as a 7.5 fps camera, which the
+  /// receiving host must then configure as its fps). For measurements on a
+  /// machine too loaded to track every frame in time (`bench network`'s
+  /// accuracy case); the capture times are the real instants of sending.
+  double speed = 1.0;
   /// sequence: a frame this late (milliseconds past its recorded time) is
   /// skipped, as a live camera overruns; 0 = send every frame however late.
   double max_lateness_ms = 66;
