@@ -19,6 +19,6 @@ bench_network:
   # kernel has no sch_netem); measured against the sequence's ground truth.
   accuracy:
     pipeline_config: configs/avatar-replay.yaml  # "" = leave the case out
-    duration_s: 20              # tracked per run (the remote one's clock warm-up, ~0.3 s, included), seconds
+    duration_s: 25              # tracked per remote run (its clock warm-up, ~0.3 s, included), seconds
     loss_percent: [0, 1]        # a remote run per value: UDP datagrams dropped at random, percent
-    speed: 1                    # the sender's replay speed, (0, 1]; below 1 the local run tracks the same frames in fast mode (for a machine too loaded for realtime)
+    speed: 0.2                  # the sender's replay speed, (0, 1]: 0.2 = 6 fps cameras, which a 2-core machine under other builds tracks frame by frame; the local run then tracks the same 150 frames in fast mode. 1: both realtime (the machine's load shows)

@@ -7,10 +7,11 @@
 // frames). "Added" latency is the difference. Needs root (namespaces).
 //
 // The accuracy case (bench_network.accuracy) runs the tracking pipeline
-// (its pipeline_config, e.g. the avatar's) on the recording twice over:
-// replayed locally in realtime, and from a capture host (a real `facestream
-// send` in a sender namespace, every camera, JPEG) with each
-// of loss_percent dropped at random on the receiver's side of the wire (an
+// (its pipeline_config, e.g. the avatar's) on the recording replayed
+// locally (realtime, or at speed < 1 fast over the same frames), and from a
+// capture host (a real `facestream send` in a sender namespace, every
+// camera, JPEG, at `speed`) with each of loss_percent dropped at random on
+// the receiver's side of the wire (an
 // nftables rule: this kernel has no sch_netem). Each run's `accuracy` block
 // is against the recording's ground truth (network frames carry the
 // recording's frame numbers), with the remote/local ratios and the drops by
