@@ -58,7 +58,11 @@ target_compile_definitions(network_netns_tracking_test PRIVATE FACESTREAM_BINARY
 add_dependencies(network_netns_tracking_test facestream)
 add_test(NAME NetworkTracking COMMAND network_netns_tracking_test --ctest-skip-exit-code)
 set_tests_properties(NetworkTracking PROPERTIES LABELS "net;gl" SKIP_RETURN_CODE 77 TIMEOUT 300)
+# Under ASan the pipeline tracks a few times slower than the 6 fps the
+# sender plays at, so its drops (in_flight_limit) would decide the accuracy
+# comparison: the instrumented run keeps the loss case, whose checks hold at
+# any speed; the release suite runs both.
 if(FACESTREAM_SANITIZE)  # GStreamer's and Mesa's process-lifetime state (see tests/CMakeLists.txt)
   set_tests_properties(NetworkTracking PROPERTIES
-    ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1")
+    ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1;GTEST_FILTER=*OnePercentLoss*")
 endif()
