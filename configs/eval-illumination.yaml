@@ -41,3 +41,13 @@ illumination:
     close_nme: 0.05            # a fit within this NME of the frontal-light fit holds (unitless)
     tracked_shift_px: 2.0      # simulated inter-frame motion for the tracked-frame fit cost, pixels
     heatmap_max_nme: 0.1       # top of the heat maps' colour scale (unitless)
+  # 68-point AAMs trained as the live tracker's is (README "Tracking a turning
+  # head"), on the virtual rig's own renders, one per variant: rows
+  # `<variant>_rig68`. The renders' split holds the benchmark's faces out
+  # (identities 1, 4, 7; IMM persons 3, 14, 33), which `eval illumination`
+  # checks on the config and on the renders' renders.csv.
+  render_trained:
+    renders_config: aam-training-renders-hard-light.yaml   # relative to this file
+    renders_dir: out/illumination/renders-hard-light       # rendered there once (minutes), then reused
+    variants: [intensity, dog, igo, dog_lcn]
+    shape_retained_variance: 0.998   # fraction of the shape variance kept (pose dominates at +-45 deg of yaw), (0, 1]

@@ -3,8 +3,11 @@
 // directional light at a time (configs/eval-illumination.yaml,
 // `illumination.benchmark`), trains every feature variant of the AAM on the
 // IMM persons that colour none of the benchmark faces (configs/aam.yaml for
-// the AAM, aam.eval.train_types for the photos), and reports how far each
-// variant's fit moves with the light (stages/aam illumination_eval.h).
+// the AAM, aam.eval.train_types for the photos), and, as the live tracker's
+// model is, 68-point AAMs on the rig's own renders whose faces exclude the
+// benchmark's (`illumination.render_trained`, rows `<variant>_rig68`), and
+// reports how far each variant's fit moves with the light (stages/aam
+// illumination_eval.h).
 #include <algorithm>
 #include <chrono>
 #include <fstream>
@@ -24,6 +27,7 @@
 #include "facestream/core/config.h"
 #include "facestream/core/error.h"
 #include "facestream/core/progress.h"
+#include "facestream/replay/aam_training_renders.h"
 #include "facestream/replay/illumination_benchmark.h"
 
 namespace facestream::cli {
@@ -37,7 +41,88 @@ struct Options {
   std::filesystem::path aam_config = project_config_dir() / "aam.yaml";
   std::filesystem::path images;       ///< where to write the stills, empty = nowhere
   std::filesystem::path from_images;  ///< read the stills written by --images instead of rendering
+  std::filesystem::path renders;      ///< overrides illumination.render_trained.renders_dir
+  std::filesystem::path renders_config;  ///< overrides illumination.render_trained.renders_config
 };
+
+/// `illumination.render_trained`: 68-point AAMs trained as the live
+/// tracker's is (README "Tracking a turning head"), on the virtual rig's
+/// renders, one per feature variant, reported as `<variant>_rig68`.
+struct RenderTrainedConfig {
+  /// renders_config: the training-render settings (aam_training_renders.h),
+  /// relative to the benchmark config's directory; its split must hold the
+  /// benchmark's faces out (require_split_excludes_benchmark_faces).
+  std::filesystem::path renders_config = "aam-training-renders-hard-light.yaml";
+  /// renders_dir: where the renders are; rendered there when it has no
+  /// renders.csv, reused (and checked against the benchmark faces) otherwise.
+  std::filesystem::path renders_dir = "out/illumination/renders-hard-light";
+  std::vector<std::string> variants;     ///< variants: feature variants; empty = no render-trained rows
+  double shape_retained_variance = 0.998;  ///< shape_retained_variance: as `aam train --shape-retained-variance`, (0, 1]
+
+  static RenderTrainedConfig from_config(const ConfigNode& node, const std::filesystem::path& config_file) {
+    RenderTrainedConfig c;
+    node.read("renders_config", c.renders_config);
+    node.read("renders_dir", c.renders_dir);
+    node.read("variants", c.variants);
+    node.read("shape_retained_variance", c.shape_retained_variance);
+    for (const auto& v : c.variants) {
+      try {
+        (void)parse_feature_variant(v);
+      } catch (const Error& err) {
+        node.fail("variants", err.message());
+      }
+    }
+    if (!(c.shape_retained_variance > 0 && c.shape_retained_variance <= 1))
+      node.fail("shape_retained_variance", fmt::format("must be in (0, 1], got {}", c.shape_retained_variance));
+    if (c.renders_config.is_relative()) c.renders_config = config_file.parent_path() / c.renders_config;
+    return c;
+  }
+};
+
+/// The render-trained models: the renders (made when absent, checked against
+/// the benchmark faces either way) and one 68-point AAM per variant.
+std::vector<IlluminationModel> render_trained_models(const RenderTrainedConfig& rt, const IlluminationBenchmarkConfig& bench,
+                                                     const AamSettings& aam, FaceDetector& detector, const DataRoot& data,
+                                                     nlohmann::json& about) {
+  std::vector<IlluminationModel> models;
+  if (rt.variants.empty()) return models;
+  const AamRenderConfig renders = AamRenderConfig::load(rt.renders_config);
+  require_split_excludes_benchmark_faces(bench, renders, rt.renders_config.string());
+  if (!std::filesystem::exists(rt.renders_dir / "renders.csv")) {
+    if (std::filesystem::exists(rt.renders_dir) && !std::filesystem::is_empty(rt.renders_dir))
+      fail(ErrorCode::kIo, "'{}' holds files but no renders.csv: not a finished render; remove it", rt.renders_dir.string());
+    ConsoleProgress bar;
+    spdlog::info("rendering {} training images ({}) into {}", renders.count, rt.renders_config.string(), rt.renders_dir.string());
+    const AamRenderReport r = render_aam_training_set(renders, rt.renders_dir, data, bar.callback());
+    spdlog::info("rendered {} images of {} faces in {:.0f} s", r.images, r.faces, r.face_seconds + r.render_seconds);
+  }
+  const std::size_t rendered = require_renders_exclude_benchmark_faces(bench, rt.renders_dir);
+  std::vector<AamTrainingSample> train;
+  for (std::size_t i = 0; i < rendered; ++i) {
+    const auto image = rt.renders_dir / fmt::format("{:05d}.png", i);
+    train.push_back(load_training_sample(image, std::filesystem::path(image).replace_extension(".pts"), detector));
+  }
+  for (const std::string& name : rt.variants) {
+    AamTrainingConfig tc = aam.training;
+    tc.variant = parse_feature_variant(name);
+    tc.shape.retained_variance = rt.shape_retained_variance;
+    ConsoleProgress bar;
+    spdlog::info("training {} (68 points) on {} renders from {}", name, train.size(), rt.renders_dir.string());
+    AamModel model = train_aam(train, tc, bar.callback());
+    if (model.box_init.samples == 0)
+      fail(ErrorCode::kDetection, "'{}': no render had a face detection matching its landmarks", rt.renders_dir.string());
+    models.push_back({name + "_rig68", std::make_shared<const AamModel>(std::move(model))});
+  }
+  about = {{"renders_config", rt.renders_config.string()},
+           {"renders_dir", rt.renders_dir.string()},
+           {"renders", rendered},
+           {"variants", rt.variants},
+           {"shape_retained_variance", rt.shape_retained_variance},
+           {"train_identities", renders.split.train_identities},
+           {"train_imm_persons", renders.split.train_imm_persons},
+           {"hard_light_fraction", renders.lighting.hard.fraction}};
+  return models;
+}
 
 constexpr const char* kStillsIndex = "stills.json";  // beside the PNGs: what each one shows, with its ground truth
 
@@ -74,21 +159,19 @@ std::vector<IlluminationImage> read_stills(const std::filesystem::path& dir) {
   return out;
 }
 
-/// The IMM person of a photo stem "NN-Kx".
-int imm_person(const std::string& stem) {
-  try {
-    return std::stoi(stem.substr(0, 2));
-  } catch (const std::exception&) {
-    fail(ErrorCode::kConfig, "illumination.benchmark.faces: '{}' is not an IMM photo name (NN-Kx)", stem);
-  }
-}
-
 void run(const Options& o, const DataRoot& data) {
   const ConfigNode root = ConfigNode::load_file(o.config);
   const ConfigNode ill = root.child("illumination");
   const IlluminationBenchmarkConfig bench = IlluminationBenchmarkConfig::from_config(ill.child("benchmark"));
   const IlluminationEvalConfig eval = IlluminationEvalConfig::from_config(ill.child("eval"));
+  RenderTrainedConfig render_trained;
+  if (const auto rt = ill.optional_child("render_trained")) render_trained = RenderTrainedConfig::from_config(*rt, o.config);
+  if (!o.renders.empty()) render_trained.renders_dir = o.renders;
+  if (!o.renders_config.empty()) render_trained.renders_config = o.renders_config;
   root.reject_unknown_keys();
+  if (eval.variants.empty() && render_trained.variants.empty())
+    fail(ErrorCode::kConfig, "{}: illumination.eval.variants and illumination.render_trained.variants are both empty: nothing to compare",
+         o.config.string());
   const AamSettings aam = AamSettings::load(o.aam_config);
   const std::filesystem::path imm = require_dataset(data, "imm");
   cv::setNumThreads(1);  // the single-core fit and detection costs the report quotes
@@ -97,10 +180,11 @@ void run(const Options& o, const DataRoot& data) {
   // Training set: every IMM photo of aam.eval.train_types whose person
   // colours no benchmark face, so no model has seen a benchmark face's skin.
   std::set<int> held_out;
-  for (const auto& f : bench.faces) held_out.insert(imm_person(f.imm_image));
+  for (const auto& f : bench.faces) held_out.insert(benchmark_face_imm_person(f));
   FaceDetector detector(aam.detect);
   std::vector<AamTrainingSample> train;
   for (const ImmSample& s : list_imm(imm)) {
+    if (eval.variants.empty()) break;
     if (held_out.count(s.subject)) continue;
     if (std::find(aam.eval.train_types.begin(), aam.eval.train_types.end(), s.type) == aam.eval.train_types.end()) continue;
     train.push_back(load_training_sample(s.image, s.annotation, detector));
@@ -113,6 +197,9 @@ void run(const Options& o, const DataRoot& data) {
     spdlog::info("training {} on {} IMM photos (persons {} held out)", name, train.size(), fmt::join(held_out, ", "));
     models.push_back({name, std::make_shared<const AamModel>(train_aam(train, tc, bar.callback()))});
   }
+  nlohmann::json render_trained_about;
+  for (IlluminationModel& m : render_trained_models(render_trained, bench, aam, detector, data, render_trained_about))
+    models.push_back(std::move(m));
 
   std::vector<IlluminationImage> images;
   nlohmann::json stills_index;
@@ -172,6 +259,7 @@ void run(const Options& o, const DataRoot& data) {
   for (const auto& f : bench.faces)
     extra["benchmark"]["faces"].push_back({{"ict_identity", f.ict_identity}, {"identity_weight", f.identity_weight}, {"imm_image", f.imm_image}});
   extra["training"] = {{"imm_photos", train.size()}, {"held_out_persons", held_out}, {"train_types", aam.eval.train_types}};
+  if (!render_trained_about.is_null()) extra["render_trained"] = render_trained_about;
   extra["detector"] = {{"cascade_path", aam.detect.cascade_path.string()}};
   extra["seconds"] = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   if (o.report.has_parent_path()) std::filesystem::create_directories(o.report.parent_path());
@@ -208,6 +296,11 @@ void add_eval_illumination_command(CLI::App& eval, const GlobalOptions& global) 
   cmd->add_option("--images", o->images, "Also write every still as a PNG into this directory, with stills.json (its ground truth)");
   cmd->add_option("--from-images", o->from_images,
                   "Evaluate the stills a run with --images wrote (no rendering; the benchmark block is not used)");
+  cmd->add_option("--renders", o->renders,
+                  "Training renders of the 68-point rows (default: illumination.render_trained.renders_dir); rendered there if "
+                  "it has no renders.csv");
+  cmd->add_option("--renders-config", o->renders_config,
+                  "Training-render settings of the 68-point rows (default: illumination.render_trained.renders_config)");
   cmd->callback([o, &global] { run(*o, global.data_root()); });
 }
 

@@ -98,6 +98,40 @@ TEST(IlluminationEvalConfig, RejectsBadValuesNamingTheKey) {
   EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(f.child("f")), ErrorCode::kConfig, "lcn_sigma_px");
 }
 
+// IMM-trained (58-point) and render-trained (68-point) fits are scored on
+// the same 46 iBUG points: (1) a 68-point fit keeps those points as they are
+// and drops the other 22; (2) a 58-point fit is mapped by the table, so the
+// 68-point fit's own IMM-58 version maps back onto the same 46 points;
+// (3) another point count is refused.
+TEST(IlluminationEval, ImmAndIbugFitsAreScoredOnTheSamePoints) {
+  Landmarks ibug;
+  for (int i = 0; i < 68; ++i) ibug.x.push_back(10.0f + 3.0f * static_cast<float>(i)), ibug.y.push_back(200.0f - 2.0f * static_cast<float>(i));
+  const Landmarks kept = illumination_fit_points(ibug);
+  ASSERT_EQ(kept.size(), 68u);
+  std::size_t finite = 0;
+  for (std::size_t i = 0; i < 68; ++i)
+    if (std::isfinite(kept.x[i])) {
+      ++finite;
+      EXPECT_EQ(kept.x[i], ibug.x[i]);
+      EXPECT_EQ(kept.y[i], ibug.y[i]);
+    }
+  EXPECT_EQ(finite, imm_to_ibug68().size());
+  const auto imm = imm58_from_ibug68([&](std::size_t i) { return cv::Point2d(ibug.x[i], ibug.y[i]); });
+  Landmarks imm58;
+  for (const auto& p : imm) imm58.x.push_back(static_cast<float>(p.x)), imm58.y.push_back(static_cast<float>(p.y));
+  const Landmarks mapped = illumination_fit_points(imm58);
+  for (std::size_t i = 0; i < 68; ++i) {
+    EXPECT_EQ(std::isfinite(mapped.x[i]), std::isfinite(kept.x[i])) << "iBUG point " << i;
+    if (std::isfinite(kept.x[i])) {
+      EXPECT_NEAR(mapped.x[i], kept.x[i], 1e-3f) << "iBUG point " << i;
+    }
+  }
+  Landmarks ten;
+  ten.x.assign(10, 1.0f);
+  ten.y.assign(10, 1.0f);
+  EXPECT_THROW(illumination_fit_points(ten), std::invalid_argument);
+}
+
 // A light that falls off across the face: the right half of the image
 // multiplied by a ramp down to 0.3 of the light at the far edge (a side
 // window), on held-out IMM faces. The robust variant's fit must move by less

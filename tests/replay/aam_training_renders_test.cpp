@@ -61,6 +61,9 @@ TEST(AamRenderConfig, RejectsALeakingSplitAndRigAnimationNamingTheKey) {
   const char* face = "aam_renders: {}\nrig: {cameras: {layout: ring, count: 1}, face: {identity: 2}}";
   EXPECT_FACESTREAM_ERROR(AamRenderConfig::from_config(ConfigNode::parse(face, "r.yaml")), ErrorCode::kConfig,
                           "rig.face: imm_image, identity and identity_weight are drawn");
+  const char* hard = "aam_renders: {lighting: {hard: {fraction: 1.5}}}\nrig: {cameras: {layout: ring, count: 1}}";
+  EXPECT_FACESTREAM_ERROR(AamRenderConfig::from_config(ConfigNode::parse(hard, "r.yaml")), ErrorCode::kConfig,
+                          "aam_renders.lighting.hard.fraction: must be in [0, 1]");
   const char* two = "aam_renders: {}\nrig: {cameras: {layout: stereo, count: 2}}";
   EXPECT_FACESTREAM_ERROR(AamRenderConfig::from_config(ConfigNode::parse(two, "r.yaml")), ErrorCode::kConfig,
                           "one camera");
@@ -108,6 +111,22 @@ TEST(AamTrainingRenders, WritesDeterministicPngAndPtsPairs) {
   }
   EXPECT_EQ(file_text(a / "renders.csv"), file_text(b / "renders.csv"));
   EXPECT_FACESTREAM_ERROR(render_aam_training_set(c, a, test::data_root(), {}), ErrorCode::kIo, "not empty");
+
+  // The hard lamp (lighting.hard, fraction 1): every render is lit by one
+  // lamp with cast shadows, which renders.csv names, and the image is
+  // another than under the key light of the same draw.
+  AamRenderConfig h = c;
+  h.lighting.hard.fraction = 1.0;
+  const auto lamp = test::temp_dir("renders_lamp");
+  render_aam_training_set(h, lamp, test::data_root(), {});
+  std::istringstream csv(file_text(lamp / "renders.csv"));
+  std::string line;
+  std::getline(csv, line);
+  EXPECT_NE(line.find(",light"), std::string::npos) << line;
+  int lamp_rows = 0;
+  while (std::getline(csv, line)) lamp_rows += line.find(",lamp az ") != std::string::npos ? 1 : 0;
+  EXPECT_EQ(lamp_rows, 2);
+  EXPECT_NE(file_text(lamp / "00000.png"), file_text(a / "00000.png"));
 }
 
 }  // namespace

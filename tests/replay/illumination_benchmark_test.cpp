@@ -3,6 +3,8 @@
 // other noise), with the light where the config puts it.
 #include "facestream/replay/illumination_benchmark.h"
 
+#include <fstream>
+
 #include <gtest/gtest.h>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -50,6 +52,56 @@ TEST(IlluminationBenchmark, ShippedConfigParses) {
   EXPECT_EQ(c.azimuths_deg.size() * c.elevations_deg.size() * c.faces.size() * static_cast<std::size_t>(c.view_count), 405u);
   const ConfigNode bad = ConfigNode::parse("b:\n  elevations_deg: [100]\n", "eval-illumination.yaml");
   EXPECT_FACESTREAM_ERROR(IlluminationBenchmarkConfig::from_config(bad.child("b")), ErrorCode::kConfig, "elevations_deg");
+}
+
+IlluminationBenchmarkConfig shipped_benchmark() {
+  const ConfigNode root = ConfigNode::load_file(project_config_dir() / "eval-illumination.yaml");
+  return IlluminationBenchmarkConfig::from_config(root.child("illumination").child("benchmark"));
+}
+
+// The render-trained rows must never have seen a benchmark face: (1) the
+// shipped hard-light training renders hold all three out; (2) the live
+// model's renders (configs/aam-training-renders.yaml) draw identities 1 and 4
+// and persons 3 and 14, and are rejected, naming the key and the face; (3) a
+// split that merely forgets to hold a face out is rejected too.
+TEST(IlluminationBenchmark, RenderTrainingSplitMustHoldTheBenchmarkFacesOut) {
+  const IlluminationBenchmarkConfig bench = shipped_benchmark();
+  const AamRenderConfig hard = AamRenderConfig::load(project_config_dir() / "aam-training-renders-hard-light.yaml");
+  EXPECT_NO_THROW(require_split_excludes_benchmark_faces(bench, hard, "hard-light.yaml"));
+  EXPECT_GT(hard.lighting.hard.fraction, 0.0);
+  const AamRenderConfig live = AamRenderConfig::load(project_config_dir() / "aam-training-renders.yaml");
+  EXPECT_FACESTREAM_ERROR(require_split_excludes_benchmark_faces(bench, live, "live.yaml"), ErrorCode::kConfig,
+                          "live.yaml: aam_renders.split.train_identities draws ICT identity 1");
+  AamRenderConfig persons = hard;
+  persons.split.train_imm_persons.push_back(14);
+  EXPECT_FACESTREAM_ERROR(require_split_excludes_benchmark_faces(bench, persons, "p.yaml"), ErrorCode::kConfig,
+                          "draws IMM person 14, whose photo 14-1f");
+  AamRenderConfig forgot = hard;
+  forgot.split.held_out_imm_persons = {1};
+  EXPECT_FACESTREAM_ERROR(require_split_excludes_benchmark_faces(bench, forgot, "f.yaml"), ErrorCode::kConfig,
+                          "held_out_imm_persons must list IMM person 3");
+}
+
+// What was rendered is checked too (a renders directory made with another
+// config): renders.csv rows naming a benchmark face's identity or IMM person
+// are an error naming the render; a clean manifest gives its row count.
+TEST(IlluminationBenchmark, RendersShowingABenchmarkFaceAreRejected) {
+  const IlluminationBenchmarkConfig bench = shipped_benchmark();
+  const auto dir = test::temp_dir("illumination_renders_csv");
+  const auto write = [&](const std::string& rows) {
+    std::ofstream(dir / "renders.csv") << "image,imm_image,identity,identity_weight,yaw_deg\n" << rows;
+  };
+  write("00000.png,02-1m,0,1.5,3.0\n00001.png,30-1m,6,-2.0,1.0\n");
+  EXPECT_EQ(require_renders_exclude_benchmark_faces(bench, dir), 2u);
+  write("00000.png,02-1m,0,1.5,3.0\n00001.png,14-1f,6,-2.0,1.0\n");
+  EXPECT_FACESTREAM_ERROR(require_renders_exclude_benchmark_faces(bench, dir), ErrorCode::kData,
+                          "render 00001.png is coloured from 14-1f");
+  write("00000.png,02-1m,4,1.5,3.0\n");
+  EXPECT_FACESTREAM_ERROR(require_renders_exclude_benchmark_faces(bench, dir), ErrorCode::kData,
+                          "render 00000.png shows ICT identity 4");
+  write("00000.png\n");
+  EXPECT_FACESTREAM_ERROR(require_renders_exclude_benchmark_faces(bench, dir), ErrorCode::kFormat, "line 2");
+  EXPECT_FACESTREAM_ERROR(require_renders_exclude_benchmark_faces(bench, dir / "absent"), ErrorCode::kIo, "renders.csv");
 }
 
 TEST(IlluminationBenchmark, LightDirectionFollowsAzimuthAndElevation) {

@@ -146,6 +146,21 @@ AamRenderConfig AamRenderConfig::from_config(const ConfigNode& root) {
     if (k.ambient_max < k.ambient_min) l->fail("ambient_max", "must be >= ambient_min");
     if (k.key_intensity_max < k.key_intensity_min) l->fail("key_intensity_max", "must be >= key_intensity_min");
     if (k.key_elevation_max_deg < k.key_elevation_min_deg) l->fail("key_elevation_max_deg", "must be >= key_elevation_min_deg");
+    if (const auto h = l->optional_child("hard")) {
+      auto& d = k.hard;
+      for (const auto& [key, field, low, high] :
+           {std::tuple{"fraction", &d.fraction, 0.0, 1.0}, {"ambient_min", &d.ambient_min, 0.0, 4.0},
+            {"ambient_max", &d.ambient_max, 0.0, 4.0}, {"intensity_min", &d.intensity_min, 0.0, 8.0},
+            {"intensity_max", &d.intensity_max, 0.0, 8.0}, {"azimuth_deg", &d.azimuth_deg, 0.0, 180.0},
+            {"elevation_min_deg", &d.elevation_min_deg, -90.0, 90.0},
+            {"elevation_max_deg", &d.elevation_max_deg, -90.0, 90.0}}) {
+        h->read(key, *field);
+        check(*h, key, *field, low, high);
+      }
+      if (d.ambient_max < d.ambient_min) h->fail("ambient_max", "must be >= ambient_min");
+      if (d.intensity_max < d.intensity_min) h->fail("intensity_max", "must be >= intensity_min");
+      if (d.elevation_max_deg < d.elevation_min_deg) h->fail("elevation_max_deg", "must be >= elevation_min_deg");
+    }
   }
 
   // The rig's camera, face sampling and sensor; its animation does not apply.
@@ -190,7 +205,7 @@ AamRenderReport render_aam_training_set(const AamRenderConfig& config, const std
   std::ofstream manifest(out_dir / "renders.csv");
   if (!manifest) fail(ErrorCode::kIo, "'{}': cannot write", (out_dir / "renders.csv").string());
   manifest << "image,imm_image,identity,identity_weight,yaw_deg,pitch_deg,roll_deg,ambient,key_intensity,"
-              "visible_landmarks,expressions\n";
+              "visible_landmarks,expressions,light\n";
 
   Draw draw(config.seed);
   AamRenderReport result;
@@ -248,6 +263,22 @@ AamRenderReport render_aam_training_set(const AamRenderConfig& config, const std
                                       static_cast<float>(std::cos(azimuth) * std::cos(elevation)));
       scene.ambient = static_cast<float>(draw.uniform(L.ambient_min, L.ambient_max));
       scene.key_intensity = static_cast<float>(draw.uniform(L.key_intensity_min, L.key_intensity_max));
+      // The hard lamp is drawn after the key (and only when enabled), so a
+      // config without it draws the same sequence as before it existed.
+      std::string light = "key";
+      if (L.hard.fraction > 0 && draw.uniform(0.0, 1.0) < L.hard.fraction) {
+        const double a = draw.symmetric(L.hard.azimuth_deg);
+        const double e = draw.uniform(L.hard.elevation_min_deg, L.hard.elevation_max_deg);
+        VirtualRig::DirectionalLight lamp;
+        lamp.towards_light = glm::vec3(static_cast<float>(std::sin(deg(a)) * std::cos(deg(e))), static_cast<float>(std::sin(deg(e))),
+                                       static_cast<float>(std::cos(deg(a)) * std::cos(deg(e))));
+        lamp.ambient = static_cast<float>(draw.uniform(L.hard.ambient_min, L.hard.ambient_max));
+        lamp.intensity = static_cast<float>(draw.uniform(L.hard.intensity_min, L.hard.intensity_max));
+        scene.single_light = lamp;
+        scene.ambient = lamp.ambient;
+        scene.key_intensity = lamp.intensity;
+        light = fmt::format("lamp az {:.1f} el {:.1f}", a, e);
+      }
 
       const VirtualRig::Frame frame = rig.render(scene, static_cast<std::uint64_t>(i));
       const std::string stem = fmt::format("{:05d}", i);
@@ -261,9 +292,9 @@ AamRenderReport render_aam_training_set(const AamRenderConfig& config, const std
       write_pts(out_dir / (stem + ".pts"), points);
       const auto visible = std::count(frame.truth.landmarks_visible[0].begin(), frame.truth.landmarks_visible[0].end(), 1);
       visible_sum += static_cast<double>(visible);
-      manifest << fmt::format("{}.png,{},{},{:.4f},{:.2f},{:.2f},{:.2f},{:.3f},{:.3f},{},{}\n", stem, rig_config.face.imm_image,
+      manifest << fmt::format("{}.png,{},{},{:.4f},{:.2f},{:.2f},{:.2f},{:.3f},{:.3f},{},{},{}\n", stem, rig_config.face.imm_image,
                               rig_config.face.identity, rig_config.face.identity_weight, yaw, pitch, roll, scene.ambient,
-                              scene.key_intensity, visible, mix);
+                              scene.key_intensity, visible, mix, light);
       ++result.images;
       report(progress, static_cast<double>(i + 1) / count, "rendering");
     }

@@ -2,7 +2,11 @@
 // one directional light at a time (a light-stage / dome grid).
 #include "facestream/replay/illumination_benchmark.h"
 
+#include <algorithm>
+#include <cctype>
 #include <cmath>
+#include <fstream>
+#include <sstream>
 
 #include <fmt/format.h>
 #include <glm/geometric.hpp>
@@ -153,6 +157,68 @@ void render_illumination_benchmark(const IlluminationBenchmarkConfig& config, co
              fmt::format("rendering face {} of {}", f + 1, faces));
     }
   }
+}
+
+int benchmark_face_imm_person(const IlluminationBenchmarkConfig::Face& face) {
+  const std::string& stem = face.imm_image;
+  if (stem.size() < 4 || !std::isdigit(static_cast<unsigned char>(stem[0])) || !std::isdigit(static_cast<unsigned char>(stem[1])) ||
+      stem[2] != '-')
+    fail(ErrorCode::kConfig, "illumination.benchmark.faces: '{}' is not an IMM photo name (NN-Kx)", stem);
+  return std::stoi(stem.substr(0, 2));
+}
+
+void require_split_excludes_benchmark_faces(const IlluminationBenchmarkConfig& benchmark, const AamRenderConfig& renders,
+                                            const std::string& renders_config_name) {
+  const auto has = [](const std::vector<int>& v, int x) { return std::find(v.begin(), v.end(), x) != v.end(); };
+  const AamRenderConfig::Split& s = renders.split;
+  for (const IlluminationBenchmarkConfig::Face& f : benchmark.faces) {
+    const int person = benchmark_face_imm_person(f);
+    if (has(s.train_identities, f.ict_identity))
+      fail(ErrorCode::kConfig, "{}: aam_renders.split.train_identities draws ICT identity {}, a hard-light benchmark face ({})",
+           renders_config_name, f.ict_identity, f.imm_image);
+    if (has(s.train_imm_persons, person))
+      fail(ErrorCode::kConfig, "{}: aam_renders.split.train_imm_persons draws IMM person {}, whose photo {} colours a hard-light benchmark face",
+           renders_config_name, person, f.imm_image);
+    if (f.ict_identity >= 0 && !has(s.held_out_identities, f.ict_identity))
+      fail(ErrorCode::kConfig, "{}: aam_renders.split.held_out_identities must list ICT identity {} (a hard-light benchmark face)",
+           renders_config_name, f.ict_identity);
+    if (!has(s.held_out_imm_persons, person))
+      fail(ErrorCode::kConfig, "{}: aam_renders.split.held_out_imm_persons must list IMM person {} (a hard-light benchmark face, {})",
+           renders_config_name, person, f.imm_image);
+  }
+}
+
+std::size_t require_renders_exclude_benchmark_faces(const IlluminationBenchmarkConfig& benchmark,
+                                                    const std::filesystem::path& renders_dir) {
+  const std::filesystem::path csv = renders_dir / "renders.csv";
+  std::ifstream in(csv);
+  if (!in) fail(ErrorCode::kIo, "cannot read '{}' (the manifest `aam render-training` writes)", csv.string());
+  std::string line;
+  std::getline(in, line);  // header: image,imm_image,identity,...
+  std::size_t rows = 0;
+  while (std::getline(in, line)) {
+    if (line.empty()) continue;
+    std::vector<std::string> cells;
+    std::stringstream ss(line);
+    for (std::string cell; cells.size() < 3 && std::getline(ss, cell, ',');) cells.push_back(cell);
+    if (cells.size() < 3) fail(ErrorCode::kFormat, "'{}' line {}: expected image,imm_image,identity,...", csv.string(), rows + 2);
+    int identity = 0;
+    try {
+      identity = std::stoi(cells[2]);
+    } catch (const std::exception&) {
+      fail(ErrorCode::kFormat, "'{}' line {}: identity '{}' is not a number", csv.string(), rows + 2, cells[2]);
+    }
+    for (const IlluminationBenchmarkConfig::Face& f : benchmark.faces) {
+      if (identity == f.ict_identity)
+        fail(ErrorCode::kData, "'{}': render {} shows ICT identity {}, a hard-light benchmark face: render the training set again",
+             csv.string(), cells[0], identity);
+      if (cells[1].size() >= 2 && cells[1].compare(0, 2, f.imm_image, 0, 2) == 0)
+        fail(ErrorCode::kData, "'{}': render {} is coloured from {}, the IMM person of a hard-light benchmark face ({}): render the "
+             "training set again", csv.string(), cells[0], cells[1], f.imm_image);
+    }
+    ++rows;
+  }
+  return rows;
 }
 
 }  // namespace facestream

@@ -22,7 +22,6 @@ IlluminationEvalConfig IlluminationEvalConfig::from_config(const ConfigNode& e) 
   e.read("close_nme", c.close_nme);
   e.read("tracked_shift_px", c.tracked_shift_px);
   e.read("heatmap_max_nme", c.heatmap_max_nme);
-  if (c.variants.empty()) e.fail("variants", "must list at least one variant");
   for (const auto& v : c.variants) {
     try {
       (void)parse_feature_variant(v);
@@ -36,6 +35,28 @@ IlluminationEvalConfig IlluminationEvalConfig::from_config(const ConfigNode& e) 
   return c;
 }
 
+Landmarks illumination_fit_points(const Landmarks& fit) {
+  Landmarks out;
+  out.x.assign(68, std::nanf(""));
+  out.y.assign(68, std::nanf(""));
+  if (fit.size() == 68) {
+    for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
+      const auto i = static_cast<std::size_t>(k.ibug);
+      out.x[i] = fit.x[i];
+      out.y[i] = fit.y[i];
+    }
+    return out;
+  }
+  if (fit.size() != imm::kPointCount)
+    precondition_failed("evaluate_illumination: a fit of {} points (the IMM-58 or iBUG-68 markup expected)", fit.size());
+  for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
+    const cv::Point2d p = ibug_from_imm(k, [&](std::size_t i) { return cv::Point2d(fit.x[i], fit.y[i]); });
+    out.x[static_cast<std::size_t>(k.ibug)] = static_cast<float>(p.x);
+    out.y[static_cast<std::size_t>(k.ibug)] = static_cast<float>(p.y);
+  }
+  return out;
+}
+
 namespace {
 
 double median(std::vector<double> v) {
@@ -46,19 +67,6 @@ double median(std::vector<double> v) {
 }
 
 double thread_cpu_ms() { return static_cast<double>(thread_cpu_now_ns()) * 1e-6; }
-
-// The iBUG-68 points of an IMM-58 fit (NaN where the table has no partner).
-Landmarks ibug_of(const Landmarks& imm) {
-  Landmarks out;
-  out.x.assign(68, std::nanf(""));
-  out.y.assign(68, std::nanf(""));
-  for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
-    const cv::Point2d p = ibug_from_imm(k, [&](std::size_t i) { return cv::Point2d(imm.x[i], imm.y[i]); });
-    out.x[static_cast<std::size_t>(k.ibug)] = static_cast<float>(p.x);
-    out.y[static_cast<std::size_t>(k.ibug)] = static_cast<float>(p.y);
-  }
-  return out;
-}
 
 // Mean distance over the points both sets have (and `mask` allows), over `iod`.
 float mean_distance(const Landmarks& a, const Landmarks& b, const std::vector<std::uint8_t>* mask, float iod) {
@@ -158,7 +166,7 @@ IlluminationReport evaluate_illumination(const std::vector<IlluminationImage>& i
       if (!match[index]) continue;
       const AamFitResult f = fitter.fit_from_box(images[index].gray, *match[index]);
       if (f.landmarks.empty()) continue;
-      reference_fit[key] = ibug_of(f.landmarks);
+      reference_fit[key] = illumination_fit_points(f.landmarks);
       reference_nme.push_back(mean_distance(reference_fit[key], images[index].truth, &images[index].visible,
                                             outer_eye_distance(images[index].truth)));
     }
@@ -173,7 +181,7 @@ IlluminationReport evaluate_illumination(const std::vector<IlluminationImage>& i
       const AamFitResult f = fitter.fit_from_box(im.gray, *match[reference.at(key)]);
       fit_ms.push_back(thread_cpu_ms() - c0);
       if (f.landmarks.empty()) continue;
-      const Landmarks ibug = ibug_of(f.landmarks);
+      const Landmarks ibug = illumination_fit_points(f.landmarks);
       const float iod = outer_eye_distance(im.truth);
       r.fitted = true;
       r.nme = mean_distance(ibug, im.truth, &im.visible, iod);

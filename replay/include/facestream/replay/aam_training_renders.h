@@ -76,6 +76,18 @@ struct AamRenderConfig {
     double key_intensity_min = 0.4, key_intensity_max = 1.0;
     double key_azimuth_deg = 60;       ///< key light around the vertical axis, ± degrees from the camera's side
     double key_elevation_min_deg = -15, key_elevation_max_deg = 50;
+    /// aam_renders.lighting.hard: a fraction of the renders lit instead by one
+    /// lamp with cast shadows over a low ambient term (VirtualRig's
+    /// DirectionalLight, as the hard-light benchmark lights its faces), so
+    /// that an appearance model sees half-lit faces. 0 (the default) draws no
+    /// extra random numbers: the renders of a config without it are unchanged.
+    struct Hard {
+      double fraction = 0;                                 ///< of the renders, [0, 1]
+      double ambient_min = 0.03, ambient_max = 0.15;       ///< linear light
+      double intensity_min = 0.8, intensity_max = 1.3;     ///< linear light on a surface facing the lamp
+      double azimuth_deg = 135;                            ///< ± degrees about the vertical from the front, [0, 180]
+      double elevation_min_deg = -45, elevation_max_deg = 90;
+    } hard;
   } lighting;
 
   /// rig: camera (one: cameras.count 1), face sampling (points, texture_px,

@@ -25,6 +25,7 @@
 #include "facestream/core/config.h"
 #include "facestream/core/data_root.h"
 #include "facestream/core/progress.h"
+#include "facestream/replay/aam_training_renders.h"
 
 namespace facestream {
 
@@ -82,5 +83,26 @@ glm::dvec3 light_direction(double azimuth_deg, double elevation_deg);
 void render_illumination_benchmark(const IlluminationBenchmarkConfig& config, const DataRoot& data,
                                    const std::function<void(IlluminationStill&&)>& sink,
                                    const ProgressFn& progress = {});
+
+/// The IMM person of a benchmark face's photo stem "NN-Kx" (03-1m → 3).
+/// Error(kConfig) naming the stem when it is not an IMM photo name.
+int benchmark_face_imm_person(const IlluminationBenchmarkConfig::Face& face);
+
+/// A model trained on renders must never have seen a benchmark face: throws
+/// Error(kConfig), naming `renders_config_name`, the key and the face, when
+/// `renders.split` may draw a benchmark face's ICT identity or IMM person
+/// (its train lists hold one), or does not hold them out (its held-out lists
+/// lack one, so a later edit of the train lists is not caught by the
+/// split's own check).
+void require_split_excludes_benchmark_faces(const IlluminationBenchmarkConfig& benchmark, const AamRenderConfig& renders,
+                                            const std::string& renders_config_name);
+
+/// The same check on what was rendered: reads `renders_dir`/renders.csv
+/// (aam_training_renders.h) and throws Error(kData) naming the render whose
+/// ICT identity or IMM photo's person is a benchmark face's. Error(kIo) if
+/// renders.csv cannot be read, Error(kFormat) if a row lacks its columns.
+/// Returns the number of renders checked.
+std::size_t require_renders_exclude_benchmark_faces(const IlluminationBenchmarkConfig& benchmark,
+                                                    const std::filesystem::path& renders_dir);
 
 }  // namespace facestream

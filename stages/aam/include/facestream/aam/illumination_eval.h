@@ -10,7 +10,10 @@
 // the light. Per image and variant:
 //  * nme: mean distance of the fit to the ground truth over the iBUG points
 //    the IMM markup maps to (imm_to_ibug68) that are visible, over the
-//    ground truth's outer-eye-corner distance (points 36, 45);
+//    ground truth's outer-eye-corner distance (points 36, 45). A model may
+//    be IMM-58 (trained on IMM photos, its fit mapped by the table) or
+//    iBUG-68 (trained on the rig's renders); both are scored on the same
+//    46 points;
 //  * nme_to_frontal_fit: the same mean distance to the fit of the reference
 //    image (over all mapped points): the consistency the paper's
 //    illumination claim is about;
@@ -41,7 +44,8 @@
 namespace facestream {
 
 struct IlluminationEvalConfig {
-  /// illumination.eval.variants: the feature variants to train and compare.
+  /// illumination.eval.variants: the feature variants to train on IMM photos
+  /// and compare (may be empty when render-trained models are compared).
   std::vector<std::string> variants{"intensity", "dog", "canny", "igo", "dog_lcn"};
   /// illumination.eval.close_nme: a fit within this NME of the reference fit
   /// counts as holding (fraction_below_0_05 with the default), (0, 1].
@@ -110,6 +114,13 @@ struct IlluminationReport {
   double detect_cpu_ms_max = 0;
   IlluminationEvalConfig config;
 };
+
+/// The 68 iBUG points a fit is scored on: the 46 that the IMM markup maps to
+/// (imm_to_ibug68), NaN elsewhere. An IMM-58 fit is mapped by the table; a
+/// 68-point (iBUG) fit keeps those 46 of its own, so IMM-trained and
+/// render-trained models are scored on the same points. Another point count
+/// is a precondition failure.
+Landmarks illumination_fit_points(const Landmarks& fit);
 
 /// Runs the evaluation. `images` must hold exactly one reference image per
 /// (face, view) that has grid images (std::invalid_argument otherwise).
