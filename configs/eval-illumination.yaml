@@ -41,6 +41,12 @@ illumination:
     close_nme: 0.05            # a fit within this NME of the frontal-light fit holds (unitless)
     tracked_shift_px: 2.0      # simulated inter-frame motion for the tracked-frame fit cost, pixels
     heatmap_max_nme: 0.1       # top of the heat maps' colour scale (unitless)
+    # Starts of every fit from its box, for this benchmark (0 = aam.fit.init_hypotheses,
+    # else 1, 3 or 5). Every still is an acquisition; with one start, the frontal
+    # reference fit of one face and view (identity 7, +20 deg) landed off for dog
+    # and dog_lcn (NME 0.08-0.10), and all 45 of its grid fits then counted as moved
+    # (seed 25, rig68: dog_lcn 80.7 % -> 94.3 % within 0.05 with 3 starts).
+    init_hypotheses: 3
   # 68-point AAMs trained as the live tracker's is (README "Tracking a turning
   # head"), on the virtual rig's own renders, one per variant: rows
   # `<variant>_rig68`. The renders' split holds the benchmark's faces out
@@ -49,5 +55,5 @@ illumination:
   render_trained:
     renders_config: aam-training-renders-hard-light.yaml   # relative to this file
     renders_dir: out/illumination/renders-hard-light       # rendered there once (minutes), then reused
-    variants: [intensity, dog, igo, dog_lcn]
+    variants: [intensity, dog, canny, igo, dog_lcn]
     shape_retained_variance: 0.998   # fraction of the shape variance kept (pose dominates at +-45 deg of yaw), (0, 1]

@@ -96,9 +96,9 @@ void add_train(CLI::App& aam, const GlobalOptions& global, std::shared_ptr<std::
   };
   auto opt = std::make_shared<Options>();
   CLI::App* cmd = aam.add_subcommand("train", "Train an AAM on annotated images (default: IMM from the data root)");
-  cmd->add_option("--variant", opt->variant, "Feature image: intensity, dog, canny or igo")
+  cmd->add_option("--variant", opt->variant, "Feature image: intensity, dog, canny, igo or dog_lcn")
       ->required()
-      ->check(CLI::IsMember({"intensity", "dog", "canny", "igo"}));
+      ->check(CLI::IsMember({"intensity", "dog", "canny", "igo", "dog_lcn"}));
   cmd->add_option("--images", opt->images, "Image list file or directory (default: <data>/imm)");
   cmd->add_option("--out", opt->out, "Model file to write")->required();
   cmd->add_option("--shape-retained-variance", opt->shape_retained_variance,

@@ -96,10 +96,10 @@ std::vector<IlluminationModel> render_trained_models(const RenderTrainedConfig& 
     const AamRenderReport r = render_aam_training_set(renders, rt.renders_dir, data, bar.callback());
     spdlog::info("rendered {} images of {} faces in {:.0f} s", r.images, r.faces, r.face_seconds + r.render_seconds);
   }
-  const std::size_t rendered = require_renders_exclude_benchmark_faces(bench, rt.renders_dir);
+  const std::vector<std::string> rendered = require_renders_exclude_benchmark_faces(bench, rt.renders_dir);
   std::vector<AamTrainingSample> train;
-  for (std::size_t i = 0; i < rendered; ++i) {
-    const auto image = rt.renders_dir / fmt::format("{:05d}.png", i);
+  for (const std::string& name : rendered) {
+    const auto image = rt.renders_dir / name;
     train.push_back(load_training_sample(image, std::filesystem::path(image).replace_extension(".pts"), detector));
   }
   for (const std::string& name : rt.variants) {
@@ -115,7 +115,7 @@ std::vector<IlluminationModel> render_trained_models(const RenderTrainedConfig& 
   }
   about = {{"renders_config", rt.renders_config.string()},
            {"renders_dir", rt.renders_dir.string()},
-           {"renders", rendered},
+           {"renders", rendered.size()},
            {"variants", rt.variants},
            {"shape_retained_variance", rt.shape_retained_variance},
            {"train_identities", renders.split.train_identities},

@@ -94,6 +94,8 @@ TEST(IlluminationEvalConfig, RejectsBadValuesNamingTheKey) {
   EXPECT_FACESTREAM_ERROR(IlluminationEvalConfig::from_config(n.child("e")), ErrorCode::kConfig, "close_nme");
   const ConfigNode v = ConfigNode::parse("e:\n  variants: [dog, sift]\n", "eval-illumination.yaml");
   EXPECT_FACESTREAM_ERROR(IlluminationEvalConfig::from_config(v.child("e")), ErrorCode::kConfig, "sift");
+  const ConfigNode h = ConfigNode::parse("e:\n  init_hypotheses: 2\n", "eval-illumination.yaml");
+  EXPECT_FACESTREAM_ERROR(IlluminationEvalConfig::from_config(h.child("e")), ErrorCode::kConfig, "init_hypotheses");
   const ConfigNode f = ConfigNode::parse("f:\n  lcn_sigma_px: 0\n", "aam.yaml");
   EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(f.child("f")), ErrorCode::kConfig, "lcn_sigma_px");
 }

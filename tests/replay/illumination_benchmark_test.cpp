@@ -84,7 +84,7 @@ TEST(IlluminationBenchmark, RenderTrainingSplitMustHoldTheBenchmarkFacesOut) {
 
 // What was rendered is checked too (a renders directory made with another
 // config): renders.csv rows naming a benchmark face's identity or IMM person
-// are an error naming the render; a clean manifest gives its row count.
+// are an error naming the render; a clean manifest gives its images.
 TEST(IlluminationBenchmark, RendersShowingABenchmarkFaceAreRejected) {
   const IlluminationBenchmarkConfig bench = shipped_benchmark();
   const auto dir = test::temp_dir("illumination_renders_csv");
@@ -92,7 +92,7 @@ TEST(IlluminationBenchmark, RendersShowingABenchmarkFaceAreRejected) {
     std::ofstream(dir / "renders.csv") << "image,imm_image,identity,identity_weight,yaw_deg\n" << rows;
   };
   write("00000.png,02-1m,0,1.5,3.0\n00001.png,30-1m,6,-2.0,1.0\n");
-  EXPECT_EQ(require_renders_exclude_benchmark_faces(bench, dir), 2u);
+  EXPECT_EQ(require_renders_exclude_benchmark_faces(bench, dir), (std::vector<std::string>{"00000.png", "00001.png"}));
   write("00000.png,02-1m,0,1.5,3.0\n00001.png,14-1f,6,-2.0,1.0\n");
   EXPECT_FACESTREAM_ERROR(require_renders_exclude_benchmark_faces(bench, dir), ErrorCode::kData,
                           "render 00001.png is coloured from 14-1f");

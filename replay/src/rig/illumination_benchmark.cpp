@@ -188,13 +188,14 @@ void require_split_excludes_benchmark_faces(const IlluminationBenchmarkConfig& b
   }
 }
 
-std::size_t require_renders_exclude_benchmark_faces(const IlluminationBenchmarkConfig& benchmark,
-                                                    const std::filesystem::path& renders_dir) {
+std::vector<std::string> require_renders_exclude_benchmark_faces(const IlluminationBenchmarkConfig& benchmark,
+                                                                 const std::filesystem::path& renders_dir) {
   const std::filesystem::path csv = renders_dir / "renders.csv";
   std::ifstream in(csv);
   if (!in) fail(ErrorCode::kIo, "cannot read '{}' (the manifest `aam render-training` writes)", csv.string());
   std::string line;
   std::getline(in, line);  // header: image,imm_image,identity,...
+  std::vector<std::string> images;
   std::size_t rows = 0;
   while (std::getline(in, line)) {
     if (line.empty()) continue;
@@ -216,9 +217,10 @@ std::size_t require_renders_exclude_benchmark_faces(const IlluminationBenchmarkC
         fail(ErrorCode::kData, "'{}': render {} is coloured from {}, the IMM person of a hard-light benchmark face ({}): render the "
              "training set again", csv.string(), cells[0], cells[1], f.imm_image);
     }
+    images.push_back(cells[0]);
     ++rows;
   }
-  return rows;
+  return images;
 }
 
 }  // namespace facestream

@@ -22,6 +22,9 @@ IlluminationEvalConfig IlluminationEvalConfig::from_config(const ConfigNode& e) 
   e.read("close_nme", c.close_nme);
   e.read("tracked_shift_px", c.tracked_shift_px);
   e.read("heatmap_max_nme", c.heatmap_max_nme);
+  e.read("init_hypotheses", c.init_hypotheses);
+  if (c.init_hypotheses != 0 && c.init_hypotheses != 1 && c.init_hypotheses != 3 && c.init_hypotheses != 5)
+    e.fail("init_hypotheses", fmt::format("must be 0 (aam.fit's), 1, 3 or 5, got {}", c.init_hypotheses));
   for (const auto& v : c.variants) {
     try {
       (void)parse_feature_variant(v);
@@ -155,20 +158,25 @@ IlluminationReport evaluate_illumination(const std::vector<IlluminationImage>& i
   out.pairs = static_cast<int>(reference.size());
   for (const auto& [key, index] : reference) out.pairs_without_start_box += match[index] ? 0 : 1;
 
+  IcAamFitter::Config fit_config = fit;
+  if (config.init_hypotheses > 0) fit_config.init_hypotheses = config.init_hypotheses;
   for (std::size_t m = 0; m < models.size(); ++m) {
-    const IcAamFitter fitter(models[m].model, fit);
+    const IcAamFitter fitter(models[m].model, fit_config);
     IlluminationVariantResult v;
     v.name = models[m].name;
     v.images.resize(images.size());
     std::map<std::uint64_t, Landmarks> reference_fit;
+    std::map<std::uint64_t, double> reference_nme_of;
     std::vector<double> reference_nme, tracked_ms, fit_ms;
     for (const auto& [key, index] : reference) {
+      reference_nme_of[key] = std::nan("");
       if (!match[index]) continue;
       const AamFitResult f = fitter.fit_from_box(images[index].gray, *match[index]);
       if (f.landmarks.empty()) continue;
       reference_fit[key] = illumination_fit_points(f.landmarks);
       reference_nme.push_back(mean_distance(reference_fit[key], images[index].truth, &images[index].visible,
                                             outer_eye_distance(images[index].truth)));
+      reference_nme_of[key] = reference_nme.back();
     }
     for (std::size_t i = 0; i < images.size(); ++i) {
       const IlluminationImage& im = images[i];
@@ -207,6 +215,12 @@ IlluminationReport evaluate_illumination(const std::vector<IlluminationImage>& i
       cells[cell].push_back(&v.images[i]);
     }
     v.overall = summarise(all, config.close_nme);
+    for (const auto& [key, index] : reference) {
+      std::vector<const IlluminationImageResult*> of_pair;
+      for (std::size_t i = 0; i < images.size(); ++i)
+        if (!images[i].reference && pair_key(images[i]) == key) of_pair.push_back(&v.images[i]);
+      v.pairs.push_back({images[index].face, images[index].view, reference_nme_of[key], summarise(of_pair, config.close_nme)});
+    }
     for (const auto& cell : cell_order) {
       IlluminationSummary s = summarise(cells[cell], config.close_nme);
       s.azimuth_deg = cell.first;
@@ -230,22 +244,31 @@ std::string illumination_report_json(const IlluminationReport& report, const std
   j["detect_cpu_ms_p90"] = num(report.detect_cpu_ms_p90);
   j["detect_cpu_ms_max"] = num(report.detect_cpu_ms_max);
   j["close_nme"] = report.config.close_nme;
+  j["init_hypotheses"] = report.config.init_hypotheses;
   j["definitions"] = {
       {"median_nme", "median over grid images of the mean error to the ground truth (mapped, visible iBUG points) / outer-eye-corner distance"},
       {"median_nme_to_frontal_fit", "the same against the fit of the same face and view under the frontal reference light"},
       {"fraction_below_0_05", "fraction of fitted grid images whose nme_to_frontal_fit < close_nme"},
       {"detected_fraction", "fraction of grid images where the detector frames the ground-truth shape"}};
-  const IlluminationVariantResult* intensity = nullptr;
-  for (const auto& v : report.variants)
-    if (v.name == "intensity") intensity = &v;
+  // Each row's ratio is to the intensity row trained the same way: "intensity"
+  // for the IMM-trained rows, "intensity_rig68" for "<variant>_rig68".
+  const auto intensity_of = [&](const std::string& name) -> const IlluminationVariantResult* {
+    const std::string suffix = name.ends_with("_rig68") ? "_rig68" : "";
+    for (const auto& v : report.variants)
+      if (v.name == "intensity" + suffix) return &v;
+    return nullptr;
+  };
   for (const auto& v : report.variants) {
+    const IlluminationVariantResult* intensity = intensity_of(v.name);
     nlohmann::json o;
     o["median_nme"] = num(v.overall.median_nme);
     o["median_nme_to_frontal_fit"] = num(v.overall.median_nme_to_frontal_fit);
     o["fraction_below_0_05"] = v.overall.fraction_close;
     o["detected_fraction"] = v.overall.detected_fraction;
-    if (intensity)
+    if (intensity) {
       o["nme_to_frontal_fit_vs_intensity"] = num(v.overall.median_nme_to_frontal_fit / intensity->overall.median_nme_to_frontal_fit);
+      o["intensity_row"] = intensity->name;
+    }
     o["reference_median_nme"] = num(v.reference_median_nme);
     o["fit_cpu_ms_median"] = num(v.fit_cpu_ms_median);
     o["tracked_fit_cpu_ms_median"] = num(v.tracked_fit_cpu_ms_median);
@@ -259,6 +282,15 @@ std::string illumination_report_json(const IlluminationReport& report, const std
                        {"fraction_below_0_05", c.fraction_close},
                        {"detected_fraction", c.detected_fraction}});
     o["cells"] = cells;
+    nlohmann::json pairs = nlohmann::json::array();
+    for (const auto& p : v.pairs)
+      pairs.push_back({{"face", p.face},
+                       {"view", p.view},
+                       {"reference_nme", num(p.reference_nme)},
+                       {"median_nme", num(p.grid.median_nme)},
+                       {"median_nme_to_frontal_fit", num(p.grid.median_nme_to_frontal_fit)},
+                       {"fraction_below_0_05", p.grid.fraction_close}});
+    o["pairs"] = pairs;
     j["variants"][v.name] = o;
   }
   return j.dump(2);

@@ -101,8 +101,8 @@ void require_split_excludes_benchmark_faces(const IlluminationBenchmarkConfig& b
 /// (aam_training_renders.h) and throws Error(kData) naming the render whose
 /// ICT identity or IMM photo's person is a benchmark face's. Error(kIo) if
 /// renders.csv cannot be read, Error(kFormat) if a row lacks its columns.
-/// Returns the number of renders checked.
-std::size_t require_renders_exclude_benchmark_faces(const IlluminationBenchmarkConfig& benchmark,
-                                                    const std::filesystem::path& renders_dir);
+/// Returns the images the manifest lists (its first column), in its order.
+std::vector<std::string> require_renders_exclude_benchmark_faces(const IlluminationBenchmarkConfig& benchmark,
+                                                                 const std::filesystem::path& renders_dir);
 
 }  // namespace facestream

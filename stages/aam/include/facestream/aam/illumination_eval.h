@@ -55,6 +55,12 @@ struct IlluminationEvalConfig {
   float tracked_shift_px = 2.0f;
   /// illumination.eval.heatmap_max_nme: top of the heat maps' colour scale, > 0.
   float heatmap_max_nme = 0.1f;
+  /// illumination.eval.init_hypotheses: starts of every fit from its box
+  /// (aam.fit.init_hypotheses for this benchmark only): 0 keeps aam.yaml's,
+  /// else 1, 3 or 5. Every still is an acquisition, and one reference fit
+  /// that lands wrong makes all 45 of its face's and view's grid fits count
+  /// as moved however well they fit.
+  int init_hypotheses = 0;
 
   static IlluminationEvalConfig from_config(const ConfigNode& eval);
 };
@@ -95,10 +101,18 @@ struct IlluminationSummary {
   double detected_fraction = 0;  ///< of all images
 };
 
+/// One (face, view): how its reference fit did and how its grid fits held to it.
+struct IlluminationPairSummary {
+  int face = 0, view = 0;
+  double reference_nme = 0;      ///< the reference-light fit against the ground truth (NaN: no fit)
+  IlluminationSummary grid;      ///< over its grid images
+};
+
 struct IlluminationVariantResult {
   std::string name;
   IlluminationSummary overall;
   std::vector<IlluminationSummary> cells;     ///< per light direction, in the images' order of first appearance
+  std::vector<IlluminationPairSummary> pairs; ///< per (face, view): a face whose reference fit is off shows here
   double reference_median_nme = 0;            ///< of the reference-light fits
   double tracked_fit_cpu_ms_median = 0;       ///< finest level from the previous fit moved by tracked_shift_px
   double fit_cpu_ms_median = 0;               ///< from the box, all levels
