@@ -11,6 +11,7 @@
 #include <algorithm>
 #include <chrono>
 #include <fstream>
+#include <optional>
 #include <set>
 
 #include <nlohmann/json.hpp>
@@ -81,13 +82,13 @@ struct RenderTrainedConfig {
 
 /// The render-trained models: the renders (made when absent, checked against
 /// the benchmark faces either way) and one 68-point AAM per variant.
-std::vector<IlluminationModel> render_trained_models(const RenderTrainedConfig& rt, const IlluminationBenchmarkConfig& bench,
-                                                     const AamSettings& aam, FaceDetector& detector, const DataRoot& data,
-                                                     nlohmann::json& about) {
+/// `renders` is rt.renders_config as loaded and checked by the caller
+/// (before any other work, so a leaking split fails at once).
+std::vector<IlluminationModel> render_trained_models(const RenderTrainedConfig& rt, const AamRenderConfig& renders,
+                                                     const IlluminationBenchmarkConfig& bench, const AamSettings& aam,
+                                                     FaceDetector& detector, const DataRoot& data, nlohmann::json& about) {
   std::vector<IlluminationModel> models;
   if (rt.variants.empty()) return models;
-  const AamRenderConfig renders = AamRenderConfig::load(rt.renders_config);
-  require_split_excludes_benchmark_faces(bench, renders, rt.renders_config.string());
   if (!std::filesystem::exists(rt.renders_dir / "renders.csv")) {
     if (std::filesystem::exists(rt.renders_dir) && !std::filesystem::is_empty(rt.renders_dir))
       fail(ErrorCode::kIo, "'{}' holds files but no renders.csv: not a finished render; remove it", rt.renders_dir.string());
@@ -172,6 +173,11 @@ void run(const Options& o, const DataRoot& data) {
   if (eval.variants.empty() && render_trained.variants.empty())
     fail(ErrorCode::kConfig, "{}: illumination.eval.variants and illumination.render_trained.variants are both empty: nothing to compare",
          o.config.string());
+  std::optional<AamRenderConfig> renders;  // the render-trained rows' training set: never a benchmark face
+  if (!render_trained.variants.empty()) {
+    renders = AamRenderConfig::load(render_trained.renders_config);
+    require_split_excludes_benchmark_faces(bench, *renders, render_trained.renders_config.string());
+  }
   const AamSettings aam = AamSettings::load(o.aam_config);
   const std::filesystem::path imm = require_dataset(data, "imm");
   cv::setNumThreads(1);  // the single-core fit and detection costs the report quotes
@@ -198,8 +204,9 @@ void run(const Options& o, const DataRoot& data) {
     models.push_back({name, std::make_shared<const AamModel>(train_aam(train, tc, bar.callback()))});
   }
   nlohmann::json render_trained_about;
-  for (IlluminationModel& m : render_trained_models(render_trained, bench, aam, detector, data, render_trained_about))
-    models.push_back(std::move(m));
+  if (renders)
+    for (IlluminationModel& m : render_trained_models(render_trained, *renders, bench, aam, detector, data, render_trained_about))
+      models.push_back(std::move(m));
 
   std::vector<IlluminationImage> images;
   nlohmann::json stills_index;
