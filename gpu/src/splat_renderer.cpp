@@ -32,7 +32,7 @@ constexpr GLint kWorldToCamera = 0, kIntrinsics = 1, kSizePx = 2, kCount = 3, kC
                 kFootprintMax = 5, kDepthRange = 6, kNear = 7, kIndexBits = 8, kPointSplatMax = 9, kTilesX = 10,
                 kPointTileFlags = 11, kComputeCullBelowCos = 12;
 constexpr GLint kMaxHole = 0, kHoleDepthTolerance = 1, kLight = 2, kPhong = 3, kResolveIntrinsics = 5, kHeight = 6,
-                kCoverageLevel = 7;
+                kCoverageLevel = 7, kTileOrigin = 8;
 }  // namespace loc
 
 // Vertex attribute / SSBO binding points of the surfel buffers.
@@ -41,6 +41,9 @@ constexpr GLuint kPositions = 0, kNormals = 1, kColors = 2, kRadii = 3;
 constexpr GLuint kKeys = 4, kAccumulation = 5, kTileFlags = 6, kDiskList = 7;
 constexpr GLuint kComputeGroup = 128;  // compute_splat.comp local_size_x
 constexpr int kTilePx = 8;             // compute_gather.comp / resolve.comp work groups: 8×8 pixel tiles
+// Largest max_hole_px whose walks run on a shared-memory halo: (8 + 2·24)²
+// floats = 12.5 KiB, within GL's 32 KiB minimum; wider reaches fetch textures.
+constexpr int kMaxHaloWalkPx = 24;
 // compute_splat.comp DiskList header: indirect dispatch (x, y, z), then the disk count.
 constexpr GLuint kDiskListHeader[4] = {0, 1, 1, 0};
 constexpr std::size_t kAccumulationInts = 8;  // Σ rgb·w, Σ w, Σ normal·w, unused (compute_splat.comp)
@@ -52,6 +55,16 @@ std::uint32_t pack_normal(const glm::vec3& n) {
            0x3FFu;
   };
   return field(n.x) | (field(n.y) << 10) | (field(n.z) << 20);
+}
+
+// The normal a GL_INT_2_10_10_10_REV attribute (normalised) reads as:
+// max(v / 511, −1) per field, as common.glsl's unpack_snorm_10_10_10.
+glm::vec3 unpack_normal(std::uint32_t bits) {
+  auto field = [bits](int shift) {
+    const auto v = static_cast<std::int32_t>(bits << (22 - shift)) >> 22;
+    return std::max(static_cast<float>(v) / 511.0f, -1.0f);
+  };
+  return {field(0), field(10), field(20)};
 }
 
 std::uint32_t pack_color(const glm::u8vec3& c) {
@@ -80,7 +93,9 @@ struct SplatRenderer::Impl {
   RenderConfig config;
   bool keys64 = false;
 
-  gl::Program splat_visibility, splat_attribute, points, compute_visibility, compute_blend, compute_gather, resolve;
+  gl::Program splat_visibility, splat_attribute, points, compute_visibility, compute_blend, compute_gather, resolve,
+      resolve_points;
+  bool halo_walk = false;  // resolve.comp HALO_WALK
 
   // Surfel buffers (24 bytes per surfel, + 4 for the compute path's disk list).
   std::size_t count = 0;
@@ -88,8 +103,17 @@ struct SplatRenderer::Impl {
   std::vector<float> radii;
   glm::vec3 bound_center{0.0f};
   float bound_radius = 0.0f;
+  // Axis-aligned box of every disk (positions grown by the largest radius),
+  // world: what the resolve's tile range is projected from.
+  glm::vec3 disk_box_min{0.0f}, disk_box_max{0.0f};
   GLuint index_bits = 1;
   gl::VertexArray splat_vao, points_vao;
+  // Back-face culling of the points method (cull_points): the surfels'
+  // positions and packed normals as uploaded, and the indices it drew.
+  std::vector<glm::vec3> host_positions;
+  std::vector<std::uint32_t> host_normals;
+  std::vector<std::uint32_t> visible_scratch;
+  gl::Buffer visible_points;
 
   // Render targets at the current size.
   int width = 0, height = 0;
@@ -149,7 +173,19 @@ struct SplatRenderer::Impl {
     points = gl::make_program("points", {{GL_VERTEX_SHADER, shaders::points_vert},
                                          {GL_FRAGMENT_SHADER, shaders::points_frag}},
                               raster);
-    resolve = gl::make_program("resolve", {{GL_COMPUTE_SHADER, shaders::resolve_comp}}, raster);
+    // The hole walks read a shared-memory copy of the tile's neighbourhood
+    // (resolve.comp HALO_WALK) while it fits in kMaxHaloWalkPx: its size
+    // is fixed at compile time.
+    const int hole = config.hole_fill.max_hole_px;
+    halo_walk = hole > 0 && hole <= kMaxHaloWalkPx;
+    auto resolve_defines = [&](bool unit_weights) {
+      return fmt::format("#define HALO_WALK {}\n#define HALO_HOLE_PX {}\n#define UNIT_WEIGHTS {}\n", halo_walk ? 1 : 0,
+                         halo_walk ? hole : 1, unit_weights ? 1 : 0) + raster;
+    };
+    resolve = gl::make_program("resolve", {{GL_COMPUTE_SHADER, shaders::resolve_comp}}, resolve_defines(false));
+    // Points have Σw = 1 wherever covered: the halo needs one fetch per
+    // pixel and no coverage mipmaps.
+    resolve_points = gl::make_program("resolve points", {{GL_COMPUTE_SHADER, shaders::resolve_comp}}, resolve_defines(true));
     const std::string compute = prelude(true) + common;
     compute_visibility = gl::make_program("compute visibility", {{GL_COMPUTE_SHADER, shaders::compute_splat_comp}},
                                           "#define PASS_VISIBILITY 1\n#define PASS_BLEND 0\n" + compute);
@@ -320,9 +356,40 @@ struct SplatRenderer::Impl {
     glProgramUniformMatrix4fv(points.id(), loc::kView, 1, GL_FALSE, glm::value_ptr(view));
     glProgramUniformMatrix4fv(points.id(), loc::kProjection, 1, GL_FALSE, glm::value_ptr(projection));
     glProgramUniform1f(points.id(), loc::kPointSize, config.points.point_size_px);
-    glProgramUniform1f(points.id(), loc::kCullBelowCos, cull_below_cos());
-    glDrawArrays(GL_POINTS, 0, static_cast<GLsizei>(count));
+    if (!config.culling.back_facing) {
+      glProgramUniform1f(points.id(), loc::kCullBelowCos, cull_below_cos());
+      glDrawArrays(GL_POINTS, 0, static_cast<GLsizei>(count));
+    } else {
+      // Culled here and drawn by index (gl_VertexID is then the surfel's
+      // index, as with glDrawArrays). A point the vertex shader dropped by
+      // moving it out of the clip volume would send its whole batch down
+      // Mesa's per-primitive draw pipeline (clipped vertices do): on
+      // llvmpipe that cost half again per drawn point.
+      const GLsizei visible = cull_points(view);
+      glProgramUniform1f(points.id(), loc::kCullBelowCos, -2.0f);
+      if (visible > 0) glDrawElements(GL_POINTS, visible, GL_UNSIGNED_INT, nullptr);
+    }
     end_pass("points");
+  }
+
+  // Writes into visible_points the indices of the surfels the back-face
+  // test keeps in this view, by the arithmetic of points.vert's test (the
+  // normal as uploaded, 2_10_10_10); returns their count.
+  GLsizei cull_points(const glm::mat4& view) {
+    const glm::mat3 rotation(view);
+    const float keep_from = cull_below_cos();
+    visible_scratch.clear();
+    for (std::size_t i = 0; i < count; ++i) {
+      const glm::vec3 p = glm::vec3(view * glm::vec4(host_positions[i], 1.0f));
+      const glm::vec3 to_eye = glm::normalize(-p);
+      glm::vec3 n = rotation * unpack_normal(host_normals[i]);
+      n = glm::dot(n, n) < 0.25f ? to_eye : glm::normalize(n);
+      if (glm::dot(n, to_eye) >= keep_from) visible_scratch.push_back(static_cast<std::uint32_t>(i));
+    }
+    if (!visible_scratch.empty())
+      glNamedBufferSubData(visible_points.id(), 0, static_cast<GLsizeiptr>(visible_scratch.size() * sizeof(std::uint32_t)),
+                           visible_scratch.data());
+    return static_cast<GLsizei>(visible_scratch.size());
   }
 
   // The shaders' u_cull_below_cos: a surfel whose normal has a lower cosine
@@ -398,9 +465,44 @@ struct SplatRenderer::Impl {
     end_pass("gather");
   }
 
-  void draw_resolve(const PinholeCamera& camera) {
+  // Resolve tiles [x0, x1) × [y0, y1), GL rows from the bottom.
+  struct TileRange {
+    int x0 = 0, y0 = 0, x1 = 0, y1 = 0;
+  };
+
+  // The tiles that can hold a covered or filled pixel: those the projection
+  // of the disk box reaches, grown by `margin_px` (a point sprite's half
+  // edge, rasterisation rounding). Filled pixels lie between covered ones,
+  // so nothing outside is written by the resolve (it is background, which
+  // the clear already wrote). Every tile when a corner of the box is not in
+  // front of the near plane (its projection would not bound the cloud).
+  TileRange resolve_tiles(const PinholeCamera& camera, double margin_px) const {
+    const TileRange all{0, 0, tiles_x, tiles_y};
+    double u_lo = 1e300, u_hi = -1e300, v_lo = 1e300, v_hi = -1e300;
+    for (int corner = 0; corner < 8; ++corner) {
+      const glm::dvec3 world((corner & 1) ? disk_box_max.x : disk_box_min.x, (corner & 2) ? disk_box_max.y : disk_box_min.y,
+                             (corner & 4) ? disk_box_max.z : disk_box_min.z);
+      const glm::dvec3 c = camera.to_camera(world);
+      if (!(c.z > static_cast<double>(config.output.near_m))) return all;
+      const double u = camera.fx * c.x / c.z + camera.cx, v = camera.fy * c.y / c.z + camera.cy;
+      u_lo = std::min(u_lo, u), u_hi = std::max(u_hi, u), v_lo = std::min(v_lo, v), v_hi = std::max(v_hi, v);
+    }
+    // OpenCV rows count from the top, GL rows (the resolve's) from the bottom.
+    const double x_lo = u_lo - margin_px, x_hi = u_hi + margin_px;
+    const double y_lo = (height - 1) - v_hi - margin_px, y_hi = (height - 1) - v_lo + margin_px;
+    auto tile = [](double px, int tiles) {
+      return static_cast<int>(std::clamp(std::floor(px / kTilePx), -1.0, static_cast<double>(tiles)));
+    };
+    TileRange r{std::max(0, tile(x_lo, tiles_x)), std::max(0, tile(y_lo, tiles_y)),
+                std::min(tiles_x, tile(x_hi, tiles_x) + 1), std::min(tiles_y, tile(y_hi, tiles_y) + 1)};
+    if (r.x1 <= r.x0 || r.y1 <= r.y0) return TileRange{};
+    return r;
+  }
+
+  void draw_resolve(const PinholeCamera& camera, SplatMethod method) {
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
-    const GLuint id = resolve.id();
+    const bool unit_weights = method == SplatMethod::kPoints && halo_walk;
+    const GLuint id = unit_weights ? resolve_points.id() : resolve.id();
     const auto& shading = config.shading;
     const glm::vec3 light = glm::normalize(shading.light_direction_cam);
     glProgramUniform1i(id, loc::kMaxHole, config.hole_fill.max_hole_px);
@@ -419,7 +521,7 @@ struct SplatRenderer::Impl {
     glClearTexImage(out_depth.id(), 0, GL_RED, GL_FLOAT, &zero);
     glClearTexImage(out_index.id(), 0, GL_RED_INTEGER, GL_UNSIGNED_INT, &no_sample);
     end_pass("clear");
-    if (config.hole_fill.max_hole_px > 0 && coverage_level > 0) glGenerateTextureMipmap(color_weight.id());
+    if (config.hole_fill.max_hole_px > 0 && coverage_level > 0 && !unit_weights) glGenerateTextureMipmap(color_weight.id());
     end_pass("mipmaps");
     glUseProgram(id);
     glBindTextureUnit(0, color_weight.id());
@@ -428,7 +530,15 @@ struct SplatRenderer::Impl {
     glBindImageTexture(0, out_color.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA8);
     glBindImageTexture(1, out_depth.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_R32F);
     glBindImageTexture(2, out_index.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_R32UI);
-    glDispatchCompute(static_cast<GLuint>(tiles_x), static_cast<GLuint>(tiles_y), 1);
+    // Most of a small view is background that the clears above already
+    // wrote; only the tiles the cloud can reach are dispatched (at 320×240
+    // a face leaves ~60 % of the tiles out, each of which cost the tile test's
+    // four fetches per pixel).
+    const double sprite_half_px = method == SplatMethod::kPoints ? 0.5 * config.points.point_size_px : 0.0;
+    const TileRange tiles = resolve_tiles(camera, sprite_half_px + 2.0);
+    glProgramUniform2i(id, loc::kTileOrigin, tiles.x0 * kTilePx, tiles.y0 * kTilePx);
+    if (tiles.x1 > tiles.x0 && tiles.y1 > tiles.y0)
+      glDispatchCompute(static_cast<GLuint>(tiles.x1 - tiles.x0), static_cast<GLuint>(tiles.y1 - tiles.y0), 1);
     glMemoryBarrier(GL_TEXTURE_UPDATE_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT);
     end_pass("resolve");
   }
@@ -443,6 +553,11 @@ struct SplatRenderer::Impl {
     }
     const auto offset = [&](std::size_t bytes) { return static_cast<GLintptr>(first * bytes); };
     const auto size = [&](std::size_t bytes) { return static_cast<GLsizeiptr>(n * bytes); };
+    if (config.culling.back_facing) {  // for cull_points
+      std::copy_n(cloud.positions.begin() + static_cast<std::ptrdiff_t>(first), n,
+                  host_positions.begin() + static_cast<std::ptrdiff_t>(first));
+      std::copy_n(packed_normals.begin(), n, host_normals.begin() + static_cast<std::ptrdiff_t>(first));
+    }
     glNamedBufferSubData(positions.id(), offset(sizeof(glm::vec3)), size(sizeof(glm::vec3)), &cloud.positions[first]);
     glNamedBufferSubData(normals.id(), offset(4), size(4), packed_normals.data());
     glNamedBufferSubData(colors.id(), offset(4), size(4), packed_colors.data());
@@ -457,6 +572,9 @@ struct SplatRenderer::Impl {
     for (std::size_t i = 0; i < cloud.size(); ++i)
       r = std::max(r, glm::length(cloud.positions[i] - bound_center) + radii[i]);
     bound_radius = r;
+    const float grow = radii.empty() ? 0.0f : *std::max_element(radii.begin(), radii.end());
+    disk_box_min = b.min - glm::vec3(grow);
+    disk_box_max = b.max + glm::vec3(grow);
   }
 };
 
@@ -504,6 +622,12 @@ void SplatRenderer::upload(const Surfels& cloud) {
   s.colors = gl::make_buffer(static_cast<GLsizeiptr>(n * 4), nullptr);
   s.radii_buffer = gl::make_buffer(static_cast<GLsizeiptr>(n * 4), nullptr);
   s.disk_list = gl::make_buffer(static_cast<GLsizeiptr>(sizeof(kDiskListHeader) + n * 4), nullptr);
+  if (s.config.culling.back_facing) {
+    s.visible_points = gl::make_buffer(static_cast<GLsizeiptr>(n * 4), nullptr);
+    glVertexArrayElementBuffer(s.points_vao.id(), s.visible_points.id());
+    s.host_positions.resize(n);
+    s.host_normals.resize(n);
+  }
   s.count = n;
   s.upload_range(cloud, 0, n);
   s.bind_buffers_to_vertex_arrays();
@@ -558,7 +682,7 @@ void SplatRenderer::render(const PinholeCamera& camera, SplatMethod method) {
     case SplatMethod::kPoints: s.draw_points(camera); break;
     case SplatMethod::kCompute: s.draw_compute(camera); break;
   }
-  s.draw_resolve(camera);
+  s.draw_resolve(camera, method);
   gl::debug_check(fmt::format("rendering {} surfels with method '{}'", s.count, to_string(method)));
   s.rendered = true;
 }

@@ -6,7 +6,11 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdlib>
+#include <memory>
+#include <random>
+#include <string>
 
+#include <fmt/format.h>
 #include <gtest/gtest.h>
 
 #include "facestream/gpu/egl_context.h"
@@ -278,12 +282,19 @@ TEST(SplatRenderer, HoleFillingKeepsThinStripsAtEveryRow) {
       if (std::abs(plane.positions[i].y - 0.001f * static_cast<float>(offset_mm)) < 0.0031f) keep.push_back(i);
     Surfels strip = plane.select(keep);
     strip.radii.assign(strip.size(), 0.0015f);
+    // Each renderer on its own context: the two share no objects, and one
+    // used while the other is current would reach that one's objects of the
+    // same names (it did, unnoticed, while both made the same programs).
+    without.context.make_current();
     without.renderer.upload(strip);
+    with.context.make_current();
     with.renderer.upload(strip);
     for (SplatMethod method : kAllMethods) {
+      without.context.make_current();
       without.renderer.render(camera, method);
-      with.renderer.render(camera, method);
       const RenderImages plain = without.renderer.read_images();
+      with.context.make_current();
+      with.renderer.render(camera, method);
       const RenderImages filled = with.renderer.read_images();
       std::size_t lost = 0, covered = 0;
       for (std::size_t p = 0; p < plain.color.size(); ++p) {
@@ -292,6 +303,101 @@ TEST(SplatRenderer, HoleFillingKeepsThinStripsAtEveryRow) {
       }
       ASSERT_GT(covered, 1000u) << to_string(method) << " at " << offset_mm << " mm";
       EXPECT_EQ(lost, 0u) << to_string(method) << ": strip at " << offset_mm << " mm";
+    }
+  }
+}
+
+// (4c) Hole filling fills exactly the pixels its rule names (resolve.comp):
+// an empty pixel, or one showing a surface more than the tolerance behind,
+// with covered pixels in front of it on both sides within max_hole_px
+// along at least two of the four lines through it. The rule is evaluated
+// here on the CPU over the image rendered without hole filling (same
+// depths, same float arithmetic), and every other pixel must come out
+// unchanged. The scene has holes of 1-8 px in a front plane over a back
+// plane 3 cm behind (so some holes show it: see-through fills) and a border
+// around the front plane's silhouette; reaches 4 and 8 walk a shared-memory
+// halo, 30 the textures, and the points method (unit weights) has its own
+// resolve variant and culls on the CPU.
+TEST(SplatRenderer, HoleFillingFillsExactlyThePixelsItsRuleNames) {
+  Surfels front = test::plane_grid(101, 0.001f, 0.3f, 0.0f, 11);
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<float> where(-0.045f, 0.045f), size_m(0.0005f, 0.004f);
+  std::vector<glm::vec3> centres;
+  std::vector<float> radii_m;
+  for (int h = 0; h < 40; ++h) centres.emplace_back(where(rng), where(rng), 0.0f), radii_m.push_back(size_m(rng));
+  std::vector<std::uint32_t> keep;
+  for (std::uint32_t i = 0; i < front.size(); ++i) {
+    bool in_hole = false;
+    for (std::size_t h = 0; h < centres.size(); ++h) in_hole |= glm::length(front.positions[i] - centres[h]) < radii_m[h];
+    if (!in_hole) keep.push_back(i);
+  }
+  Surfels scene = front.select(keep);
+  const Surfels back = test::plane_grid(141, 0.001f, 0.3f, -0.03f, 12);
+  for (std::size_t i = 0; i < back.size(); ++i) {
+    scene.positions.push_back(back.positions[i]);
+    scene.normals.push_back(back.normals[i]);
+    scene.colors.push_back(glm::u8vec3(40, 160, 220));
+  }
+  scene.radii.assign(scene.size(), 0.0015f);
+  const PinholeCamera camera = test::camera_on_z_axis(0.5, 160, 500.0);
+
+  RenderConfig config = unlit_config();
+  config.points.point_size_px = 3.0f;
+  config.culling.back_facing = true;
+  config.hole_fill.max_hole_px = 0;
+  Gpu open_gpu(config);
+  open_gpu.renderer.upload(scene);
+  // Every context lives to the end of the test: destroying one ends the
+  // EGL display the others use.
+  std::vector<std::unique_ptr<Gpu>> fillers;
+  for (const int reach : {4, 8, 30}) {
+    config.hole_fill.max_hole_px = reach;
+    fillers.push_back(std::make_unique<Gpu>(config));
+    Gpu& filling = *fillers.back();
+    filling.renderer.upload(scene);
+    const float tolerance = config.hole_fill.depth_tolerance_m;
+    for (SplatMethod method : kAllMethods) {
+      open_gpu.context.make_current();
+      open_gpu.renderer.render(camera, method);
+      const RenderImages open = open_gpu.renderer.read_images();
+      filling.context.make_current();
+      filling.renderer.render(camera, method);
+      const RenderImages filled = filling.renderer.read_images();
+      const auto in_front = [&](int x, int y, float limit) {
+        return x >= 0 && y >= 0 && x < open.width && y < open.height && open.covered(x, y) &&
+               open.depth[open.pixel(x, y)] < limit;
+      };
+      const int lines[4][2] = {{1, 0}, {0, 1}, {1, 1}, {1, -1}};
+      std::size_t expected_fills = 0, see_through = 0, mismatches = 0, changed = 0;
+      for (int y = 0; y < open.height; ++y)
+        for (int x = 0; x < open.width; ++x) {
+          const bool covered = open.covered(x, y);
+          const float limit = covered ? open.depth[open.pixel(x, y)] - tolerance : 1e30f;
+          int short_lines = 0;
+          for (const auto& line : lines) {
+            int ahead = 0, behind = 0;
+            for (int k = reach; k >= 1; --k) {
+              if (in_front(x + k * line[0], y + k * line[1], limit)) ahead = k;
+              if (in_front(x - k * line[0], y - k * line[1], limit)) behind = k;
+            }
+            const float step = line[0] != 0 && line[1] != 0 ? std::sqrt(2.0f) : 1.0f;
+            if (ahead > 0 && behind > 0 && static_cast<float>(ahead + behind - 1) * step <= static_cast<float>(reach))
+              ++short_lines;
+          }
+          const bool fill = short_lines >= 2;
+          const std::size_t i = open.pixel(x, y);
+          const bool was_filled = filled.covered(x, y) && filled.index[i] == RenderImages::kNoSample;
+          expected_fills += fill ? 1 : 0;
+          see_through += fill && covered ? 1 : 0;
+          mismatches += fill != was_filled ? 1 : 0;
+          if (!fill && (filled.color[i] != open.color[i] || filled.depth[i] != open.depth[i] || filled.index[i] != open.index[i]))
+            ++changed;
+        }
+      const std::string what = fmt::format("{}, max_hole_px {}", to_string(method), reach);
+      EXPECT_GT(expected_fills, 100u) << what;  // the scene exercises the rule
+      EXPECT_GT(see_through, 0u) << what;
+      EXPECT_EQ(mismatches, 0u) << what << ": pixels filled against the rule, or left open";
+      EXPECT_EQ(changed, 0u) << what << ": pixels the rule does not fill must not change";
     }
   }
 }
@@ -397,8 +503,13 @@ TEST(SplatRenderer, BackFacingCullingDropsOnlySurfelsFacingAway) {
   const PinholeCamera front = test::camera_on_z_axis(0.5, 128, 300.0);
   const PinholeCamera behind = PinholeCamera::look_at({0, 0, -0.5}, {0, 0, 0}, {0, 1, 0}, 40.0, 128, 128);
   for (SplatMethod method : kAllMethods) {
-    for (Gpu* gpu : {&two_sided, &culling}) gpu->renderer.upload(plane);
+    // Each renderer on its own context (the two share no objects).
+    for (Gpu* gpu : {&two_sided, &culling}) {
+      gpu->context.make_current();
+      gpu->renderer.upload(plane);
+    }
     const auto covered = [&](Gpu& gpu, const PinholeCamera& camera) {
+      gpu.context.make_current();
       gpu.renderer.render(camera, method);
       return count_covered(gpu.renderer.read_images(ReadBack::kColor));
     };
@@ -407,6 +518,7 @@ TEST(SplatRenderer, BackFacingCullingDropsOnlySurfelsFacingAway) {
     EXPECT_EQ(covered(culling, front), front_px) << to_string(method);
     EXPECT_GT(covered(two_sided, behind), 1000u) << to_string(method);
     EXPECT_EQ(covered(culling, behind), 0u) << to_string(method);
+    culling.context.make_current();
     culling.renderer.upload(no_normals);
     EXPECT_GT(covered(culling, behind), 1000u) << to_string(method) << ": surfels without normals face the camera";
   }

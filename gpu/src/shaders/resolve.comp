@@ -21,7 +21,20 @@
 // whole blocks, so the averages are exact), so the 2×2 blocks around a pixel
 // cover its whole search window: if they are all 0 there is nothing to find
 // and the walks are skipped. The same test over a whole tile's window lets
-// background tiles return after four fetches.
+// background tiles return after four fetches. SplatRenderer dispatches only
+// the tiles the cloud's projected box reaches (u_tile_origin_px).
+//
+// On llvmpipe every texel fetch costs tens of ALU operations, and a covered
+// pixel's walks took ~12 steps of two fetches each. With HALO_WALK (reaches
+// up to 24 px, a compile-time size) a work group first copies the depths of
+// its tile and of every pixel its walks can reach into shared memory (one or
+// two fetches per pixel), the walks read that copy, branch free, and the
+// surfaces at a gap's ends are fetched only for a pixel that is filled; a
+// covered pixel skips its walks when nothing in the halo lies the tolerance
+// in front of it. UNIT_WEIGHTS (the points method: Σw = 1 wherever covered)
+// reads a halo pixel's depth in one fetch and takes the tile's coverage
+// from the halo itself, so no mipmaps are made. Same rule, same arithmetic,
+// same images (tests/gpu: HoleFillingFillsExactlyThePixelsItsRuleNames).
 layout(local_size_x = 8, local_size_y = 8) in;
 layout(binding = 0) uniform sampler2D t_color_weight;         // Σ colour·w (linear), Σ w
 layout(binding = 1) uniform sampler2D t_normal_depth_weight;  // Σ normal·w (OpenCV camera), Σ depth·w
@@ -34,6 +47,7 @@ layout(location = 3) uniform vec4 u_phong;                     // ambient, diffu
 layout(location = 5) uniform vec4 u_intrinsics;                // fx, fy, cx, cy (pixels)
 layout(location = 6) uniform int u_height_px;
 layout(location = 7) uniform int u_coverage_level;
+layout(location = 8) uniform ivec2 u_tile_origin_px;          // first dispatched tile (multiple of 8): tiles the cloud cannot reach are not dispatched
 
 // Cleared to (clear colour, alpha 0), 0 and NO_SAMPLE before this pass.
 layout(binding = 0, rgba8) uniform writeonly image2D o_color;   // sRGB, alpha = 1 where a surface is shown
@@ -71,60 +85,166 @@ bool coverage_near(ivec2 p_lo, ivec2 p_hi) {
   return sum > 0.0;
 }
 
+#if HALO_WALK
+// The tile's pixels and every pixel its walks can reach, HALO_HOLE_PX
+// (= u_max_hole_px) around it: each pixel's depth, or kUncovered. Loaded
+// once per tile with one or two fetches per halo pixel, the walks then read
+// it instead of fetching textures (on llvmpipe a texel fetch costs what
+// tens of shared-memory reads do, and a covered pixel's walks take ~12 steps).
+const int kHalo = 8 + 2 * HALO_HOLE_PX;
+const float kUncovered = 3.0e38;  // never in front of any depth limit (≤ 1e30)
+shared float halo_depth[kHalo * kHalo];
+shared uint halo_nearest;  // floatBitsToUint of the least depth in the halo (positive floats order as uints)
+
+void load_halo(ivec2 tile_lo) {
+  ivec2 size = textureSize(t_normal_depth_weight, 0);
+  float nearest = kUncovered;
+  for (uint i = gl_LocalInvocationIndex; i < uint(kHalo * kHalo); i += 64u) {
+    ivec2 q = tile_lo - HALO_HOLE_PX + ivec2(int(i) % kHalo, int(i) / kHalo);
+    float d = kUncovered;
+    if (all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, size))) {
+#if UNIT_WEIGHTS
+      // Σw is exactly 1 where covered, so Σ depth·w is the depth, and 0
+      // (cleared) where not: depths are ≥ the near plane.
+      float z = texelFetch(t_normal_depth_weight, q, 0).w;
+      if (z > 0.0) d = z;
+#else
+      vec4 a = texelFetch(t_color_weight, q, 0);
+      if (a.w > 1e-6) d = texelFetch(t_normal_depth_weight, q, 0).w / a.w;  // as fetch()
+#endif
+    }
+    halo_depth[i] = d;
+    nearest = min(nearest, d);
+  }
+  atomicMin(halo_nearest, floatBitsToUint(nearest));
+}
+
 // Walks from `origin` along `step` for at most u_max_hole_px steps; returns
 // the number of steps to the first covered pixel in front of `depth_limit`
-// (0 if none) and that pixel's surface.
-int walk(ivec2 origin, ivec2 step, float depth_limit, out Surface found) {
+// (0 if none). Pixels outside the image are uncovered in the halo.
+int walk(ivec2 origin, ivec2 step, float depth_limit, ivec2 halo_lo) {
+  ivec2 q0 = origin - halo_lo;
+  int found = 0;
+  for (int k = HALO_HOLE_PX; k >= 1; --k) {  // nearest last: it wins
+    ivec2 q = q0 + k * step;
+    found = halo_depth[q.y * kHalo + q.x] < depth_limit ? k : found;
+  }
+  return found;
+}
+#else
+// Walks from `origin` along `step` for at most u_max_hole_px steps; returns
+// the number of steps to the first covered pixel in front of `depth_limit`
+// (0 if none).
+int walk(ivec2 origin, ivec2 step, float depth_limit, ivec2 halo_lo) {
   ivec2 size = textureSize(t_normal_depth_weight, 0);  // t_color_weight is padded to whole blocks
   for (int k = 1; k <= u_max_hole_px; ++k) {
     ivec2 p = origin + k * step;
     if (any(lessThan(p, ivec2(0))) || any(greaterThanEqual(p, size))) break;
     Surface s = fetch(p);
-    if (s.covered && s.depth < depth_limit) {
-      found = s;
-      return k;
-    }
+    if (s.covered && s.depth < depth_limit) return k;
   }
   return 0;
 }
+#endif
+
+// Adds to the sums the surface interpolated across the gap along `line`
+// between the covered pixels k_ahead steps ahead and k_behind behind,
+// weighted by 1 / gap length in pixels (diagonal steps are √2 long).
+void add_line(ivec2 p, ivec2 line, int k_ahead, int k_behind, inout vec3 albedo, inout vec3 normal, inout float depth,
+              inout float weight_sum) {
+  Surface ahead = fetch(p + k_ahead * line), behind = fetch(p - k_behind * line);
+  float gap_px = float(k_ahead + k_behind - 1) * length(vec2(line));
+  float t = float(k_behind) / float(k_ahead + k_behind);  // linear interpolation along the line
+  float w = 1.0 / gap_px;
+  albedo += w * mix(behind.albedo, ahead.albedo, t);
+  normal += w * mix(normalize(behind.normal), normalize(ahead.normal), t);
+  depth += w * mix(behind.depth, ahead.depth, t);
+  weight_sum += w;
+}
 
 void main() {
-  ivec2 p = ivec2(gl_GlobalInvocationID.xy);
+  ivec2 p = ivec2(gl_GlobalInvocationID.xy) + u_tile_origin_px;
   ivec2 size = textureSize(t_normal_depth_weight, 0);  // t_color_weight is padded to whole blocks
-  if (any(greaterThanEqual(p, size))) return;
   // The tile's own 8×8 box grown by the walk length spans at most two
   // coverage blocks per axis (SplatRenderer picks 2^level ≥ 8 + 2·max_hole_px),
   // so background tiles cost four fetches per pixel and write nothing.
   ivec2 tile_lo = (p >> 3) << 3;
+  ivec2 halo_lo = tile_lo - u_max_hole_px;
+#if HALO_WALK && UNIT_WEIGHTS
+  // One fetch per halo pixel tells coverage too: a tile with nothing in
+  // its halo returns (the whole group), with no mipmaps to make or read.
+  if (gl_LocalInvocationIndex == 0u) halo_nearest = floatBitsToUint(kUncovered);
+  barrier();
+  load_halo(tile_lo);
+  barrier();
+  if (halo_nearest == floatBitsToUint(kUncovered)) return;  // the same for the whole group
+  if (any(greaterThanEqual(p, size))) return;
+  Surface s = fetch(p);
+#elif HALO_WALK
+  if (!coverage_near(tile_lo, tile_lo + 7)) return;  // the same for the whole work group
+  if (gl_LocalInvocationIndex == 0u) halo_nearest = floatBitsToUint(kUncovered);
+  barrier();
+  load_halo(tile_lo);
+  barrier();  // every invocation of the group reaches it: the test above is per tile
+  if (any(greaterThanEqual(p, size))) return;
+  Surface s = fetch(p);
+  if (!s.covered && !coverage_near(p, p)) return;
+#else
   if (u_max_hole_px > 0 && !coverage_near(tile_lo, tile_lo + 7)) return;
+  if (any(greaterThanEqual(p, size))) return;
   Surface s = fetch(p);
   if (!s.covered && (u_max_hole_px == 0 || !coverage_near(p, p))) return;
+#endif
   uint index = s.covered ? texelFetch(t_index, p, 0).r : NO_SAMPLE;
 
-  if (u_max_hole_px > 0) {
+#if HALO_WALK
+  // A covered pixel is only seen through a hole if some pixel the walks
+  // reach lies in front of it by the tolerance: none does where the whole
+  // halo is within the tolerance behind it (most of a smooth surface).
+  bool may_be_hole = !s.covered || uintBitsToFloat(halo_nearest) < s.depth - u_hole_depth_tolerance_m;
+#else
+  bool may_be_hole = true;
+#endif
+  if (u_max_hole_px > 0 && may_be_hole) {
     const ivec2 lines[4] = ivec2[4](ivec2(1, 0), ivec2(0, 1), ivec2(1, 1), ivec2(1, -1));
     float depth_limit = s.covered ? s.depth - u_hole_depth_tolerance_m : 1e30;
     int short_lines = 0;
     float weight_sum = 0.0;
     vec3 albedo = vec3(0.0), normal = vec3(0.0);
     float depth = 0.0;
+#if HALO_WALK
+    // Every line's walks first, branch free (HALO_HOLE_PX is a constant, so
+    // they unroll into straight SIMD code); the surfaces at the ends are
+    // fetched only for a pixel that is filled. Same lines, same order and
+    // same arithmetic as the early-out loop below, so the same result.
+    int k_ahead[4], k_behind[4];
+    int short_count = 0;
+    for (int l = 0; l < 4; ++l) {
+      k_ahead[l] = walk(p, lines[l], depth_limit, halo_lo);
+      k_behind[l] = walk(p, -lines[l], depth_limit, halo_lo);
+      bool short_line = k_ahead[l] > 0 && k_behind[l] > 0 &&
+                        float(k_ahead[l] + k_behind[l] - 1) * length(vec2(lines[l])) <= float(u_max_hole_px);
+      if (!short_line) k_ahead[l] = 0;
+      short_count += short_line ? 1 : 0;
+    }
+    for (int l = 0; l < 4 && short_count >= 2; ++l) {
+      if (k_ahead[l] == 0) continue;
+      ++short_lines;
+      add_line(p, lines[l], k_ahead[l], k_behind[l], albedo, normal, depth, weight_sum);
+    }
+#else
     for (int l = 0; l < 4 && short_lines + (4 - l) >= 2; ++l) {  // stop once 2 short lines are out of reach
-      Surface ahead, behind;
-      int k_ahead = walk(p, lines[l], depth_limit, ahead);
+      int k_ahead = walk(p, lines[l], depth_limit, halo_lo);
       if (k_ahead == 0) continue;
-      int k_behind = walk(p, -lines[l], depth_limit, behind);
+      int k_behind = walk(p, -lines[l], depth_limit, halo_lo);
       if (k_behind == 0) continue;
       // Gap width in pixels along this line (diagonal steps are √2 long).
       float gap_px = float(k_ahead + k_behind - 1) * length(vec2(lines[l]));
       if (gap_px > float(u_max_hole_px)) continue;
       ++short_lines;
-      float t = float(k_behind) / float(k_ahead + k_behind);  // linear interpolation along the line
-      float w = 1.0 / gap_px;
-      albedo += w * mix(behind.albedo, ahead.albedo, t);
-      normal += w * mix(normalize(behind.normal), normalize(ahead.normal), t);
-      depth += w * mix(behind.depth, ahead.depth, t);
-      weight_sum += w;
+      add_line(p, lines[l], k_ahead, k_behind, albedo, normal, depth, weight_sum);
     }
+#endif
     if (short_lines >= 2) {
       s = Surface(true, albedo / weight_sum, normal / weight_sum, depth / weight_sum);
       index = NO_SAMPLE;

@@ -41,7 +41,12 @@
 // pixel: 52 bytes of render targets (depth, index, two RGBA32F sums, and
 // the resolved colour, depth and index) plus ~5 bytes of mipmaps, and for
 // the compute path 36 bytes (32-bit keys) or 40 bytes (64-bit keys) more.
-// The resolve is a compute pass over 8×8 tiles that skips background tiles.
+// The resolve is a compute pass over 8×8 tiles, dispatched over the tiles
+// the cloud's projected bounding box reaches, that skips background tiles
+// and walks holes in a shared-memory copy of each tile's neighbourhood.
+// With render.culling.back_facing the points method culls on the CPU and
+// draws the kept surfels by index (16 more host bytes per surfel): culled
+// in the vertex shader, they sent llvmpipe down its slow clipping path.
 //
 // YAML: the `render:` section of configs/render.yaml (RenderConfig).
 // Not thread-safe; use from the thread that has its context current.
