@@ -535,8 +535,13 @@ struct SplatRenderer::Impl {
     // a face leaves ~60 % of the tiles out, each of which cost the tile test's
     // four fetches per pixel).
     const double sprite_half_px = method == SplatMethod::kPoints ? 0.5 * config.points.point_size_px : 0.0;
-    const TileRange tiles = resolve_tiles(camera, sprite_half_px + 2.0);
-    glProgramUniform2i(id, loc::kTileOrigin, tiles.x0 * kTilePx, tiles.y0 * kTilePx);
+    TileRange tiles = resolve_tiles(camera, sprite_half_px + 2.0);
+    int group_px = kTilePx;
+    if (unit_weights) {  // resolve.comp TILE_PX: 16-px work groups, each two 8-px tiles per axis
+      group_px = 2 * kTilePx;
+      tiles = TileRange{tiles.x0 / 2, tiles.y0 / 2, (tiles.x1 + 1) / 2, (tiles.y1 + 1) / 2};
+    }
+    glProgramUniform2i(id, loc::kTileOrigin, tiles.x0 * group_px, tiles.y0 * group_px);
     if (tiles.x1 > tiles.x0 && tiles.y1 > tiles.y0)
       glDispatchCompute(static_cast<GLuint>(tiles.x1 - tiles.x0), static_cast<GLuint>(tiles.y1 - tiles.y0), 1);
     glMemoryBarrier(GL_TEXTURE_UPDATE_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT);

@@ -28,14 +28,22 @@
 // pixel's walks took ~12 steps of two fetches each. With HALO_WALK (reaches
 // up to 24 px, a compile-time size) a work group first copies the depths of
 // its tile and of every pixel its walks can reach into shared memory (one or
-// two fetches per pixel), the walks read that copy, branch free, and the
+// two fetches per pixel; 16-px tiles for UNIT_WEIGHTS), the walks read that copy, branch free, and the
 // surfaces at a gap's ends are fetched only for a pixel that is filled; a
 // covered pixel skips its walks when nothing in the halo lies the tolerance
 // in front of it. UNIT_WEIGHTS (the points method: Σw = 1 wherever covered)
 // reads a halo pixel's depth in one fetch and takes the tile's coverage
 // from the halo itself, so no mipmaps are made. Same rule, same arithmetic,
 // same images (tests/gpu: HoleFillingFillsExactlyThePixelsItsRuleNames).
-layout(local_size_x = 8, local_size_y = 8) in;
+// Work-group tile edge: 8 px (the coverage mipmaps' blocks assume it); 16
+// for UNIT_WEIGHTS, which has no mipmaps, so that the halo (TILE_PX +
+// 2·reach per side) is fetched 2.25 times per pixel at a 4-px reach, not 4.
+#if HALO_WALK && UNIT_WEIGHTS
+#define TILE_PX 16
+#else
+#define TILE_PX 8
+#endif
+layout(local_size_x = TILE_PX, local_size_y = TILE_PX) in;
 layout(binding = 0) uniform sampler2D t_color_weight;         // Σ colour·w (linear), Σ w
 layout(binding = 1) uniform sampler2D t_normal_depth_weight;  // Σ normal·w (OpenCV camera), Σ depth·w
 layout(binding = 2) uniform usampler2D t_index;
@@ -91,7 +99,7 @@ bool coverage_near(ivec2 p_lo, ivec2 p_hi) {
 // once per tile with one or two fetches per halo pixel, the walks then read
 // it instead of fetching textures (on llvmpipe a texel fetch costs what
 // tens of shared-memory reads do, and a covered pixel's walks take ~12 steps).
-const int kHalo = 8 + 2 * HALO_HOLE_PX;
+const int kHalo = TILE_PX + 2 * HALO_HOLE_PX;
 const float kUncovered = 3.0e38;  // never in front of any depth limit (≤ 1e30)
 shared float halo_depth[kHalo * kHalo];
 shared uint halo_nearest;  // floatBitsToUint of the least depth in the halo (positive floats order as uints)
@@ -99,7 +107,7 @@ shared uint halo_nearest;  // floatBitsToUint of the least depth in the halo (po
 void load_halo(ivec2 tile_lo) {
   ivec2 size = textureSize(t_normal_depth_weight, 0);
   float nearest = kUncovered;
-  for (uint i = gl_LocalInvocationIndex; i < uint(kHalo * kHalo); i += 64u) {
+  for (uint i = gl_LocalInvocationIndex; i < uint(kHalo * kHalo); i += uint(TILE_PX * TILE_PX)) {
     ivec2 q = tile_lo - HALO_HOLE_PX + ivec2(int(i) % kHalo, int(i) / kHalo);
     float d = kUncovered;
     if (all(greaterThanEqual(q, ivec2(0))) && all(lessThan(q, size))) {
@@ -168,7 +176,7 @@ void main() {
   // The tile's own 8×8 box grown by the walk length spans at most two
   // coverage blocks per axis (SplatRenderer picks 2^level ≥ 8 + 2·max_hole_px),
   // so background tiles cost four fetches per pixel and write nothing.
-  ivec2 tile_lo = (p >> 3) << 3;
+  ivec2 tile_lo = (p / TILE_PX) * TILE_PX;
   ivec2 halo_lo = tile_lo - u_max_hole_px;
 #if HALO_WALK && UNIT_WEIGHTS
   // One fetch per halo pixel tells coverage too: a tile with nothing in
