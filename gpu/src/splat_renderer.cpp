@@ -32,7 +32,7 @@ constexpr GLint kWorldToCamera = 0, kIntrinsics = 1, kSizePx = 2, kCount = 3, kC
                 kFootprintMax = 5, kDepthRange = 6, kNear = 7, kIndexBits = 8, kPointSplatMax = 9, kTilesX = 10,
                 kPointTileFlags = 11, kComputeCullBelowCos = 12;
 constexpr GLint kMaxHole = 0, kHoleDepthTolerance = 1, kLight = 2, kPhong = 3, kResolveIntrinsics = 5, kHeight = 6,
-                kCoverageLevel = 7, kTileOrigin = 8;
+                kCoverageLevel = 7, kTileOrigin = 8, kWriteDepthIndex = 9;
 }  // namespace loc
 
 // Vertex attribute / SSBO binding points of the surfel buffers.
@@ -122,6 +122,7 @@ struct SplatRenderer::Impl {
   gl::Buffer keys, accumulation, tile_flags, disk_list;
   int tiles_x = 0, tiles_y = 0;
   bool rendered = false;
+  ReadBack rendered_outputs = ReadBack::kColorDepthIndex;  // what the last render() made
   int coverage_level = 0;  // mip level of color_weight read by the hole filling
 
   // Per-pass timing (PassTiming::kFinishBetweenPasses): glFinish closes each pass.
@@ -499,7 +500,7 @@ struct SplatRenderer::Impl {
     return r;
   }
 
-  void draw_resolve(const PinholeCamera& camera, SplatMethod method) {
+  void draw_resolve(const PinholeCamera& camera, SplatMethod method, ReadBack outputs) {
     glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
     const bool unit_weights = method == SplatMethod::kPoints && halo_walk;
     const GLuint id = unit_weights ? resolve_points.id() : resolve.id();
@@ -518,8 +519,12 @@ struct SplatRenderer::Impl {
     const GLfloat zero = 0.0f;
     const GLuint no_sample = RenderImages::kNoSample;
     glClearTexImage(out_color.id(), 0, GL_RGBA, GL_FLOAT, glm::value_ptr(background));
-    glClearTexImage(out_depth.id(), 0, GL_RED, GL_FLOAT, &zero);
-    glClearTexImage(out_index.id(), 0, GL_RED_INTEGER, GL_UNSIGNED_INT, &no_sample);
+    const bool depth_index = outputs == ReadBack::kColorDepthIndex;
+    glProgramUniform1i(id, loc::kWriteDepthIndex, depth_index ? 1 : 0);
+    if (depth_index) {
+      glClearTexImage(out_depth.id(), 0, GL_RED, GL_FLOAT, &zero);
+      glClearTexImage(out_index.id(), 0, GL_RED_INTEGER, GL_UNSIGNED_INT, &no_sample);
+    }
     end_pass("clear");
     if (config.hole_fill.max_hole_px > 0 && coverage_level > 0 && !unit_weights) glGenerateTextureMipmap(color_weight.id());
     end_pass("mipmaps");
@@ -675,7 +680,7 @@ std::size_t SplatRenderer::gpu_bytes_per_pixel(SplatMethod method) const noexcep
   return targets + (impl_->keys64 ? 8 : 4) + kAccumulationInts * 4;
 }
 
-void SplatRenderer::render(const PinholeCamera& camera, SplatMethod method) {
+void SplatRenderer::render(const PinholeCamera& camera, SplatMethod method, ReadBack outputs) {
   Impl& s = *impl_;
   if (s.count == 0) precondition_failed("SplatRenderer::render: nothing uploaded");
   if (camera.width < 1 || camera.height < 1)
@@ -687,14 +692,17 @@ void SplatRenderer::render(const PinholeCamera& camera, SplatMethod method) {
     case SplatMethod::kPoints: s.draw_points(camera); break;
     case SplatMethod::kCompute: s.draw_compute(camera); break;
   }
-  s.draw_resolve(camera, method);
+  s.draw_resolve(camera, method, outputs);
   gl::debug_check(fmt::format("rendering {} surfels with method '{}'", s.count, to_string(method)));
   s.rendered = true;
+  s.rendered_outputs = outputs;
 }
 
 RenderImages SplatRenderer::read_images(ReadBack what) const {
   const Impl& s = *impl_;
   if (!s.rendered) precondition_failed("SplatRenderer::read_images: nothing rendered yet");
+  if (what == ReadBack::kColorDepthIndex && s.rendered_outputs == ReadBack::kColor)
+    precondition_failed("SplatRenderer::read_images: depth and index asked for, the last render made colour only");
   RenderImages images;
   images.width = s.width;
   images.height = s.height;

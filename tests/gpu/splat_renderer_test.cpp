@@ -8,6 +8,7 @@
 #include <cstdlib>
 #include <memory>
 #include <random>
+#include <stdexcept>
 #include <string>
 
 #include <fmt/format.h>
@@ -399,6 +400,28 @@ TEST(SplatRenderer, HoleFillingFillsExactlyThePixelsItsRuleNames) {
       EXPECT_EQ(mismatches, 0u) << what << ": pixels filled against the rule, or left open";
       EXPECT_EQ(changed, 0u) << what << ": pixels the rule does not fill must not change";
     }
+  }
+}
+
+// (4d) A colour-only render (the live view's) makes the same colour image as
+// a full one, and refuses to hand back depth and index it did not make.
+TEST(SplatRenderer, ColourOnlyRenderMatchesTheFullOne) {
+  Surfels plane = test::plane_grid(81, 0.001f, 0.3f);
+  plane.radii.assign(plane.size(), 0.0015f);
+  const PinholeCamera camera = test::camera_on_z_axis(0.5, 96, 500.0);
+  RenderConfig config = unlit_config();
+  config.culling.back_facing = true;
+  config.hole_fill.max_hole_px = 4;
+  Gpu gpu(config);
+  gpu.renderer.upload(plane);
+  for (SplatMethod method : kAllMethods) {
+    gpu.renderer.render(camera, method);
+    const RenderImages full = gpu.renderer.read_images();
+    gpu.renderer.render(camera, method, ReadBack::kColor);
+    const RenderImages colour = gpu.renderer.read_images(ReadBack::kColor);
+    EXPECT_GT(count_covered(full), 4000u) << to_string(method);
+    EXPECT_TRUE(colour.color == full.color) << to_string(method);
+    EXPECT_THROW(gpu.renderer.read_images(ReadBack::kColorDepthIndex), std::invalid_argument) << to_string(method);
   }
 }
 

@@ -55,6 +55,7 @@ layout(location = 3) uniform vec4 u_phong;                     // ambient, diffu
 layout(location = 5) uniform vec4 u_intrinsics;                // fx, fy, cx, cy (pixels)
 layout(location = 6) uniform int u_height_px;
 layout(location = 7) uniform int u_coverage_level;
+layout(location = 9) uniform bool u_write_depth_index;         // false: colour only (o_depth, o_index untouched)
 layout(location = 8) uniform ivec2 u_tile_origin_px;          // first dispatched tile (multiple of 8): tiles the cloud cannot reach are not dispatched
 
 // Cleared to (clear colour, alpha 0), 0 and NO_SAMPLE before this pass.
@@ -270,6 +271,8 @@ void main() {
   float specular = diffuse > 0.0 ? pow(max(dot(n, h), 0.0), u_phong.w) : 0.0;
   vec3 lit = s.albedo * (u_phong.x + u_phong.y * diffuse) + vec3(u_phong.z * specular);
   imageStore(o_color, p, vec4(linear_to_srgb(lit), 1.0));
-  imageStore(o_depth, p, vec4(s.depth));
-  imageStore(o_index, p, uvec4(index));
+  if (u_write_depth_index) {
+    imageStore(o_depth, p, vec4(s.depth));
+    imageStore(o_index, p, uvec4(index));
+  }
 }

@@ -753,7 +753,7 @@ cv::Mat RenderWorker::render(const glm::dmat3& head_R, const glm::dvec3& head_t,
   PinholeCamera posed = camera;
   posed.R = camera.R * head_R;
   posed.t = camera.R * head_t + camera.t;
-  renderer_->render(posed, options_.method);
+  renderer_->render(posed, options_.method, ReadBack::kColor);  // only colour is ever read back or shown
   if (!read_back) {
     renderer_->finish();
     return {};

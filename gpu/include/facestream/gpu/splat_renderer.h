@@ -147,11 +147,15 @@ class SplatRenderer {
 
   /// Renders the uploaded cloud seen by `camera` (its width × height, K and
   /// [R|t]; distortion is ignored, as by any rasteriser) with `method`.
-  /// Targets are (re)made when the size changes. Returns without waiting for
-  /// the GPU. Throws std::invalid_argument if nothing was uploaded.
-  void render(const PinholeCamera& camera, SplatMethod method);
+  /// `outputs`: the images made; kColor leaves the depth and index images
+  /// out (a live view reads colour alone: on llvmpipe their clears and
+  /// stores cost ~0.4 ms at 320×240). Targets are (re)made when the size
+  /// changes. Returns without waiting for the GPU. Throws
+  /// std::invalid_argument if nothing was uploaded.
+  void render(const PinholeCamera& camera, SplatMethod method, ReadBack outputs = ReadBack::kColorDepthIndex);
 
-  /// Waits for the last render() and copies its images back.
+  /// Waits for the last render() and copies its images back. Throws
+  /// std::invalid_argument for depth and index after a colour-only render.
   RenderImages read_images(ReadBack what = ReadBack::kColorDepthIndex) const;
 
   /// Copies the last render's colour image into the default framebuffer of
