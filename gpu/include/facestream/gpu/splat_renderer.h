@@ -41,7 +41,12 @@
 // pixel: 52 bytes of render targets (depth, index, two RGBA32F sums, and
 // the resolved colour, depth and index) plus ~5 bytes of mipmaps, and for
 // the compute path 36 bytes (32-bit keys) or 40 bytes (64-bit keys) more.
-// The resolve is a compute pass over 8×8 tiles that skips background tiles.
+// The resolve is a compute pass over 8×8 tiles, dispatched over the tiles
+// the cloud's projected bounding box reaches, that skips background tiles
+// and walks holes in a shared-memory copy of each tile's neighbourhood.
+// With render.culling.back_facing the points method culls on the CPU and
+// draws the kept surfels by index (16 more host bytes per surfel): culled
+// in the vertex shader, they sent llvmpipe down its slow clipping path.
 //
 // YAML: the `render:` section of configs/render.yaml (RenderConfig).
 // Not thread-safe; use from the thread that has its context current.
@@ -142,11 +147,15 @@ class SplatRenderer {
 
   /// Renders the uploaded cloud seen by `camera` (its width × height, K and
   /// [R|t]; distortion is ignored, as by any rasteriser) with `method`.
-  /// Targets are (re)made when the size changes. Returns without waiting for
-  /// the GPU. Throws std::invalid_argument if nothing was uploaded.
-  void render(const PinholeCamera& camera, SplatMethod method);
+  /// `outputs`: the images made; kColor leaves the depth and index images
+  /// out (a live view reads colour alone: on llvmpipe their clears and
+  /// stores cost ~0.4 ms at 320×240). Targets are (re)made when the size
+  /// changes. Returns without waiting for the GPU. Throws
+  /// std::invalid_argument if nothing was uploaded.
+  void render(const PinholeCamera& camera, SplatMethod method, ReadBack outputs = ReadBack::kColorDepthIndex);
 
-  /// Waits for the last render() and copies its images back.
+  /// Waits for the last render() and copies its images back. Throws
+  /// std::invalid_argument for depth and index after a colour-only render.
   RenderImages read_images(ReadBack what = ReadBack::kColorDepthIndex) const;
 
   /// Copies the last render's colour image into the default framebuffer of
