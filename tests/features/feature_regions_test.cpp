@@ -2,6 +2,9 @@
 #include "facestream/features/feature_regions.h"
 
 #include <cmath>
+#include <filesystem>
+#include <string>
+#include <vector>
 
 #include <opencv2/imgproc.hpp>
 
@@ -74,6 +77,64 @@ TEST(FeatureRegions, RealImmAnnotationLabelsLipsBelowEyesAndBrowsAbove) {
   ASSERT_GT(lips.m00, 100);
   EXPECT_LT(brows.m01 / brows.m00, eyes.m01 / eyes.m00);  // image y grows downwards
   EXPECT_GT(lips.m01 / lips.m00, eyes.m01 / eyes.m00);
+}
+
+// The raster as painted on the whole image (each region's mask the image's
+// size, filled, dilated, then set): what rasterize_feature_labels did before
+// it painted each region in its own window, and must still give pixel for pixel.
+cv::Mat whole_image_labels(const FeaturePolygons& p, cv::Size size, const FeatureRegionConfig& config) {
+  const auto mask = [&](const std::vector<std::vector<cv::Point2f>>& polygons, float margin_px) {
+    cv::Mat m = cv::Mat::zeros(size, CV_8U);
+    for (const auto& polygon : polygons) {
+      std::vector<cv::Point> fixed;
+      for (const cv::Point2f& q : polygon) fixed.emplace_back(cvRound(q.x * 256), cvRound(q.y * 256));
+      const cv::Point* pts = fixed.data();
+      const int count = static_cast<int>(fixed.size());
+      cv::fillPoly(m, &pts, &count, 1, cv::Scalar(255), cv::LINE_8, 8);
+    }
+    const int r = static_cast<int>(std::lround(margin_px));
+    if (r > 0) cv::dilate(m, m, cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * r + 1, 2 * r + 1}));
+    return m;
+  };
+  const float margin = config.margin_rel_iod * p.inter_ocular_px;
+  cv::Mat labels(size, CV_8U, cv::Scalar(static_cast<int>(FeatureLabel::kNone)));
+  labels.setTo(static_cast<int>(FeatureLabel::kSkin), mask({p.face}, 0.0f));
+  labels.setTo(static_cast<int>(FeatureLabel::kBrows), mask(p.brows, margin));
+  labels.setTo(static_cast<int>(FeatureLabel::kEyes), mask(p.eyes, margin));
+  labels.setTo(static_cast<int>(FeatureLabel::kLips), mask({p.lips}, margin));
+  return labels;
+}
+
+// Each region is filled and dilated in a window around it only; the pixels
+// are those of painting on the whole image, for real IMM annotations, the
+// synthetic face, and faces pushed across every edge of the image.
+TEST(FeatureRegions, WindowedPaintingEqualsPaintingTheWholeImage) {
+  FeatureRegionConfig config;
+  std::vector<Landmarks> faces = {synthetic_face()};
+  if (has_dataset(test::data_root(), "imm")) {
+    const auto dir = test::data_root().path / "imm";
+    for (const char* name : {"01-1m", "02-2m", "05-3m", "10-6f"})
+      if (std::filesystem::exists(dir / (std::string(name) + ".asf"))) faces.push_back(read_asf(dir / (std::string(name) + ".asf")));
+  }
+  const std::size_t base = faces.size();
+  for (std::size_t f = 0; f < base; ++f)
+    for (const cv::Point2f shift : {cv::Point2f(-300.5f, 0), cv::Point2f(290.25f, 0), cv::Point2f(0, -260.75f), cv::Point2f(0, 240)}) {
+      Landmarks l = faces[f];
+      for (std::size_t i = 0; i < l.size(); ++i) {
+        l.x[i] += shift.x;
+        l.y[i] += shift.y;
+      }
+      faces.push_back(l);
+    }
+  for (const float margin : {0.0f, 0.05f, 0.12f}) {
+    config.margin_rel_iod = margin;
+    for (std::size_t f = 0; f < faces.size(); ++f) {
+      const FeaturePolygons p = feature_polygons(faces[f], config);
+      const cv::Mat expected = whole_image_labels(p, {640, 480}, config);
+      const cv::Mat got = rasterize_feature_labels(p, {640, 480}, config);
+      EXPECT_EQ(cv::countNonZero(expected != got), 0) << "face " << f << ", margin " << margin;
+    }
+  }
 }
 
 // A 100×100 grid of points on the plane z = 0 with 1 mm spacing; the view

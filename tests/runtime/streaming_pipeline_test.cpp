@@ -21,8 +21,10 @@
 #include <opencv2/imgcodecs.hpp>
 #include <gtest/gtest.h>
 
+#include "../../runtime/graph/src/stream_stages.h"
 #include "facestream/aam/aam_settings.h"
 #include "facestream/aam/aam_training.h"
+#include "facestream/core/clock.h"
 #include "facestream/features/model_labels.h"
 #include "facestream/avatar/deformable_face.h"
 #include "facestream/runtime/tracking_accuracy.h"
@@ -327,6 +329,108 @@ TEST(StreamingPipeline, WeightUpdatesTouchOnlyPointsWhoseLabelChanged) {
       expected.push_back(i);
   EXPECT_EQ(changed, expected);
   EXPECT_LT(changed.size(), first.size()) << "a new frame moves region borders, not whole regions";
+}
+
+// The weight stage looks up only the points that can take a feature label
+// (those inside the bounds of the set's eye, brow and lip raster pixels,
+// found through a cell index or by deforming only the triangles that reach
+// the bounds) and those in a feature at the last set. Replayed set by set
+// against a stage that labels every point (the whole model deformed, as
+// before), its weights and changed points are the same after every set:
+// the fixed model (run's sets), the avatar deformed by its fitted weights,
+// and by the recording's true weights (a jaw opening further than the fit).
+struct WeightReplay {
+  std::size_t sets = 0, visited = 0, points = 0, changed = 0;
+  double candidates_ms = 0, every_point_ms = 0;  // CPU per set
+};
+
+WeightReplay replay_weight_stages(const std::vector<PipelineFrame>& frames, const PipelineConfig& config,
+                                  const DeformableFaceModel& face, bool avatar,
+                                  const std::function<std::vector<float>(const PipelineFrame&)>& expression) {
+  using stream::WeightStage;
+  const DeformableFaceModel* deforms = avatar ? &face : nullptr;
+  WeightStage fast(face.neutral_points(), config.features, config.model_frame, deforms, nullptr,
+                   WeightStage::Labelling::kCandidates);
+  WeightStage full(face.neutral_points(), config.features, config.model_frame, deforms, nullptr,
+                   WeightStage::Labelling::kEveryPoint);
+  WeightReplay r;
+  r.points = face.point_count();
+  std::int64_t fast_ns = 0, full_ns = 0;
+  for (const PipelineFrame& f : frames) {
+    if (f.fused.source == FusedLandmarks::Source::kLost) continue;
+    stream::Packet a, b;
+    a.frame = f;
+    if (avatar) {
+      a.expression = expression(f);
+      a.pose_valid = true;
+      a.pose_R = f.avatar_R;
+      a.pose_t = f.avatar_t;
+    }
+    b = a;
+    const std::int64_t t0 = thread_cpu_now_ns();
+    full.process(b);
+    const std::int64_t t1 = thread_cpu_now_ns();
+    fast.process(a);
+    fast_ns += thread_cpu_now_ns() - t1;
+    full_ns += t1 - t0;
+    const std::uint64_t set = f.set_index;
+    EXPECT_EQ(a.frame.changed_points, b.frame.changed_points) << "set " << set;
+    EXPECT_TRUE(fast.model().weights == full.model().weights) << "set " << set << ": weights differ";
+    EXPECT_EQ(full.visited(), r.points);
+    r.visited += fast.visited();
+    r.changed += a.frame.changed_points;
+    ++r.sets;
+  }
+  if (r.sets) {
+    r.candidates_ms = fast_ns / 1e6 / static_cast<double>(r.sets);
+    r.every_point_ms = full_ns / 1e6 / static_cast<double>(r.sets);
+  }
+  return r;
+}
+
+TEST(StreamingPipeline, WeightStageLabelsOnlyCandidatesWithTheResultOfLabellingEveryPoint) {
+  REQUIRE_FIXTURE();
+  const DeformableFaceModel face(fx.avatar.face, fx.avatar.face_seed, std::nullopt, test::data_root());
+  PipelineHooks hooks;
+  std::mutex m;
+  std::vector<PipelineFrame> frames;
+  hooks.on_frame = [&](const PipelineFrame& f) {
+    std::lock_guard lock(m);
+    PipelineFrame copy = f;
+    for (auto& c : copy.cameras)
+      if (c) c->image.release();
+    frames.push_back(std::move(copy));
+  };
+  StreamingPipeline p(fx.avatar, fast(), test::data_root(), hooks);
+  p.run();
+  ASSERT_EQ(frames.size(), fx.frames);
+  const std::vector<std::string>& truth_names = fx.reader->description().ground_truth->expressions;
+  ASSERT_EQ(truth_names, face.expression_names()) << "the recording's weights drive this face";
+
+  const auto fitted = [](const PipelineFrame& f) { return f.expression_weights; };
+  const auto truth = [&](const PipelineFrame& f) {
+    const FrameGroundTruth* t = fx.reader->ground_truth_for(f.cameras[0]->frame_index);
+    return t ? t->expression_weights : f.expression_weights;
+  };
+  const struct {
+    const char* what;
+    const std::vector<PipelineFrame>* frames;
+    bool avatar;
+    std::function<std::vector<float>(const PipelineFrame&)> expression;
+  } cases[] = {{"fixed model (run)", &fast_run().frames, false, fitted},
+               {"avatar, fitted weights", &frames, true, fitted},
+               {"avatar, true weights", &frames, true, truth}};
+  for (const auto& c : cases) {
+    SCOPED_TRACE(c.what);
+    const WeightReplay r = replay_weight_stages(*c.frames, fx.avatar, face, c.avatar, c.expression);
+    ASSERT_GE(r.sets, fx.frames / 2) << "most sets have a face";
+    EXPECT_GT(r.changed, 1000u) << "the regions were labelled and moved";
+    EXPECT_LT(r.visited, r.sets * r.points / 4) << "the candidates are the eyes, brows and lips, not the whole model";
+    std::printf("weights, %s: %zu sets, %.0f of %zu points looked up per set, %.1f changed; %.2f ms CPU per set "
+                "(every point: %.2f ms)\n",
+                c.what, r.sets, static_cast<double>(r.visited) / static_cast<double>(r.sets), r.points,
+                static_cast<double>(r.changed) / static_cast<double>(r.sets), r.candidates_ms, r.every_point_ms);
+  }
 }
 
 // How a fitted expression weight follows the true one over a recording.

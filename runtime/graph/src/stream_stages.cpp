@@ -473,11 +473,20 @@ std::optional<ExpressionFit> HeadStage::fit_expression(const PipelineFrame& fram
 // ---------------------------------------------------------------- weights
 
 WeightStage::WeightStage(Surfels model, FeatureRegionConfig regions, ModelLabelConfig model_frame,
-                         const DeformableFaceModel* face, ResampleStage* resample)
-    : model_(std::move(model)), regions_(regions), model_frame_(model_frame), face_(face), resample_(resample) {
-  model_.labels.assign(model_.size(), static_cast<std::uint8_t>(FeatureLabel::kNone));
+                         const DeformableFaceModel* face, ResampleStage* resample, Labelling labelling)
+    : model_(std::move(model)),
+      regions_(regions),
+      model_frame_(model_frame),
+      face_(face),
+      resample_(resample),
+      labelling_(labelling),
+      index_(model_, model_frame_) {
+  // Only the weights are kept (kSkin and kNone weigh the same, and only
+  // weights reach the resampler); the reference also keeps the labels.
+  model_.labels.clear();
+  if (labelling_ == Labelling::kEveryPoint) model_.labels.assign(model_.size(), static_cast<std::uint8_t>(FeatureLabel::kNone));
   model_.weights.assign(model_.size(), weight_for(FeatureLabel::kNone, regions_));
-  if (face_) {
+  if (face_ && labelling_ == Labelling::kEveryPoint) {
     all_points_.resize(model_.size());
     for (std::uint32_t i = 0; i < all_points_.size(); ++i) all_points_[i] = i;
   }
@@ -490,12 +499,11 @@ void WeightStage::process(Packet& p) {
     // Regions follow the deformed face: label the model's points where the
     // current expression puts them, with the landmarks taken from the world
     // into the frame of the pose drawn with (model = Rᵀ·(world − t)).
-    face_->deform(p.expression, all_points_, deformed_);
     const std::vector<glm::dvec3>& world = p.frame.fused.world_points;
     model_landmarks_.resize(world.size());
     const glm::dmat3 Rt = glm::transpose(p.pose_R);
     for (std::size_t i = 0; i < world.size(); ++i) model_landmarks_[i] = Rt * (world[i] - p.pose_t);
-    changed = update(model_landmarks_, &deformed_);
+    changed = update(model_landmarks_, p.expression);
   } else {
     changed = update(p.frame.fused.model_points);
   }
@@ -507,10 +515,31 @@ void WeightStage::process(Packet& p) {
   }
 }
 
-std::vector<std::uint32_t> WeightStage::update(std::span<const glm::dvec3> landmarks, const Surfels* deformed) {
-  const std::vector<std::uint8_t> labels =
-      label_model_points(deformed ? *deformed : model_, landmarks, regions_, model_frame_);
-  return apply_labels(model_, labels, regions_);
+std::vector<std::uint32_t> WeightStage::update(std::span<const glm::dvec3> landmarks, std::span<const float> expression) {
+  if (!expression.empty() && !face_) precondition_failed("WeightStage::update: an expression without a face model");
+  const bool deform = !expression.empty();
+  if (labelling_ == Labelling::kEveryPoint) {
+    if (deform) face_->deform(expression, all_points_, deformed_);
+    const std::vector<std::uint8_t> labels =
+        label_model_points(deform ? deformed_ : model_, landmarks, regions_, model_frame_);
+    visited_count_ = labels.size();
+    return apply_labels(model_, labels, regions_);
+  }
+  const FrontalLabelRaster raster(landmarks, regions_, model_frame_);
+  if (deform) {
+    face_->deform_within(expression, raster.feature_bounds(), model_frame_.min_facing, visited_, deformed_);
+    labels_.resize(visited_.size());
+    for (std::size_t k = 0; k < visited_.size(); ++k) labels_[k] = raster.label(deformed_.positions[k], deformed_.normals[k]);
+  } else {
+    index_.points_within(raster.feature_bounds(), visited_);
+    labels_.resize(visited_.size());
+    for (std::size_t k = 0; k < visited_.size(); ++k) {
+      const std::uint32_t i = visited_[k];
+      labels_[k] = raster.label(model_.positions[i], model_.normals[i]);
+    }
+  }
+  visited_count_ = visited_.size();
+  return apply_partial_weights(model_.weights, visited_, labels_, featured_, regions_);
 }
 
 // ---------------------------------------------------------------- resampling

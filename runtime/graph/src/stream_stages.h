@@ -139,19 +139,36 @@ class ResampleStage;
 /// Input: frame.fused (and, for the avatar, the set's pose and weights).
 /// Output: frame.changed_points; the points whose weight changed go to the
 /// resampler (only those).
+///
+/// Only the points that can take a feature label are looked at: those
+/// whose (deformed) position lies inside the bounds of the set's eye, brow
+/// and lip raster pixels, found through a cell index of the fixed model or,
+/// for the avatar, by deforming only the mesh triangles that reach those
+/// bounds, and the points in a feature at the last set. Every other point
+/// weighs skin before and after (kSkin and kNone weigh the same), so the
+/// weights and changed points are those of labelling every point
+/// (Labelling::kEveryPoint, the reference the tests compare with). Only
+/// that reference keeps the labels themselves (model().labels).
 class WeightStage final : public SetStage {
  public:
+  enum class Labelling {
+    kCandidates,  ///< the points inside the feature bounds and those in a feature before (the stage's own)
+    kEveryPoint,  ///< every point of the model, deformed whole: the reference
+  };
   /// `face` (may be null: a neutral model) deforms the model by the set's
   /// expression before labelling, so regions follow the face as it moves.
+  /// `model` needs positions and normals.
   WeightStage(Surfels model, FeatureRegionConfig regions, ModelLabelConfig model_frame, const DeformableFaceModel* face,
-              ResampleStage* resample);
+              ResampleStage* resample, Labelling labelling = Labelling::kCandidates);
   void process(Packet& set) override;
   /// Relabels the model from 58 model-frame landmarks and returns the
-  /// indices whose weight changed; model().weights then holds them. With
-  /// `deformed` (the model's points under the current expression, same
-  /// order), labels are looked up at the deformed positions.
-  std::vector<std::uint32_t> update(std::span<const glm::dvec3> landmarks, const Surfels* deformed = nullptr);
+  /// indices whose weight changed, ascending; model().weights then holds
+  /// them. With `expression` (the face's weights; needs `face`), labels are
+  /// looked up where that expression puts the points.
+  std::vector<std::uint32_t> update(std::span<const glm::dvec3> landmarks, std::span<const float> expression = {});
   const Surfels& model() const noexcept { return model_; }
+  /// How many points the last update() looked up (all of them for kEveryPoint).
+  std::size_t visited() const noexcept { return visited_count_; }
 
  private:
   Surfels model_;
@@ -159,7 +176,13 @@ class WeightStage final : public SetStage {
   ModelLabelConfig model_frame_;
   const DeformableFaceModel* face_;
   ResampleStage* resample_;
-  std::vector<std::uint32_t> all_points_;  // 0 … N−1, to deform the whole model
+  Labelling labelling_;
+  FrontalPointIndex index_;                // the neutral model's points that can face the front
+  std::vector<std::uint32_t> all_points_;  // 0 … N−1, to deform the whole model (kEveryPoint)
+  std::vector<std::uint32_t> featured_;    // every point whose weight is not the skin weight
+  std::vector<std::uint32_t> visited_;     // this set's candidates
+  std::vector<std::uint8_t> labels_;       // their labels
+  std::size_t visited_count_ = 0;
   Surfels deformed_;
   std::vector<glm::dvec3> model_landmarks_;
 };

@@ -2,10 +2,14 @@
 // shapes, as a point model the avatar drives (deformable_face.h).
 #include "facestream/avatar/deformable_face.h"
 
+#include <algorithm>
+#include <array>
 #include <cmath>
+#include <limits>
 #include <numeric>
 
 #include <fmt/format.h>
+#include <glm/common.hpp>
 #include <glm/geometric.hpp>
 
 #include "facestream/core/error.h"
@@ -51,6 +55,15 @@ struct DeformableFaceModel::Impl {
     }
   }
 
+  // Sample s on triangle t of the deformed mesh: the one formula deform()
+  // and deform_within() share, so their points agree bit for bit.
+  static glm::vec3 sample_position(const glm::vec3& b, const glm::uvec3& t, const std::vector<glm::vec3>& vertices) {
+    return b.x * vertices[t.x] + b.y * vertices[t.y] + b.z * vertices[t.z];
+  }
+  static glm::vec3 sample_normal(const glm::vec3& b, const glm::uvec3& t, const std::vector<glm::vec3>& vertex_normals) {
+    return glm::normalize(b.x * vertex_normals[t.x] + b.y * vertex_normals[t.y] + b.z * vertex_normals[t.z]);
+  }
+
   // Positions and normals of `samples` under `weights` (checked by the caller).
   void evaluate(std::span<const float> weights, std::span<const std::uint32_t> samples, std::vector<glm::vec3>& positions,
                 std::vector<glm::vec3>& normals) const {
@@ -62,10 +75,78 @@ struct DeformableFaceModel::Impl {
     for (std::size_t i = 0; i < samples.size(); ++i) {
       const std::uint32_t s = samples[i];
       const glm::uvec3 t = face.triangles[face.sample_triangle[s]];
-      const glm::vec3 b = face.sample_barycentric[s];
-      positions[i] = b.x * vertices[t.x] + b.y * vertices[t.y] + b.z * vertices[t.z];
-      normals[i] = glm::normalize(b.x * vertex_normals[t.x] + b.y * vertex_normals[t.y] + b.z * vertex_normals[t.z]);
+      positions[i] = sample_position(face.sample_barycentric[s], t, vertices);
+      normals[i] = sample_normal(face.sample_barycentric[s], t, vertex_normals);
     }
+  }
+
+  // The triangles in clusters by where their neutral centroid lies (cubes
+  // of kClusterM), for deform_within(): cluster c holds the triangles
+  // cluster_triangles[cluster_start[c] … cluster_start[c + 1]) (their
+  // vertices, the triangles ascending),
+  // has its neutral vertex bounds and, per shape, the largest |delta| of its
+  // vertices on each axis (cluster_reach[c·K + k]), so that the clusters no
+  // weight can bring near a region are skipped whole. The samples of the
+  // j-th triangle in that order are packed_samples[packed_start[j] …
+  // packed_start[j + 1]) with their barycentric coordinates beside them:
+  // what a cluster reads is contiguous.
+  static constexpr float kClusterM = 0.01f;
+  std::vector<std::uint32_t> cluster_start;
+  std::vector<glm::uvec3> cluster_triangles;
+  std::vector<Bounds> cluster_bounds;
+  std::vector<glm::vec3> cluster_reach;
+  std::vector<std::uint32_t> packed_start;
+  std::vector<std::uint32_t> packed_samples;
+  std::vector<glm::vec3> packed_barycentric;
+
+  // Built while the dense deltas are still there.
+  void index_triangle_clusters() {
+    const std::size_t T = face.triangles.size(), K = face.deltas.size();
+    std::vector<std::array<int, 3>> cell(T);
+    for (std::size_t t = 0; t < T; ++t) {
+      const glm::vec3 c = (face.neutral[face.triangles[t].x] + face.neutral[face.triangles[t].y] +
+                           face.neutral[face.triangles[t].z]) / 3.0f;
+      for (int a = 0; a < 3; ++a) cell[t][static_cast<std::size_t>(a)] = static_cast<int>(std::floor(c[a] / kClusterM));
+    }
+    std::vector<std::uint32_t> order(T);
+    std::iota(order.begin(), order.end(), 0u);
+    std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return cell[a] < cell[b]; });
+    cluster_start.clear();
+    cluster_triangles.clear();
+    for (const std::uint32_t t : order) cluster_triangles.push_back(face.triangles[t]);
+    for (std::size_t k = 0; k < T; ++k)
+      if (k == 0 || cell[order[k]] != cell[order[k - 1]]) cluster_start.push_back(static_cast<std::uint32_t>(k));
+    const std::size_t C = cluster_start.size();
+    cluster_start.push_back(static_cast<std::uint32_t>(T));
+    // Samples by triangle (counting sort, ascending within a triangle), then
+    // packed in cluster order.
+    std::vector<std::uint32_t> first(T + 1, 0);
+    for (const std::uint32_t t : face.sample_triangle) ++first[t + 1];
+    for (std::size_t t = 1; t <= T; ++t) first[t] += first[t - 1];
+    std::vector<std::uint32_t> by_triangle(face.sample_triangle.size());
+    std::vector<std::uint32_t> fill(first.begin(), first.end() - 1);
+    for (std::uint32_t s = 0; s < face.sample_triangle.size(); ++s) by_triangle[fill[face.sample_triangle[s]]++] = s;
+    packed_start.assign(1, 0);
+    packed_samples.clear();
+    packed_barycentric.clear();
+    for (const std::uint32_t t : order) {
+      for (std::uint32_t k = first[t]; k < first[t + 1]; ++k) {
+        packed_samples.push_back(by_triangle[k]);
+        packed_barycentric.push_back(face.sample_barycentric[by_triangle[k]]);
+      }
+      packed_start.push_back(static_cast<std::uint32_t>(packed_samples.size()));
+    }
+    cluster_bounds.assign(C, Bounds{glm::vec3(std::numeric_limits<float>::infinity()),
+                                    glm::vec3(-std::numeric_limits<float>::infinity())});
+    cluster_reach.assign(C * K, glm::vec3(0.0f));
+    for (std::size_t c = 0; c < C; ++c)
+      for (std::uint32_t k = cluster_start[c]; k < cluster_start[c + 1]; ++k)
+        for (const std::uint32_t v : {face.triangles[order[k]].x, face.triangles[order[k]].y, face.triangles[order[k]].z}) {
+          cluster_bounds[c].min = glm::min(cluster_bounds[c].min, face.neutral[v]);
+          cluster_bounds[c].max = glm::max(cluster_bounds[c].max, face.neutral[v]);
+          for (std::size_t s = 0; s < K; ++s)
+            cluster_reach[c * K + s] = glm::max(cluster_reach[c * K + s], glm::abs(face.deltas[s][v]));
+        }
   }
 };
 
@@ -123,6 +204,7 @@ DeformableFaceModel::DeformableFaceModel(const FaceModelConfig& face, std::uint6
       }
     for (std::size_t l = 0; l < m.face.landmark_vertices.size(); ++l) m.landmark_deltas[k][l] = d[m.face.landmark_vertices[l]];
   }
+  m.index_triangle_clusters();
   m.face.deltas.clear();
   m.face.deltas.shrink_to_fit();
 
@@ -194,6 +276,75 @@ void DeformableFaceModel::deform(std::span<const float> weights, std::span<const
   }
   out.weights.clear();
   out.labels.clear();
+}
+
+void DeformableFaceModel::deform_within(std::span<const float> weights, std::span<const Bounds> regions,
+                                        float min_normal_z, std::vector<std::uint32_t>& indices, Surfels& out) const {
+  const Impl& m = *impl_;
+  m.check_weights(weights, "deform_within");
+  std::vector<glm::vec3> vertices, vertex_normals;
+  m.deform_vertices(weights, vertices);
+  m.face.vertex_normals(vertices, vertex_normals);
+  indices.clear();
+  out.positions.clear();
+  out.normals.clear();
+  out.colors.clear();
+  out.weights.clear();
+  out.labels.clear();
+  out.radii.clear();
+  const auto inside = [&](const glm::vec3& p) {
+    for (const Bounds& b : regions)
+      if (p.x >= b.min.x && p.x <= b.max.x && p.y >= b.min.y && p.y <= b.max.y && p.z >= b.min.z && p.z <= b.max.z)
+        return true;
+    return false;
+  };
+  const auto meets = [&](const glm::vec3& lo, const glm::vec3& hi) {
+    for (const Bounds& b : regions)
+      if (!(hi.x < b.min.x || lo.x > b.max.x || hi.y < b.min.y || lo.y > b.max.y || hi.z < b.min.z || lo.z > b.max.z))
+        return true;
+    return false;
+  };
+  // The samples of the j-th triangle in cluster order that lie inside a
+  // region and face far enough towards +z.
+  const auto visit_triangle = [&](std::uint32_t j) {
+    const std::uint32_t first = m.packed_start[j], end = m.packed_start[j + 1];
+    if (first == end) return;
+    const glm::uvec3 t = m.cluster_triangles[j];
+    const glm::vec3 a = vertices[t.x], b = vertices[t.y], c = vertices[t.z];
+    // A point is a convex combination of the three vertices (bind_samples
+    // clamps and normalises its coordinates), up to float rounding, which
+    // for coordinates under a metre is below 0.1 µm: the triangle's bounds
+    // widened by 10 µm hold it.
+    constexpr float kSlackM = 1e-5f;
+    if (!meets(glm::min(a, glm::min(b, c)) - kSlackM, glm::max(a, glm::max(b, c)) + kSlackM)) return;
+    // A point's normal interpolates its vertices' normals: with none of them
+    // facing +z its z is ≤ 0 (the interpolation is convex).
+    if (min_normal_z > 0 && vertex_normals[t.x].z <= 0 && vertex_normals[t.y].z <= 0 && vertex_normals[t.z].z <= 0) return;
+    for (std::uint32_t k = first; k < end; ++k) {
+      const glm::vec3& bary = m.packed_barycentric[k];
+      const glm::vec3 p = Impl::sample_position(bary, t, vertices);
+      if (!inside(p)) continue;
+      const glm::vec3 n = Impl::sample_normal(bary, t, vertex_normals);
+      if (n.z < min_normal_z) continue;
+      indices.push_back(m.packed_samples[k]);
+      out.positions.push_back(p);
+      out.normals.push_back(n);
+    }
+  };
+  // Whole clusters of triangles first: a vertex moves at most Σ |w_k|·|Δ_k|
+  // on each axis from its neutral place (up to float rounding: a thousandth
+  // more and 20 µm hold it).
+  const std::size_t K = m.shapes.size();
+  std::vector<std::pair<std::size_t, float>> active;
+  for (std::size_t k = 0; k < K; ++k)
+    if (weights[k] != 0.0f) active.emplace_back(k, std::abs(weights[k]));
+  for (std::size_t c = 0; c < m.cluster_bounds.size(); ++c) {
+    glm::vec3 reach(0.0f);
+    for (const auto& [k, w] : active) reach += w * m.cluster_reach[c * K + k];
+    const glm::vec3 margin = 1.001f * reach + glm::vec3(2e-5f);
+    if (!meets(m.cluster_bounds[c].min - margin, m.cluster_bounds[c].max + margin)) continue;
+    for (std::uint32_t j = m.cluster_start[c]; j < m.cluster_start[c + 1]; ++j) visit_triangle(j);
+  }
 }
 
 }  // namespace facestream

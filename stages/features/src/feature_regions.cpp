@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include <opencv2/imgproc.hpp>
 
@@ -71,23 +72,50 @@ std::vector<cv::Point2f> band_around(const std::vector<cv::Point2f>& curve, floa
   return band;
 }
 
-// cv::fillPoly with 8 bits of sub-pixel precision.
-void fill(cv::Mat& mask, const std::vector<cv::Point2f>& polygon) {
+// cv::fillPoly with 8 bits of sub-pixel precision, into `mask` whose pixel
+// (0, 0) is the image's pixel `origin` (the shift is exact: fillPoly adds
+// its offset to the fixed-point coordinates, in their units).
+void fill(cv::Mat& mask, const std::vector<cv::Point2f>& polygon, cv::Point origin) {
   constexpr int kShift = 8;
   std::vector<cv::Point> fixed;
   for (const cv::Point2f& p : polygon)
     fixed.emplace_back(cvRound(p.x * (1 << kShift)), cvRound(p.y * (1 << kShift)));
   const cv::Point* pts = fixed.data();
   const int count = static_cast<int>(fixed.size());
-  cv::fillPoly(mask, &pts, &count, 1, cv::Scalar(255), cv::LINE_8, kShift);
+  cv::fillPoly(mask, &pts, &count, 1, cv::Scalar(255), cv::LINE_8, kShift,
+               cv::Point(-origin.x * (1 << kShift), -origin.y * (1 << kShift)));
 }
 
-cv::Mat region_mask(cv::Size size, const std::vector<std::vector<cv::Point2f>>& polygons, float margin_px) {
-  cv::Mat mask = cv::Mat::zeros(size, CV_8U);
-  for (const auto& polygon : polygons) fill(mask, polygon);
+// Paints `value` into `labels` where the polygons, dilated by margin_px,
+// cover it. Only the polygons' bounds widened by the dilation (and two
+// pixels for the sub-pixel fill) can be covered, so the fill and the
+// dilation run on that window alone: the same pixels as on the whole image
+// (the dilation's border adds nothing to a maximum, as the zeros outside
+// the window would not).
+void paint_region(cv::Mat& labels, const std::vector<std::vector<cv::Point2f>>& polygons, float margin_px,
+                  FeatureLabel value) {
   const int r = static_cast<int>(std::lround(margin_px));
+  float x0 = std::numeric_limits<float>::infinity(), y0 = x0, x1 = -x0, y1 = -x0;
+  for (const auto& polygon : polygons)
+    for (const cv::Point2f& p : polygon) {
+      x0 = std::min(x0, p.x);
+      y0 = std::min(y0, p.y);
+      x1 = std::max(x1, p.x);
+      y1 = std::max(y1, p.y);
+    }
+  if (!(x0 <= x1 && y0 <= y1)) return;
+  const int pad = std::max(r, 0) + 2;
+  const auto clamp_to = [](float v, int hi) { return static_cast<int>(std::clamp(v, -1.0f, static_cast<float>(hi))); };
+  const int left = std::max(0, clamp_to(std::floor(x0), labels.cols) - pad);
+  const int top = std::max(0, clamp_to(std::floor(y0), labels.rows) - pad);
+  const int right = std::min(labels.cols, clamp_to(std::ceil(x1), labels.cols) + pad + 1);
+  const int bottom = std::min(labels.rows, clamp_to(std::ceil(y1), labels.rows) + pad + 1);
+  if (left >= right || top >= bottom) return;
+  const cv::Rect window(left, top, right - left, bottom - top);
+  cv::Mat mask = cv::Mat::zeros(window.size(), CV_8U);
+  for (const auto& polygon : polygons) fill(mask, polygon, window.tl());
   if (r > 0) cv::dilate(mask, mask, cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * r + 1, 2 * r + 1}));
-  return mask;
+  labels(window).setTo(static_cast<int>(value), mask);
 }
 
 int rank(std::uint8_t label) {
@@ -133,12 +161,12 @@ FeaturePolygons feature_polygons(const Landmarks& landmarks, const FeatureRegion
 cv::Mat rasterize_feature_labels(const FeaturePolygons& polygons, cv::Size size, const FeatureRegionConfig& config) {
   const float margin = config.margin_rel_iod * polygons.inter_ocular_px;
   cv::Mat labels(size, CV_8U, cv::Scalar(static_cast<int>(FeatureLabel::kNone)));
-  labels.setTo(static_cast<int>(FeatureLabel::kSkin), region_mask(size, {polygons.face}, 0.0f));
+  paint_region(labels, {polygons.face}, 0.0f, FeatureLabel::kSkin);
   // Later regions win where dilated regions touch: lips and eyes are the
   // smallest and matter most, so they are painted last.
-  labels.setTo(static_cast<int>(FeatureLabel::kBrows), region_mask(size, polygons.brows, margin));
-  labels.setTo(static_cast<int>(FeatureLabel::kEyes), region_mask(size, polygons.eyes, margin));
-  labels.setTo(static_cast<int>(FeatureLabel::kLips), region_mask(size, {polygons.lips}, margin));
+  paint_region(labels, polygons.brows, margin, FeatureLabel::kBrows);
+  paint_region(labels, polygons.eyes, margin, FeatureLabel::kEyes);
+  paint_region(labels, {polygons.lips}, margin, FeatureLabel::kLips);
   return labels;
 }
 
@@ -218,6 +246,44 @@ std::vector<std::uint32_t> apply_labels(Surfels& cloud, std::span<const std::uin
       changed.push_back(i);
     }
   }
+  return changed;
+}
+
+std::vector<std::uint32_t> apply_partial_weights(std::vector<float>& weights, std::span<const std::uint32_t> visited,
+                                                 std::span<const std::uint8_t> labels,
+                                                 std::vector<std::uint32_t>& featured, const FeatureRegionConfig& config) {
+  const std::size_t n = weights.size();
+  if (labels.size() != visited.size())
+    precondition_failed("apply_partial_weights: {} labels for {} visited points", labels.size(), visited.size());
+  for (std::uint32_t i : visited)
+    if (i >= n) precondition_failed("apply_partial_weights: visited point {} of {}", i, n);
+  for (std::uint32_t i : featured)
+    if (i >= n) precondition_failed("apply_partial_weights: featured point {} of {}", i, n);
+  // The old feature points are marked (weights are > 0), the visited points
+  // take their new weights, then the marked points not visited fall back to
+  // skin. A visited point that was not marked weighed skin before; one that
+  // was is compared with its old weight at the end.
+  constexpr float kWasFeatured = -1.0f;
+  std::vector<float> was(featured.size());
+  for (std::size_t k = 0; k < featured.size(); ++k) {
+    was[k] = weights[featured[k]];
+    weights[featured[k]] = kWasFeatured;
+  }
+  std::vector<std::uint32_t> changed, now_featured;
+  for (std::size_t k = 0; k < visited.size(); ++k) {
+    const std::uint32_t i = visited[k];
+    const float w = weight_for(static_cast<FeatureLabel>(labels[k]), config);
+    if (weights[i] != kWasFeatured && w != config.skin_weight) changed.push_back(i);
+    weights[i] = w;
+    if (w != config.skin_weight) now_featured.push_back(i);
+  }
+  for (std::size_t k = 0; k < featured.size(); ++k) {
+    float& w = weights[featured[k]];
+    if (w == kWasFeatured) w = config.skin_weight;
+    if (w != was[k]) changed.push_back(featured[k]);
+  }
+  std::sort(changed.begin(), changed.end());
+  featured = std::move(now_featured);
   return changed;
 }
 

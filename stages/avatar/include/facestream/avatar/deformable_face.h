@@ -119,6 +119,24 @@ class DeformableFaceModel {
   /// sample index ≥ point_count(); `out` is then unchanged.
   void deform(std::span<const float> weights, std::span<const std::uint32_t> samples, Surfels& out) const;
 
+  /// Deformed points in some regions.
+  /// deform() of only the dense points that lie inside one of `regions`
+  /// (inclusive) under `weights` and whose unit normal's z is at least
+  /// `min_normal_z`: writes their indices to `indices` (each once, grouped
+  /// by triangle, the triangles in no particular order) and to `out` their
+  /// positions and normals, bit for bit those deform() gives them; other
+  /// attributes of `out` are cleared. Only the triangles whose deformed
+  /// vertices' bounds meet a region (a point lies in its triangle) and, for
+  /// min_normal_z > 0, that have a vertex normal facing +z are visited, and
+  /// only in the 1-cm clusters of triangles that the weights can move into
+  /// a region at all. Cost: the mesh and its normals as deform(), one test
+  /// per cluster and per triangle of the clusters kept, then one barycentric
+  /// combination per visited point: the feature weights of the face (the
+  /// weight stage) need only the eyes, brows and lips, a seventh of the points.
+  /// Throws as deform() for bad weights.
+  void deform_within(std::span<const float> weights, std::span<const Bounds> regions, float min_normal_z,
+                     std::vector<std::uint32_t>& indices, Surfels& out) const;
+
   /// Returns the 68 Multi-PIE landmarks (iBUG order, model frame, metres)
   /// under `weights` (as deform: exactly K values, else Error(kInput)).
   /// Equal to landmark_model().landmarks(weights) to float precision, and to

@@ -108,4 +108,18 @@ LabellingStats label_points(Surfels& cloud, std::span<const LabelledView> views,
 std::vector<std::uint32_t> apply_labels(Surfels& cloud, std::span<const std::uint8_t> labels,
                                         const FeatureRegionConfig& config);
 
+/// The weights apply_labels() gives from a relabelling that looked only at
+/// the points that can be in a feature region: point `visited[k]` takes
+/// weight_for(labels[k]), every other point the skin weight (kSkin and
+/// kNone weigh the same). Returns the indices whose weight changed,
+/// ascending, as apply_labels() does, at the cost of the visited points and
+/// those in a feature before. `visited` names each point once; `featured`
+/// lists (once each, in any order) every point whose weight is not the skin
+/// weight, and is replaced by the new list. Weights are > 0. Throws
+/// Error(kPrecondition) for sizes that do not match or an index ≥
+/// weights.size(); the weights are then unchanged.
+std::vector<std::uint32_t> apply_partial_weights(std::vector<float>& weights, std::span<const std::uint32_t> visited,
+                                                 std::span<const std::uint8_t> labels,
+                                                 std::vector<std::uint32_t>& featured, const FeatureRegionConfig& config);
+
 }  // namespace facestream
