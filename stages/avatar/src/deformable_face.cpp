@@ -83,25 +83,23 @@ struct DeformableFaceModel::Impl {
   // The triangles in clusters by where their neutral centroid lies (cubes
   // of kClusterM), for deform_within(): cluster c holds the triangles
   // cluster_triangles[cluster_start[c] … cluster_start[c + 1]) (their
-  // vertices, the triangles ascending),
-  // has its neutral vertex bounds and, per shape, the largest |delta| of its
-  // vertices on each axis (cluster_reach[c·K + k]), so that the clusters no
-  // weight can bring near a region are skipped whole. The samples of the
-  // j-th triangle in that order are packed_samples[packed_start[j] …
-  // packed_start[j + 1]) with their barycentric coordinates beside them:
-  // what a cluster reads is contiguous.
+  // vertices, the triangles ascending) and uses the vertices
+  // cluster_vertices[vertex_start[c] … vertex_start[c + 1]), whose deformed
+  // bounds decide whether any of its triangles can meet a region. The
+  // samples of the j-th triangle in that order are packed_samples[
+  // packed_start[j] … packed_start[j + 1]) with their barycentric
+  // coordinates beside them: what a cluster reads is contiguous.
   static constexpr float kClusterM = 0.01f;
   std::vector<std::uint32_t> cluster_start;
   std::vector<glm::uvec3> cluster_triangles;
-  std::vector<Bounds> cluster_bounds;
-  std::vector<glm::vec3> cluster_reach;
+  std::vector<std::uint32_t> vertex_start;
+  std::vector<std::uint32_t> cluster_vertices;
   std::vector<std::uint32_t> packed_start;
   std::vector<std::uint32_t> packed_samples;
   std::vector<glm::vec3> packed_barycentric;
 
-  // Built while the dense deltas are still there.
   void index_triangle_clusters() {
-    const std::size_t T = face.triangles.size(), K = face.deltas.size();
+    const std::size_t T = face.triangles.size();
     std::vector<std::array<int, 3>> cell(T);
     for (std::size_t t = 0; t < T; ++t) {
       const glm::vec3 c = (face.neutral[face.triangles[t].x] + face.neutral[face.triangles[t].y] +
@@ -113,11 +111,24 @@ struct DeformableFaceModel::Impl {
     std::stable_sort(order.begin(), order.end(), [&](std::uint32_t a, std::uint32_t b) { return cell[a] < cell[b]; });
     cluster_start.clear();
     cluster_triangles.clear();
-    for (const std::uint32_t t : order) cluster_triangles.push_back(face.triangles[t]);
-    for (std::size_t k = 0; k < T; ++k)
+    for (std::size_t k = 0; k < T; ++k) {
       if (k == 0 || cell[order[k]] != cell[order[k - 1]]) cluster_start.push_back(static_cast<std::uint32_t>(k));
+      cluster_triangles.push_back(face.triangles[order[k]]);
+    }
     const std::size_t C = cluster_start.size();
     cluster_start.push_back(static_cast<std::uint32_t>(T));
+    vertex_start.assign(1, 0);
+    cluster_vertices.clear();
+    for (std::size_t c = 0; c < C; ++c) {
+      const std::size_t from = cluster_vertices.size();
+      for (std::uint32_t j = cluster_start[c]; j < cluster_start[c + 1]; ++j)
+        for (const std::uint32_t v : {cluster_triangles[j].x, cluster_triangles[j].y, cluster_triangles[j].z})
+          cluster_vertices.push_back(v);
+      std::sort(cluster_vertices.begin() + static_cast<std::ptrdiff_t>(from), cluster_vertices.end());
+      cluster_vertices.erase(std::unique(cluster_vertices.begin() + static_cast<std::ptrdiff_t>(from), cluster_vertices.end()),
+                             cluster_vertices.end());
+      vertex_start.push_back(static_cast<std::uint32_t>(cluster_vertices.size()));
+    }
     // Samples by triangle (counting sort, ascending within a triangle), then
     // packed in cluster order.
     std::vector<std::uint32_t> first(T + 1, 0);
@@ -136,17 +147,6 @@ struct DeformableFaceModel::Impl {
       }
       packed_start.push_back(static_cast<std::uint32_t>(packed_samples.size()));
     }
-    cluster_bounds.assign(C, Bounds{glm::vec3(std::numeric_limits<float>::infinity()),
-                                    glm::vec3(-std::numeric_limits<float>::infinity())});
-    cluster_reach.assign(C * K, glm::vec3(0.0f));
-    for (std::size_t c = 0; c < C; ++c)
-      for (std::uint32_t k = cluster_start[c]; k < cluster_start[c + 1]; ++k)
-        for (const std::uint32_t v : {face.triangles[order[k]].x, face.triangles[order[k]].y, face.triangles[order[k]].z}) {
-          cluster_bounds[c].min = glm::min(cluster_bounds[c].min, face.neutral[v]);
-          cluster_bounds[c].max = glm::max(cluster_bounds[c].max, face.neutral[v]);
-          for (std::size_t s = 0; s < K; ++s)
-            cluster_reach[c * K + s] = glm::max(cluster_reach[c * K + s], glm::abs(face.deltas[s][v]));
-        }
   }
 };
 
@@ -306,6 +306,7 @@ void DeformableFaceModel::deform_within(std::span<const float> weights, std::spa
   };
   // The samples of the j-th triangle in cluster order that lie inside a
   // region and face far enough towards +z.
+  constexpr float kSlackM = 1e-5f;
   const auto visit_triangle = [&](std::uint32_t j) {
     const std::uint32_t first = m.packed_start[j], end = m.packed_start[j + 1];
     if (first == end) return;
@@ -314,8 +315,7 @@ void DeformableFaceModel::deform_within(std::span<const float> weights, std::spa
     // A point is a convex combination of the three vertices (bind_samples
     // clamps and normalises its coordinates), up to float rounding, which
     // for coordinates under a metre is below 0.1 µm: the triangle's bounds
-    // widened by 10 µm hold it.
-    constexpr float kSlackM = 1e-5f;
+    // widened by kSlackM (10 µm) hold it.
     if (!meets(glm::min(a, glm::min(b, c)) - kSlackM, glm::max(a, glm::max(b, c)) + kSlackM)) return;
     // A point's normal interpolates its vertices' normals: with none of them
     // facing +z its z is ≤ 0 (the interpolation is convex).
@@ -331,18 +331,15 @@ void DeformableFaceModel::deform_within(std::span<const float> weights, std::spa
       out.normals.push_back(n);
     }
   };
-  // Whole clusters of triangles first: a vertex moves at most Σ |w_k|·|Δ_k|
-  // on each axis from its neutral place (up to float rounding: a thousandth
-  // more and 20 µm hold it).
-  const std::size_t K = m.shapes.size();
-  std::vector<std::pair<std::size_t, float>> active;
-  for (std::size_t k = 0; k < K; ++k)
-    if (weights[k] != 0.0f) active.emplace_back(k, std::abs(weights[k]));
-  for (std::size_t c = 0; c < m.cluster_bounds.size(); ++c) {
-    glm::vec3 reach(0.0f);
-    for (const auto& [k, w] : active) reach += w * m.cluster_reach[c * K + k];
-    const glm::vec3 margin = 1.001f * reach + glm::vec3(2e-5f);
-    if (!meets(m.cluster_bounds[c].min - margin, m.cluster_bounds[c].max + margin)) continue;
+  // Whole clusters first: their deformed vertices' bounds hold their
+  // triangles' (and so their points, within the same slack).
+  for (std::size_t c = 0; c + 1 < m.cluster_start.size(); ++c) {
+    glm::vec3 lo(std::numeric_limits<float>::infinity()), hi(-std::numeric_limits<float>::infinity());
+    for (std::uint32_t k = m.vertex_start[c]; k < m.vertex_start[c + 1]; ++k) {
+      lo = glm::min(lo, vertices[m.cluster_vertices[k]]);
+      hi = glm::max(hi, vertices[m.cluster_vertices[k]]);
+    }
+    if (!meets(lo - kSlackM, hi + kSlackM)) continue;
     for (std::uint32_t j = m.cluster_start[c]; j < m.cluster_start[c + 1]; ++j) visit_triangle(j);
   }
 }

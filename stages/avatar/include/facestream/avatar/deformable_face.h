@@ -128,11 +128,12 @@ class DeformableFaceModel {
   /// attributes of `out` are cleared. Only the triangles whose deformed
   /// vertices' bounds meet a region (a point lies in its triangle) and, for
   /// min_normal_z > 0, that have a vertex normal facing +z are visited, and
-  /// only in the 1-cm clusters of triangles that the weights can move into
-  /// a region at all. Cost: the mesh and its normals as deform(), one test
-  /// per cluster and per triangle of the clusters kept, then one barycentric
-  /// combination per visited point: the feature weights of the face (the
-  /// weight stage) need only the eyes, brows and lips, a seventh of the points.
+  /// only in the 1-cm clusters of triangles whose deformed vertices' bounds
+  /// meet a region. Cost: the mesh and its normals as deform(), one bounds
+  /// pass over the vertices, one test per triangle of the clusters kept, then
+  /// one barycentric combination per visited point: the feature weights of
+  /// the face (the weight stage) need only the eyes, brows and lips, a
+  /// seventh of the points.
   /// Throws as deform() for bad weights.
   void deform_within(std::span<const float> weights, std::span<const Bounds> regions, float min_normal_z,
                      std::vector<std::uint32_t>& indices, Surfels& out) const;
