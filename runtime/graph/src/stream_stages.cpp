@@ -297,6 +297,10 @@ void TrackingStage::process(Packet& set) {
   else set.frame.landmarks = track(set.frame.cameras);
 }
 
+void TrackingStage::warm_up() {
+  if (multiview_) multiview_->warm_up();
+}
+
 void TrackingStage::track_multiview(PipelineFrame& frame) {
   const std::size_t n = multiview_->camera_count();
   images_.assign(n, cv::Mat());
@@ -490,6 +494,15 @@ WeightStage::WeightStage(Surfels model, FeatureRegionConfig regions, ModelLabelC
     all_points_.resize(model_.size());
     for (std::uint32_t i = 0; i < all_points_.size(); ++i) all_points_[i] = i;
   }
+  // The candidates never outnumber the front-facing points; reserving them
+  // keeps the first sets from growing these buffers on the frame path.
+  visited_.reserve(index_.size());
+  labels_.reserve(index_.size());
+  featured_.reserve(index_.size());
+  if (face_) {
+    deformed_.positions.reserve(model_.size() / 2);
+    deformed_.normals.reserve(model_.size() / 2);
+  }
 }
 
 void WeightStage::process(Packet& p) {
@@ -513,6 +526,15 @@ void WeightStage::process(Packet& p) {
     for (std::size_t k = 0; k < changed.size(); ++k) w[k] = model_.weights[changed[k]];
     resample_->post(changed, w, p.frame.set_index);
   }
+}
+
+void WeightStage::prime(std::span<const glm::dvec3> landmarks) {
+  const std::vector<std::uint32_t> changed = update(landmarks);
+  if (changed.empty() || !resample_) return;
+  std::vector<float> w(changed.size());
+  for (std::size_t k = 0; k < changed.size(); ++k) w[k] = model_.weights[changed[k]];
+  resample_->post(changed, w, 0);
+  resample_->process();
 }
 
 std::vector<std::uint32_t> WeightStage::update(std::span<const glm::dvec3> landmarks, std::span<const float> expression) {
@@ -819,17 +841,22 @@ VideoSink::VideoSink(std::filesystem::path out, const std::string& codec, double
   }
 }
 
+void VideoSink::open(cv::Size size) {
+  if (png_ || (writer_.isOpened() && size == size_)) return;
+  if (writer_.isOpened()) writer_.release();
+  const int fourcc = codec_ == "ffv1" ? cv::VideoWriter::fourcc('F', 'F', 'V', '1') : cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
+  if (!writer_.open(out_.string(), cv::CAP_FFMPEG, fourcc, fps_, size, true))
+    fail(ErrorCode::kIo, "cannot open the video output {} ({} in Matroska through OpenCV's FFmpeg backend)", out_.string(),
+         codec_);
+  size_ = size;
+}
+
 void VideoSink::write(const cv::Mat& frame) {
   if (png_) {
     const auto file = out_ / fmt::format("frame_{:06d}.png", frames_);
     if (!cv::imwrite(file.string(), frame)) fail(ErrorCode::kIo, "cannot write {}", file.string());
   } else {
-    if (!writer_.isOpened()) {
-      const int fourcc = codec_ == "ffv1" ? cv::VideoWriter::fourcc('F', 'F', 'V', '1') : cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
-      if (!writer_.open(out_.string(), cv::CAP_FFMPEG, fourcc, fps_, frame.size(), true))
-        fail(ErrorCode::kIo, "cannot open the video output {} ({} in Matroska through OpenCV's FFmpeg backend)",
-             out_.string(), codec_);
-    }
+    if (!writer_.isOpened() || (frames_ == 0 && frame.size() != size_)) open(frame.size());
     writer_.write(frame);
   }
   ++frames_;
@@ -899,6 +926,21 @@ void SinkStage::process(Packet& p) {
   }
   if (on_frame_) on_frame_(p.frame);
   sets_done_.fetch_add(1, std::memory_order_relaxed);
+}
+
+void SinkStage::warm_up(cv::Size camera, cv::Size render) {
+  if (!video_) return;
+  if (!side_by_side_) {
+    video_->open(render);
+    return;
+  }
+  PipelineFrame blank;
+  blank.cameras.resize(view_camera_ + 1);
+  blank.cameras[view_camera_].emplace();
+  blank.cameras[view_camera_]->image = cv::Mat(camera, CV_8UC3, cv::Scalar(0, 0, 0));
+  blank.landmarks.resize(view_camera_ + 1);
+  blank.render_bgr = cv::Mat(render, CV_8UC3, cv::Scalar(0, 0, 0));
+  video_->open(display_image(blank, view_camera_, "", video_height_px_).size());
 }
 
 void SinkStage::close() {

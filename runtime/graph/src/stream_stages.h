@@ -85,6 +85,8 @@ class TrackingStage final : public SetStage {
                 const AamTracker::Config& tracker, std::size_t cameras, std::uint64_t max_gap_frames,
                 PipelineMetrics* metrics = nullptr);
   void process(Packet& set) override;
+  /// MultiViewFaceTracker::warm_up() (the per-camera trackers have none).
+  void warm_up();
   /// One result per camera; an absent frame gives an untracked view.
   std::vector<ViewLandmarks> track(const std::vector<std::optional<PipelineCameraFrame>>& frames);
   std::uint64_t detector_runs() const noexcept { return detector_runs_.load(); }
@@ -166,6 +168,12 @@ class WeightStage final : public SetStage {
   /// them. With `expression` (the face's weights; needs `face`), labels are
   /// looked up where that expression puts the points.
   std::vector<std::uint32_t> update(std::span<const glm::dvec3> landmarks, std::span<const float> expression = {});
+  /// One-time warm start before the sources' clock: labels the model at
+  /// `landmarks` (58 IMM, model frame: the face model's own) and has the
+  /// resampler fold the change in now, so that the first sets move only the
+  /// regions' borders instead of paying the pass that gives every eye, brow
+  /// and lip point its weight inside the first second.
+  void prime(std::span<const glm::dvec3> landmarks);
   const Surfels& model() const noexcept { return model_; }
   /// How many points the last update() looked up (all of them for kEveryPoint).
   std::size_t visited() const noexcept { return visited_count_; }
@@ -305,6 +313,9 @@ class RenderWorker final : public AsyncSetStage {
 class VideoSink {
  public:
   VideoSink(std::filesystem::path out, const std::string& codec, double fps);
+  /// Opens the writer for frames of `size` now (else the first write does);
+  /// a first frame of another size reopens it at that size.
+  void open(cv::Size size);
   void write(const cv::Mat& frame);
   void close();
   std::uint64_t frames() const noexcept { return frames_; }
@@ -315,6 +326,7 @@ class VideoSink {
   double fps_;
   bool png_ = false;
   cv::VideoWriter writer_;
+  cv::Size size_;  // what writer_ was opened for
   std::uint64_t frames_ = 0;
 };
 
@@ -327,6 +339,11 @@ class SinkStage final : public SetStage {
   SinkStage(std::unique_ptr<VideoSink> video, bool side_by_side, std::size_t view_camera, int video_height_px,
             std::function<void(const PipelineFrame&)> on_frame);
   void process(Packet& set) override;
+  /// One-time warm-up before the sources' clock: opens the video output
+  /// (FFmpeg's encoder set-up, 5-10 ms) for the frames a `camera`-sized
+  /// image and a `render`-sized render compose into, instead of at the
+  /// first set, whose slot it would hold.
+  void warm_up(cv::Size camera, cv::Size render);
   void close();
   std::uint64_t sets_done() const noexcept { return sets_done_.load(); }
 

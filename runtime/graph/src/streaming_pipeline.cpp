@@ -239,6 +239,11 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
                                                          resample.incremental.halo_cells, render.radius);
     s.weights = std::make_unique<stream::WeightStage>(std::move(neutral), s.config.features, s.config.model_frame,
                                                       avatar_face, s.resample.get());
+    // The feature regions at the model's own landmarks, before the clock
+    // starts: the first set's re-sampling pass (every eye, brow and lip point
+    // at once, 200-450 ms) otherwise runs inside the first second.
+    facestream::report(progress, 0.8, "feature weights at the model's own landmarks");
+    s.weights->prime(imm58_from_ibug68([&](std::size_t i) { return landmark_model.neutral.at(i); }));
   }
   facestream::report(progress, 0.9, "creating the GL context");
   stream::RenderWorker::Options ro;
@@ -265,6 +270,11 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
   s.sink = std::make_unique<stream::SinkStage>(std::move(video), s.config.side_by_side,
                                                static_cast<std::size_t>(s.config.view_camera), s.config.video_height_px,
                                                s.hooks.on_frame);
+  // One-time set-up that would otherwise fall on the first sets, before the
+  // sources' clock starts (the renderer drew its first frame above).
+  const PinholeCamera& shown = s.cameras[static_cast<std::size_t>(s.config.view_camera)];
+  s.sink->warm_up(cv::Size(shown.width, shown.height), cv::Size(ro.view.width, ro.view.height));
+  s.tracking->warm_up();
   facestream::report(progress, 1.0, "ready");
 }
 

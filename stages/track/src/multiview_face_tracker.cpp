@@ -115,6 +115,14 @@ void MultiViewFaceTracker::reset() {
   check_ = {};  // a check of the face forgotten here would judge the next one (waits for it to finish)
 }
 
+void MultiViewFaceTracker::warm_up() {
+  const auto blank = [&](std::size_t v) {
+    return cv::Mat(std::max(1, cameras_[v].height), std::max(1, cameras_[v].width), CV_8UC3, cv::Scalar(0, 0, 0));
+  };
+  tbb::parallel_for(std::size_t{0}, cameras_.size(), [&](std::size_t v) { detectors_[v]->detect(blank(v)); });
+  check_detector_->detect(blank(0));
+}
+
 std::vector<glm::dvec2> MultiViewFaceTracker::project_face(std::size_t v, const Pose& pose,
                                                            std::span<const float> weights) const {
   const std::vector<glm::dvec3> model =

@@ -191,6 +191,13 @@ class MultiViewFaceTracker {
   /// Forgets the face: the next frame searches every view with the cascade.
   void reset();
 
+  /// One-time warm-up before the cameras' clock starts: runs every view's
+  /// cascade (and the check's) once on a blank frame of its camera's size,
+  /// so that their first-call set-up (OpenCV's buffers and thread pool,
+  /// measured 7-10 ms of CPU) is not paid by the first tracked frame, whose
+  /// acquisition is already the longest of the run. Changes no tracking state.
+  void warm_up();
+
   std::size_t camera_count() const noexcept { return cameras_.size(); }
   const AamModelLinks& links() const noexcept { return links_; }
 
