@@ -81,6 +81,30 @@ TEST(FrameSync, StalledCameraIsLeftOutAndRejoins) {
   EXPECT_FALSE(sync.stalled(1));
 }
 
+TEST(FrameSync, AGapEveryCameraSharesStallsNoCamera) {
+  // (4) A realtime replay skips frames 5..10 of both cameras (its latest-frame
+  // policy). Camera 0's frame 11 comes first, six periods after camera 1's
+  // last frame: camera 1 is not stalled but about to send its frame 11, and
+  // the two pair again without a drop. Measured from camera 0's newest
+  // frame, camera 1 was declared stalled, frame 11 went out alone and camera
+  // 1's frame 11 was dropped unmatched (the 4-camera ring's sync_unmatched).
+  Sync sync(2, kPeriod / 2, 3 * kPeriod);
+  std::vector<Sync::Set> sets;
+  auto take = [&](std::vector<Sync::Set> s) { for (auto& x : s) sets.push_back(std::move(x)); };
+  for (int i = 0; i < 20; ++i) {
+    if (i >= 5 && i <= 10) continue;
+    take(sync.push(0, {i * kPeriod, i}));
+    take(sync.push(1, {i * kPeriod + 1'000'000, i}));
+  }
+  EXPECT_EQ(sync.stats().unmatched, 0u);
+  EXPECT_EQ(sync.stats().stalls, 0u);
+  ASSERT_EQ(sets.size(), 14u);  // frames 0..4 and 11..19
+  for (const auto& set : sets) {
+    ASSERT_TRUE(set.frames[0] && set.frames[1]);
+    EXPECT_EQ(set.frames[0]->id, set.frames[1]->id);
+  }
+}
+
 TEST(FrameSync, EndedCameraIsNotWaitedFor) {
   Sync sync(2, kPeriod / 2, 100 * kPeriod);
   sync.push(0, {0, 0});

@@ -5,7 +5,8 @@
 // the nearest frame of every other live camera within `tolerance_ns`
 // (the pipeline uses half a frame period). A frame that no other camera can
 // match is dropped and counted ("sync_unmatched"). A camera whose newest frame
-// lags the others by more than `stall_ns` is declared stalled and the others
+// lags the others' frames before their newest by more than `stall_ns` (so a
+// gap all cameras share does not count) is declared stalled and the others
 // carry on without it; it rejoins with its next frame (frames older than the
 // last emitted set are dropped as "sync_stale"). A camera that ended
 // (end of stream) is excluded for good.
@@ -61,6 +62,7 @@ class FrameSync {
     if (cam.ended) throw std::invalid_argument("FrameSync: frame after end of stream from camera " + std::to_string(camera));
     if (cam.last_ns && frame.capture_ns < *cam.last_ns)
       throw std::invalid_argument("FrameSync: camera " + std::to_string(camera) + " frames out of order");
+    cam.previous_ns = cam.last_ns;
     cam.last_ns = frame.capture_ns;
     if (!first_ns_) first_ns_ = frame.capture_ns;
     if (last_set_ns_ && frame.capture_ns < *last_set_ns_ - tolerance_ns_) {
@@ -93,6 +95,7 @@ class FrameSync {
   struct CameraState {
     std::deque<Frame> queue;
     std::optional<std::int64_t> last_ns;
+    std::optional<std::int64_t> previous_ns;  // the frame before last_ns
     bool stalled = false;
     bool ended = false;
   };
@@ -110,16 +113,22 @@ class FrameSync {
   std::vector<Set> drain(bool flushing) {
     std::vector<Set> out;
     for (;;) {
-      // The newest time seen anywhere: how far the slowest camera may lag.
+      // How far the slowest camera may lag: behind the newest frame before
+      // each camera's newest. After frames every camera lacks (a realtime
+      // replay skipped those instants for all of them), the first camera's
+      // frame after the gap is far ahead of the others' last ones, which
+      // are about to follow; measured from its newest frame, they would be
+      // declared stalled and their frame after the gap dropped unmatched.
+      // A camera that really stopped is declared stalled one frame later.
       std::int64_t newest = std::numeric_limits<std::int64_t>::min();
       for (const CameraState& cam : cams_)
-        if (cam.last_ns) newest = std::max(newest, *cam.last_ns);
+        if (cam.previous_ns) newest = std::max(newest, *cam.previous_ns);
       bool blocked = false;
       for (CameraState& cam : cams_) {
         if (!waiting_for(cam) || !cam.queue.empty()) continue;
         // Never-seen cameras count from the first frame anywhere.
         const std::int64_t last = cam.last_ns ? *cam.last_ns : first_ns_.value_or(newest);
-        if (newest - last > stall_ns_) {
+        if (newest != std::numeric_limits<std::int64_t>::min() && newest - last > stall_ns_) {
           cam.stalled = true;
           ++stats_.stalls;
         } else {
