@@ -302,6 +302,10 @@ void TrackingStage::process(Packet& set) {
   else set.frame.landmarks = track(set.frame.cameras);
 }
 
+void TrackingStage::warm_up() {
+  if (multiview_) multiview_->warm_up();
+}
+
 void TrackingStage::track_multiview(PipelineFrame& frame) {
   const std::size_t n = multiview_->camera_count();
   images_.assign(n, cv::Mat());
@@ -478,13 +482,31 @@ std::optional<ExpressionFit> HeadStage::fit_expression(const PipelineFrame& fram
 // ---------------------------------------------------------------- weights
 
 WeightStage::WeightStage(Surfels model, FeatureRegionConfig regions, ModelLabelConfig model_frame,
-                         const DeformableFaceModel* face, ResampleStage* resample)
-    : model_(std::move(model)), regions_(regions), model_frame_(model_frame), face_(face), resample_(resample) {
-  model_.labels.assign(model_.size(), static_cast<std::uint8_t>(FeatureLabel::kNone));
+                         const DeformableFaceModel* face, ResampleStage* resample, Labelling labelling)
+    : model_(std::move(model)),
+      regions_(regions),
+      model_frame_(model_frame),
+      face_(face),
+      resample_(resample),
+      labelling_(labelling),
+      index_(model_, model_frame_) {
+  // Only the weights are kept (kSkin and kNone weigh the same, and only
+  // weights reach the resampler); the reference also keeps the labels.
+  model_.labels.clear();
+  if (labelling_ == Labelling::kEveryPoint) model_.labels.assign(model_.size(), static_cast<std::uint8_t>(FeatureLabel::kNone));
   model_.weights.assign(model_.size(), weight_for(FeatureLabel::kNone, regions_));
-  if (face_) {
+  if (face_ && labelling_ == Labelling::kEveryPoint) {
     all_points_.resize(model_.size());
     for (std::uint32_t i = 0; i < all_points_.size(); ++i) all_points_[i] = i;
+  }
+  // The candidates never outnumber the front-facing points; reserving them
+  // keeps the first sets from growing these buffers on the frame path.
+  visited_.reserve(index_.size());
+  labels_.reserve(index_.size());
+  featured_.reserve(index_.size());
+  if (face_) {
+    deformed_.positions.reserve(model_.size() / 2);
+    deformed_.normals.reserve(model_.size() / 2);
   }
 }
 
@@ -495,12 +517,11 @@ void WeightStage::process(Packet& p) {
     // Regions follow the deformed face: label the model's points where the
     // current expression puts them, with the landmarks taken from the world
     // into the frame of the pose drawn with (model = Rᵀ·(world − t)).
-    face_->deform(p.expression, all_points_, deformed_);
     const std::vector<glm::dvec3>& world = p.frame.fused.world_points;
     model_landmarks_.resize(world.size());
     const glm::dmat3 Rt = glm::transpose(p.pose_R);
     for (std::size_t i = 0; i < world.size(); ++i) model_landmarks_[i] = Rt * (world[i] - p.pose_t);
-    changed = update(model_landmarks_, &deformed_);
+    changed = update(model_landmarks_, p.expression);
   } else {
     changed = update(p.frame.fused.model_points);
   }
@@ -512,10 +533,40 @@ void WeightStage::process(Packet& p) {
   }
 }
 
-std::vector<std::uint32_t> WeightStage::update(std::span<const glm::dvec3> landmarks, const Surfels* deformed) {
-  const std::vector<std::uint8_t> labels =
-      label_model_points(deformed ? *deformed : model_, landmarks, regions_, model_frame_);
-  return apply_labels(model_, labels, regions_);
+void WeightStage::prime(std::span<const glm::dvec3> landmarks) {
+  const std::vector<std::uint32_t> changed = update(landmarks);
+  if (changed.empty() || !resample_) return;
+  std::vector<float> w(changed.size());
+  for (std::size_t k = 0; k < changed.size(); ++k) w[k] = model_.weights[changed[k]];
+  resample_->post(changed, w, 0);
+  resample_->process();
+}
+
+std::vector<std::uint32_t> WeightStage::update(std::span<const glm::dvec3> landmarks, std::span<const float> expression) {
+  if (!expression.empty() && !face_) precondition_failed("WeightStage::update: an expression without a face model");
+  const bool deform = !expression.empty();
+  if (labelling_ == Labelling::kEveryPoint) {
+    if (deform) face_->deform(expression, all_points_, deformed_);
+    const std::vector<std::uint8_t> labels =
+        label_model_points(deform ? deformed_ : model_, landmarks, regions_, model_frame_);
+    visited_count_ = labels.size();
+    return apply_labels(model_, labels, regions_);
+  }
+  const FrontalLabelRaster raster(landmarks, regions_, model_frame_);
+  if (deform) {
+    face_->deform_within(expression, raster.feature_bounds(), model_frame_.min_facing, visited_, deformed_);
+    labels_.resize(visited_.size());
+    for (std::size_t k = 0; k < visited_.size(); ++k) labels_[k] = raster.label(deformed_.positions[k], deformed_.normals[k]);
+  } else {
+    index_.points_within(raster.feature_bounds(), visited_);
+    labels_.resize(visited_.size());
+    for (std::size_t k = 0; k < visited_.size(); ++k) {
+      const std::uint32_t i = visited_[k];
+      labels_[k] = raster.label(model_.positions[i], model_.normals[i]);
+    }
+  }
+  visited_count_ = visited_.size();
+  return apply_partial_weights(model_.weights, visited_, labels_, featured_, regions_);
 }
 
 // ---------------------------------------------------------------- resampling
@@ -795,17 +846,22 @@ VideoSink::VideoSink(std::filesystem::path out, const std::string& codec, double
   }
 }
 
+void VideoSink::open(cv::Size size) {
+  if (png_ || (writer_.isOpened() && size == size_)) return;
+  if (writer_.isOpened()) writer_.release();
+  const int fourcc = codec_ == "ffv1" ? cv::VideoWriter::fourcc('F', 'F', 'V', '1') : cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
+  if (!writer_.open(out_.string(), cv::CAP_FFMPEG, fourcc, fps_, size, true))
+    fail(ErrorCode::kIo, "cannot open the video output {} ({} in Matroska through OpenCV's FFmpeg backend)", out_.string(),
+         codec_);
+  size_ = size;
+}
+
 void VideoSink::write(const cv::Mat& frame) {
   if (png_) {
     const auto file = out_ / fmt::format("frame_{:06d}.png", frames_);
     if (!cv::imwrite(file.string(), frame)) fail(ErrorCode::kIo, "cannot write {}", file.string());
   } else {
-    if (!writer_.isOpened()) {
-      const int fourcc = codec_ == "ffv1" ? cv::VideoWriter::fourcc('F', 'F', 'V', '1') : cv::VideoWriter::fourcc('M', 'J', 'P', 'G');
-      if (!writer_.open(out_.string(), cv::CAP_FFMPEG, fourcc, fps_, frame.size(), true))
-        fail(ErrorCode::kIo, "cannot open the video output {} ({} in Matroska through OpenCV's FFmpeg backend)",
-             out_.string(), codec_);
-    }
+    if (!writer_.isOpened() || (frames_ == 0 && frame.size() != size_)) open(frame.size());
     writer_.write(frame);
   }
   ++frames_;
@@ -875,6 +931,21 @@ void SinkStage::process(Packet& p) {
   }
   if (on_frame_) on_frame_(p.frame);
   sets_done_.fetch_add(1, std::memory_order_relaxed);
+}
+
+void SinkStage::warm_up(cv::Size camera, cv::Size render) {
+  if (!video_) return;
+  if (!side_by_side_) {
+    video_->open(render);
+    return;
+  }
+  PipelineFrame blank;
+  blank.cameras.resize(view_camera_ + 1);
+  blank.cameras[view_camera_].emplace();
+  blank.cameras[view_camera_]->image = cv::Mat(camera, CV_8UC3, cv::Scalar(0, 0, 0));
+  blank.landmarks.resize(view_camera_ + 1);
+  blank.render_bgr = cv::Mat(render, CV_8UC3, cv::Scalar(0, 0, 0));
+  video_->open(display_image(blank, view_camera_, "", video_height_px_).size());
 }
 
 void SinkStage::close() {
