@@ -9,6 +9,13 @@ target_link_libraries(facestream_test_support PUBLIC facestream_core GTest::gtes
 target_compile_definitions(facestream_test_support PUBLIC
   FACESTREAM_TEST_FIXTURES="${CMAKE_CURRENT_SOURCE_DIR}/fixtures")
 
+# The short rig recording and quick AAM of the streaming tests (local and
+# over the network): apart, so the other tests do not link the rig.
+add_library(facestream_test_rig STATIC support/test_rig_recording.cpp)
+target_include_directories(facestream_test_rig PUBLIC ${CMAKE_CURRENT_SOURCE_DIR}/support)
+target_link_libraries(facestream_test_rig PUBLIC facestream_core PRIVATE facestream_replay facestream_aam facestream_detect
+  facestream_warnings)
+
 # facestream_test(<name> SOURCES <files...> LIBS <targets...> [LABELS <labels...>])
 # One executable per unit; every TEST becomes its own ctest entry.
 function(facestream_test name)

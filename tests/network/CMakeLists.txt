@@ -52,7 +52,7 @@ endif()
 # namespace, with and without 1 % loss (nftables): root, the ict-facekit and
 # imm datasets and headless GL, else skipped (exit 77).
 add_executable(network_netns_tracking_test netns_tracking_test.cpp)
-target_link_libraries(network_netns_tracking_test PRIVATE facestream_test_support facestream_runtime facestream_replay
+target_link_libraries(network_netns_tracking_test PRIVATE facestream_test_support facestream_test_rig facestream_runtime facestream_replay
   facestream_network_netns fmt::fmt facestream_warnings)
 target_compile_definitions(network_netns_tracking_test PRIVATE FACESTREAM_BINARY="$<TARGET_FILE:facestream>")
 add_dependencies(network_netns_tracking_test facestream)

@@ -29,13 +29,11 @@
 #include <gtest/gtest.h>
 #include <nlohmann/json.hpp>
 
-#include "facestream/aam/aam_settings.h"
-#include "facestream/aam/aam_training.h"
 #include "facestream/network/netns_lab.h"
 #include "facestream/replay/sequence_reader.h"
-#include "facestream/replay/virtual_rig.h"
 #include "facestream/runtime/streaming_pipeline.h"
 #include "facestream/runtime/tracking_accuracy.h"
+#include "test_rig_recording.h"
 #include "test_support.h"
 
 namespace facestream {
@@ -72,23 +70,12 @@ Fixture& fixture() {
       return x;
     }
     x.dir = test::temp_dir("netns_tracking");
-    RigConfig rig = RigConfig::load(project_config_dir() / "rig-2cam.yaml");
-    rig.duration_s = 0.8;  // 24 frames per camera, through the first jawOpen pulse
-    rig.face.points = 60000;
-    x.sequence = x.dir / "sequence";
-    run_virtual_rig(rig, x.sequence, root, "test", {});
-    // The IMM-58 DoG model trains in seconds (streaming_pipeline_test's).
-    const AamSettings aam = AamSettings::load(project_config_dir() / "aam.yaml");
-    FaceDetector detector(aam.detect);
-    std::vector<AamTrainingSample> samples;
-    for (const ImmSample& s : list_imm(root.path / "imm"))
-      if (s.type != 5) samples.push_back(load_training_sample(s.image, s.annotation, detector));
-    AamTrainingConfig training = aam.training;
-    training.variant = FeatureVariant::kDog;
-    train_aam(samples, training).save(x.dir / "dog.model");
+    // streaming_pipeline_test's recording and IMM-58 DoG model.
+    const test::TestRigRecording recording = test::make_test_rig_recording(root, x.dir);
+    x.sequence = recording.sequence;
     x.config = PipelineConfig::load(project_config_dir() / "avatar-replay.yaml");
     x.config.source.sequence = x.sequence;
-    x.config.aam_model = x.dir / "dog.model";
+    x.config.aam_model = recording.aam_model;
     x.config.tracking_method = PipelineConfig::TrackingMethod::kPerCamera;
     x.config.face.points = 60000;
     x.config.target_splats = 12000;

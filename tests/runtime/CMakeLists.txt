@@ -22,7 +22,7 @@ endif()
 # The streaming graph on a short rig recording: one fixture (recording + AAM
 # training) for all its tests, so one ctest entry (skips reported as above).
 add_executable(streaming_pipeline_test streaming_pipeline_test.cpp)
-target_link_libraries(streaming_pipeline_test PRIVATE facestream_test_support facestream_runtime facestream_replay
+target_link_libraries(streaming_pipeline_test PRIVATE facestream_test_support facestream_test_rig facestream_runtime facestream_replay
   facestream_features opencv_imgcodecs facestream_warnings)
 add_test(NAME StreamingPipeline COMMAND streaming_pipeline_test --ctest-skip-exit-code)
 set_tests_properties(StreamingPipeline PROPERTIES LABELS gl SKIP_RETURN_CODE 77)

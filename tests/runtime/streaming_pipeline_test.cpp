@@ -33,6 +33,7 @@
 #include "facestream/replay/aam_training_renders.h"
 #include "facestream/replay/sequence_reader.h"
 #include "facestream/replay/virtual_rig.h"
+#include "test_rig_recording.h"
 #include "test_support.h"
 
 namespace facestream {
@@ -59,26 +60,13 @@ PipelineFixture& fixture() {
                         " (set FACESTREAM_DATA to point at a copy)";
         return x;
       }
-    const auto dir = test::temp_dir("streaming_pipeline");
-    RigConfig rig = RigConfig::load(project_config_dir() / "rig-2cam.yaml");
-    rig.duration_s = 0.8;  // 24 frames per camera, through the first jawOpen pulse
-    rig.face.points = 60000;
-    x.sequence = dir / "sequence";
-    run_virtual_rig(rig, x.sequence, root, "test", {});
-
-    const AamSettings aam = AamSettings::load(project_config_dir() / "aam.yaml");
-    FaceDetector detector(aam.detect);
-    std::vector<AamTrainingSample> samples;
-    for (const ImmSample& s : list_imm(root.path / "imm"))
-      if (s.type != 5) samples.push_back(load_training_sample(s.image, s.annotation, detector));
-    AamTrainingConfig training = aam.training;
-    training.variant = FeatureVariant::kDog;
-    train_aam(samples, training).save(dir / "dog.model");
+    const test::TestRigRecording recording = test::make_test_rig_recording(root, test::temp_dir("streaming_pipeline"));
+    x.sequence = recording.sequence;
 
     for (auto [file, c] : {std::pair{"demo.yaml", &x.config}, std::pair{"avatar-replay.yaml", &x.avatar}}) {
       *c = PipelineConfig::load(project_config_dir() / file);
       c->source.sequence = x.sequence;
-      c->aam_model = dir / "dog.model";
+      c->aam_model = recording.aam_model;
       // The IMM-58 model trains in seconds; the shipped configs' 68-point one
       // needs minutes of renders. The per-camera tests keep their tracker;
       // the multi-view tests below choose theirs.
