@@ -100,21 +100,36 @@ struct RecordedRun {
   std::map<std::string, std::uint64_t> drops;
 };
 
+// The sets a pipeline hands to on_frame, kept without their camera images
+// (a run's worth of 640x480 frames would be ~400 MB). on_frame runs on the
+// graph's threads: add() locks.
+class FrameLog {
+ public:
+  void add(const PipelineFrame& f) {
+    PipelineFrame copy = f;
+    for (auto& c : copy.cameras)
+      if (c) c->image.release();
+    std::lock_guard lock(mutex_);
+    frames_.push_back(std::move(copy));
+  }
+  /// The sets so far; read after the run.
+  std::vector<PipelineFrame>& frames() { return frames_; }
+
+ private:
+  std::mutex mutex_;
+  std::vector<PipelineFrame> frames_;
+};
+
 const RecordedRun& fast_run() {
   static RecordedRun run = [] {
     RecordedRun r;
     PipelineHooks hooks;
-    std::mutex m;
-    hooks.on_frame = [&](const PipelineFrame& f) {
-      std::lock_guard lock(m);
-      PipelineFrame copy = f;
-      for (auto& c : copy.cameras)
-        if (c) c->image.release();
-      r.frames.push_back(std::move(copy));
-    };
+    FrameLog log;
+    hooks.on_frame = [&](const PipelineFrame& f) { log.add(f); };
     hooks.want_render_images = true;
     StreamingPipeline p(fixture().config, fast(), test::data_root(), hooks);
     r.summary = p.run();
+    r.frames = std::move(log.frames());
     r.drops = p.metrics().drops();
     return r;
   }();
@@ -380,17 +395,11 @@ TEST(StreamingPipeline, WeightStageLabelsOnlyCandidatesWithTheResultOfLabellingE
   REQUIRE_FIXTURE();
   const DeformableFaceModel face(fx.avatar.face, fx.avatar.face_seed, std::nullopt, test::data_root());
   PipelineHooks hooks;
-  std::mutex m;
-  std::vector<PipelineFrame> frames;
-  hooks.on_frame = [&](const PipelineFrame& f) {
-    std::lock_guard lock(m);
-    PipelineFrame copy = f;
-    for (auto& c : copy.cameras)
-      if (c) c->image.release();
-    frames.push_back(std::move(copy));
-  };
+  FrameLog log;
+  hooks.on_frame = [&](const PipelineFrame& f) { log.add(f); };
   StreamingPipeline p(fx.avatar, fast(), test::data_root(), hooks);
   p.run();
+  const std::vector<PipelineFrame>& frames = log.frames();
   ASSERT_EQ(frames.size(), fx.frames);
   const std::vector<std::string>& truth_names = fx.reader->description().ground_truth->expressions;
   ASSERT_EQ(truth_names, face.expression_names()) << "the recording's weights drive this face";
@@ -472,20 +481,18 @@ TEST(StreamingPipeline, AvatarFollowsTheRecordingAndFreezesWithoutAFace) {
   hooks.on_camera_frame = [](PipelineCameraFrame& f) {
     if (f.frame_index >= 10 && f.frame_index <= 13) f.image = cv::Mat(f.image.size(), CV_8UC3, cv::Scalar(90, 90, 90));
   };
+  FrameLog log;
   std::mutex m;
-  std::vector<PipelineFrame> frames;
   std::unique_ptr<TrackingAccuracy> accuracy;
   hooks.on_frame = [&](const PipelineFrame& f) {
+    log.add(f);
     std::lock_guard lock(m);
-    PipelineFrame copy = f;
-    for (auto& c : copy.cameras)
-      if (c) c->image.release();
-    frames.push_back(std::move(copy));
     if (f.cameras[0] && (f.cameras[0]->frame_index < 10 || f.cameras[0]->frame_index > 13)) accuracy->add(f);
   };
   StreamingPipeline p(fx.avatar, fast(), test::data_root(), hooks);
   accuracy = std::make_unique<TrackingAccuracy>(*fx.reader, p.expression_names());
   p.run();
+  const std::vector<PipelineFrame>& frames = log.frames();
   ASSERT_EQ(frames.size(), fx.frames);
   const auto& names = p.expression_names();
   ASSERT_EQ(names.size(), 53u);
