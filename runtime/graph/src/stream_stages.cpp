@@ -861,7 +861,7 @@ void VideoSink::write(const cv::Mat& frame) {
     const auto file = out_ / fmt::format("frame_{:06d}.png", frames_);
     if (!cv::imwrite(file.string(), frame)) fail(ErrorCode::kIo, "cannot write {}", file.string());
   } else {
-    if (!writer_.isOpened() || (frames_ == 0 && frame.size() != size_)) open(frame.size());
+    if (frames_ == 0 || !writer_.isOpened()) open(frame.size());  // open() keeps a writer warm_up opened at this size
     writer_.write(frame);
   }
   ++frames_;

@@ -26,7 +26,7 @@ FrontalLabelRaster::FrontalLabelRaster(std::span<const glm::dvec3> landmarks, co
                                        const ModelLabelConfig& config)
     : min_facing_(config.min_facing) {
   if (landmarks.size() != imm::kPointCount)
-    throw std::invalid_argument("label_model_points: expected 58 IMM landmarks, got " + std::to_string(landmarks.size()));
+    throw std::invalid_argument("FrontalLabelRaster: expected 58 IMM landmarks, got " + std::to_string(landmarks.size()));
   px_per_m_ = 1000.0 / config.resolution_mm;
   double min_x = std::numeric_limits<double>::infinity(), min_y = min_x, max_x = -min_x, max_y = -min_x;
   double min_z = std::numeric_limits<double>::infinity();
