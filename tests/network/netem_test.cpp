@@ -132,10 +132,13 @@ void expect_whole_and_on_time(const Figures& f, const char* camera, double max_e
   EXPECT_LT(f.worst_error_ms, max_error_ms) << camera << ": a capture time mapped more than " << max_error_ms << " ms off";
 }
 
-/// Every frame sent in the window is either delivered or counted
-/// network_lost (a few at the ends may fall either side).
+/// Every frame sent in the window is delivered, counted network_lost, or
+/// counted unsynced (arrived before its sender's first RTCP report could
+/// place it on the shared clock: RTCP's first interval is randomised, and
+/// one run under 20 ms of jitter had 22 of 41 frames so) (a few at the ends
+/// may fall either side).
 void expect_accounted(const Figures& f, const char* camera) {
-  const double accounted = static_cast<double>(f.stats.frames + f.stats.network_lost);
+  const double accounted = static_cast<double>(f.stats.frames + f.stats.network_lost + f.stats.unsynced);
   EXPECT_NEAR(accounted, static_cast<double>(f.pushed), 4.0 + 0.03 * static_cast<double>(f.pushed))
       << camera << ": frames sent and frames delivered or counted lost disagree";
 }
