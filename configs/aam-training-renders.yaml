@@ -1,6 +1,6 @@
 # Training images for a 68-point (iBUG) AAM:
 #   facestream aam render-training configs/aam-training-renders.yaml --out out/aam/renders
-#   facestream aam train --variant dog --images out/aam/renders --out out/aam/rig68-dog.model
+#   facestream aam train --variant intensity --images out/aam/renders --shape-retained-variance 0.998 --out out/aam/rig68-intensity.model
 # Single renders of the virtual rig's face (replay/RIG.md, "Training renders and
 # the split"): ICT identity shapes coloured from IMM photos, at random head
 # poses, sparse ARKit expression mixes and key lights, with the rig's lens

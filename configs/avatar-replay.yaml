@@ -27,7 +27,7 @@ pipeline:
   warmup_frames: 15               # left out of the latency summaries
   tracking:
     aam_config: configs/aam.yaml  # detect, aam.fit, aam.tracker
-    aam_model: out/aam/rig68-dog.model  # 68 points, trained on ICT renders (tools/demo: facestream aam render-training + aam train)
+    aam_model: out/aam/rig68-intensity.model  # 68 points, intensity, trained on ICT renders (tools/demo: facestream aam render-training + aam train); rig-2cam, fast: 1.4 deg rotation median against DoG's 3.3 (README, "Which feature image the tracker fits")
     method: multiview             # multiview: one 3D face fitted in every camera at once (stages/track/multiview_face_tracker.h) | per_camera: a 2D AAM tracker per camera, then fusion
     multiview:                    # the multi-view 2D+3D AAM tracker
       constraint_weight: 0.2      # K of the 2D+3D constraint, unitless: each AAM iteration keeps 1/(1+K) of the image's step
@@ -99,7 +99,7 @@ pipeline:
     identity: -1                  # ICT identity shape 0 ... 9 for the avatar's face, -1 = the generic face
     identity_weight: 1.0          # its weight, unitless
     fit:                          # stages/avatar/expression_fitter.h
-      regularization: 0.2         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless
+      regularization: 0.3         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: 0.2 let a 2-frame mouthFunnel blip reach 0.27 on a neutral face (intensity model, rig-2cam)
       temporal_smoothing: 0.3     # weight on |w - w_prev|^2, same units: trades jitter for lag
       iterations: 20              # most alternations / LM iterations per frame
       tolerance: 0.0001           # stop when no weight moves more than this, unitless

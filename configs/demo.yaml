@@ -24,7 +24,7 @@ pipeline:
   heap_trim_interval_s: 10        # seconds between returns of freed heap pages to the system (malloc_trim); 0 = never
   tracking:
     aam_config: configs/aam.yaml  # detect, aam.fit, aam.tracker
-    aam_model: out/aam/rig68-dog.model  # 68 points, trained on ICT renders (tools/demo: facestream aam render-training + aam train)
+    aam_model: out/aam/rig68-intensity.model  # 68 points, intensity, trained on ICT renders (tools/demo: facestream aam render-training + aam train); rig-2cam, fast: 1.4 deg rotation median against DoG's 3.3 (README, "Which feature image the tracker fits")
     method: multiview             # multiview: one 3D face fitted in every camera at once (stages/track/multiview_face_tracker.h) | per_camera: a 2D AAM tracker per camera, then fusion
     multiview:                    # the multi-view 2D+3D AAM tracker
       constraint_weight: 0.2      # K of the 2D+3D constraint, unitless: each AAM iteration keeps 1/(1+K) of the image's step

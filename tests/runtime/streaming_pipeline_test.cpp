@@ -63,6 +63,7 @@ PipelineFixture& fixture() {
     const test::TestRigRecording recording = test::make_test_rig_recording(root, test::temp_dir("streaming_pipeline"));
     x.sequence = recording.sequence;
 
+    const ExpressionFitter::Config per_camera_fit = PipelineConfig::load(project_config_dir() / "avatar-live.yaml").avatar.fit;
     for (auto [file, c] : {std::pair{"demo.yaml", &x.config}, std::pair{"avatar-replay.yaml", &x.avatar}}) {
       *c = PipelineConfig::load(project_config_dir() / file);
       c->source.sequence = x.sequence;
@@ -71,6 +72,9 @@ PipelineFixture& fixture() {
       // needs minutes of renders. The per-camera tests keep their tracker;
       // the multi-view tests below choose theirs.
       c->tracking_method = PipelineConfig::TrackingMethod::kPerCamera;
+      // ... and the avatar fit of the shipped per-camera config: the
+      // multi-view configs regularise harder for landmarks 7x as accurate.
+      c->avatar.fit = per_camera_fit;
       c->face.points = 60000;
       c->target_splats = 12000;
       c->warmup_frames = 0;
@@ -840,6 +844,7 @@ TEST(MultiViewTracker, DrivesTheAvatarThroughTheGraph) {
   REQUIRE_FIXTURE();
   PipelineConfig c = fixture().avatar;
   c.tracking_method = PipelineConfig::TrackingMethod::kMultiView;
+  c.avatar.fit = PipelineConfig::load(project_config_dir() / "avatar-replay.yaml").avatar.fit;  // the shipped multi-view fit
   TrackingAccuracy accuracy(*fixture().reader, DeformableFaceModel(c.face, c.face_seed, std::nullopt, test::data_root()).expression_names());
   PipelineHooks hooks;
   hooks.on_frame = [&](const PipelineFrame& f) { accuracy.add(f); };
