@@ -32,15 +32,21 @@ constexpr GLint kWorldToCamera = 0, kIntrinsics = 1, kSizePx = 2, kCount = 3, kC
                 kFootprintMax = 5, kDepthRange = 6, kNear = 7, kIndexBits = 8, kPointSplatMax = 9, kTilesX = 10,
                 kPointTileFlags = 11, kComputeCullBelowCos = 12;
 constexpr GLint kMaxHole = 0, kHoleDepthTolerance = 1, kLight = 2, kPhong = 3, kResolveIntrinsics = 5, kHeight = 6,
-                kCoverageLevel = 7, kTileOrigin = 8, kWriteDepthIndex = 9;
+                kCoverageLevel = 7, kTileOrigin = 8, kWriteDepthIndex = 9, kTileList = 10;
 }  // namespace loc
 
 // Vertex attribute / SSBO binding points of the surfel buffers.
 constexpr GLuint kPositions = 0, kNormals = 1, kColors = 2, kRadii = 3;
 // SSBO bindings of the compute path's per-pixel buffers.
 constexpr GLuint kKeys = 4, kAccumulation = 5, kTileFlags = 6, kDiskList = 7;
+// SSBO bindings of the resolve's tile list and fill list (resolve.comp).
+constexpr GLuint kResolveTiles = 8, kFillList = 9;
 constexpr GLuint kComputeGroup = 128;  // compute_splat.comp local_size_x
 constexpr int kTilePx = 8;             // compute_gather.comp / resolve.comp work groups: 8×8 pixel tiles
+// resolve.comp FillList: header {fill pass groups x, y, z, entry count}, then
+// 3 words per listed pixel; FILL_GROUP pixels per fill work group.
+constexpr GLuint kFillListHeader[4] = {0, 1, 1, 0};
+constexpr std::size_t kFillEntryWords = 3;
 // Largest max_hole_px whose walks run on a shared-memory halo: (8 + 2·24)²
 // floats = 12.5 KiB, within GL's 32 KiB minimum; wider reaches fetch textures.
 constexpr int kMaxHaloWalkPx = 24;
@@ -94,7 +100,7 @@ struct SplatRenderer::Impl {
   bool keys64 = false;
 
   gl::Program splat_visibility, splat_attribute, points, compute_visibility, compute_blend, compute_gather, resolve,
-      resolve_points;
+      resolve_points, resolve_fill;
   bool halo_walk = false;  // resolve.comp HALO_WALK
 
   // Surfel buffers (24 bytes per surfel, + 4 for the compute path's disk list).
@@ -114,12 +120,19 @@ struct SplatRenderer::Impl {
   std::vector<std::uint32_t> host_normals;
   std::vector<std::uint32_t> visible_scratch;
   gl::Buffer visible_points;
+  // The resolve's work-group tiles (16 px, resolve.comp u_tile_list) that
+  // the points cull_points kept can reach in this view, x | y << 16; valid
+  // for the frame cull_points ran in (resolve_tiles_listed).
+  std::vector<std::uint8_t> resolve_tile_marks;
+  std::vector<std::uint32_t> resolve_tile_scratch;
+  bool resolve_tiles_listed = false;
 
   // Render targets at the current size.
   int width = 0, height = 0;
   gl::Texture depth, visible_index, color_weight, normal_depth_weight, out_color, out_depth, out_index;
   gl::Framebuffer fbo_visibility, fbo_attribute, fbo_points, fbo_resolve;
   gl::Buffer keys, accumulation, tile_flags, disk_list;
+  gl::Buffer resolve_tile_list, fill_list;  // resolve.comp TileList, FillList
   int tiles_x = 0, tiles_y = 0;
   bool rendered = false;
   ReadBack rendered_outputs = ReadBack::kColorDepthIndex;  // what the last render() made
@@ -180,13 +193,17 @@ struct SplatRenderer::Impl {
     const int hole = config.hole_fill.max_hole_px;
     halo_walk = hole > 0 && hole <= kMaxHaloWalkPx;
     auto resolve_defines = [&](bool unit_weights) {
-      return fmt::format("#define HALO_WALK {}\n#define HALO_HOLE_PX {}\n#define UNIT_WEIGHTS {}\n", halo_walk ? 1 : 0,
+      return fmt::format("#ifndef FILL_PASS\n#define FILL_PASS 0\n#endif\n#define HALO_WALK {}\n#define HALO_HOLE_PX {}\n#define UNIT_WEIGHTS {}\n", halo_walk ? 1 : 0,
                          halo_walk ? hole : 1, unit_weights ? 1 : 0) + raster;
     };
     resolve = gl::make_program("resolve", {{GL_COMPUTE_SHADER, shaders::resolve_comp}}, resolve_defines(false));
     // Points have Σw = 1 wherever covered: the halo needs one fetch per
     // pixel and no coverage mipmaps.
     resolve_points = gl::make_program("resolve points", {{GL_COMPUTE_SHADER, shaders::resolve_comp}}, resolve_defines(true));
+    // The hole pixels the halo walks list (any method), filled one per invocation.
+    if (halo_walk)
+      resolve_fill = gl::make_program("resolve fill", {{GL_COMPUTE_SHADER, shaders::resolve_comp}},
+                                      "#define FILL_PASS 1\n" + resolve_defines(false));
     const std::string compute = prelude(true) + common;
     compute_visibility = gl::make_program("compute visibility", {{GL_COMPUTE_SHADER, shaders::compute_splat_comp}},
                                           "#define PASS_VISIBILITY 1\n#define PASS_BLEND 0\n" + compute);
@@ -278,6 +295,9 @@ struct SplatRenderer::Impl {
     // Two flags per tile: a disk surfel reaches it; from tiles_x·tiles_y on, a
     // point surfel's gather window does (u_point_tile_flags in the shaders).
     tile_flags = gl::make_buffer(static_cast<GLsizeiptr>(tiles_x) * tiles_y * 2 * 4, nullptr);
+    // At most one entry per tile (the 16-px tiles are fewer) and one per pixel.
+    resolve_tile_list = gl::make_buffer(static_cast<GLsizeiptr>(tiles_x) * tiles_y * 4, nullptr);
+    fill_list = gl::make_buffer(static_cast<GLsizeiptr>(sizeof(kFillListHeader) + pixels * kFillEntryWords * 4), nullptr);
     gl::check(fmt::format("creating {}x{} render targets", w, h));
   }
 
@@ -341,6 +361,7 @@ struct SplatRenderer::Impl {
   }
 
   void draw_points(const PinholeCamera& camera) {
+    resolve_tiles_listed = false;
     const glm::mat4 view = camera.gl_view();
     const glm::mat4 projection = camera.gl_projection(config.output.near_m, config.output.far_m);
     glViewport(0, 0, width, height);
@@ -366,7 +387,7 @@ struct SplatRenderer::Impl {
       // moving it out of the clip volume would send its whole batch down
       // Mesa's per-primitive draw pipeline (clipped vertices do): on
       // llvmpipe that cost half again per drawn point.
-      const GLsizei visible = cull_points(view);
+      const GLsizei visible = cull_points(camera, view);
       glProgramUniform1f(points.id(), loc::kCullBelowCos, -2.0f);
       if (visible > 0) glDrawElements(GL_POINTS, visible, GL_UNSIGNED_INT, nullptr);
     }
@@ -375,22 +396,66 @@ struct SplatRenderer::Impl {
 
   // Writes into visible_points the indices of the surfels the back-face
   // test keeps in this view, by the arithmetic of points.vert's test (the
-  // normal as uploaded, 2_10_10_10); returns their count.
-  GLsizei cull_points(const glm::mat4& view) {
+  // normal as uploaded, 2_10_10_10); returns their count. With the points
+  // resolve (16-px halo tiles) it also lists, in resolve_tile_list, the
+  // tiles those points' sprites and the hole walks from them can reach.
+  GLsizei cull_points(const PinholeCamera& camera, const glm::mat4& view) {
     const glm::mat3 rotation(view);
     const float keep_from = cull_below_cos();
+    const bool list_tiles = halo_walk;
+    const int group_px = 2 * kTilePx;  // resolve.comp TILE_PX with UNIT_WEIGHTS
+    const int groups_x = (width + group_px - 1) / group_px, groups_y = (height + group_px - 1) / group_px;
+    // A written pixel lies within the hole reach of a covered one, which lies
+    // within half a sprite of its point's window position; one pixel more
+    // for rounding.
+    const float reach_px = 0.5f * config.points.point_size_px + static_cast<float>(config.hole_fill.max_hole_px) + 1.0f;
+    const float fx = static_cast<float>(camera.fx), fy = static_cast<float>(camera.fy);
+    const float cx = static_cast<float>(camera.cx), cy = static_cast<float>(camera.cy);
+    const float near_m = config.output.near_m;
+    if (list_tiles) resolve_tile_marks.assign(static_cast<std::size_t>(groups_x) * static_cast<std::size_t>(groups_y), 0);
     visible_scratch.clear();
     for (std::size_t i = 0; i < count; ++i) {
       const glm::vec3 p = glm::vec3(view * glm::vec4(host_positions[i], 1.0f));
       const glm::vec3 to_eye = glm::normalize(-p);
       glm::vec3 n = rotation * unpack_normal(host_normals[i]);
       n = glm::dot(n, n) < 0.25f ? to_eye : glm::normalize(n);
-      if (glm::dot(n, to_eye) >= keep_from) visible_scratch.push_back(static_cast<std::uint32_t>(i));
+      if (!(glm::dot(n, to_eye) >= keep_from)) continue;
+      visible_scratch.push_back(static_cast<std::uint32_t>(i));
+      if (!list_tiles || !(-p.z > near_m)) continue;  // clipped by the near plane: draws nothing
+      // GL window position (gl_projection): x = u + 0.5, y = height − (v + 0.5).
+      const float x = fx * p.x / -p.z + cx + 0.5f, y = static_cast<float>(height) - (fy * p.y / p.z + cy + 0.5f);
+      mark_tiles(x - reach_px, x + reach_px, y - reach_px, y + reach_px, group_px, groups_x, groups_y);
     }
     if (!visible_scratch.empty())
       glNamedBufferSubData(visible_points.id(), 0, static_cast<GLsizeiptr>(visible_scratch.size() * sizeof(std::uint32_t)),
                            visible_scratch.data());
+    if (list_tiles) {
+      resolve_tile_scratch.clear();
+      for (int ty = 0; ty < groups_y; ++ty)
+        for (int tx = 0; tx < groups_x; ++tx)
+          if (resolve_tile_marks[static_cast<std::size_t>(ty) * static_cast<std::size_t>(groups_x) + static_cast<std::size_t>(tx)])
+            resolve_tile_scratch.push_back(static_cast<std::uint32_t>(tx) | (static_cast<std::uint32_t>(ty) << 16));
+      if (!resolve_tile_scratch.empty())
+        glNamedBufferSubData(resolve_tile_list.id(), 0,
+                             static_cast<GLsizeiptr>(resolve_tile_scratch.size() * sizeof(std::uint32_t)),
+                             resolve_tile_scratch.data());
+      resolve_tiles_listed = true;
+    }
     return static_cast<GLsizei>(visible_scratch.size());
+  }
+
+  // Marks in resolve_tile_marks the tiles of group_px pixels that the window
+  // box [x_lo, x_hi] × [y_lo, y_hi] (GL pixels) overlaps, within the image.
+  void mark_tiles(float x_lo, float x_hi, float y_lo, float y_hi, int group_px, int groups_x, int groups_y) {
+    const float g = static_cast<float>(group_px);
+    // Clamped as floats first: a point far outside the view must not overflow int.
+    const int tx0 = static_cast<int>(std::floor(std::clamp(x_lo / g, 0.0f, static_cast<float>(groups_x))));
+    const int tx1 = static_cast<int>(std::floor(std::clamp(x_hi / g, -1.0f, static_cast<float>(groups_x - 1))));
+    const int ty0 = static_cast<int>(std::floor(std::clamp(y_lo / g, 0.0f, static_cast<float>(groups_y))));
+    const int ty1 = static_cast<int>(std::floor(std::clamp(y_hi / g, -1.0f, static_cast<float>(groups_y - 1))));
+    for (int ty = ty0; ty <= ty1; ++ty)
+      for (int tx = tx0; tx <= tx1; ++tx)
+        resolve_tile_marks[static_cast<std::size_t>(ty) * static_cast<std::size_t>(groups_x) + static_cast<std::size_t>(tx)] = 1;
   }
 
   // The shaders' u_cull_below_cos: a surfel whose normal has a lower cosine
@@ -500,10 +565,8 @@ struct SplatRenderer::Impl {
     return r;
   }
 
-  void draw_resolve(const PinholeCamera& camera, SplatMethod method, ReadBack outputs) {
-    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
-    const bool unit_weights = method == SplatMethod::kPoints && halo_walk;
-    const GLuint id = unit_weights ? resolve_points.id() : resolve.id();
+  // Sets the resolve's uniforms on program `id` (the main and the fill pass share them).
+  void set_resolve_uniforms(GLuint id, const PinholeCamera& camera, bool depth_index) const {
     const auto& shading = config.shading;
     const glm::vec3 light = glm::normalize(shading.light_direction_cam);
     glProgramUniform1i(id, loc::kMaxHole, config.hole_fill.max_hole_px);
@@ -514,17 +577,25 @@ struct SplatRenderer::Impl {
                        static_cast<float>(camera.cx), static_cast<float>(camera.cy));
     glProgramUniform1i(id, loc::kHeight, height);
     glProgramUniform1i(id, loc::kCoverageLevel, coverage_level);
+    glProgramUniform1i(id, loc::kWriteDepthIndex, depth_index ? 1 : 0);
+  }
+
+  void draw_resolve(const PinholeCamera& camera, SplatMethod method, ReadBack outputs) {
+    glBindFramebuffer(GL_DRAW_FRAMEBUFFER, 0);
+    const bool unit_weights = method == SplatMethod::kPoints && halo_walk;
+    const GLuint id = unit_weights ? resolve_points.id() : resolve.id();
+    const bool depth_index = outputs == ReadBack::kColorDepthIndex;
+    set_resolve_uniforms(id, camera, depth_index);
     // The resolve writes covered and filled pixels only; the rest is this.
     const glm::vec4 background(srgb_unit(config.output.clear_color_rgb), 0.0f);
     const GLfloat zero = 0.0f;
     const GLuint no_sample = RenderImages::kNoSample;
     glClearTexImage(out_color.id(), 0, GL_RGBA, GL_FLOAT, glm::value_ptr(background));
-    const bool depth_index = outputs == ReadBack::kColorDepthIndex;
-    glProgramUniform1i(id, loc::kWriteDepthIndex, depth_index ? 1 : 0);
     if (depth_index) {
       glClearTexImage(out_depth.id(), 0, GL_RED, GL_FLOAT, &zero);
       glClearTexImage(out_index.id(), 0, GL_RED_INTEGER, GL_UNSIGNED_INT, &no_sample);
     }
+    if (halo_walk) glNamedBufferSubData(fill_list.id(), 0, sizeof(kFillListHeader), kFillListHeader);
     end_pass("clear");
     if (config.hole_fill.max_hole_px > 0 && coverage_level > 0 && !unit_weights) glGenerateTextureMipmap(color_weight.id());
     end_pass("mipmaps");
@@ -535,22 +606,45 @@ struct SplatRenderer::Impl {
     glBindImageTexture(0, out_color.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_RGBA8);
     glBindImageTexture(1, out_depth.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_R32F);
     glBindImageTexture(2, out_index.id(), 0, GL_FALSE, 0, GL_WRITE_ONLY, GL_R32UI);
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, kResolveTiles, resolve_tile_list.id());
+    glBindBufferBase(GL_SHADER_STORAGE_BUFFER, kFillList, fill_list.id());
     // Most of a small view is background that the clears above already
-    // wrote; only the tiles the cloud can reach are dispatched (at 320×240
-    // a face leaves ~60 % of the tiles out, each of which cost the tile test's
-    // four fetches per pixel).
-    const double sprite_half_px = method == SplatMethod::kPoints ? 0.5 * config.points.point_size_px : 0.0;
-    TileRange tiles = resolve_tiles(camera, sprite_half_px + 2.0);
-    int group_px = kTilePx;
-    if (unit_weights) {  // resolve.comp TILE_PX: 16-px work groups, each two 8-px tiles per axis
-      group_px = 2 * kTilePx;
-      tiles = TileRange{tiles.x0 / 2, tiles.y0 / 2, (tiles.x1 + 1) / 2, (tiles.y1 + 1) / 2};
+    // wrote, and on llvmpipe every dispatched pixel pays for every branch of
+    // the shader: only the tiles the cloud can reach are dispatched. Those
+    // its points reach where cull_points listed them (at 320×240 a face
+    // then leaves out 40 % of the tiles of its projected box), else the
+    // tiles of that box (a face leaves out ~60 % of the view's).
+    if (unit_weights && resolve_tiles_listed) {
+      glProgramUniform1i(id, loc::kTileList, 1);
+      if (!resolve_tile_scratch.empty()) glDispatchCompute(static_cast<GLuint>(resolve_tile_scratch.size()), 1, 1);
+    } else {
+      glProgramUniform1i(id, loc::kTileList, 0);
+      const double sprite_half_px = method == SplatMethod::kPoints ? 0.5 * config.points.point_size_px : 0.0;
+      TileRange tiles = resolve_tiles(camera, sprite_half_px + 2.0);
+      int group_px = kTilePx;
+      if (unit_weights) {  // resolve.comp TILE_PX: 16-px work groups, each two 8-px tiles per axis
+        group_px = 2 * kTilePx;
+        tiles = TileRange{tiles.x0 / 2, tiles.y0 / 2, (tiles.x1 + 1) / 2, (tiles.y1 + 1) / 2};
+      }
+      glProgramUniform2i(id, loc::kTileOrigin, tiles.x0 * group_px, tiles.y0 * group_px);
+      if (tiles.x1 > tiles.x0 && tiles.y1 > tiles.y0)
+        glDispatchCompute(static_cast<GLuint>(tiles.x1 - tiles.x0), static_cast<GLuint>(tiles.y1 - tiles.y0), 1);
     }
-    glProgramUniform2i(id, loc::kTileOrigin, tiles.x0 * group_px, tiles.y0 * group_px);
-    if (tiles.x1 > tiles.x0 && tiles.y1 > tiles.y0)
-      glDispatchCompute(static_cast<GLuint>(tiles.x1 - tiles.x0), static_cast<GLuint>(tiles.y1 - tiles.y0), 1);
-    glMemoryBarrier(GL_TEXTURE_UPDATE_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT);
+    if (!halo_walk) {
+      glMemoryBarrier(GL_TEXTURE_UPDATE_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT);
+      end_pass("resolve");
+      return;
+    }
+    // The hole pixels the walks listed: one invocation each, as many work
+    // groups as the main pass counted into the list's header.
+    glMemoryBarrier(GL_SHADER_STORAGE_BARRIER_BIT | GL_COMMAND_BARRIER_BIT | GL_SHADER_IMAGE_ACCESS_BARRIER_BIT);
     end_pass("resolve");
+    set_resolve_uniforms(resolve_fill.id(), camera, depth_index);
+    glUseProgram(resolve_fill.id());
+    glBindBuffer(GL_DISPATCH_INDIRECT_BUFFER, fill_list.id());
+    glDispatchComputeIndirect(0);
+    glMemoryBarrier(GL_TEXTURE_UPDATE_BARRIER_BIT | GL_FRAMEBUFFER_BARRIER_BIT | GL_TEXTURE_FETCH_BARRIER_BIT);
+    end_pass("fill");
   }
 
   // Host-side arrays of points [first, first + n) in upload layout.
@@ -673,8 +767,9 @@ std::size_t SplatRenderer::gpu_bytes_per_surfel() const noexcept {
 }
 
 std::size_t SplatRenderer::gpu_bytes_per_pixel(SplatMethod method) const noexcept {
-  // depth 4 + index 4 + colour·w 16 + normal·w,depth·w 16 + resolved colour 4, depth 4, index 4.
-  const std::size_t targets = 4 + 4 + 16 + 16 + 4 + 4 + 4;
+  // depth 4 + index 4 + colour·w 16 + normal·w,depth·w 16 + resolved colour 4, depth 4, index 4,
+  // + the resolve's fill list entry 12.
+  const std::size_t targets = 4 + 4 + 16 + 16 + 4 + 4 + 4 + kFillEntryWords * 4;
   if (method != SplatMethod::kCompute) return targets;
   // + keys + fixed-point sums (+ mipmaps of Σ colour·w, ~16/3 bytes, and 2 × 4 bytes per 8×8 tile)
   return targets + (impl_->keys64 ? 8 : 4) + kAccumulationInts * 4;

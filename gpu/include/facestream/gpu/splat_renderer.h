@@ -39,14 +39,20 @@
 // colour RGBA8, radius f32, shared by all three methods, and the compute
 // path's disk-list entry, u32); per
 // pixel: 52 bytes of render targets (depth, index, two RGBA32F sums, and
-// the resolved colour, depth and index) plus ~5 bytes of mipmaps, and for
-// the compute path 36 bytes (32-bit keys) or 40 bytes (64-bit keys) more.
+// the resolved colour, depth and index) plus ~5 bytes of mipmaps, 12 bytes
+// of the resolve's fill list, and for the compute path 36 bytes (32-bit
+// keys) or 40 bytes (64-bit keys) more.
 // The resolve is a compute pass over 8×8 tiles, dispatched over the tiles
 // the cloud's projected bounding box reaches, that skips background tiles
-// and walks holes in a shared-memory copy of each tile's neighbourhood.
+// and walks holes in a shared-memory copy of each tile's neighbourhood; the
+// pixels it finds to fill are listed and filled by a second dispatch, one
+// invocation each (llvmpipe runs every branch for every pixel, so a fill's
+// fetches inline cost every pixel of every tile).
 // With render.culling.back_facing the points method culls on the CPU and
 // draws the kept surfels by index (16 more host bytes per surfel): culled
-// in the vertex shader, they sent llvmpipe down its slow clipping path.
+// in the vertex shader, they sent llvmpipe down its slow clipping path. The
+// same loop projects the kept points and lists the resolve tiles they can
+// reach, which are all that is dispatched then.
 //
 // YAML: the `render:` section of configs/render.yaml (RenderConfig).
 // Not thread-safe; use from the thread that has its context current.
@@ -106,7 +112,7 @@ enum class PassTiming {
 
 /// Wall time of one pass of the last render() under PassTiming::kFinishBetweenPasses.
 struct PassTime {
-  std::string_view pass;  ///< e.g. "clear", "visibility", "blend", "gather", "mipmaps", "resolve"
+  std::string_view pass;  ///< e.g. "clear", "visibility", "blend", "gather", "mipmaps", "resolve", "fill"
   double ms = 0.0;        ///< milliseconds between the glFinish before and after the pass
   /// CPU milliseconds the process (every thread: a software driver's too)
   /// spent in that interval; unlike ms it does not grow when other
