@@ -115,9 +115,11 @@ struct SplatRenderer::Impl {
   GLuint index_bits = 1;
   gl::VertexArray splat_vao, points_vao;
   // Back-face culling of the points method (cull_points): the surfels'
-  // positions and packed normals as uploaded, and the indices it drew.
+  // positions and unit normals (the uploaded 2_10_10_10 normal, normalised;
+  // 0 where it is too short to have a direction: such a surfel faces the
+  // eye, as in points.vert), and the indices it drew.
   std::vector<glm::vec3> host_positions;
-  std::vector<std::uint32_t> host_normals;
+  std::vector<glm::vec3> host_normals;
   std::vector<std::uint32_t> visible_scratch;
   gl::Buffer visible_points;
   // The resolve's work-group tiles (16 px, resolve.comp u_tile_list) that
@@ -395,13 +397,18 @@ struct SplatRenderer::Impl {
   }
 
   // Writes into visible_points the indices of the surfels the back-face
-  // test keeps in this view, by the arithmetic of points.vert's test (the
-  // normal as uploaded, 2_10_10_10); returns their count. With the points
+  // test of points.vert keeps in this view (the normal as uploaded,
+  // 2_10_10_10); returns their count. With the points
   // resolve (16-px halo tiles) it also lists, in resolve_tile_list, the
   // tiles those points' sprites and the hole walks from them can reach.
   GLsizei cull_points(const PinholeCamera& camera, const glm::mat4& view) {
+    // The test cos(normal, to eye) >= keep_from, in world coordinates and
+    // without square roots: (n · d)² against keep_from² |d|², d the vector
+    // to the eye, whose sign decides first.
     const glm::mat3 rotation(view);
+    const glm::vec3 eye = -glm::transpose(rotation) * glm::vec3(view[3]);
     const float keep_from = cull_below_cos();
+    const float keep_from_sq = keep_from * keep_from;
     const bool list_tiles = halo_walk;
     const int group_px = 2 * kTilePx;  // resolve.comp TILE_PX with UNIT_WEIGHTS
     const int groups_x = (width + group_px - 1) / group_px, groups_y = (height + group_px - 1) / group_px;
@@ -415,13 +422,18 @@ struct SplatRenderer::Impl {
     if (list_tiles) resolve_tile_marks.assign(static_cast<std::size_t>(groups_x) * static_cast<std::size_t>(groups_y), 0);
     visible_scratch.clear();
     for (std::size_t i = 0; i < count; ++i) {
-      const glm::vec3 p = glm::vec3(view * glm::vec4(host_positions[i], 1.0f));
-      const glm::vec3 to_eye = glm::normalize(-p);
-      glm::vec3 n = rotation * unpack_normal(host_normals[i]);
-      n = glm::dot(n, n) < 0.25f ? to_eye : glm::normalize(n);
-      if (!(glm::dot(n, to_eye) >= keep_from)) continue;
+      const glm::vec3& n = host_normals[i];
+      if (n.x != 0.0f || n.y != 0.0f || n.z != 0.0f) {  // else it faces the eye
+        const glm::vec3 to_eye = eye - host_positions[i];
+        const float along = glm::dot(n, to_eye), to_eye_sq = glm::dot(to_eye, to_eye);
+        const bool keep = keep_from <= 0.0f ? (along >= 0.0f || along * along <= keep_from_sq * to_eye_sq)
+                                            : (along >= 0.0f && along * along >= keep_from_sq * to_eye_sq);
+        if (!keep) continue;
+      }
       visible_scratch.push_back(static_cast<std::uint32_t>(i));
-      if (!list_tiles || !(-p.z > near_m)) continue;  // clipped by the near plane: draws nothing
+      if (!list_tiles) continue;
+      const glm::vec3 p = rotation * host_positions[i] + glm::vec3(view[3]);
+      if (!(-p.z > near_m)) continue;  // clipped by the near plane: draws nothing
       // GL window position (gl_projection): x = u + 0.5, y = height − (v + 0.5).
       const float x = fx * p.x / -p.z + cx + 0.5f, y = static_cast<float>(height) - (fy * p.y / p.z + cy + 0.5f);
       mark_tiles(x - reach_px, x + reach_px, y - reach_px, y + reach_px, group_px, groups_x, groups_y);
@@ -660,7 +672,10 @@ struct SplatRenderer::Impl {
     if (config.culling.back_facing) {  // for cull_points
       std::copy_n(cloud.positions.begin() + static_cast<std::ptrdiff_t>(first), n,
                   host_positions.begin() + static_cast<std::ptrdiff_t>(first));
-      std::copy_n(packed_normals.begin(), n, host_normals.begin() + static_cast<std::ptrdiff_t>(first));
+      for (std::size_t i = 0; i < n; ++i) {
+        const glm::vec3 normal = unpack_normal(packed_normals[i]);
+        host_normals[first + i] = glm::dot(normal, normal) < 0.25f ? glm::vec3(0.0f) : glm::normalize(normal);
+      }
     }
     glNamedBufferSubData(positions.id(), offset(sizeof(glm::vec3)), size(sizeof(glm::vec3)), &cloud.positions[first]);
     glNamedBufferSubData(normals.id(), offset(4), size(4), packed_normals.data());

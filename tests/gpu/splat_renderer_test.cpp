@@ -425,6 +425,55 @@ TEST(SplatRenderer, ColourOnlyRenderMatchesTheFullOne) {
   }
 }
 
+// (4e) The points resolve with back-face culling dispatches only the tiles
+// the kept points can reach (listed on the CPU), the other paths every tile
+// of the cloud's projected box. On a scene that culling leaves whole (every
+// normal faces the eye, apart from points behind the camera, which draw
+// nothing either way), both must write the same pixels: two jittered
+// patches with holes in opposite corners of the view, one running past two
+// of its edges, so that the tiles between them and outside the view are
+// left out of the list.
+TEST(SplatRenderer, ListedResolveTilesWriteWhatTheWholeBoxWrites) {
+  Surfels scene = test::plane_grid(40, 0.004f, 0.35f, 0.0f, 3);  // 3.2 px apart: 2-px points leave holes
+  const Surfels far_patch = test::plane_grid(20, 0.004f, 0.35f, 0.0f, 4);
+  for (glm::vec3& p : scene.positions) p += glm::vec3(0.07f, 0.06f, 0.0f);  // past the top right corner
+  for (std::size_t i = 0; i < far_patch.size(); ++i) {
+    scene.positions.push_back(far_patch.positions[i] + glm::vec3(-0.07f, -0.07f, 0.0f));
+    scene.normals.push_back(far_patch.normals[i]);
+    scene.colors.push_back(glm::u8vec3(200, 60, 40));
+  }
+  for (int i = 0; i < 8; ++i) {  // behind the camera (z = 0.5 m)
+    scene.positions.emplace_back(0.01f * static_cast<float>(i), 0.0f, 0.7f);
+    scene.normals.emplace_back(0.0f, 0.0f, 1.0f);
+    scene.colors.push_back(glm::u8vec3(0, 255, 0));
+  }
+  scene.radii.assign(scene.size(), 0.0015f);
+  const PinholeCamera camera = test::camera_on_z_axis(0.5, 160, 400.0);
+  RenderConfig config = unlit_config();
+  config.points.point_size_px = 2.0f;
+  config.hole_fill.max_hole_px = 4;
+  RenderConfig culling = config;
+  culling.culling.back_facing = true;
+  Gpu whole_box(config);
+  whole_box.renderer.upload(scene);
+  Gpu listed(culling);  // lives to the end of the test with whole_box (one EGL display)
+  listed.renderer.upload(scene);
+  whole_box.context.make_current();
+  whole_box.renderer.render(camera, SplatMethod::kPoints);
+  const RenderImages expected = whole_box.renderer.read_images();
+  listed.context.make_current();
+  listed.renderer.render(camera, SplatMethod::kPoints);
+  const RenderImages got = listed.renderer.read_images();
+  std::size_t filled = 0;
+  for (std::size_t i = 0; i < expected.color.size(); ++i)
+    filled += expected.color[i].a != 0 && expected.index[i] == RenderImages::kNoSample ? 1 : 0;
+  EXPECT_GT(count_covered(expected), 4000u);
+  EXPECT_GT(filled, 50u);  // the hole filling ran, at the patches' edges and inside
+  EXPECT_TRUE(got.color == expected.color);
+  EXPECT_TRUE(got.depth == expected.depth);
+  EXPECT_TRUE(got.index == expected.index);
+}
+
 // (5) The index image names the visible sample: two parallel planes, the
 // front one (z = +0.05 m) covering only the left half. Wherever a pixel is
 // covered its index must be a front-plane sample on the left and a back-plane
