@@ -115,11 +115,9 @@ struct SplatRenderer::Impl {
   GLuint index_bits = 1;
   gl::VertexArray splat_vao, points_vao;
   // Back-face culling of the points method (cull_points): the surfels'
-  // positions and unit normals (the uploaded 2_10_10_10 normal, normalised;
-  // 0 where it is too short to have a direction: such a surfel faces the
-  // eye, as in points.vert), and the indices it drew.
+  // positions and packed normals as uploaded, and the indices it drew.
   std::vector<glm::vec3> host_positions;
-  std::vector<glm::vec3> host_normals;
+  std::vector<std::uint32_t> host_normals;
   std::vector<std::uint32_t> visible_scratch;
   gl::Buffer visible_points;
   // The resolve's work-group tiles (16 px, resolve.comp u_tile_list) that
@@ -402,9 +400,10 @@ struct SplatRenderer::Impl {
   // resolve (16-px halo tiles) it also lists, in resolve_tile_list, the
   // tiles those points' sprites and the hole walks from them can reach.
   GLsizei cull_points(const PinholeCamera& camera, const glm::mat4& view) {
-    // The test cos(normal, to eye) >= keep_from, in world coordinates and
-    // without square roots: (n · d)² against keep_from² |d|², d the vector
-    // to the eye, whose sign decides first.
+    // The test cos(n, d) >= keep_from, n the normal and d the vector to the
+    // eye, in world coordinates and without square roots: the sign of n · d,
+    // then (n · d)² against keep_from² |n|² |d|². A normal too short to have
+    // a direction (|n|² < 1/4) faces the eye, as in points.vert.
     const glm::mat3 rotation(view);
     const glm::vec3 eye = -glm::transpose(rotation) * glm::vec3(view[3]);
     const float keep_from = cull_below_cos();
@@ -422,12 +421,13 @@ struct SplatRenderer::Impl {
     if (list_tiles) resolve_tile_marks.assign(static_cast<std::size_t>(groups_x) * static_cast<std::size_t>(groups_y), 0);
     visible_scratch.clear();
     for (std::size_t i = 0; i < count; ++i) {
-      const glm::vec3& n = host_normals[i];
-      if (n.x != 0.0f || n.y != 0.0f || n.z != 0.0f) {  // else it faces the eye
+      const glm::vec3 n = unpack_normal(host_normals[i]);
+      const float n_sq = glm::dot(n, n);
+      if (n_sq >= 0.25f) {
         const glm::vec3 to_eye = eye - host_positions[i];
-        const float along = glm::dot(n, to_eye), to_eye_sq = glm::dot(to_eye, to_eye);
-        const bool keep = keep_from <= 0.0f ? (along >= 0.0f || along * along <= keep_from_sq * to_eye_sq)
-                                            : (along >= 0.0f && along * along >= keep_from_sq * to_eye_sq);
+        const float along = glm::dot(n, to_eye), bound = keep_from_sq * n_sq * glm::dot(to_eye, to_eye);
+        const bool keep = keep_from <= 0.0f ? (along >= 0.0f || along * along <= bound)
+                                            : (along >= 0.0f && along * along >= bound);
         if (!keep) continue;
       }
       visible_scratch.push_back(static_cast<std::uint32_t>(i));
@@ -672,10 +672,7 @@ struct SplatRenderer::Impl {
     if (config.culling.back_facing) {  // for cull_points
       std::copy_n(cloud.positions.begin() + static_cast<std::ptrdiff_t>(first), n,
                   host_positions.begin() + static_cast<std::ptrdiff_t>(first));
-      for (std::size_t i = 0; i < n; ++i) {
-        const glm::vec3 normal = unpack_normal(packed_normals[i]);
-        host_normals[first + i] = glm::dot(normal, normal) < 0.25f ? glm::vec3(0.0f) : glm::normalize(normal);
-      }
+      std::copy_n(packed_normals.begin(), n, host_normals.begin() + static_cast<std::ptrdiff_t>(first));
     }
     glNamedBufferSubData(positions.id(), offset(sizeof(glm::vec3)), size(sizeof(glm::vec3)), &cloud.positions[first]);
     glNamedBufferSubData(normals.id(), offset(4), size(4), packed_normals.data());

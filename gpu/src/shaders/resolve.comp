@@ -50,7 +50,7 @@
 // pass, one invocation per listed pixel, fetches the surfaces at the gaps'
 // ends, interpolates and shades. The sixteen fetches of a fill are thus paid
 // by the few filled pixels, not by every pixel of every tile.
-#define FILL_GROUP 64  // FILL_PASS work group size (SplatRenderer counts on it: kFillGroup)
+#define FILL_GROUP 64  // FILL_PASS work group size; the main pass counts its groups into FillList's header
 #if FILL_PASS
 #define TILE_PX 1
 layout(local_size_x = FILL_GROUP) in;
