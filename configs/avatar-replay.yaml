@@ -23,7 +23,7 @@ pipeline:
   sync:
     tolerance_periods: 0.5        # frames of different cameras match within this fraction of a frame period
     stall_periods: 3              # a camera this many periods behind is left out until it catches up
-  max_in_flight: 2                # synchronised sets inside the graph; more are dropped (latest-frame semantics)
+  max_in_flight: 3                # synchronised sets inside the graph; more are dropped (latest-frame semantics): 2 dropped one set behind the first acquisition (55 ms), realtime rig-2cam 4 runs: 0-2 drops at 2, 0 at 3, e2e p99 24-36 ms
   warmup_frames: 15               # left out of the latency summaries
   tracking:
     aam_config: configs/aam.yaml  # detect, aam.fit, aam.tracker

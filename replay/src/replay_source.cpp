@@ -243,9 +243,12 @@ ReplaySource::ReplaySource(const SequenceReader& reader, ReplayClock& clock, con
         if (start == std::numeric_limits<std::int64_t>::min() || index >= reader.frame_count(c)) return false;
         const std::int64_t due = start + reader.timestamps(c)[index].capture_time_ns +
                                  static_cast<std::int64_t>(pass) * s.loop_period_ns - s.first_capture_ns;
-        if (s.config.consumer_busy && s.consumer_busy_at(due)) return true;
+        const std::int64_t now = s.clock->now_ns();
+        // Whether the consumer takes a frame is known at its due time, not
+        // before: a prefetched frame is decoded and judged on delivery.
+        if (s.config.consumer_busy && now >= due && s.consumer_busy_at(due)) return true;
         if (s.config.skip_late_ns <= 0) return false;
-        return s.clock->now_ns() > due + s.config.skip_late_ns;
+        return now > due + s.config.skip_late_ns;
       };
     s.cameras.push_back(std::make_unique<CameraFeed>(reader.open_camera(c), reader.frame_count(c), config.loop,
                                                      config.frame_limit, config.prefetch_frames, std::move(too_late)));
@@ -322,6 +325,11 @@ std::optional<ReplayFrame> ReplaySource::next_or_skipped() {
     fail(ErrorCode::kFormat, "'{}': camera '{}' frame {}: video ended before its timestamps",
          s.reader->directory().string(), s.reader->description().cameras[c].camera.id, s.next_index[c]);
   frame.delivered_ns = s.clock->now_ns();
+  // A frame decoded ahead meets the consumer's answer for its instant here,
+  // at its due time, as the worker's skip would have (consumer_busy).
+  if (s.config.mode == ReplayMode::kRealtime && s.config.consumer_busy && !frame.image.empty() &&
+      s.consumer_busy_at(due_ns))
+    frame.image.release();
   if (s.config.mode == ReplayMode::kRealtime) {
     // Skipping is decided once, before decoding (CameraFeed). A frame that
     // was decoded is delivered even if decoding made it later than

@@ -3,6 +3,7 @@
 #include "facestream/replay/replay_source.h"
 
 #include <chrono>
+#include <limits>
 #include <map>
 #include <numeric>
 #include <thread>
@@ -153,6 +154,33 @@ TEST_F(ReplaySourceTest, RealtimeSlowConsumerWithSkipLateDropsFramesAndStaysCurr
   }
   EXPECT_GT(replay.stats().skipped_late, 0u);
   EXPECT_EQ(count + replay.stats().skipped_late, 2 * kFrames);
+}
+
+// consumer_busy is judged at a frame's due time. Decode workers prefetch two
+// frames ahead, so asking when a worker reaches a frame would judge it by a
+// backlog that clears before it is due: the avatar's first streaming second
+// lost 2-4 frames so behind its first (55 ms) acquisition.
+TEST_F(ReplaySourceTest, RealtimeConsumerBusyJudgesAFrameAtItsDueTime) {
+  SteadyReplayClock steady;
+  std::int64_t busy_until = std::numeric_limits<std::int64_t>::max();
+  const ReplaySource::Config config{.mode = ReplayMode::kRealtime,
+                                    .prefetch_frames = 2,
+                                    .consumer_busy = [&] { return steady.now_ns() < busy_until; }};
+  ReplaySource replay(*reader_, steady, config);
+  const std::int64_t first_capture = reader_->timestamps(0).front().capture_time_ns;
+  constexpr std::int64_t kBusyNs = 83'000'000;  // the frames due at 0, 33 and 67 ms find the consumer busy
+  busy_until = steady.now_ns() + kBusyNs;
+  std::map<std::int64_t, int> delivered_at_offset;
+  while (const auto f = replay.next())
+    if (!f->image.empty()) ++delivered_at_offset[f->capture_time_ns - first_capture];
+  EXPECT_EQ(delivered_at_offset.count(0), 0u) << "the first instant finds the consumer busy";
+  std::uint64_t after = 0;
+  for (const auto& [offset, n] : delivered_at_offset)
+    if (offset >= kBusyNs) after += static_cast<std::uint64_t>(n);
+  std::uint64_t due_after = 0;
+  for (std::size_t c = 0; c < reader_->camera_count(); ++c)
+    for (const FrameTimestamp& t : reader_->timestamps(c)) due_after += t.capture_time_ns - first_capture >= kBusyNs;
+  EXPECT_EQ(after, due_after) << "every frame due after the backlog cleared is delivered, prefetched ones included";
 }
 
 // Loop: frame indices restart each pass while capture times keep growing

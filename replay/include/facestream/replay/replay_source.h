@@ -100,7 +100,7 @@ struct ReplayStats {
   std::uint64_t late = 0;         ///< realtime: frames returned after their due time (consumer too slow)
   std::int64_t max_lateness_ns = 0;
   std::uint64_t loop_passes = 0;  ///< completed passes
-  std::uint64_t skipped_late = 0; ///< realtime: frames dropped for being too late (skip_late_ns) or unwanted (consumer_busy), never decoded
+  std::uint64_t skipped_late = 0; ///< realtime: frames dropped for being too late (skip_late_ns) or unwanted (consumer_busy), undecoded where the decode worker reached them late
 };
 
 class ReplaySource {
@@ -130,11 +130,15 @@ class ReplaySource {
     /// notices (between skipped frames and after each wait), so a consumer
     /// can stop a replay that is catching up or waiting. Must outlive the source.
     const std::atomic<bool>* stop = nullptr;
-    /// Realtime only, optional: a frame about to be decoded while this
-    /// returns true is skipped without decoding (counted in skipped_late),
-    /// as a live camera's frame is lost when nobody takes it. Lets a consumer
-    /// with latest-frame semantics avoid decoding frames it would drop.
-    /// Called from the decode workers; must be thread-safe.
+    /// Realtime only, optional: a frame for which this returns true at its
+    /// due time is skipped (counted in skipped_late), as a live camera's
+    /// frame is lost when nobody takes it; undecoded when the decode worker
+    /// reaches it after its due time, else dropped once decoded. Asked once
+    /// per capture instant, at or after that instant, never for a frame
+    /// still ahead: a worker prefetching up to prefetch_frames ahead would
+    /// otherwise judge a frame by a backlog that clears before it is due
+    /// (the avatar's first streaming second lost 2-4 frames so).
+    /// Called from the decode workers and next(); must be thread-safe.
     std::function<bool()> consumer_busy = {};
     /// Optional: called once for every frame skipped without decoding (the
     /// frame's camera index), on the thread calling next() and as the skip
