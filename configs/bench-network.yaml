@@ -11,6 +11,7 @@ bench_network:
   warmup_s: 2                   # after the senders start, not measured (clock and first sender report), seconds
   jitter_latency_ms: 20         # the receiver's jitter buffer, milliseconds
   jpeg_quality: 90
+  retransmission: true          # the senders resend lost packets (RTCP NACK -> RFC 4588 RTX), the receiver asks
   out: out/bench/network.json
   # Tracking accuracy on the remote cameras against local (`accuracy` in the
   # report): the pipeline below on the sequence replayed locally in realtime,
@@ -21,4 +22,5 @@ bench_network:
     pipeline_config: configs/avatar-replay.yaml  # "" = leave the case out
     duration_s: 25              # tracked per remote run (its clock warm-up, ~0.3 s, included), seconds
     loss_percent: [0, 1]        # a remote run per value: UDP datagrams dropped at random, percent
+    retransmission: [off, on]   # ... for each of these: lost packets resent (RTCP NACK -> RTX) or not
     speed: 0.2                  # the sender's replay speed, (0, 1]: 0.2 = 6 fps cameras, which a 2-core machine under other builds tracks frame by frame; the local run then tracks the same 150 frames in fast mode. 1: both realtime (the machine's load shows)

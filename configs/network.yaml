@@ -14,6 +14,11 @@ pipeline:
       jitter_latency_ms: 20       # rtpbin jitter buffer, [0, 1000]: absorbs this much jitter and adds as much latency
       stall_timeout_ms: 500       # a camera silent this long is "retrying" (its capture host is gone)
       clock_max_error_ms: 0.5     # frames wait ("network_unsynced") until the sender's clock is known this well
+      retransmission:             # ask the capture hosts to resend lost packets (RTCP NACK -> RFC 4588 RTX); their send.retransmission must be on
+        enabled: true
+        request_delay_ms: 0       # wait after a sequence gap before asking, [0, 100]: room for reordering, none on a LAN
+        retry_timeout_ms: 0       # ask again after this long, [0, 1000]; 0 = from the measured round trip
+        feedback_interval_ms: 5   # least time between two RTCP packets per camera, [1, 1000]: a NACK rides on the next; ~0.1 Mbit/s a camera at 5
       encoding: jpeg              # raw | jpeg, as the senders send (every camera unless it says otherwise)
       width_px: 640
       height_px: 480
@@ -23,10 +28,12 @@ pipeline:
           port: 5000
           clock_host: 127.0.0.1   # the capture host serving this camera's clock (send.clock_port)
           clock_port: 5100
+          feedback_port: 5200     # the capture host's port for this camera's RTCP feedback (send.retransmission.first_feedback_port + k)
         - id: cam1
           port: 5002
           clock_host: 127.0.0.1
           clock_port: 5100
+          feedback_port: 5201
   sync:
     tolerance_periods: 0.5        # frames of different cameras match within this fraction of a frame period
     stall_periods: 3              # a camera this many periods behind is left out until it catches up

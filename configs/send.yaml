@@ -31,6 +31,14 @@ send:
   # Least time between two RTCP sender reports, milliseconds, >= 10. A
   # receiver maps a (re)started stream onto the shared clock after the first.
   rtcp_interval_ms: 100
+  # Resending packets the receiver reports lost (RFC 4588 RTX, asked for by
+  # RTCP NACK): at 1 % packet loss a 640x480 JPEG frame (~28 packets) is
+  # otherwise lost one time in four. The receiver must have it on too
+  # (pipeline.source.network.retransmission).
+  retransmission:
+    enabled: true
+    buffer_ms: 100             # sent packets kept for resending, milliseconds, [1, 1000]
+    first_feedback_port: 5200  # camera k takes the receiver's RTCP (NACKs) on this port + k, UDP, [1024, 65000]
   # For tests only: this host's clock runs this far ahead of CLOCK_MONOTONIC
   # (milliseconds) and this much fast (parts per million). 0 on real hosts.
   test_clock_offset_ms: 0

@@ -48,6 +48,8 @@ struct BenchNetworkConfig {
   std::vector<std::string> encodings{"jpeg", "raw"};
   double duration_s = 8, warmup_s = 2, jitter_latency_ms = 20;
   int jpeg_quality = 90;
+  /// The four-camera case's senders resend lost packets (RTCP NACK, RFC 4588 RTX).
+  bool retransmission = true;
   std::filesystem::path out = "out/bench/network.json";
   /// bench_network.accuracy: tracking on remote cameras against local.
   struct Accuracy {
@@ -61,6 +63,8 @@ struct BenchNetworkConfig {
     /// the network does to the frames (JPEG, loss), not by the machine's
     /// load; 1: both in realtime, every drop of a busy machine included.
     double speed = 1.0;
+    /// A remote run per loss_percent for each value: without and with retransmission.
+    std::vector<bool> retransmission{false, true};
   } accuracy;
 
   static BenchNetworkConfig load(const std::filesystem::path& file) {
@@ -75,6 +79,7 @@ struct BenchNetworkConfig {
     n.read_in_range("warmup_s", c.warmup_s, ValueRange::at_least(0));
     n.read_in_range("jitter_latency_ms", c.jitter_latency_ms, ValueRange::closed(0, 1000));
     n.read_in_range("jpeg_quality", c.jpeg_quality, ValueRange::closed(1, 100));
+    n.read("retransmission", c.retransmission);
     n.read("out", c.out);
     if (n.has("accuracy")) {
       const ConfigNode a = n.child("accuracy");
@@ -82,6 +87,15 @@ struct BenchNetworkConfig {
       a.read_in_range("duration_s", c.accuracy.duration_s, ValueRange::above(0));
       a.read("loss_percent", c.accuracy.loss_percent);
       a.read_in_range("speed", c.accuracy.speed, ValueRange::open_closed(0, 1));
+      if (a.has("retransmission")) {
+        std::vector<std::string> modes;
+        a.read("retransmission", modes);
+        c.accuracy.retransmission.clear();
+        for (const std::string& m : modes) {
+          if (m != "off" && m != "on") a.fail("retransmission", "unknown value '" + m + "' (accepted: off, on)");
+          c.accuracy.retransmission.push_back(m == "on");
+        }
+      }
       for (double l : c.accuracy.loss_percent)
         if (!(l >= 0 && l <= 100)) a.fail("loss_percent", fmt::format("{} is outside [0, 100]", l));
     }
@@ -163,6 +177,7 @@ nlohmann::json run_remote(const BenchNetworkConfig& c, const std::string& encodi
   const std::size_t per_host = reader.camera_count();
   ReceiveConfig rc;
   rc.jitter_latency_ms = c.jitter_latency_ms;
+  rc.retransmission.enabled = c.retransmission;
   std::vector<std::filesystem::path> send_configs;
   for (std::size_t h = 0; h < 2; ++h) {
     const int first_port = 5000 + static_cast<int>(2 * per_host * h);
@@ -170,13 +185,14 @@ nlohmann::json run_remote(const BenchNetworkConfig& c, const std::string& encodi
       const SequenceCamera& sc = reader.description().cameras[k];
       rc.cameras.push_back({fmt::format("h{}.{}", h, sc.camera.id), first_port + 2 * static_cast<int>(k),
                             NetnsLab::sender_address(h), 5100,
-                            {encoding == "raw" ? RtpEncoding::kRaw : RtpEncoding::kJpeg, sc.camera.width, sc.camera.height, sc.fps}});
+                            {encoding == "raw" ? RtpEncoding::kRaw : RtpEncoding::kJpeg, sc.camera.width, sc.camera.height, sc.fps},
+                            5200 + static_cast<int>(k)});
     }
     send_configs.push_back(work / fmt::format("send{}-{}.yaml", h, encoding));
     std::ofstream(send_configs.back()) << fmt::format(
         "send:\n  source:\n    sequence: {}\n    loop: true\n  receiver_host: {}\n  first_port: {}\n  clock_port: 5100\n"
-        "  encoding: {}\n  jpeg_quality: {}\n",
-        c.sequence.string(), NetnsLab::receiver_address(h), first_port, encoding, c.jpeg_quality);
+        "  encoding: {}\n  jpeg_quality: {}\n  retransmission:\n    enabled: {}\n    first_feedback_port: 5200\n",
+        c.sequence.string(), NetnsLab::receiver_address(h), first_port, encoding, c.jpeg_quality, c.retransmission);
   }
   std::vector<CameraFigures> cams(rc.cameras.size());
   std::mutex mutex;
@@ -196,13 +212,16 @@ nlohmann::json run_remote(const BenchNetworkConfig& c, const std::string& encodi
   measure_from = monotonic_now_ns();
   std::this_thread::sleep_for(std::chrono::duration<double>(c.duration_s));
   measure_from = INT64_MAX;
-  std::uint64_t lost = 0, unsynced = 0, undecodable = 0, bytes = 0;
+  std::uint64_t lost = 0, unsynced = 0, undecodable = 0, bytes = 0, rtx_bytes = 0, rtx_packets = 0, nacked = 0;
   for (std::size_t k = 0; k < cams.size(); ++k) {
     const ReceiverStats st = receiver.stats(k);
     lost += st.network_lost - before[k].network_lost;
     unsynced += st.unsynced - before[k].unsynced;
     undecodable += st.undecodable - before[k].undecodable;
     bytes += st.rtp_bytes - before[k].rtp_bytes;
+    rtx_bytes += st.rtx_bytes - before[k].rtx_bytes;
+    rtx_packets += st.rtx_packets - before[k].rtx_packets;
+    nacked += st.rtx_requests - before[k].rtx_requests;
   }
   senders.clear();
   std::lock_guard lock(mutex);
@@ -211,6 +230,8 @@ nlohmann::json run_remote(const BenchNetworkConfig& c, const std::string& encodi
   j["drops"] = {{"network_lost", lost}, {"network_unsynced", unsynced}, {"undecodable", undecodable}};
   j["mbit_per_s_all_cameras"] = static_cast<double>(bytes) * 8 / 1e6 / c.duration_s;
   j["mbit_per_s_per_camera"] = static_cast<double>(bytes) * 8 / 1e6 / c.duration_s / static_cast<double>(cams.size());
+  j["retransmission"] = {{"enabled", c.retransmission}, {"packets_asked_for", nacked}, {"packets_resent", rtx_packets},
+                         {"percent_of_bytes", bytes ? 100.0 * static_cast<double>(rtx_bytes) / static_cast<double>(bytes) : 0.0}};
   return j;
 }
 
@@ -288,29 +309,35 @@ nlohmann::json run_accuracy(const BenchNetworkConfig& c, NetnsLab& lab, const st
   const auto& cams = truth.description().cameras;
   for (std::size_t k = 0; k < cams.size(); ++k)
     remote.source.network.cameras.push_back({cams[k].camera.id, 5000 + 2 * static_cast<int>(k), NetnsLab::sender_address(0), 5100,
-                                             {RtpEncoding::kJpeg, cams[k].camera.width, cams[k].camera.height, cams[k].fps * c.accuracy.speed}});
-  const std::filesystem::path send_config = work / "send-accuracy.yaml";
-  std::ofstream(send_config) << fmt::format(
-      "send:\n  source:\n    sequence: {}\n    loop: true\n    speed: {}\n  receiver_host: {}\n  first_port: 5000\n"
-      "  clock_port: 5100\n  encoding: jpeg\n  jpeg_quality: {}\n",
-      c.sequence.string(), c.accuracy.speed, NetnsLab::receiver_address(0), c.jpeg_quality);
+                                             {RtpEncoding::kJpeg, cams[k].camera.width, cams[k].camera.height, cams[k].fps * c.accuracy.speed},
+                                             5200 + static_cast<int>(k)});
   PipelineRunOptions remote_run;
   remote_run.loop = true;
   const std::filesystem::path binary = std::filesystem::canonical("/proc/self/exe");
-  for (double loss : c.accuracy.loss_percent) {
-    std::string why;
-    if (!lab.set_receiver_loss(loss, why)) fail(ErrorCode::kDevice, "bench network: cannot inject {} % loss: {}", loss, why);
-    spdlog::info("bench network: accuracy, the remote cameras, {} % loss ({:.0f} s) ...", loss, c.accuracy.duration_s);
-    std::unique_ptr<SenderProcess> sender;
-    nlohmann::json r = track_for(remote, truth, c.accuracy.duration_s, data, remote_run,
-                                 [&] { sender = std::make_unique<SenderProcess>(lab.sender(0), binary, send_config); });
-    const std::uint64_t seen = lab.receiver_seen_datagrams(), dropped = lab.receiver_dropped_datagrams();
-    sender.reset();
-    r["loss_percent"] = loss;
-    r["datagrams"] = {{"seen", seen}, {"dropped", dropped},
-                      {"dropped_percent", seen ? 100.0 * static_cast<double>(dropped) / static_cast<double>(seen) : 0.0}};
-    r["accuracy_ratio_to_local"] = accuracy_ratio(r["accuracy"], j["local"]["accuracy"]);
-    j["remote"].push_back(r);
+  for (const bool retransmission : c.accuracy.retransmission) {
+    remote.source.network.retransmission.enabled = retransmission;
+    const std::filesystem::path send_config = work / fmt::format("send-accuracy-rtx{}.yaml", retransmission ? "on" : "off");
+    std::ofstream(send_config) << fmt::format(
+        "send:\n  source:\n    sequence: {}\n    loop: true\n    speed: {}\n  receiver_host: {}\n  first_port: 5000\n"
+        "  clock_port: 5100\n  encoding: jpeg\n  jpeg_quality: {}\n  retransmission:\n    enabled: {}\n    first_feedback_port: 5200\n",
+        c.sequence.string(), c.accuracy.speed, NetnsLab::receiver_address(0), c.jpeg_quality, retransmission);
+    for (double loss : c.accuracy.loss_percent) {
+      std::string why;
+      if (!lab.set_receiver_loss(loss, why)) fail(ErrorCode::kDevice, "bench network: cannot inject {} % loss: {}", loss, why);
+      spdlog::info("bench network: accuracy, the remote cameras, {} % loss, retransmission {} ({:.0f} s) ...", loss,
+                   retransmission ? "on" : "off", c.accuracy.duration_s);
+      std::unique_ptr<SenderProcess> sender;
+      nlohmann::json r = track_for(remote, truth, c.accuracy.duration_s, data, remote_run,
+                                   [&] { sender = std::make_unique<SenderProcess>(lab.sender(0), binary, send_config); });
+      const std::uint64_t seen = lab.receiver_seen_datagrams(), dropped = lab.receiver_dropped_datagrams();
+      sender.reset();
+      r["loss_percent"] = loss;
+      r["retransmission"] = retransmission;
+      r["datagrams"] = {{"seen", seen}, {"dropped", dropped},
+                        {"dropped_percent", seen ? 100.0 * static_cast<double>(dropped) / static_cast<double>(seen) : 0.0}};
+      r["accuracy_ratio_to_local"] = accuracy_ratio(r["accuracy"], j["local"]["accuracy"]);
+      j["remote"].push_back(r);
+    }
   }
   std::string why;
   lab.set_receiver_loss(0, why);
@@ -361,10 +388,12 @@ void run_bench_network(const std::filesystem::path& config_file, const DataRoot&
     spdlog::info("bench network: {:<6} {} cameras: {:5.1f} fps/camera (min {:5.1f}), latency p50 {:6.2f} ms p99 {:6.2f} ms{}", name,
                  r["cameras"].get<std::size_t>(), r["fps_mean_per_camera"].get<double>(), r["fps_min_camera"].get<double>(),
                  r["latency_ms"]["p50"].get<double>(), r["latency_ms"]["p99"].get<double>(),
-                 r.contains("drops") ? fmt::format(", lost {} unsynced {}, {:.1f} Mbit/s per camera",
+                 r.contains("drops") ? fmt::format(", lost {} unsynced {}, {:.1f} Mbit/s per camera, {} packets resent ({:.2f} % of the bytes)",
                                                    r["drops"]["network_lost"].get<std::uint64_t>(),
                                                    r["drops"]["network_unsynced"].get<std::uint64_t>(),
-                                                   r["mbit_per_s_per_camera"].get<double>())
+                                                   r["mbit_per_s_per_camera"].get<double>(),
+                                                   r["retransmission"]["packets_resent"].get<std::uint64_t>(),
+                                                   r["retransmission"]["percent_of_bytes"].get<double>())
                                      : std::string());
   };
   line("local", report["local"]);
@@ -372,7 +401,7 @@ void run_bench_network(const std::filesystem::path& config_file, const DataRoot&
   if (report.contains("accuracy")) {
     log_accuracy("local", report["accuracy"]["local"]);
     for (const nlohmann::json& r : report["accuracy"]["remote"]) {
-      log_accuracy(fmt::format("remote {:g} %", r["loss_percent"].get<double>()), r);
+      log_accuracy(fmt::format("remote {:g} %{}", r["loss_percent"].get<double>(), r["retransmission"].get<bool>() ? " rtx" : ""), r);
       std::string ratios;
       for (const auto& [k, v] : r["accuracy_ratio_to_local"].items())
         ratios += v.is_null() ? fmt::format(" {} -", k) : fmt::format(" {} {:.2f}", k, v.get<double>());

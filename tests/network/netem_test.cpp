@@ -64,8 +64,9 @@ std::string tc() {
 /// 1/kFps s; counts the frames it sent.
 class SenderHost {
  public:
-  SenderHost(const std::string& netns, int k) {
-    thread_ = std::thread([this, netns, k] {
+  /// `retransmission`: it resends the packets its receiver asks for again.
+  SenderHost(const std::string& netns, int k, bool retransmission = false) {
+    thread_ = std::thread([this, netns, k, retransmission] {
       if (!enter_netns(netns)) {
         failed_ = "cannot enter " + netns;
         return;
@@ -77,6 +78,7 @@ class SenderHost {
       c.encoding = kHosts[k].encoding;
       c.test_clock_offset_ms = kHosts[k].offset_ms;
       c.test_clock_drift_ppm = kHosts[k].drift_ppm;
+      c.retransmission.enabled = retransmission;
       RtpCameraSender sender(c, {{c.encoding, kWidth, kHeight, kFps}});
       cv::Mat image(kHeight, kWidth, CV_8UC3);
       const auto start = std::chrono::steady_clock::now();
@@ -189,13 +191,15 @@ class NetemTest : public ::testing::Test {
   /// within `clock_max_error_ms`): first until each camera delivered a few
   /// frames (the senders' clocks and first reports known) and the receiver
   /// caught up with what queued while it started, then `seconds` measured.
-  std::array<Figures, 2> stream(double seconds, double jitter_ms, double clock_max_error_ms = 0.5) {
+  /// `retransmission`: lost packets are asked for again and resent.
+  std::array<Figures, 2> stream(double seconds, double jitter_ms, double clock_max_error_ms = 0.5, bool retransmission = false) {
     ReceiveConfig rc;
     rc.jitter_latency_ms = jitter_ms;
     rc.clock_max_error_ms = clock_max_error_ms;
+    rc.retransmission.enabled = retransmission;
     for (int k = 0; k < 2; ++k)
       rc.cameras.push_back({fmt::format("cam{}", k), 5000 + 2 * k, NetnsLab::sender_address(static_cast<std::size_t>(k)),
-                            5100, {kHosts[k].encoding, kWidth, kHeight, kFps}});
+                            5100, {kHosts[k].encoding, kWidth, kHeight, kFps}, 5200});
     Received got;
     std::array<Figures, 2> out;
     RtpCameraReceiver receiver(rc, [&](ReceivedFrame&& f) {
@@ -204,7 +208,7 @@ class NetemTest : public ::testing::Test {
       std::lock_guard lock(got.mutex);
       got.frames.push_back(std::move(f));
     });
-    SenderHost h0(lab_->sender(0), 0), h1(lab_->sender(1), 1);
+    SenderHost h0(lab_->sender(0), 0, retransmission), h1(lab_->sender(1), 1, retransmission);
     SenderHost* hosts[2] = {&h0, &h1};
     const auto warm_deadline = std::chrono::steady_clock::now() + 15s;
     while ((receiver.stats(0).frames < 3 || receiver.stats(1).frames < 3 || !got.caught_up()) &&
@@ -229,6 +233,9 @@ class NetemTest : public ::testing::Test {
       fig.stats.undecodable -= before[c].undecodable;
       fig.stats.format_mismatch -= before[c].format_mismatch;
       fig.stats.rtp_bytes -= before[c].rtp_bytes;
+      fig.stats.rtx_bytes -= before[c].rtx_bytes;
+      fig.stats.rtx_packets -= before[c].rtx_packets;
+      fig.stats.rtx_requests -= before[c].rtx_requests;
       fig.pushed = hosts[c]->pushed() - pushed_before[c];
       std::vector<double> latency;
       for (const ReceivedFrame& f : got.frames) {
@@ -244,9 +251,10 @@ class NetemTest : public ::testing::Test {
         fig.latency_p99_ms = latency[std::min(latency.size() - 1, latency.size() * 99 / 100)];
       }
       // Payload bytes of a frame over the packet size: how many packets a loss can hit.
-      const double bytes_per_frame = kHosts[c].encoding == RtpEncoding::kRaw ? kWidth * kHeight * 3.0
-                                     : fig.stats.frames ? static_cast<double>(fig.stats.rtp_bytes) / static_cast<double>(fig.stats.frames)
-                                                        : 0.0;
+      const double bytes_per_frame =
+          kHosts[c].encoding == RtpEncoding::kRaw ? kWidth * kHeight * 3.0
+          : fig.stats.frames ? static_cast<double>(fig.stats.rtp_bytes - fig.stats.rtx_bytes) / static_cast<double>(fig.stats.frames)
+                             : 0.0;
       fig.packets_per_frame = std::ceil(bytes_per_frame / 1380.0);
     }
     return out;
@@ -256,10 +264,12 @@ class NetemTest : public ::testing::Test {
     for (std::size_t c = 0; c < 2; ++c) {
       const Figures& f = figs[c];
       std::printf("[netem] %s cam%zu%s: %zu frames sent (synced), %llu delivered, %llu network_lost, %llu unsynced, "
-                  "%llu undecodable; capture-time error <= %.3f ms; latency p50 %.1f ms, p99 %.1f ms (emulated CPUs)\n",
+                  "%llu undecodable, %llu packets resent; capture-time error <= %.3f ms; latency p50 %.1f ms, p99 %.1f ms "
+                  "(emulated CPUs)\n",
                   what, c, c == 0 ? " (faulted)" : " (clean)", f.pushed, static_cast<unsigned long long>(f.stats.frames),
                   static_cast<unsigned long long>(f.stats.network_lost), static_cast<unsigned long long>(f.stats.unsynced),
-                  static_cast<unsigned long long>(f.stats.undecodable), f.worst_error_ms, f.latency_p50_ms, f.latency_p99_ms);
+                  static_cast<unsigned long long>(f.stats.undecodable), static_cast<unsigned long long>(f.stats.rtx_packets),
+                  f.worst_error_ms, f.latency_p50_ms, f.latency_p99_ms);
     }
   }
 
@@ -294,6 +304,33 @@ TEST_F(NetemTest, OnePercentLossIsCountedAsNetworkLostAndNothingElseBreaks) {
   const auto figs = stream(6.0, 20);
   print("loss 1 %:", figs);
   expect_loss_counted(figs, 0.01);
+}
+
+// The same 1 % loss with retransmission on both ends: (1) the lost packets
+// are asked for and resent, and every frame is still delivered whole and on
+// time or counted; (2) few frames stay lost: at 10 fps a frame's last
+// packet, if lost, is noticed only with the next frame, 100 ms later, past
+// the 20 ms jitter buffer (1 % of frames), and a packet whose resend is lost
+// too is gone (1 % of 1 %); against ~11 % of frames without.
+TEST_F(NetemTest, OnePercentLossWithRetransmissionLosesFewFrames) {
+  netem("loss 1%");
+  const auto figs = stream(6.0, 20, 0.5, true);
+  print("loss 1 %, retransmission:", figs);
+  const Figures& f = figs[0];
+  expect_whole_and_on_time(f, "cam0");
+  expect_whole_and_on_time(figs[1], "cam1");
+  if (const auto behind = machine_behind(figs[1])) GTEST_SKIP() << *behind;
+  expect_accounted(f, "cam0");
+  const double without = 1.0 - std::pow(1.0 - 0.01, f.packets_per_frame);
+  const double counted = static_cast<double>(f.stats.network_lost) / std::max(1.0, static_cast<double>(f.pushed));
+  std::printf("[netem] 1 %% packet loss, retransmission: %.0f %% of frames counted network_lost (%.0f %% expected without), "
+              "%llu packets asked for, %llu resent\n",
+              100 * counted, 100 * without, static_cast<unsigned long long>(f.stats.rtx_requests),
+              static_cast<unsigned long long>(f.stats.rtx_packets));
+  EXPECT_GT(f.stats.rtx_packets, 0u) << "no lost packet was resent";
+  // Binomial spread around the 1-2 % that stay lost, well below `without`.
+  EXPECT_LE(counted, 0.02 + 3 * std::sqrt(0.02 * 0.98 / std::max<std::size_t>(1, f.pushed)));
+  EXPECT_GE(static_cast<double>(figs[1].stats.frames), 0.9 * static_cast<double>(figs[1].pushed)) << "the clean camera suffered";
 }
 
 TEST_F(NetemTest, FivePercentLossIsCountedAsNetworkLostAndNothingElseBreaks) {

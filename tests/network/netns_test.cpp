@@ -12,6 +12,7 @@
 #include <arpa/inet.h>
 #include <unistd.h>
 
+#include <array>
 #include <chrono>
 #include <condition_variable>
 #include <fstream>
@@ -49,6 +50,12 @@ struct Received {
   std::vector<ReceivedFrame> frames;  // images dropped: the tests look at times only
 };
 
+/// What a 3 s run under 1 % loss (nftables, the receiver's side) saw, per camera.
+struct LossFigures {
+  bool ran = false;  ///< false: skipped, or a fatal failure was reported
+  std::array<std::uint64_t, 2> lost{}, delivered{}, rtx_packets{};
+};
+
 class NetnsTest : public ::testing::Test {
  protected:
   static void SetUpTestSuite() {
@@ -64,6 +71,7 @@ class NetnsTest : public ::testing::Test {
       d.cameras.push_back(test::synthetic_camera(fmt::format("cam{}", k), kWidth, kHeight, PixelFormat::kBgr24, 30.0, 0.0));
       test::write_synthetic_sequence(dir_ / fmt::format("seq{}", k), d, 90);
       write_send_config(k, dir_ / fmt::format("seq{}", k), dir_ / fmt::format("send{}.yaml", k));
+      write_send_config(k, dir_ / fmt::format("seq{}", k), dir_ / fmt::format("send{}-rtx.yaml", k), true);
     }
     // Capture host 0 restarted with another camera resolution (a caps change).
     SequenceDescription big;
@@ -75,12 +83,14 @@ class NetnsTest : public ::testing::Test {
     // creates from here on lives in the receiver namespace.
     if (!lab_->enter_receiver()) skip_reason_ = "cannot enter the receiver namespace";
   }
-  static void write_send_config(int k, const std::filesystem::path& sequence, const std::filesystem::path& file) {
+  static void write_send_config(int k, const std::filesystem::path& sequence, const std::filesystem::path& file,
+                                bool retransmission = false) {
     std::ofstream(file) << fmt::format(
         "send:\n  source:\n    sequence: {}\n    loop: true\n  receiver_host: 10.77.{}.1\n"
         "  first_port: {}\n  clock_port: 5100\n  encoding: {}\n  test_clock_offset_ms: {}\n"
-        "  test_clock_drift_ppm: {}\n",
-        sequence.string(), k, 5000 + 2 * k, to_string(kHosts[k].encoding), kHosts[k].offset_ms, kHosts[k].drift_ppm);
+        "  test_clock_drift_ppm: {}\n  retransmission:\n    enabled: {}\n    first_feedback_port: 5200\n",
+        sequence.string(), k, 5000 + 2 * k, to_string(kHosts[k].encoding), kHosts[k].offset_ms, kHosts[k].drift_ppm,
+        retransmission);
   }
   static void TearDownTestSuite() {
     delete lab_;
@@ -91,16 +101,18 @@ class NetnsTest : public ::testing::Test {
     if (!skip_reason_.empty()) GTEST_SKIP() << skip_reason_;
   }
 
-  static ReceiveConfig receive_config() {
+  /// `retransmission`: ask the senders (their send*-rtx.yaml) to resend lost packets.
+  static ReceiveConfig receive_config(bool retransmission = false) {
     ReceiveConfig c;
     c.jitter_latency_ms = 20;
+    c.retransmission.enabled = retransmission;
     for (int k = 0; k < 2; ++k)
       c.cameras.push_back({fmt::format("cam{}", k), 5000 + 2 * k, fmt::format("10.77.{}.2", k), 5100,
-                           {kHosts[k].encoding, kWidth, kHeight, 30.0}});
+                           {kHosts[k].encoding, kWidth, kHeight, 30.0}, 5200});
     return c;
   }
-  std::unique_ptr<RtpCameraReceiver> start_receiver() {
-    return std::make_unique<RtpCameraReceiver>(receive_config(), [this](ReceivedFrame&& f) {
+  std::unique_ptr<RtpCameraReceiver> start_receiver(bool retransmission = false) {
+    return std::make_unique<RtpCameraReceiver>(receive_config(retransmission), [this](ReceivedFrame&& f) {
       if (!keep_images_) f.image.release();
       std::lock_guard lock(got_.mutex);
       got_.frames.push_back(std::move(f));
@@ -130,6 +142,10 @@ class NetnsTest : public ::testing::Test {
     for (const ReceivedFrame& f : got_.frames) count += f.camera == camera && f.arrival_ns > after_ns;
     return count >= n ? first : std::nullopt;
   }
+
+  /// Both hosts streaming for 3 s under 1 % loss, with or without
+  /// retransmission, checked for what must hold either way (see the test below).
+  void run_under_one_percent_loss(bool retransmission, LossFigures& out);
 
   bool keep_images_ = false;
   static inline NetnsLab* lab_ = nullptr;
@@ -392,21 +408,18 @@ TEST_F(NetnsTest, EveryFrameCarriesItsFrameNumberInTheRecording) {
   }
 }
 
-// 1 % of the datagrams dropped at random on the receiver's side of the wire
-// (nftables; this kernel has no sch_netem): (1) frames are lost, and counted
-// as network_lost (a 160×120 raw frame is ~42 packets: a third of them);
-// (2) every lost frame is a gap in the delivered frames' numbers (a frame the
-// sender skipped on a loaded machine is a gap too, but not lost); (3)
-// nothing else breaks: no frame is undecodable or of another format, both
-// cameras keep streaming, and each delivered raw frame is whole (bit for bit
-// the recording's).
-TEST_F(NetnsTest, OnePercentPacketLossIsCountedAsNetworkLostAndNothingElse) {
+void NetnsTest::run_under_one_percent_loss(bool retransmission, LossFigures& out) {
   std::string why;
   if (!lab_->set_receiver_loss(1.0, why)) GTEST_SKIP() << why;
   keep_images_ = true;
-  auto receiver = start_receiver();
-  auto s0 = start_sender(0), s1 = start_sender(1);
+  auto receiver = start_receiver(retransmission);
+  const std::string variant = retransmission ? "-rtx" : "";
+  auto s0 = start_sender(0, "send0" + variant + ".yaml"), s1 = start_sender(1, "send1" + variant + ".yaml");
   const bool streaming = wait_frames(0, 20, 0, 8s) && wait_frames(1, 10, 0, 8s);
+  // A stream's first RTCP intervals are long (0.5-0.7 s: RFC 3550's start,
+  // before the session knows its members), and AVPF allows one early NACK
+  // per interval: retransmission takes hold about a second in.
+  std::this_thread::sleep_for(1s);
   std::vector<ReceiverStats> before{receiver->stats(0), receiver->stats(1)};
   const std::int64_t t0 = monotonic_now_ns();
   std::this_thread::sleep_for(3s);
@@ -419,10 +432,8 @@ TEST_F(NetnsTest, OnePercentPacketLossIsCountedAsNetworkLostAndNothingElse) {
   ASSERT_TRUE(streaming) << "cam0 " << before[0].frames << " frames, cam1 " << before[1].frames;
   EXPECT_GT(dropped, 0u);
   std::lock_guard lock(got_.mutex);
-  std::uint64_t lost_all = 0;
   for (std::size_t c = 0; c < 2; ++c) {
     const std::uint64_t lost = after[c].network_lost - before[c].network_lost;
-    lost_all += lost;
     std::uint64_t gaps = 0;
     std::optional<SourceFrame> last;
     const std::vector<const ReceivedFrame*> frames = frames_of(got_.frames, c, t0);
@@ -436,19 +447,64 @@ TEST_F(NetnsTest, OnePercentPacketLossIsCountedAsNetworkLostAndNothingElse) {
             << "a damaged frame was delivered (camera " << c << ")";
       }
     }
-    std::printf("[netns] 1 %% loss, cam%zu (%s): %zu frames delivered in 3 s, %llu network_lost, %llu gaps in the numbers\n", c,
-                std::string(to_string(kHosts[c].encoding)).c_str(), frames.size(), static_cast<unsigned long long>(lost),
-                static_cast<unsigned long long>(gaps));
+    const std::uint64_t rtx = after[c].rtx_packets - before[c].rtx_packets;
+    std::printf("[netns] 1 %% loss%s, cam%zu (%s): %zu frames delivered in 3 s, %llu network_lost, %llu gaps in the numbers, "
+                "%llu packets resent of %llu asked for, %.1f %% of the bytes\n",
+                retransmission ? " with retransmission" : "", c, std::string(to_string(kHosts[c].encoding)).c_str(), frames.size(),
+                static_cast<unsigned long long>(lost), static_cast<unsigned long long>(gaps), static_cast<unsigned long long>(rtx),
+                static_cast<unsigned long long>(after[c].rtx_requests - before[c].rtx_requests),
+                after[c].rtp_bytes > before[c].rtp_bytes
+                    ? 100.0 * static_cast<double>(after[c].rtx_bytes - before[c].rtx_bytes) /
+                          static_cast<double>(after[c].rtp_bytes - before[c].rtp_bytes)
+                    : 0.0);
     // The gaps count whole frames between two delivered ones; the lost
     // count can include the frame in flight at either end of the window.
     EXPECT_LE(lost, gaps + 2) << "camera " << c;
     EXPECT_GE(frames.size(), 20u) << "camera " << c << " stopped streaming under loss";
     EXPECT_EQ(after[c].undecodable, before[c].undecodable) << "camera " << c;
     EXPECT_EQ(after[c].format_mismatch, before[c].format_mismatch) << "camera " << c;
+    if (!retransmission) {
+      EXPECT_EQ(rtx, 0u) << "camera " << c << ": retransmissions nobody asked for";
+    }
+    out.lost[c] = lost;
+    out.delivered[c] = frames.size();
+    out.rtx_packets[c] = rtx;
   }
-  EXPECT_GT(lost_all, 0u);
   std::printf("[netns] 1 %% loss: %llu of %llu datagrams dropped (%.2f %%)\n", static_cast<unsigned long long>(dropped),
               static_cast<unsigned long long>(seen), seen ? 100.0 * static_cast<double>(dropped) / static_cast<double>(seen) : 0.0);
+  out.ran = !::testing::Test::HasFatalFailure();
+}
+
+// 1 % of the datagrams dropped at random on the receiver's side of the wire
+// (nftables; this kernel has no sch_netem): (1) frames are lost, and counted
+// as network_lost (a 160×120 raw frame is ~42 packets: a third of them);
+// (2) every lost frame is a gap in the delivered frames' numbers (a frame the
+// sender skipped on a loaded machine is a gap too, but not lost); (3)
+// nothing else breaks: no frame is undecodable or of another format, both
+// cameras keep streaming, and each delivered raw frame is whole (bit for bit
+// the recording's).
+TEST_F(NetnsTest, OnePercentPacketLossIsCountedAsNetworkLostAndNothingElse) {
+  LossFigures f;
+  run_under_one_percent_loss(false, f);
+  if (!f.ran) return;
+  EXPECT_GT(f.lost[0] + f.lost[1], 0u);
+}
+
+// The same 1 % loss with retransmission on both ends (RTCP NACK → RFC 4588
+// RTX): (1) lost packets are resent and put back (RTX packets arrive, and
+// the raw camera's delivered frames, many rebuilt from resent packets, are
+// still bit for bit the recording's); (2) hardly a frame stays lost: only
+// one whose packet and its resend were both lost, or whose last packet was
+// lost (noticed one frame period later, past the 20 ms jitter buffer),
+// about 1 % of frames against the ~30 % of the raw camera without.
+TEST_F(NetnsTest, RetransmissionRecoversThePacketsOnePercentLossTakes) {
+  LossFigures f;
+  run_under_one_percent_loss(true, f);
+  if (!f.ran) return;
+  EXPECT_GT(f.rtx_packets[1], 0u) << "the raw camera (~42 packets a frame) got no retransmission";
+  for (std::size_t c = 0; c < 2; ++c)
+    EXPECT_LE(f.lost[c] * 10, f.delivered[c]) << "camera " << c << ": " << f.lost[c] << " of " << f.delivered[c] + f.lost[c]
+                                              << " frames stayed lost with retransmission";
 }
 
 // Garbage datagrams to every receiving port, from a capture host: dropped

@@ -102,10 +102,14 @@ struct Collected {
 // (1) Frames pushed at 30 fps arrive; (2) each one's sender time is a pushed
 // stamp and its mapped capture time that stamp's true instant within 1 ms;
 // (3) each carries the SourceFrame it was pushed with.
-void send_and_receive(RtpEncoding encoding, int base_port) {
+// With `retransmission` both ends run it (the receiver's RTCP to the
+// sender's feedback port): frames arrive just the same, and over a lossless
+// loopback nothing is resent.
+void send_and_receive(RtpEncoding encoding, int base_port, bool retransmission = false) {
   const StreamFormat format{encoding, 160, 120, 30};
   ReceiveConfig rc;
-  rc.cameras.push_back({"cam0", base_port, "127.0.0.1", base_port + 10, format});
+  rc.cameras.push_back({"cam0", base_port, "127.0.0.1", base_port + 10, format, base_port + 20});
+  rc.retransmission.enabled = retransmission;
   // Far more than loopback needs: on a machine loaded by a parallel ctest
   // (the VM tests take both cores), a 20 ms buffer dropped a raw frame.
   rc.jitter_latency_ms = 200;
@@ -116,6 +120,8 @@ void send_and_receive(RtpEncoding encoding, int base_port) {
   sc.clock_port = base_port + 10;
   sc.encoding = encoding;
   sc.test_clock_offset_ms = 50;  // a sender clock 50 ms ahead: the mapping must take it out
+  sc.retransmission.enabled = retransmission;
+  sc.retransmission.first_feedback_port = base_port + 20;
   RtpCameraSender sender(sc, {format});
   std::vector<std::int64_t> true_capture;
   cv::Mat image(120, 160, CV_8UC3, cv::Scalar(40, 90, 160));
@@ -153,6 +159,7 @@ void send_and_receive(RtpEncoding encoding, int base_port) {
     EXPECT_LE(f.capture_ns, f.arrival_ns);
   }
   EXPECT_EQ(receiver.stats(0).network_lost, 0u);
+  EXPECT_EQ(receiver.stats(0).rtx_packets, 0u);
   EXPECT_EQ(receiver.rejected_packets(), 0u);
 }
 
@@ -168,6 +175,7 @@ TEST(SourceFrame, RoundTripsThroughItsEightBigEndianBytes) {
 
 TEST(RtpCamera, RawFramesArriveWithTheirCaptureTimesOverLoopback) { send_and_receive(RtpEncoding::kRaw, 47200); }
 TEST(RtpCamera, JpegFramesArriveWithTheirCaptureTimesOverLoopback) { send_and_receive(RtpEncoding::kJpeg, 47300); }
+TEST(RtpCamera, JpegFramesArriveWithRetransmissionOnOverLoopback) { send_and_receive(RtpEncoding::kJpeg, 47800, true); }
 
 /// Sends 30 fps frames of `format` for `duration` (or until `done`).
 void stream_frames(RtpCameraSender& sender, const StreamFormat& format, std::chrono::milliseconds duration,
@@ -299,6 +307,40 @@ TEST(NetworkConfig, ReadsTheCamerasWithTheirDefaultsAndRejectsOverlappingPorts) 
     EXPECT_NE(std::string(e.what()).find("net.yaml"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("port"), std::string::npos) << e.what();
   }
+}
+
+// Retransmission: each camera names the capture host's feedback port (an
+// error naming the camera's entry and the key when it does not); the
+// settings and the sender's port come through.
+TEST(NetworkConfig, RetransmissionNeedsEachCamerasFeedbackPort) {
+  const ConfigNode ok = ConfigNode::parse(
+      "network:\n  retransmission: {enabled: true, request_delay_ms: 2, retry_timeout_ms: 8, feedback_interval_ms: 4}\n"
+      "  cameras:\n    - {id: a, port: 6000, clock_host: h, feedback_port: 6200}\n",
+      "net.yaml");
+  const ReceiveConfig c = ReceiveConfig::from_config(ok.child("network"));
+  EXPECT_TRUE(c.retransmission.enabled);
+  EXPECT_EQ(c.retransmission.request_delay_ms, 2.0);
+  EXPECT_EQ(c.retransmission.retry_timeout_ms, 8.0);
+  EXPECT_EQ(c.retransmission.feedback_interval_ms, 4.0);
+  EXPECT_EQ(c.cameras[0].feedback_port, 6200);
+  const ConfigNode missing = ConfigNode::parse(
+      "network:\n  retransmission: {enabled: true}\n  cameras:\n    - {id: a, port: 6000, clock_host: h}\n", "net.yaml");
+  try {
+    (void)ReceiveConfig::from_config(missing.child("network"));
+    FAIL() << "a camera without its feedback port accepted";
+  } catch (const Error& e) {
+    EXPECT_NE(std::string(e.what()).find("feedback_port"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("net.yaml"), std::string::npos) << e.what();
+  }
+  const ConfigNode send = ConfigNode::parse(
+      "send:\n  source:\n    sequence: a\n  retransmission: {enabled: true, buffer_ms: 50, first_feedback_port: 7000}\n",
+      "send.yaml");
+  const SendConfig sc = SendConfig::from_config(send);
+  EXPECT_TRUE(sc.retransmission.enabled);
+  EXPECT_EQ(sc.retransmission.buffer_ms, 50.0);
+  EXPECT_EQ(sc.retransmission.first_feedback_port, 7000);
+  const ConfigNode bad = ConfigNode::parse("send:\n  source:\n    sequence: a\n  retransmission: {buffer_ms: 0}\n", "send.yaml");
+  EXPECT_THROW((void)SendConfig::from_config(bad), Error);
 }
 
 TEST(NetworkConfig, SendNeedsExactlyOneSource) {

@@ -41,6 +41,12 @@ SendConfig SendConfig::from_config(const ConfigNode& root) {
   s.read_in_range("rtcp_interval_ms", c.rtcp_interval_ms, ValueRange::at_least(10));
   s.read_in_range("test_clock_offset_ms", c.test_clock_offset_ms, ValueRange::closed(-1e6, 1e6));
   s.read_in_range("test_clock_drift_ppm", c.test_clock_drift_ppm, ValueRange::closed(-1e4, 1e4));
+  if (s.has("retransmission")) {
+    const ConfigNode r = s.child("retransmission");
+    r.read("enabled", c.retransmission.enabled);
+    r.read_in_range("buffer_ms", c.retransmission.buffer_ms, ValueRange::closed(1, 1000));
+    r.read_in_range("first_feedback_port", c.retransmission.first_feedback_port, kPortRange);
+  }
   s.reject_unknown_keys();
   return c;
 }
@@ -50,6 +56,13 @@ ReceiveConfig ReceiveConfig::from_config(const ConfigNode& network) {
   network.read_in_range("jitter_latency_ms", c.jitter_latency_ms, ValueRange::closed(0, 1000));
   network.read_in_range("stall_timeout_ms", c.stall_timeout_ms, ValueRange::at_least(1));
   network.read_in_range("clock_max_error_ms", c.clock_max_error_ms, ValueRange::open_closed(0, 100));
+  if (network.has("retransmission")) {
+    const ConfigNode r = network.child("retransmission");
+    r.read("enabled", c.retransmission.enabled);
+    r.read_in_range("request_delay_ms", c.retransmission.request_delay_ms, ValueRange::closed(0, 100));
+    r.read_in_range("retry_timeout_ms", c.retransmission.retry_timeout_ms, ValueRange::closed(0, 1000));
+    r.read_in_range("feedback_interval_ms", c.retransmission.feedback_interval_ms, ValueRange::closed(1, 1000));
+  }
   // Defaults every camera takes unless it says otherwise.
   StreamFormat format;
   read_encoding(network, format.encoding);
@@ -64,6 +77,10 @@ ReceiveConfig ReceiveConfig::from_config(const ConfigNode& network) {
     if (!kPortRange.contains(cam.port)) k.fail("port", fmt::format("must be in {}, got {}", kPortRange.describe(), cam.port));
     k.require("clock_host", cam.clock_host);
     k.read_in_range("clock_port", cam.clock_port, kPortRange);
+    if (k.has("feedback_port")) k.read_in_range("feedback_port", cam.feedback_port, kPortRange);
+    if (c.retransmission.enabled && !k.has("feedback_port"))
+      k.fail("feedback_port", "is needed with retransmission.enabled: the capture host's port for this camera's "
+                              "RTCP feedback (its send.retransmission.first_feedback_port + the camera's index there)");
     read_encoding(k, cam.format.encoding);
     k.read_in_range("width_px", cam.format.width_px, ValueRange::closed(16, 8192));
     k.read_in_range("height_px", cam.format.height_px, ValueRange::closed(16, 8192));

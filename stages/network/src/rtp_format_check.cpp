@@ -15,6 +15,7 @@ std::string describe(int width_px, int height_px, RtpEncoding encoding) {
 }  // namespace
 
 std::uint8_t payload_type(RtpEncoding encoding) noexcept { return encoding == RtpEncoding::kJpeg ? 26 : 96; }
+std::uint8_t retransmission_payload_type(RtpEncoding encoding) noexcept { return encoding == RtpEncoding::kJpeg ? 97 : 98; }
 
 RtpFormatCheck::RtpFormatCheck(StreamFormat expected) : expected_(expected) {}
 

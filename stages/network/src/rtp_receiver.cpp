@@ -2,11 +2,13 @@
 #include <cmath>
 #include <map>
 #include <mutex>
+#include <utility>
 
 #include <fmt/format.h>
 #include <gst/app/gstappsink.h>
 #include <gst/rtp/gstrtcpbuffer.h>
 #include <gst/rtp/gstrtpbuffer.h>
+#include <gst/rtp/gstrtpdefs.h>
 #include <spdlog/spdlog.h>
 
 #include "facestream/core/clock.h"
@@ -77,8 +79,21 @@ struct RtpCameraReceiver::Impl {
     ReceiverStats stats;
     std::optional<std::int64_t> last_frame_ns;
     std::optional<std::int64_t> last_packet_ns;
+    /// With retransmission: its rtprtxreceive (a reference of ours, for the
+    /// request count), and the bin holding it until rtpbin asks for it
+    /// (request-aux-receiver, a C callback that must not throw).
+    GstElement* rerequester = nullptr;
+    GstElement* rerequester_bin = nullptr;
+    GObject* session = nullptr;  // its RTPSession (a reference of ours), for the NACK count
 
     explicit Channel(const RemoteCamera& c) : camera(c) {}
+    ~Channel() {
+      if (rerequester_bin) gst_object_unref(gst_object_ref_sink(rerequester_bin));
+      if (rerequester) gst_object_unref(rerequester);
+      if (session) g_object_unref(session);
+    }
+    Channel(const Channel&) = delete;
+    Channel& operator=(const Channel&) = delete;
     std::uint32_t ticks_per_frame() const { return static_cast<std::uint32_t>(std::lround(90000.0 / camera.format.fps)); }
   };
 
@@ -92,9 +107,18 @@ struct RtpCameraReceiver::Impl {
 
   void build();
   void add_channel(GstElement* rtpbin, Channel& ch);
+  /// Channel ch's rtpbin auxiliary receiver: an rtprtxreceive turning its
+  /// camera's RTX packets back into the packets they resend, in a bin with
+  /// the pads rtpbin expects (sink_k / src_k).
+  void make_rerequester(Channel& ch);
+  /// Sends channel ch's RTCP (receiver reports, NACKs) to its capture host's feedback port.
+  void add_feedback(GstElement* rtpbin, Channel& ch);
+  /// A new jitter buffer (a sender stream): retransmission requests on, as configured.
+  void configure_jitterbuffer(GstElement* jitterbuffer) const;
   GstPadProbeReturn on_rtp_packet(Channel& ch, GstBuffer* buffer);
   void on_sample(Channel& ch, GstSample* sample);
-  void note_packet(Channel& ch, std::size_t bytes);
+  /// `retransmission`: an RTX packet (counted in rtx_bytes too).
+  void note_packet(Channel& ch, std::size_t bytes, bool retransmission = false);
   void note_mismatch(Channel& ch, const Channel::Stream& stream, const RtpFormatCheck::Mismatch& m);
   void note_foreign_encoding(Channel& ch, std::uint8_t pt, bool marker);
   std::optional<std::int64_t> sender_time(GstBuffer* buffer) const;
@@ -108,10 +132,14 @@ std::optional<std::int64_t> RtpCameraReceiver::Impl::sender_time(GstBuffer* buff
 
 // An RTP packet of ours on the port: the first after a silence of
 // stall_timeout_ms is the sender's return.
-void RtpCameraReceiver::Impl::note_packet(Channel& ch, std::size_t bytes) {
+void RtpCameraReceiver::Impl::note_packet(Channel& ch, std::size_t bytes, bool retransmission) {
   const std::int64_t now = monotonic_now_ns();
   std::lock_guard lock(ch.mutex);
   ch.stats.rtp_bytes += bytes;
+  if (retransmission) {
+    ch.stats.rtx_bytes += bytes;
+    ++ch.stats.rtx_packets;
+  }
   if (!ch.last_packet_ns || static_cast<double>(now - *ch.last_packet_ns) > config.stall_timeout_ms * 1e6)
     ch.stats.packets_resumed_ns = now;
   ch.last_packet_ns = now;
@@ -243,6 +271,58 @@ void RtpCameraReceiver::Impl::on_sample(Channel& ch, GstSample* sample) {
   on_frame(std::move(f));
 }
 
+void RtpCameraReceiver::Impl::make_rerequester(Channel& ch) {
+  const std::size_t k = ch.index;
+  GstElement* rtx = make_element("rtprtxreceive", fmt::format("rtxreceive{}", k));
+  const RtpEncoding encoding = ch.camera.format.encoding;
+  GstStructure* map = gst_structure_new_empty("application/x-rtp-pt-map");
+  gst_structure_set(map, std::to_string(payload_type(encoding)).c_str(), G_TYPE_UINT,
+                    static_cast<guint>(retransmission_payload_type(encoding)), nullptr);
+  g_object_set(rtx, "payload-type-map", map, nullptr);
+  gst_structure_free(map);
+  ch.rerequester_bin = gst_bin_new(fmt::format("rerequester{}", k).c_str());
+  gst_bin_add(GST_BIN(ch.rerequester_bin), rtx);
+  for (const char* pad : {"sink", "src"}) {
+    GstPad* target = gst_element_get_static_pad(rtx, pad);
+    gst_element_add_pad(ch.rerequester_bin, gst_ghost_pad_new(fmt::format("{}_{}", pad, k).c_str(), target));
+    gst_object_unref(target);
+  }
+  ch.rerequester = GST_ELEMENT(gst_object_ref(rtx));
+}
+
+void RtpCameraReceiver::Impl::add_feedback(GstElement* rtpbin, Channel& ch) {
+  // RTCP as often as feedback_interval_ms: the default interval, from the
+  // session's bandwidth, was 0.2-0.7 s, and AVPF allows one early packet
+  // per interval, so all but the first NACK of each interval expired
+  // before they went out. The receivers' RTCP bandwidth is set so high
+  // that the minimum interval is what binds: from the bandwidth, with the
+  // average RTCP size of a raw stream's session, it came out at 28 ms
+  // (1.6 Mbit/s set) where the JPEG camera's was at the 5 ms minimum.
+  g_signal_emit_by_name(rtpbin, "get-internal-session", static_cast<guint>(ch.index), &ch.session);
+  if (ch.session) {
+    constexpr gint kUnboundRtcpBitsPerS = 1'000'000'000;
+    g_object_set(ch.session, "rtcp-min-interval", static_cast<guint64>(config.retransmission.feedback_interval_ms * 1e6),
+                 "rtcp-rr-bandwidth", kUnboundRtcpBitsPerS, nullptr);
+  }
+  GstElement* sink = make_element("udpsink", fmt::format("feedbacksink{}", ch.index));
+  g_object_set(sink, "host", ch.camera.clock_host.c_str(), "port", ch.camera.feedback_port, "sync", FALSE, "async", FALSE, nullptr);
+  gst_bin_add(GST_BIN(pipeline.get()), sink);
+  if (!gst_element_link_pads(rtpbin, fmt::format("send_rtcp_src_{}", ch.index).c_str(), sink, "sink"))
+    fail(ErrorCode::kDevice, "network camera {}: cannot link its RTCP feedback to {}:{}", ch.camera.id, ch.camera.clock_host,
+         ch.camera.feedback_port);
+}
+
+void RtpCameraReceiver::Impl::configure_jitterbuffer(GstElement* jitterbuffer) const {
+  const ReceiveConfig::Retransmission& r = config.retransmission;
+  // rtx-next-seqnum off: it would ask for the packet after each frame's
+  // last one before the next frame exists (a camera's packets come in one
+  // burst a frame period apart); a gap, which the next packet shows, is
+  // what asks.
+  g_object_set(jitterbuffer, "do-retransmission", TRUE, "rtx-next-seqnum", FALSE, "rtx-delay",
+               static_cast<gint>(std::lround(r.request_delay_ms)), "rtx-retry-timeout",
+               r.retry_timeout_ms > 0 ? static_cast<gint>(std::lround(r.retry_timeout_ms)) : -1, nullptr);
+}
+
 void RtpCameraReceiver::Impl::add_channel(GstElement* rtpbin, Channel& ch) {
   GstElement* bin = pipeline.get();
   const std::size_t k = ch.index;
@@ -286,6 +366,10 @@ void RtpCameraReceiver::Impl::add_channel(GstElement* rtpbin, Channel& ch) {
         c->owner->note_packet(*c, gst_buffer_get_size(b));
         return GST_PAD_PROBE_OK;
       }
+      if (c->rerequester && pt == retransmission_payload_type(expected)) {
+        c->owner->note_packet(*c, gst_buffer_get_size(b), true);
+        return GST_PAD_PROBE_OK;
+      }
       if (pt == payload_type(expected == RtpEncoding::kJpeg ? RtpEncoding::kRaw : RtpEncoding::kJpeg)) {
         c->owner->note_foreign_encoding(*c, pt, marker);  // a sender of the other encoding: not garbage
         return GST_PAD_PROBE_DROP;
@@ -324,6 +408,7 @@ void RtpCameraReceiver::Impl::add_channel(GstElement* rtpbin, Channel& ch) {
     return GST_FLOW_OK;
   };
   gst_app_sink_set_callbacks(GST_APP_SINK(sink), &callbacks, &ch, nullptr);
+  if (config.retransmission.enabled) add_feedback(rtpbin, ch);
 }
 
 void RtpCameraReceiver::Impl::build() {
@@ -341,17 +426,33 @@ void RtpCameraReceiver::Impl::build() {
   // burst on a loaded host loses 1-10 % of frames (netns test, load 9 on 2 cores).
   g_object_set(rtpbin, "latency", static_cast<guint>(std::lround(config.jitter_latency_ms)), "drop-on-latency", TRUE,
                "add-reference-timestamp-meta", TRUE, nullptr);
+  if (config.retransmission.enabled) {
+    // AVPF: a NACK goes out at once (RFC 4585 early feedback), not at the
+    // next regular receiver report.
+    g_object_set(rtpbin, "rtp-profile", GST_RTP_PROFILE_AVPF, "do-retransmission", TRUE, nullptr);
+    auto request_aux_receiver = [](GstElement*, guint session, gpointer data) -> GstElement* {
+      auto& all = static_cast<Impl*>(data)->channels;
+      return session < all.size() ? std::exchange(all[session]->rerequester_bin, nullptr) : nullptr;  // rtpbin adds it
+    };
+    auto new_jitterbuffer = [](GstElement*, GstElement* jitterbuffer, guint, guint, gpointer data) {
+      static_cast<const Impl*>(data)->configure_jitterbuffer(jitterbuffer);
+    };
+    g_signal_connect(rtpbin, "request-aux-receiver", G_CALLBACK(+request_aux_receiver), this);
+    g_signal_connect(rtpbin, "new-jitterbuffer", G_CALLBACK(+new_jitterbuffer), this);
+  }
   gst_bin_add(GST_BIN(pipeline.get()), rtpbin);
   for (std::size_t k = 0; k < config.cameras.size(); ++k) {
     auto ch = std::make_unique<Channel>(config.cameras[k]);
     ch->index = k;
     ch->owner = this;
+    if (config.retransmission.enabled) make_rerequester(*ch);
     const std::string endpoint = fmt::format("{}:{}", ch->camera.clock_host, ch->camera.clock_port);
     auto& clock = clocks[endpoint];
     if (!clock) clock = std::make_unique<detail::ClockFollower>(ch->camera.clock_host, ch->camera.clock_port);
     ch->clock = clock.get();
-    add_channel(rtpbin, *ch);
-    channels.push_back(std::move(ch));
+    // Listed before its pads are asked for: rtpbin asks for its auxiliary receiver then.
+    Channel& added = *channels.emplace_back(std::move(ch));
+    add_channel(rtpbin, added);
   }
   // rtpbin adds a source pad per sender stream (SSRC) of a session: each
   // goes into the session's funnel, so a restarted sender (a new SSRC)
@@ -401,8 +502,19 @@ RtpCameraReceiver::~RtpCameraReceiver() {
 
 ReceiverStats RtpCameraReceiver::stats(std::size_t camera) const {
   const auto& ch = *impl_->channels.at(camera);
+  guint requests = 0;
+  if (ch.session) {
+    GstStructure* st = nullptr;
+    g_object_get(ch.session, "stats", &st, nullptr);
+    if (st) {
+      gst_structure_get_uint(st, "sent-nack-count", &requests);
+      gst_structure_free(st);
+    }
+  }
   std::lock_guard lock(ch.mutex);
-  return ch.stats;
+  ReceiverStats s = ch.stats;
+  s.rtx_requests = requests;
+  return s;
 }
 
 std::optional<std::int64_t> RtpCameraReceiver::last_frame_ns(std::size_t camera) const {

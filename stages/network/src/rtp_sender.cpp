@@ -2,11 +2,14 @@
 #include <cmath>
 #include <deque>
 #include <mutex>
+#include <utility>
 
 #include <fmt/format.h>
 #include <gst/app/gstappsrc.h>
 #include <gst/net/gstnettimeprovider.h>
+#include <gst/rtp/gstrtcpbuffer.h>
 #include <gst/rtp/gstrtpbuffer.h>
+#include <gst/rtp/gstrtpdefs.h>
 #include <spdlog/spdlog.h>
 
 #include "facestream/core/error.h"
@@ -34,10 +37,24 @@ struct RtpCameraSender::Impl {
     std::deque<std::pair<GstClockTime, SourceFrame>> pending;
   };
   std::vector<Numbering> numbering;
+  /// Per camera with retransmission: its rtprtxsend (a reference of ours), for the counts.
+  std::vector<GstElement*> resenders;
+  /// Their bins, made before rtpbin asks for them (request-aux-sender, a C
+  /// callback that must not throw); null once handed over.
+  std::vector<GstElement*> resender_bins;
 
   explicit Impl(std::size_t n) : push_mutexes(n), numbering(n) {}
   void build();
   void add_camera(GstElement* rtpbin, std::size_t k);
+  /// rtpbin's auxiliary sender for session k: an rtprtxsend keeping the
+  /// camera's packets for retransmission.buffer_ms, in a (floating) bin
+  /// whose pads rtpbin expects as sink_k / src_k.
+  GstElement* make_resender(std::size_t k);
+  /// Drops the resender references (and bins never handed over).
+  void release_resenders();
+  /// A UDP source on camera k's feedback port into its RTP session: the
+  /// receiver's NACKs and reports (garbage dropped before rtpbin).
+  void add_feedback(GstElement* rtpbin, std::size_t k);
   /// Adds the SourceFrame extension to one RTP packet of camera k (writable).
   void number_packet(std::size_t k, GstBuffer* packet);
 };
@@ -59,6 +76,52 @@ void RtpCameraSender::Impl::number_packet(std::size_t k, GstBuffer* packet) {
   const std::array<std::uint8_t, 8> data = encode_source_frame(*source);
   gst_rtp_buffer_add_extension_onebyte_header(&rtp, kSourceFrameExtensionId, data.data(), data.size());
   gst_rtp_buffer_unmap(&rtp);
+}
+
+GstElement* RtpCameraSender::Impl::make_resender(std::size_t k) {
+  GstElement* rtx = make_element("rtprtxsend", fmt::format("rtxsend{}", k));
+  const RtpEncoding encoding = cameras.at(k).encoding;
+  GstStructure* map = gst_structure_new_empty("application/x-rtp-pt-map");
+  gst_structure_set(map, std::to_string(payload_type(encoding)).c_str(), G_TYPE_UINT,
+                    static_cast<guint>(retransmission_payload_type(encoding)), nullptr);
+  g_object_set(rtx, "payload-type-map", map, "max-size-time", static_cast<guint>(std::lround(config.retransmission.buffer_ms)),
+               "max-size-packets", 0u, nullptr);
+  gst_structure_free(map);
+  GstElement* bin = gst_bin_new(fmt::format("resender{}", k).c_str());
+  gst_bin_add(GST_BIN(bin), rtx);
+  for (const char* pad : {"sink", "src"}) {
+    GstPad* target = gst_element_get_static_pad(rtx, pad);
+    gst_element_add_pad(bin, gst_ghost_pad_new(fmt::format("{}_{}", pad, k).c_str(), target));
+    gst_object_unref(target);
+  }
+  resenders.push_back(GST_ELEMENT(gst_object_ref(rtx)));
+  return bin;
+}
+
+void RtpCameraSender::Impl::release_resenders() {
+  for (GstElement* b : resender_bins)
+    if (b) gst_object_unref(gst_object_ref_sink(b));
+  resender_bins.clear();
+  for (GstElement* r : resenders) gst_object_unref(r);
+  resenders.clear();
+}
+
+void RtpCameraSender::Impl::add_feedback(GstElement* rtpbin, std::size_t k) {
+  const int port = config.retransmission.first_feedback_port + static_cast<int>(k);
+  GstElement* src = make_element("udpsrc", fmt::format("feedbacksrc{}", k));
+  GstCaps* caps = gst_caps_new_empty_simple("application/x-rtcp");
+  g_object_set(src, "port", port, "caps", caps, nullptr);
+  gst_caps_unref(caps);
+  gst_bin_add(GST_BIN(pipeline.get()), src);
+  if (!gst_element_link_pads(src, "src", rtpbin, fmt::format("recv_rtcp_sink_{}", k).c_str()))
+    fail(ErrorCode::kDevice, "camera {}: cannot link the feedback port {} to its RTP session", k, port);
+  auto drop_invalid_rtcp = [](GstPad*, GstPadProbeInfo* info, gpointer) -> GstPadProbeReturn {
+    GstBuffer* b = GST_PAD_PROBE_INFO_BUFFER(info);
+    return b && gst_rtcp_buffer_validate_reduced(b) ? GST_PAD_PROBE_OK : GST_PAD_PROBE_DROP;
+  };
+  GstPad* pad = gst_element_get_static_pad(src, "src");
+  gst_pad_add_probe(pad, GST_PAD_PROBE_TYPE_BUFFER, drop_invalid_rtcp, nullptr, nullptr);
+  gst_object_unref(pad);
 }
 
 void RtpCameraSender::Impl::add_camera(GstElement* rtpbin, std::size_t k) {
@@ -141,6 +204,7 @@ void RtpCameraSender::Impl::add_camera(GstElement* rtpbin, std::size_t k) {
     g_object_set(internal, "rtcp-min-interval", static_cast<guint64>(config.rtcp_interval_ms * 1e6), nullptr);
     g_object_unref(internal);
   }
+  if (config.retransmission.enabled) add_feedback(rtpbin, k);
   sources.push_back(src);
 }
 
@@ -157,6 +221,17 @@ void RtpCameraSender::Impl::build() {
   gst_element_set_start_time(pipeline.get(), GST_CLOCK_TIME_NONE);
   GstElement* rtpbin = make_element("rtpbin", "rtpbin");
   g_object_set(rtpbin, "ntp-time-source", 3 /* clock-time */, "rtcp-sync-send-time", FALSE, nullptr);
+  if (config.retransmission.enabled) {
+    // AVPF: the receiver's NACKs are early feedback (RFC 4585), sent at
+    // once instead of at the next regular report.
+    g_object_set(rtpbin, "rtp-profile", GST_RTP_PROFILE_AVPF, nullptr);
+    for (std::size_t k = 0; k < cameras.size(); ++k) resender_bins.push_back(make_resender(k));
+    auto request_aux_sender = [](GstElement*, guint session, gpointer data) -> GstElement* {
+      auto& bins = static_cast<Impl*>(data)->resender_bins;
+      return session < bins.size() ? std::exchange(bins[session], nullptr) : nullptr;  // rtpbin adds it: ours no more
+    };
+    g_signal_connect(rtpbin, "request-aux-sender", G_CALLBACK(+request_aux_sender), this);
+  }
   gst_bin_add(GST_BIN(pipeline.get()), rtpbin);
   for (std::size_t k = 0; k < cameras.size(); ++k) add_camera(rtpbin, k);
   if (config.clock_port > 0) {
@@ -176,6 +251,7 @@ RtpCameraSender::RtpCameraSender(const SendConfig& config, std::vector<StreamFor
   } catch (...) {
     if (impl_->pipeline) gst_element_set_state(impl_->pipeline.get(), GST_STATE_NULL);
     if (impl_->time_provider) gst_object_unref(impl_->time_provider);
+    impl_->release_resenders();
     throw;
   }
   spdlog::info("send: {} camera(s), {} to {} ports {}..{}, clock on port {}", impl_->cameras.size(),
@@ -185,7 +261,13 @@ RtpCameraSender::RtpCameraSender(const SendConfig& config, std::vector<StreamFor
 
 RtpCameraSender::~RtpCameraSender() {
   for (GstElement* s : impl_->sources) gst_app_src_end_of_stream(GST_APP_SRC(s));
+  for (std::size_t k = 0; k < impl_->resenders.size(); ++k) {
+    guint requests = 0, resent = 0;
+    g_object_get(impl_->resenders[k], "num-rtx-requests", &requests, "num-rtx-packets", &resent, nullptr);
+    spdlog::info("send: camera {}: {} packets asked for again, {} resent", k, requests, resent);
+  }
   gst_element_set_state(impl_->pipeline.get(), GST_STATE_NULL);
+  impl_->release_resenders();
   if (impl_->time_provider) gst_object_unref(impl_->time_provider);
 }
 

@@ -35,6 +35,22 @@
 // Frames that never arrived are found from RTP sequence-number gaps
 // (RtpFrameLossCounter) and counted as `network_lost`; a frame that lost
 // any of its packets is dropped whole, never shown torn.
+//
+// Retransmission (RFC 4588, optional on both ends): a JPEG frame is tens of
+// packets, so one lost packet in a hundred loses a quarter of the frames.
+// On a LAN the round trip (well under a millisecond) is far inside the
+// jitter buffer's latency, so the receiver's jitter buffer asks for a
+// missing packet the moment the next one shows the gap (an RTCP NACK,
+// RFC 4585 AVPF early feedback, sent to the capture host's feedback port),
+// and the sender resends it from the packets it keeps (rtprtxsend) as an
+// RTX packet (its own payload type and SSRC); rtprtxreceive turns it back
+// into the original packet before the jitter buffer, so the loss count
+// only sees the packets that stayed lost. A lost packet that ends a frame
+// is noticed only when the next frame starts, one frame period later:
+// within the jitter buffer's latency only when that is longer than a frame
+// period. Forward error correction (ULPFEC) was the other way; it costs its
+// overhead on every packet whether lost or not, and repairs only one loss
+// per group, where a resend costs one packet per loss.
 #pragma once
 
 #include <array>
@@ -132,6 +148,9 @@ std::optional<SourceFrame> decode_source_frame(std::span<const std::uint8_t> byt
 /// 96 (dynamic) for raw. Distinct, so that a receiver tells a sender that
 /// switched encodings from one that did not.
 std::uint8_t payload_type(RtpEncoding encoding) noexcept;
+/// RTP payload type of an encoding's retransmissions (RFC 4588's RTX):
+/// 97 for JPEG, 98 for raw (dynamic; both ends are facestream's).
+std::uint8_t retransmission_payload_type(RtpEncoding encoding) noexcept;
 
 /// Whether a stream's frames have the format the receiver expects, from
 /// the RTP payload headers alone (before the depayloader makes a frame of
@@ -201,6 +220,18 @@ struct SendConfig {
   /// fast. Both 0 on a real host, whose clock is simply its own.
   double test_clock_offset_ms = 0;
   double test_clock_drift_ppm = 0;
+  /// send.retransmission: resending the packets a receiver reports lost
+  /// (see the file comment). Off unless the config turns it on.
+  struct Retransmission {
+    bool enabled = false;
+    /// Sent packets kept for resending, milliseconds, [1, 1000]: a request
+    /// for an older one goes unanswered. A LAN's requests come within a
+    /// few milliseconds; the receiver's jitter latency bounds them anyway.
+    double buffer_ms = 100;
+    /// Camera k listens for its receiver's RTCP (NACKs and receiver
+    /// reports) on UDP port first_feedback_port + k of this host. [1024, 65000].
+    int first_feedback_port = 5200;
+  } retransmission;
 
   /// Reads `send:` from `root`; relative paths against the project root.
   static SendConfig from_config(const ConfigNode& root);
@@ -213,6 +244,9 @@ struct RemoteCamera {
   std::string clock_host;     ///< the capture host serving its clock
   int clock_port = 5100;
   StreamFormat format;
+  /// With retransmission: the capture host's UDP port (on clock_host) that
+  /// takes this camera's RTCP feedback (send.retransmission.first_feedback_port + k).
+  int feedback_port = 0;
 };
 
 /// pipeline.source.network: the processing host.
@@ -229,6 +263,23 @@ struct ReceiveConfig {
   /// answers (a loaded link or host starting up answers late, and the
   /// offset of a slow answer is uncertain by half its round trip).
   double clock_max_error_ms = 0.5;
+  /// network.retransmission: ask the capture hosts to resend lost packets
+  /// (see the file comment); every camera's sender must have it on too.
+  struct Retransmission {
+    bool enabled = false;
+    /// After a gap shows, wait this long before asking, milliseconds
+    /// [0, 100] (rtpjitterbuffer rtx-delay): time for a reordered packet
+    /// to arrive by itself. 0 on a LAN, which does not reorder.
+    double request_delay_ms = 0;
+    /// Ask again after this long without the packet, milliseconds [0, 1000]
+    /// (rtx-retry-timeout); 0: from the measured round trip.
+    double retry_timeout_ms = 0;
+    /// Least time between two RTCP packets of this host per camera,
+    /// milliseconds [1, 1000]: a NACK rides on the next one. AVPF lets one
+    /// go early once per such interval, so it must be well inside the
+    /// jitter latency; each is ~70 bytes (at 5 ms: ~0.1 Mbit/s a camera).
+    double feedback_interval_ms = 5;
+  } retransmission;
 
   /// Reads `network:` below pipeline.source.
   static ReceiveConfig from_config(const ConfigNode& network);
@@ -272,7 +323,10 @@ struct ReceiverStats {
   /// Local CLOCK_MONOTONIC of the first RTP packet after the last silence of
   /// stall_timeout_ms or more: when the sender (re)appeared on the wire. 0: never.
   std::int64_t packets_resumed_ns = 0;
-  std::uint64_t rtp_bytes = 0;       ///< RTP payload bytes received (headers included, UDP/IP not)
+  std::uint64_t rtp_bytes = 0;       ///< RTP payload bytes received (headers included, UDP/IP not), retransmissions included
+  std::uint64_t rtx_bytes = 0;       ///< of those, retransmission (RTX) packets'
+  std::uint64_t rtx_packets = 0;     ///< retransmission packets received
+  std::uint64_t rtx_requests = 0;    ///< packets asked for again (NACKs sent), retries included
 };
 
 /// One received frame, on the local clock.
