@@ -214,6 +214,10 @@ class NetemTest : public ::testing::Test {
     while ((receiver.stats(0).frames < 3 || receiver.stats(1).frames < 3 || !got.caught_up()) &&
            std::chrono::steady_clock::now() < warm_deadline)
       std::this_thread::sleep_for(20ms);
+    // A stream's first RTCP intervals are long (0.5-0.7 s, before the
+    // session knows its members) and AVPF allows one early NACK per
+    // interval: retransmission takes hold about a second in.
+    if (retransmission) std::this_thread::sleep_for(1500ms);
     ReceiverStats before[2] = {receiver.stats(0), receiver.stats(1)};
     const std::size_t pushed_before[2] = {h0.pushed(), h1.pushed()};
     std::this_thread::sleep_for(std::chrono::duration<double>(seconds));
@@ -308,13 +312,15 @@ TEST_F(NetemTest, OnePercentLossIsCountedAsNetworkLostAndNothingElseBreaks) {
 
 // The same 1 % loss with retransmission on both ends: (1) the lost packets
 // are asked for and resent, and every frame is still delivered whole and on
-// time or counted; (2) few frames stay lost: at 10 fps a frame's last
-// packet, if lost, is noticed only with the next frame, 100 ms later, past
-// the 20 ms jitter buffer (1 % of frames), and a packet whose resend is lost
-// too is gone (1 % of 1 %); against ~11 % of frames without.
+// time or counted; (2) few frames stay lost, against ~11 % without. The
+// jitter buffer is 150 ms here: the emulated CPUs alone take 20-30 ms from
+// capture to delivery (latency p50 above), more than the 20 ms a LAN host
+// needs, and a frame's last packet, if lost, is noticed only when the next
+// frame starts, 100 ms later at 10 fps. What stays lost: a packet whose
+// resend was lost too (1 % of 1 %), or a request that came too late.
 TEST_F(NetemTest, OnePercentLossWithRetransmissionLosesFewFrames) {
   netem("loss 1%");
-  const auto figs = stream(6.0, 20, 0.5, true);
+  const auto figs = stream(6.0, 150, 0.5, true);
   print("loss 1 %, retransmission:", figs);
   const Figures& f = figs[0];
   expect_whole_and_on_time(f, "cam0");
