@@ -257,6 +257,10 @@ RtpCameraSender::RtpCameraSender(const SendConfig& config, std::vector<StreamFor
   spdlog::info("send: {} camera(s), {} to {} ports {}..{}, clock on port {}", impl_->cameras.size(),
                to_string(config.encoding), config.receiver_host, config.first_port,
                config.first_port + 2 * static_cast<int>(impl_->cameras.size()) - 1, config.clock_port);
+  if (config.retransmission.enabled)
+    spdlog::info("send: retransmission on: {} ms of packets kept, the receiver's feedback on ports {}..{}",
+                 config.retransmission.buffer_ms, config.retransmission.first_feedback_port,
+                 config.retransmission.first_feedback_port + static_cast<int>(impl_->cameras.size()) - 1);
 }
 
 RtpCameraSender::~RtpCameraSender() {
