@@ -79,9 +79,10 @@ struct RtpCameraReceiver::Impl {
     ReceiverStats stats;
     std::optional<std::int64_t> last_frame_ns;
     std::optional<std::int64_t> last_packet_ns;
-    /// With retransmission: its rtprtxreceive (a reference of ours, for the
-    /// request count), and the bin holding it until rtpbin asks for it
-    /// (request-aux-receiver, a C callback that must not throw).
+    /// With retransmission (else null): its rtprtxreceive (a reference of
+    /// ours; its payload type is then let through), and the bin holding it
+    /// until rtpbin asks for it (request-aux-receiver, a C callback that
+    /// must not throw).
     GstElement* rerequester = nullptr;
     GstElement* rerequester_bin = nullptr;
     GObject* session = nullptr;  // its RTPSession (a reference of ours), for the NACK count
