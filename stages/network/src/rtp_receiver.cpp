@@ -299,6 +299,9 @@ void RtpCameraReceiver::Impl::add_feedback(GstElement* rtpbin, Channel& ch) {
   // that the minimum interval is what binds: from the bandwidth, with the
   // average RTCP size of a raw stream's session, it came out at 28 ms
   // (1.6 Mbit/s set) where the JPEG camera's was at the 5 ms minimum.
+  // A new stream's first intervals are still GStreamer's start-up ones
+  // (0.5-0.7 s): retransmission takes hold about a second after a sender
+  // (re)starts.
   g_signal_emit_by_name(rtpbin, "get-internal-session", static_cast<guint>(ch.index), &ch.session);
   if (ch.session) {
     constexpr gint kUnboundRtcpBitsPerS = 1'000'000'000;
