@@ -60,6 +60,12 @@ aam:
     # for the fit to descend); 0: the blurred binary edge map. Measured (IMM
     # 4-fold, well-lit NME): 0 -> 0.072, 4 -> 0.088, so the blur stays.
     canny_distance_px: 0
+    # How the edges become the feature image (issue 25): blurred (the 0/255
+    # edges), distance (canny_distance_px > 0), magnitude (the gradient
+    # magnitude kept on the edges: a soft edge map), falloff (255·exp(−d/λ)
+    # of the edge distance d); each then blurred by canny_blur_sigma_px.
+    canny_map: blurred
+    canny_falloff_px: 3.0    # λ of the falloff map, reference-frame px, (0, 64]
     igo_sigma_px: 1.0        # smoothing before the IGO gradient
     # dog_lcn (issue 25): eq. 4 (dog_sigma_px, dog_k) on the crop stretched to
     # its 0.5-99.5 % grey-level quantiles and raised to lcn_gamma, divided by

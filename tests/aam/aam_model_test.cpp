@@ -62,30 +62,83 @@ TEST_F(AamModelFile, RoundTripIsExact) {
   EXPECT_EQ(r.features.lcn_sigma_px, model_.features.lcn_sigma_px);
   EXPECT_EQ(r.features.lcn_clip, model_.features.lcn_clip);
   EXPECT_EQ(r.features.canny_distance_px, model_.features.canny_distance_px);
+  EXPECT_EQ(r.features.canny_map, model_.features.canny_map);
+  EXPECT_EQ(r.features.canny_falloff_px, model_.features.canny_falloff_px);
 }
 
-// A version-1 file is the version-3 layout without the five version-3
-// feature settings (canny_distance_px and the lcn_* values, the 20 bytes
-// after variant and the seven older feature floats) and without dog_gamma
-// (the 4 bytes after variant, dog_sigma_px and dog_k); it reads as eq. 4 on
-// linear grey levels, γ = 1, the version-3 settings at their defaults, and
-// everything else as stored.
-TEST_F(AamModelFile, VersionOneFileReadsWithLinearDog) {
-  auto bytes = read_all(file_);
-  constexpr std::size_t kHeader = 8 + 4 + 8, kGammaAt = kHeader + 3 * 4, kVersion3At = kHeader + 8 * 4;
-  bytes.erase(bytes.begin() + kVersion3At, bytes.begin() + kVersion3At + 5 * 4);
-  bytes.erase(bytes.begin() + kGammaAt, bytes.begin() + kGammaAt + 4);
-  const std::uint32_t version = 1;
+// Byte offsets of the feature settings in a version-4 file: after the
+// 20-byte header, the variant and seven feature floats, then version 3's
+// five (canny_distance_px, lcn_*), then version 4's two (canny_map,
+// canny_falloff_px).
+constexpr std::size_t kHeader = 8 + 4 + 8, kGammaAt = kHeader + 3 * 4, kVersion3At = kHeader + 8 * 4,
+                      kVersion4At = kVersion3At + 5 * 4;
+
+// `bytes` as a file of `version`: its header and CRC rewritten to match.
+void restamp(std::vector<char>& bytes, std::uint32_t version) {
   const std::uint64_t size = bytes.size() - kHeader - 4;
   const std::uint32_t crc = crc32(bytes.data() + kHeader, size);
   std::memcpy(bytes.data() + 8, &version, 4);
   std::memcpy(bytes.data() + 12, &size, 8);
   std::memcpy(bytes.data() + kHeader + size, &crc, 4);
+}
+
+// A version-4 file stores the Canny map and its falloff: a falloff model
+// reads back as one, with its λ.
+TEST_F(AamModelFile, CannyMapRoundTrips) {
+  AamModel falloff = model_;
+  falloff.features.canny_map = CannyMap::kFalloff;
+  falloff.features.canny_falloff_px = 5.5f;
+  falloff.save(dir_ / "falloff.fsaam");
+  const AamModel r = AamModel::load(dir_ / "falloff.fsaam");
+  EXPECT_EQ(r.features.canny_map, CannyMap::kFalloff);
+  EXPECT_EQ(r.features.canny_falloff_px, 5.5f);
+  auto bytes = read_all(dir_ / "falloff.fsaam");
+  const std::int32_t bad_map = 7;
+  std::memcpy(bytes.data() + kVersion4At, &bad_map, 4);
+  restamp(bytes, kAamModelVersion);
+  write_all(dir_ / "bad_map.fsaam", bytes);
+  EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "bad_map.fsaam"), ErrorCode::kModel, "corrupt model: Canny map 7");
+}
+
+// A version-3 file lacks canny_map and canny_falloff_px; its map follows
+// from canny_distance_px as it did then: the distance map when > 0, else
+// the blurred binary map.
+TEST_F(AamModelFile, VersionThreeFileReadsItsCannyMapFromTheDistance) {
+  for (const float distance : {0.0f, 4.0f}) {
+    AamModel m = model_;
+    m.features.canny_distance_px = distance;
+    m.features.canny_map = CannyMap::kMagnitude;  // not stored in version 3
+    m.save(dir_ / "v4.fsaam");
+    auto bytes = read_all(dir_ / "v4.fsaam");
+    bytes.erase(bytes.begin() + kVersion4At, bytes.begin() + kVersion4At + 2 * 4);
+    restamp(bytes, 3);
+    write_all(dir_ / "v3.fsaam", bytes);
+    const AamModel r = AamModel::load(dir_ / "v3.fsaam");
+    EXPECT_EQ(r.features.canny_map, distance > 0 ? CannyMap::kDistance : CannyMap::kBlurred) << distance;
+    EXPECT_EQ(r.features.canny_distance_px, distance);
+    EXPECT_EQ(r.features.canny_falloff_px, FeatureConfig{}.canny_falloff_px);
+    EXPECT_EQ(r.features.lcn_clip, model_.features.lcn_clip);
+    EXPECT_EQ(r.levels.size(), model_.levels.size());
+  }
+}
+
+// A version-1 file is the version-4 layout without the version-3 and -4
+// feature settings (canny_distance_px, the lcn_* values, canny_map and
+// canny_falloff_px: the 28 bytes after variant and the seven older feature
+// floats) and without dog_gamma (the 4 bytes after variant, dog_sigma_px and
+// dog_k); it reads as eq. 4 on linear grey levels, γ = 1, the newer
+// settings at their defaults, and everything else as stored.
+TEST_F(AamModelFile, VersionOneFileReadsWithLinearDog) {
+  auto bytes = read_all(file_);
+  bytes.erase(bytes.begin() + kVersion3At, bytes.begin() + kVersion3At + 7 * 4);
+  bytes.erase(bytes.begin() + kGammaAt, bytes.begin() + kGammaAt + 4);
+  restamp(bytes, 1);
   write_all(dir_ / "v1.fsaam", bytes);
   const AamModel r = AamModel::load(dir_ / "v1.fsaam");
   EXPECT_EQ(r.features.dog_gamma, 1.0f);
   EXPECT_EQ(r.features.lcn_sigma_px, FeatureConfig{}.lcn_sigma_px);
   EXPECT_EQ(r.features.canny_distance_px, 0.0f);
+  EXPECT_EQ(r.features.canny_map, CannyMap::kBlurred);
   EXPECT_EQ(r.features.dog_k, model_.features.dog_k);
   EXPECT_EQ(r.features.canny_low, model_.features.canny_low);
   EXPECT_EQ(r.levels.size(), model_.levels.size());

@@ -79,6 +79,7 @@ TEST(IlluminationFeatures, DogLcnEvensOutAShadowedHalf) {
 TEST(IlluminationFeatures, DistanceTransformCannyHasAGradientAwayFromEdges) {
   FeatureConfig c;
   c.canny_blur_sigma_px = 0;
+  c.canny_map = CannyMap::kDistance;
   c.canny_distance_px = 6.0f;
   cv::Mat g(64, 64, CV_32F, cv::Scalar(60));
   g(cv::Rect(32, 0, 32, 64)).setTo(200);  // one vertical edge at x = 32
@@ -87,6 +88,36 @@ TEST(IlluminationFeatures, DistanceTransformCannyHasAGradientAwayFromEdges) {
   EXPECT_LT(std::min(f.at<float>(32, 31), f.at<float>(32, 32)), 0.5f);
   EXPECT_NEAR(f.at<float>(32, 27) - f.at<float>(32, 28), 1.0f, 0.2f);
   EXPECT_FLOAT_EQ(f.at<float>(32, 10), 6.0f);
+}
+
+// The soft Canny maps (canny_map): (1) magnitude keeps the edge's gradient
+// magnitude on it, so an edge of twice the step weighs twice as much, and
+// is 0 away from it; (2) falloff is 255 on the edge and 255/e at λ from it,
+// still sloping well beyond λ (where the truncated distance is flat).
+TEST(IlluminationFeatures, SoftCannyMapsWeighAndReachTheEdges) {
+  FeatureConfig c;
+  c.canny_blur_sigma_px = 0;
+  const auto edge_of_step = [](float step) {
+    cv::Mat g(64, 64, CV_32F, cv::Scalar(60));
+    g(cv::Rect(32, 0, 32, 64)).setTo(60 + step);  // one vertical edge at x = 32
+    return g;
+  };
+  c.canny_map = CannyMap::kMagnitude;
+  const cv::Mat weak = compute_feature_image(edge_of_step(70), FeatureVariant::kCanny, c);
+  const cv::Mat strong = compute_feature_image(edge_of_step(140), FeatureVariant::kCanny, c);
+  double weak_max = 0, strong_max = 0;
+  cv::minMaxLoc(weak, nullptr, &weak_max);
+  cv::minMaxLoc(strong, nullptr, &strong_max);
+  EXPECT_NEAR(strong_max / weak_max, 2.0, 0.05);
+  EXPECT_FLOAT_EQ(strong.at<float>(32, 10), 0.0f);
+
+  c.canny_map = CannyMap::kFalloff;
+  c.canny_falloff_px = 4.0f;
+  const cv::Mat f = compute_feature_image(edge_of_step(140), FeatureVariant::kCanny, c);
+  const int edge_x = f.at<float>(32, 31) > f.at<float>(32, 32) ? 31 : 32;
+  EXPECT_FLOAT_EQ(f.at<float>(32, edge_x), 255.0f);
+  EXPECT_NEAR(f.at<float>(32, edge_x - 4), 255.0f / std::exp(1.0f), 2.0f);
+  EXPECT_GT(f.at<float>(32, edge_x - 12) - f.at<float>(32, edge_x - 13), 0.5f);
 }
 
 TEST(IlluminationEvalConfig, RejectsBadValuesNamingTheKey) {
@@ -98,6 +129,15 @@ TEST(IlluminationEvalConfig, RejectsBadValuesNamingTheKey) {
   EXPECT_FACESTREAM_ERROR(IlluminationEvalConfig::from_config(h.child("e")), ErrorCode::kConfig, "init_hypotheses");
   const ConfigNode f = ConfigNode::parse("f:\n  lcn_sigma_px: 0\n", "aam.yaml");
   EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(f.child("f")), ErrorCode::kConfig, "lcn_sigma_px");
+  const ConfigNode m = ConfigNode::parse("f:\n  canny_map: hough\n", "aam.yaml");
+  EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(m.child("f")), ErrorCode::kConfig, "unknown map 'hough'");
+  const ConfigNode d = ConfigNode::parse("f:\n  canny_map: falloff\n  canny_distance_px: 4\n", "aam.yaml");
+  EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(d.child("f")), ErrorCode::kConfig, "canny_distance_px");
+  const ConfigNode l = ConfigNode::parse("f:\n  canny_map: falloff\n  canny_falloff_px: 0\n", "aam.yaml");
+  EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(l.child("f")), ErrorCode::kConfig, "canny_falloff_px");
+  // Without canny_map, canny_distance_px > 0 still means the distance map.
+  const ConfigNode old = ConfigNode::parse("f:\n  canny_distance_px: 4\n", "aam.yaml");
+  EXPECT_EQ(FeatureConfig::from_config(old.child("f")).canny_map, CannyMap::kDistance);
 }
 
 // IMM-trained (58-point) and render-trained (68-point) fits are scored on

@@ -130,6 +130,8 @@ void AamModel::save(const std::filesystem::path& file) const {
   w.scalar(features.lcn_sigma_px);
   w.scalar(features.lcn_floor);
   w.scalar(features.lcn_clip);
+  w.scalar(static_cast<std::int32_t>(features.canny_map));
+  w.scalar(features.canny_falloff_px);
   w.scalar(crop_margin);
   w.scalar(box_init.scale_per_box_width);
   w.scalar(box_init.dx_per_box_width);
@@ -232,6 +234,18 @@ AamModel AamModel::load(const std::filesystem::path& file) {
     if (!(m.features.lcn_gamma > 0.0f && m.features.lcn_gamma <= 1.0f && m.features.lcn_sigma_px > 0.0f &&
           m.features.lcn_clip > 0.0f && m.features.canny_distance_px >= 0.0f))
       fail(ErrorCode::kModel, "'{}': corrupt model: feature settings out of range", file.string());
+  }
+  // Version 3 chose the Canny map by canny_distance_px alone; version 4
+  // stores the map and the falloff's λ.
+  m.features.canny_map = m.features.canny_distance_px > 0 ? CannyMap::kDistance : CannyMap::kBlurred;
+  if (version >= 4) {
+    const auto map = r.scalar<std::int32_t>();
+    if (map < 0 || map > static_cast<int>(CannyMap::kFalloff))
+      fail(ErrorCode::kModel, "'{}': corrupt model: Canny map {}", file.string(), map);
+    m.features.canny_map = static_cast<CannyMap>(map);
+    m.features.canny_falloff_px = r.scalar<float>();
+    if (!(m.features.canny_falloff_px > 0.0f))
+      fail(ErrorCode::kModel, "'{}': corrupt model: Canny falloff {} px", file.string(), m.features.canny_falloff_px);
   }
   m.crop_margin = r.scalar<float>();
   m.box_init.scale_per_box_width = r.scalar<float>();

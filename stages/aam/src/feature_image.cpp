@@ -29,6 +29,16 @@ FeatureVariant parse_feature_variant(std::string_view name) {
   fail(ErrorCode::kInput, "unknown AAM feature variant '{}' (accepted: intensity, dog, canny, igo, dog_lcn)", name);
 }
 
+std::string_view to_string(CannyMap m) {
+  switch (m) {
+    case CannyMap::kBlurred: return "blurred";
+    case CannyMap::kDistance: return "distance";
+    case CannyMap::kMagnitude: return "magnitude";
+    case CannyMap::kFalloff: return "falloff";
+  }
+  return "?";
+}
+
 int feature_channels(FeatureVariant v) { return v == FeatureVariant::kIgo ? 2 : 1; }
 
 FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
@@ -41,6 +51,17 @@ FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
   f.read("canny_blur_sigma_px", c.canny_blur_sigma_px);
   f.read("canny_distance_px", c.canny_distance_px);
   f.read("igo_sigma_px", c.igo_sigma_px);
+  // Before canny_map existed, canny_distance_px > 0 alone chose the distance map.
+  c.canny_map = c.canny_distance_px > 0 ? CannyMap::kDistance : CannyMap::kBlurred;
+  if (f.has("canny_map")) {
+    std::string name;
+    f.read("canny_map", name);
+    bool known = false;
+    for (CannyMap m : {CannyMap::kBlurred, CannyMap::kDistance, CannyMap::kMagnitude, CannyMap::kFalloff})
+      if (to_string(m) == name) c.canny_map = m, known = true;
+    if (!known) f.fail("canny_map", fmt::format("unknown map '{}' (accepted: blurred, distance, magnitude, falloff)", name));
+  }
+  f.read("canny_falloff_px", c.canny_falloff_px);
   f.read("lcn_gamma", c.lcn_gamma);
   f.read("lcn_sigma_px", c.lcn_sigma_px);
   f.read("lcn_floor", c.lcn_floor);
@@ -55,6 +76,11 @@ FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
   if (!(c.igo_sigma_px >= 0)) f.fail("igo_sigma_px", fmt::format("must be >= 0, got {}", c.igo_sigma_px));
   if (!(c.canny_distance_px >= 0 && c.canny_distance_px <= 64))
     f.fail("canny_distance_px", fmt::format("must be in [0, 64], got {}", c.canny_distance_px));
+  if ((c.canny_map == CannyMap::kDistance) != (c.canny_distance_px > 0))
+    f.fail("canny_distance_px", fmt::format("is {} with canny_map {}: the distance map needs it > 0, the other maps ignore it (set 0)",
+                                            c.canny_distance_px, to_string(c.canny_map)));
+  if (!(c.canny_falloff_px > 0 && c.canny_falloff_px <= 64))
+    f.fail("canny_falloff_px", fmt::format("must be in (0, 64], got {}", c.canny_falloff_px));
   if (!(c.lcn_gamma > 0 && c.lcn_gamma <= 1)) f.fail("lcn_gamma", fmt::format("must be in (0, 1], got {}", c.lcn_gamma));
   if (!(c.lcn_sigma_px > 0)) f.fail("lcn_sigma_px", fmt::format("must be > 0, got {}", c.lcn_sigma_px));
   if (!(c.lcn_floor >= 0 && c.lcn_floor <= 1)) f.fail("lcn_floor", fmt::format("must be in [0, 1], got {}", c.lcn_floor));
@@ -124,6 +150,49 @@ cv::Mat dog_local_contrast(const cv::Mat& gray, const FeatureConfig& config) {
   return out;
 }
 
+// Canny's binary edges as a map with a slope (CannyMap). The binary map is
+// flat almost everywhere, so the fit's steepest-descent images vanish off
+// the edges; each map gives a pixel near an edge a gradient towards it.
+cv::Mat canny_edge_map(const cv::Mat& gray, const FeatureConfig& config) {
+  cv::Mat u8;
+  gray.convertTo(u8, CV_8U);
+  cv::Mat edges;
+  cv::Canny(u8, edges, config.canny_low, config.canny_high, 3, true);
+  const auto edge_distance = [&] {
+    cv::Mat d;
+    const cv::Mat not_edges = edges == 0;
+    cv::distanceTransform(not_edges, d, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
+    return d;
+  };
+  cv::Mat f;
+  switch (config.canny_map) {
+    case CannyMap::kBlurred: edges.convertTo(f, CV_32F); break;
+    case CannyMap::kDistance:
+      // 0 on an edge, rising with slope 1; flat again beyond canny_distance_px.
+      f = edge_distance();
+      cv::min(f, static_cast<double>(config.canny_distance_px), f);
+      break;
+    case CannyMap::kMagnitude: {
+      // The L2 gradient magnitude Canny itself thresholds (3x3 Sobel on the
+      // same 8-bit image), kept where Canny marked an edge: the blur then
+      // spreads a ridge whose height says how strong the edge is.
+      cv::Mat gx, gy;
+      cv::Sobel(u8, gx, CV_32F, 1, 0, 3, 1.0, 0.0, cv::BORDER_REPLICATE);
+      cv::Sobel(u8, gy, CV_32F, 0, 1, 3, 1.0, 0.0, cv::BORDER_REPLICATE);
+      cv::magnitude(gx, gy, f);
+      f.setTo(0.0f, edges == 0);
+      break;
+    }
+    case CannyMap::kFalloff:
+      // 255 on an edge, 255/e at canny_falloff_px: unlike the truncated
+      // distance, every pixel keeps a (fading) slope towards its edge.
+      cv::exp(edge_distance() * (-1.0 / config.canny_falloff_px), f);
+      f *= 255.0f;
+      break;
+  }
+  return gaussian(f, config.canny_blur_sigma_px);
+}
+
 }  // namespace
 
 cv::Mat compute_feature_image(const cv::Mat& gray, FeatureVariant variant, const FeatureConfig& config) {
@@ -143,25 +212,7 @@ cv::Mat compute_feature_image(const cv::Mat& gray, FeatureVariant variant, const
       return difference_of_gaussians(g, config);
     }
     case FeatureVariant::kDogLcn: return dog_local_contrast(gray, config);
-    case FeatureVariant::kCanny: {
-      cv::Mat u8;
-      gray.convertTo(u8, CV_8U);
-      cv::Mat edges;
-      cv::Canny(u8, edges, config.canny_low, config.canny_high, 3, true);
-      cv::Mat f;
-      if (config.canny_distance_px > 0) {
-        // A binary edge map is flat almost everywhere: the fit's steepest-
-        // descent images vanish off the edges. The distance to the nearest
-        // edge (0 on it, rising with slope 1) pulls every pixel within
-        // canny_distance_px towards its edge; beyond, it is flat again.
-        cv::Mat not_edges = edges == 0;
-        cv::distanceTransform(not_edges, f, cv::DIST_L2, cv::DIST_MASK_PRECISE, CV_32F);
-        cv::min(f, static_cast<double>(config.canny_distance_px), f);
-      } else {
-        edges.convertTo(f, CV_32F);
-      }
-      return gaussian(f, config.canny_blur_sigma_px);
-    }
+    case FeatureVariant::kCanny: return canny_edge_map(gray, config);
     case FeatureVariant::kIgo: {
       const cv::Mat s = gaussian(gray, config.igo_sigma_px);
       cv::Mat gx, gy;

@@ -91,7 +91,9 @@ struct AamModel {
   static AamModel load(const std::filesystem::path& file);
 };
 
-inline constexpr std::uint32_t kAamModelVersion = 3;        ///< written; 2 added features.dog_gamma, 3 canny_distance_px, the lcn_* settings and dog_lcn
+/// Written; 2 added features.dog_gamma, 3 canny_distance_px, the lcn_*
+/// settings and dog_lcn, 4 canny_map and canny_falloff_px.
+inline constexpr std::uint32_t kAamModelVersion = 4;
 inline constexpr std::uint32_t kAamModelOldestVersion = 1;  ///< still read (dog_gamma = 1)
 
 /// CRC-32 (IEEE 802.3, reflected, as zlib) of `size` bytes.

@@ -23,6 +23,22 @@ enum class FeatureVariant { kIntensity, kDog, kCanny, kIgo, kDogLcn };
 
 /// "intensity", "dog", "canny", "igo", "dog_lcn".
 std::string_view to_string(FeatureVariant v);
+
+/// How the Canny variant turns its binary edges into a feature image
+/// (aam.features.canny_map). A binary map is flat off the edges, so the
+/// inverse-compositional fit's steepest-descent images vanish there; each
+/// map below gives it a different slope to descend:
+///  * kBlurred: the edges as 0/255, Gaussian-blurred (canny_blur_sigma_px);
+///  * kDistance: the distance to the nearest edge, truncated at
+///    canny_distance_px (a cone of slope 1), then blurred;
+///  * kMagnitude: the gradient magnitude kept on the edges (0 elsewhere),
+///    then blurred: a soft edge map, strong edges weigh more than weak ones;
+///  * kFalloff: 255·exp(−d / canny_falloff_px) of the edge distance d, then
+///    blurred: 255 on the edges, a slope everywhere that fades with distance.
+enum class CannyMap { kBlurred, kDistance, kMagnitude, kFalloff };
+
+/// "blurred", "distance", "magnitude", "falloff".
+std::string_view to_string(CannyMap m);
 /// Parses a variant name; Error(kInput) listing the accepted names otherwise.
 FeatureVariant parse_feature_variant(std::string_view name);
 /// Channels of a variant's feature image: 2 for igo (cos, sin), else 1.
@@ -47,6 +63,13 @@ struct FeatureConfig {
   /// so inverse-compositional alignment has a gradient to descend out to
   /// this range. 0 = the blurred binary edge map. Range [0, 64].
   float canny_distance_px = 0.0f;
+  /// aam.features.canny_map: blurred, distance, magnitude or falloff
+  /// (CannyMap). Absent from a config (or a version-3 model file): distance
+  /// when canny_distance_px > 0, else blurred, as before the key existed.
+  CannyMap canny_map = CannyMap::kBlurred;
+  /// aam.features.canny_falloff_px: λ of the falloff map exp(−d/λ),
+  /// reference-frame pixels, in (0, 64].
+  float canny_falloff_px = 3.0f;
   float igo_sigma_px = 1.0f;          ///< aam.features.igo_sigma_px: pre-smoothing before the gradient, >= 0
   /// aam.features.lcn_gamma: power law on the crop's grey levels, after they
   /// are stretched to 0..1 between their 0.5 and 99.5 % quantiles (so the
@@ -72,9 +95,10 @@ struct FeatureConfig {
 /// Returns CV_32FC(feature_channels(variant)):
 ///  * intensity: the grey image;
 ///  * dog: L(kσ) − L(σ), L = Gaussian-smoothed grey image (eq. 4);
-///  * canny: Canny edges of the grey image, as 0/255 smoothed by
-///    canny_blur_sigma_px, or as the truncated distance to the nearest edge
-///    (canny_distance_px > 0), so the fit has a basin of attraction (the
+///  * canny: Canny edges of the grey image made into a map with a slope
+///    (canny_map: blurred 0/255, truncated distance, gradient magnitude on
+///    the edges, or exponential falloff of the distance; then smoothed by
+///    canny_blur_sigma_px), so the fit has a basin of attraction (the
 ///    thresholds are absolute grey-level gradients: stretching the crop to
 ///    its quantiles first was tried and raised IMM well-lit NME 0.065 → 0.092);
 ///  * igo: (cos φ, sin φ) of the gradient orientation φ of the smoothed image;
