@@ -64,12 +64,14 @@ TEST_F(AamModelFile, RoundTripIsExact) {
   EXPECT_EQ(r.features.canny_distance_px, model_.features.canny_distance_px);
   EXPECT_EQ(r.features.canny_map, model_.features.canny_map);
   EXPECT_EQ(r.features.canny_falloff_px, model_.features.canny_falloff_px);
+  EXPECT_EQ(r.features.lcn_dog_sigma_px, model_.features.lcn_dog_sigma_px);
+  EXPECT_EQ(r.features.lcn_dog_k, model_.features.lcn_dog_k);
 }
 
 // Byte offsets of the feature settings in a version-4 file: after the
 // 20-byte header, the variant and seven feature floats, then version 3's
-// five (canny_distance_px, lcn_*), then version 4's two (canny_map,
-// canny_falloff_px).
+// five (canny_distance_px, lcn_*), then version 4's four (canny_map,
+// canny_falloff_px, lcn_dog_sigma_px, lcn_dog_k).
 constexpr std::size_t kHeader = 8 + 4 + 8, kGammaAt = kHeader + 3 * 4, kVersion3At = kHeader + 8 * 4,
                       kVersion4At = kVersion3At + 5 * 4;
 
@@ -100,37 +102,40 @@ TEST_F(AamModelFile, CannyMapRoundTrips) {
   EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "bad_map.fsaam"), ErrorCode::kModel, "corrupt model: Canny map 7");
 }
 
-// A version-3 file lacks canny_map and canny_falloff_px; its map follows
-// from canny_distance_px as it did then: the distance map when > 0, else
-// the blurred binary map.
+// A version-3 file lacks version 4's four settings. Its Canny map follows
+// from canny_distance_px as it did then (the distance map when > 0, else
+// the blurred binary map), and its dog_lcn used the dog variant's σ and k.
 TEST_F(AamModelFile, VersionThreeFileReadsItsCannyMapFromTheDistance) {
   for (const float distance : {0.0f, 4.0f}) {
     AamModel m = model_;
     m.features.canny_distance_px = distance;
     m.features.canny_map = CannyMap::kMagnitude;  // not stored in version 3
+    m.features.lcn_dog_sigma_px = 0.7f;             // nor this
     m.save(dir_ / "v4.fsaam");
     auto bytes = read_all(dir_ / "v4.fsaam");
-    bytes.erase(bytes.begin() + kVersion4At, bytes.begin() + kVersion4At + 2 * 4);
+    bytes.erase(bytes.begin() + kVersion4At, bytes.begin() + kVersion4At + 4 * 4);
     restamp(bytes, 3);
     write_all(dir_ / "v3.fsaam", bytes);
     const AamModel r = AamModel::load(dir_ / "v3.fsaam");
     EXPECT_EQ(r.features.canny_map, distance > 0 ? CannyMap::kDistance : CannyMap::kBlurred) << distance;
     EXPECT_EQ(r.features.canny_distance_px, distance);
     EXPECT_EQ(r.features.canny_falloff_px, FeatureConfig{}.canny_falloff_px);
+    EXPECT_EQ(r.features.lcn_dog_sigma_px, model_.features.dog_sigma_px);
+    EXPECT_EQ(r.features.lcn_dog_k, model_.features.dog_k);
     EXPECT_EQ(r.features.lcn_clip, model_.features.lcn_clip);
     EXPECT_EQ(r.levels.size(), model_.levels.size());
   }
 }
 
 // A version-1 file is the version-4 layout without the version-3 and -4
-// feature settings (canny_distance_px, the lcn_* values, canny_map and
-// canny_falloff_px: the 28 bytes after variant and the seven older feature
+// feature settings (canny_distance_px, the lcn_* values, canny_map,
+// canny_falloff_px, lcn_dog_*: the 36 bytes after variant and the seven older feature
 // floats) and without dog_gamma (the 4 bytes after variant, dog_sigma_px and
 // dog_k); it reads as eq. 4 on linear grey levels, γ = 1, the newer
 // settings at their defaults, and everything else as stored.
 TEST_F(AamModelFile, VersionOneFileReadsWithLinearDog) {
   auto bytes = read_all(file_);
-  bytes.erase(bytes.begin() + kVersion3At, bytes.begin() + kVersion3At + 7 * 4);
+  bytes.erase(bytes.begin() + kVersion3At, bytes.begin() + kVersion3At + 9 * 4);
   bytes.erase(bytes.begin() + kGammaAt, bytes.begin() + kGammaAt + 4);
   restamp(bytes, 1);
   write_all(dir_ / "v1.fsaam", bytes);

@@ -60,7 +60,7 @@ IlluminationBenchmarkConfig shipped_benchmark() {
 }
 
 // The render-trained rows must never have seen a benchmark face: (1) the
-// shipped hard-light training renders hold all three out; (2) the live
+// shipped training renders (hard-light and key-light) hold all three out; (2) the live
 // model's renders (configs/aam-training-renders.yaml) draw identities 1 and 4
 // and persons 3 and 14, and are rejected, naming the key and the face; (3) a
 // split that merely forgets to hold a face out is rejected too.
@@ -69,6 +69,9 @@ TEST(IlluminationBenchmark, RenderTrainingSplitMustHoldTheBenchmarkFacesOut) {
   const AamRenderConfig hard = AamRenderConfig::load(project_config_dir() / "aam-training-renders-hard-light.yaml");
   EXPECT_NO_THROW(require_split_excludes_benchmark_faces(bench, hard, "hard-light.yaml"));
   EXPECT_GT(hard.lighting.hard.fraction, 0.0);
+  const AamRenderConfig key = AamRenderConfig::load(project_config_dir() / "aam-training-renders-key-light.yaml");
+  EXPECT_NO_THROW(require_split_excludes_benchmark_faces(bench, key, "key-light.yaml"));
+  EXPECT_EQ(key.lighting.hard.fraction, 0.0);
   const AamRenderConfig live = AamRenderConfig::load(project_config_dir() / "aam-training-renders.yaml");
   EXPECT_FACESTREAM_ERROR(require_split_excludes_benchmark_faces(bench, live, "live.yaml"), ErrorCode::kConfig,
                           "live.yaml: aam_renders.split.train_identities draws ICT identity 1");

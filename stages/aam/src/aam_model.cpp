@@ -132,6 +132,8 @@ void AamModel::save(const std::filesystem::path& file) const {
   w.scalar(features.lcn_clip);
   w.scalar(static_cast<std::int32_t>(features.canny_map));
   w.scalar(features.canny_falloff_px);
+  w.scalar(features.lcn_dog_sigma_px);
+  w.scalar(features.lcn_dog_k);
   w.scalar(crop_margin);
   w.scalar(box_init.scale_per_box_width);
   w.scalar(box_init.dx_per_box_width);
@@ -235,9 +237,12 @@ AamModel AamModel::load(const std::filesystem::path& file) {
           m.features.lcn_clip > 0.0f && m.features.canny_distance_px >= 0.0f))
       fail(ErrorCode::kModel, "'{}': corrupt model: feature settings out of range", file.string());
   }
-  // Version 3 chose the Canny map by canny_distance_px alone; version 4
-  // stores the map and the falloff's λ.
+  // Version 3 chose the Canny map by canny_distance_px alone, and dog_lcn
+  // used the dog variant's σ and k; version 4 stores the map, the falloff's
+  // λ and dog_lcn's own σ and k.
   m.features.canny_map = m.features.canny_distance_px > 0 ? CannyMap::kDistance : CannyMap::kBlurred;
+  m.features.lcn_dog_sigma_px = m.features.dog_sigma_px;
+  m.features.lcn_dog_k = m.features.dog_k;
   if (version >= 4) {
     const auto map = r.scalar<std::int32_t>();
     if (map < 0 || map > static_cast<int>(CannyMap::kFalloff))
@@ -246,6 +251,11 @@ AamModel AamModel::load(const std::filesystem::path& file) {
     m.features.canny_falloff_px = r.scalar<float>();
     if (!(m.features.canny_falloff_px > 0.0f))
       fail(ErrorCode::kModel, "'{}': corrupt model: Canny falloff {} px", file.string(), m.features.canny_falloff_px);
+    m.features.lcn_dog_sigma_px = r.scalar<float>();
+    m.features.lcn_dog_k = r.scalar<float>();
+    if (!(m.features.lcn_dog_sigma_px > 0.0f && m.features.lcn_dog_k > 1.0f))
+      fail(ErrorCode::kModel, "'{}': corrupt model: dog_lcn σ {} px, k {}", file.string(), m.features.lcn_dog_sigma_px,
+           m.features.lcn_dog_k);
   }
   m.crop_margin = r.scalar<float>();
   m.box_init.scale_per_box_width = r.scalar<float>();

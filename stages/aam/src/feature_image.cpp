@@ -63,6 +63,8 @@ FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
   }
   f.read("canny_falloff_px", c.canny_falloff_px);
   f.read("lcn_gamma", c.lcn_gamma);
+  f.read("lcn_dog_sigma_px", c.lcn_dog_sigma_px);
+  f.read("lcn_dog_k", c.lcn_dog_k);
   f.read("lcn_sigma_px", c.lcn_sigma_px);
   f.read("lcn_floor", c.lcn_floor);
   f.read("lcn_clip", c.lcn_clip);
@@ -82,6 +84,8 @@ FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
   if (!(c.canny_falloff_px > 0 && c.canny_falloff_px <= 64))
     f.fail("canny_falloff_px", fmt::format("must be in (0, 64], got {}", c.canny_falloff_px));
   if (!(c.lcn_gamma > 0 && c.lcn_gamma <= 1)) f.fail("lcn_gamma", fmt::format("must be in (0, 1], got {}", c.lcn_gamma));
+  if (!(c.lcn_dog_sigma_px > 0)) f.fail("lcn_dog_sigma_px", fmt::format("must be > 0, got {}", c.lcn_dog_sigma_px));
+  if (!(c.lcn_dog_k > 1)) f.fail("lcn_dog_k", fmt::format("must be > 1, got {}", c.lcn_dog_k));
   if (!(c.lcn_sigma_px > 0)) f.fail("lcn_sigma_px", fmt::format("must be > 0, got {}", c.lcn_sigma_px));
   if (!(c.lcn_floor >= 0 && c.lcn_floor <= 1)) f.fail("lcn_floor", fmt::format("must be in [0, 1], got {}", c.lcn_floor));
   if (!(c.lcn_clip > 0)) f.fail("lcn_clip", fmt::format("must be > 0, got {}", c.lcn_clip));
@@ -100,9 +104,9 @@ cv::Mat gaussian(const cv::Mat& src, float sigma) {
 }
 
 // Eq. 4: D = L(kσ) − L(σ).
-cv::Mat difference_of_gaussians(const cv::Mat& g, const FeatureConfig& config) {
-  const cv::Mat l1 = gaussian(g, config.dog_sigma_px);
-  const cv::Mat l2 = gaussian(l1, config.dog_sigma_px * std::sqrt(config.dog_k * config.dog_k - 1.0f));
+cv::Mat difference_of_gaussians(const cv::Mat& g, float sigma, float k) {
+  const cv::Mat l1 = gaussian(g, sigma);
+  const cv::Mat l2 = gaussian(l1, sigma * std::sqrt(k * k - 1.0f));
   return l2 - l1;  // blurring l1 by σ√(k²−1) gives L(kσ) at a smaller kernel
 }
 
@@ -133,7 +137,7 @@ cv::Mat stretch_to_quantiles(const cv::Mat& gray, float top) {
 cv::Mat dog_local_contrast(const cv::Mat& gray, const FeatureConfig& config) {
   cv::Mat u = stretch_to_quantiles(gray, 1.0f);
   if (config.lcn_gamma != 1.0f) cv::pow(u, config.lcn_gamma, u);
-  const cv::Mat d = difference_of_gaussians(u, config);
+  const cv::Mat d = difference_of_gaussians(u, config.lcn_dog_sigma_px, config.lcn_dog_k);
   cv::Mat d2 = d.mul(d);
   const double global_ms = cv::mean(d2)[0];
   cv::Mat local_ms = gaussian(d2, config.lcn_sigma_px);
@@ -209,7 +213,7 @@ cv::Mat compute_feature_image(const cv::Mat& gray, FeatureVariant variant, const
         cv::pow(unit, config.dog_gamma, g);
         g *= 255.0f;
       }
-      return difference_of_gaussians(g, config);
+      return difference_of_gaussians(g, config.dog_sigma_px, config.dog_k);
     }
     case FeatureVariant::kDogLcn: return dog_local_contrast(gray, config);
     case FeatureVariant::kCanny: return canny_edge_map(gray, config);

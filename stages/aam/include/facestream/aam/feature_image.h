@@ -75,6 +75,10 @@ struct FeatureConfig {
   /// are stretched to 0..1 between their 0.5 and 99.5 % quantiles (so the
   /// result ignores a global gain and offset), before eq. 4; (0, 1].
   float lcn_gamma = 1.0f;
+  /// aam.features.lcn_dog_sigma_px and lcn_dog_k: σ and k of dog_lcn's own
+  /// eq. 4 (the dog variant keeps dog_sigma_px and dog_k); > 0 and > 1.
+  float lcn_dog_sigma_px = 1.0f;
+  float lcn_dog_k = 1.6f;
   /// aam.features.lcn_sigma_px: σ of the Gaussian window over which the DoG
   /// response is divided by its local RMS, reference-frame pixels, > 0. A
   /// shadowed half of the face then carries as much contrast as the lit one.
@@ -102,7 +106,8 @@ struct FeatureConfig {
 ///    thresholds are absolute grey-level gradients: stretching the crop to
 ///    its quantiles first was tried and raised IMM well-lit NME 0.065 → 0.092);
 ///  * igo: (cos φ, sin φ) of the gradient orientation φ of the smoothed image;
-///  * dog_lcn: eq. 4 on the stretched, γ-compressed crop, divided by its
+///  * dog_lcn: eq. 4 (lcn_dog_sigma_px, lcn_dog_k) on the stretched,
+///    γ-compressed crop, divided by its
 ///    local RMS (lcn_sigma_px, floored) and tanh-compressed (lcn_clip).
 /// An empty `gray` gives an empty result.
 cv::Mat compute_feature_image(const cv::Mat& gray, FeatureVariant variant, const FeatureConfig& config);
