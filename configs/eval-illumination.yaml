@@ -53,7 +53,11 @@ illumination:
   # (identities 1, 4, 7; IMM persons 3, 14, 33), which `eval illumination`
   # checks on the config and on the renders' renders.csv.
   render_trained:
-    renders_config: aam-training-renders-hard-light.yaml   # relative to this file
-    renders_dir: out/illumination/renders-hard-light       # rendered there once (minutes), then reused
+    # Key lights only (issue 25, README "Hard light"): with hard lamps in
+    # training (aam-training-renders-hard-light.yaml, renders_dir
+    # out/illumination/renders-hard-light) the intensity AAM itself holds
+    # under hard light and the ratio stops measuring the preprocessing.
+    renders_config: aam-training-renders-key-light.yaml    # relative to this file
+    renders_dir: out/illumination/renders-key-light        # rendered there once (~15-25 min), then reused
     variants: [intensity, dog, canny, igo, dog_lcn]
     shape_retained_variance: 0.998   # fraction of the shape variance kept (pose dominates at +-45 deg of yaw), (0, 1]
