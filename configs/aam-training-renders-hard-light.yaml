@@ -1,5 +1,9 @@
-# Training images for the hard-light benchmark's 68-point AAMs (issue 25):
-#   facestream eval illumination     (renders them into illumination.render_trained.renders_dir once)
+# Training images for the hard-light benchmark's 68-point AAMs with hard
+# lamps (issue 25), the default before aam-training-renders-key-light.yaml:
+#   facestream eval illumination --renders-config configs/aam-training-renders-hard-light.yaml \
+#     --renders out/illumination/renders-hard-light    (rendered there once)
+# With these, dog_lcn holds best (94 % within 0.05) but intensity holds too,
+# so dog_lcn is only 0.70 × intensity (README "Hard light").
 # The same renders as configs/aam-training-renders.yaml (the live model's),
 # with two changes:
 #  - the split also holds out the benchmark's faces (configs/eval-illumination.yaml

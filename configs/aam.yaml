@@ -116,7 +116,7 @@ aam:
     spotlight_types: [5]
     welllit_types: [1, 2, 6]
     rotated_types: [3, 4]    # the head turned ~30 deg left/right: IMM's real turned faces (held-out subjects only)
-    variants: [intensity, dog, canny, igo, dog_lcn]   # dog_lcn: issue 25 (well-lit NME 0.0425 vs intensity 0.0421, spotlight 0.0463 vs 0.0446)
+    variants: [intensity, dog, canny, igo, dog_lcn]   # dog_lcn: issue 25 (lcn_sigma_px 4: well-lit NME 0.0425 vs intensity 0.0421, spotlight 0.0478 vs 0.0446; canny, magnitude map: 0.0527, 0.0547)
     ced_max_nme: 0.1
     tracked_shift_px: 2.0    # simulated inter-frame motion for the tracked-frame timing
     facemark:                # the cv::face::FacemarkAAM anchor

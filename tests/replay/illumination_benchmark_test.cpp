@@ -88,6 +88,23 @@ TEST(IlluminationBenchmark, RenderTrainingSplitMustHoldTheBenchmarkFacesOut) {
 // What was rendered is checked too (a renders directory made with another
 // config): renders.csv rows naming a benchmark face's identity or IMM person
 // are an error naming the render; a clean manifest gives its images.
+// The validation benchmark, where settings are chosen, must share no face
+// with the evaluation one (neither identity nor IMM person), and the
+// training renders must hold its faces out as well.
+TEST(IlluminationBenchmark, ValidationBenchmarkSharesNoFaceWithTheEvaluation) {
+  const IlluminationBenchmarkConfig bench = shipped_benchmark();
+  const ConfigNode root = ConfigNode::load_file(project_config_dir() / "eval-illumination-validation.yaml");
+  const IlluminationBenchmarkConfig validation = IlluminationBenchmarkConfig::from_config(root.child("illumination").child("benchmark"));
+  ASSERT_FALSE(validation.faces.empty());
+  for (const auto& v : validation.faces)
+    for (const auto& e : bench.faces) {
+      EXPECT_NE(v.ict_identity, e.ict_identity);
+      EXPECT_NE(benchmark_face_imm_person(v), benchmark_face_imm_person(e)) << v.imm_image << " " << e.imm_image;
+    }
+  const AamRenderConfig key = AamRenderConfig::load(project_config_dir() / "aam-training-renders-key-light.yaml");
+  EXPECT_NO_THROW(require_split_excludes_benchmark_faces(validation, key, "key-light.yaml"));
+}
+
 TEST(IlluminationBenchmark, RendersShowingABenchmarkFaceAreRejected) {
   const IlluminationBenchmarkConfig bench = shipped_benchmark();
   const auto dir = test::temp_dir("illumination_renders_csv");
