@@ -27,6 +27,13 @@ resample:
     elimination_limit_rel: 0.6   # elimination: pairs closer than this fraction of the reach weigh as if that far, fraction in [0, 1)
     elimination_stop_spacing: 0.975 # elimination without a target (incremental): stop when the most crowded sample weighs one neighbour this far, kernel units (< reach)
     elimination_pool_fraction: 1.0 # elimination: fraction of the input points that start as samples, fraction in (0, 1]
+    positions: input             # input (samples are input points) | surface (then moved over the surface to spread evenly, issue 26, see README)
+    surface_iterations: 16       # surface: repulsion steps, count
+    surface_step: 0.5            # surface: fraction of the weighted mean offset from the neighbours moved per step, in (0, 1]
+    surface_reach: 2.0           # surface: neighbours farther than this push no more, kernel units (distance / (sigma_p w))
+    surface_sharpness: 1.3       # surface: repulsion weight exp(-s d^2), per kernel unit^2 (1: 0.02 less even at 15 %, 1.6 or more: unstable)
+    surface_fit_radius: 1.0      # surface: input points the local plane is fitted to, kernel units at the sample's scale
+    surface_max_move: 0.3        # surface: longest move of one step, kernel units at the sample's scale
   color_regression:              # eq. 5
     radius: 2.5                  # neighbourhood, kernel units of the position and normal terms
     tolerance_rgb: 1.0e-4        # stop when no channel moves more than this, sRGB units on [0, 1]

@@ -56,7 +56,7 @@ int main(int argc, char** argv) {
     }
     const facestream::SpectralSampler sampler{facestream::SpectralSamplerConfig{}};
     const facestream::SpectralSampling sampling = sampler(cloud, facestream::SampleTarget{.count = 0, .ratio = ratio});
-    const facestream::Surfels simplified = cloud.select(sampling.indices);
+    const facestream::Surfels simplified = facestream::sampled_points(cloud, sampling);
 
     std::unique_ptr<facestream::EglContext> context;
     try {

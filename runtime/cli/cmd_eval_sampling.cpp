@@ -50,24 +50,30 @@ struct EvalSamplingOptions {
   std::vector<std::string> only;  ///< keep the methods whose name contains one of these (empty = all)
 };
 
-/// A sampler under comparison: a name for the legend and the selection.
+/// A sampler under comparison: a name for the legend and the samples (the
+/// chosen input points, or new surface points with the start point's
+/// attributes, positions: surface).
 struct Method {
   std::string name;
-  std::function<std::vector<std::uint32_t>(const Surfels&, std::size_t)> select;
+  std::function<Surfels(const Surfels&, std::size_t)> select;
   bool position_only = false;  ///< normal and colour terms off (not drawn on the flat patch, where they change nothing)
 };
 
 std::vector<Method> methods(const ResampleConfig& config) {
-  const auto variant = [&config](SpectralSelection selection, std::uint32_t sweeps, bool position_only) {
+  const auto variant = [&config](SpectralSelection selection, std::uint32_t sweeps, bool position_only,
+                                 SpectralPositions positions = SpectralPositions::kInput) {
     SpectralSamplerConfig c = config.spectral;
     c.selection = selection;
+    c.positions = positions;
     c.relaxation = sweeps > 0 ? SpectralRelaxation::kDelta : SpectralRelaxation::kNone;
     if (sweeps > 0) c.relaxation_sweeps = sweeps;
     if (position_only) c.sigma_n = 0.0f, c.sigma_c_rgb = 0.0f;
     return c;
   };
   const auto spectral = [](SpectralSamplerConfig c) {
-    return [c](const Surfels& cloud, std::size_t count) { return SpectralSampler(c)(cloud, {.count = count}).indices; };
+    return [c](const Surfels& cloud, std::size_t count) {
+      return sampled_points(cloud, SpectralSampler(c)(cloud, {.count = count}));
+    };
   };
   const BaselineConfig b = config.baselines;
   const std::uint32_t sweeps = config.spectral.relaxation_sweeps;
@@ -77,6 +83,10 @@ std::vector<Method> methods(const ResampleConfig& config) {
   // position-only evenness of the issue-26 goals).
   for (const bool position_only : {false, true}) {
     const std::string suffix = position_only ? ", position only" : "";
+    out.push_back({fmt::format("spectral + relaxation ({} sweeps) + surface{}", sweeps, suffix),
+                   spectral(variant(kThreshold, sweeps, position_only, SpectralPositions::kSurface)), position_only});
+    out.push_back({"spectral, single pass + surface" + suffix,
+                   spectral(variant(kThreshold, 0, position_only, SpectralPositions::kSurface)), position_only});
     out.push_back({"spectral elimination" + suffix, spectral(variant(kElimination, 0, position_only)), position_only});
     out.push_back({"spectral elimination + 1 sweep" + suffix, spectral(variant(kElimination, 1, position_only)), position_only});
     out.push_back({"spectral elimination + 2 sweeps" + suffix, spectral(variant(kElimination, 2, position_only)), position_only});
@@ -87,9 +97,9 @@ std::vector<Method> methods(const ResampleConfig& config) {
                    spectral(variant(kThreshold, sweeps, position_only)), position_only});
     out.push_back({"spectral, single pass (old)" + suffix, spectral(variant(kThreshold, 0, position_only)), position_only});
   }
-  out.push_back({"Poisson disk", [b](const Surfels& c, std::size_t n) { return poisson_disk_simplify(c, n, b).indices; }, false});
-  out.push_back({"voxel grid", [b](const Surfels& c, std::size_t n) { return voxel_grid_simplify(c, n, b).indices; }, false});
-  out.push_back({"uniform random", [b](const Surfels& c, std::size_t n) { return uniform_random_simplify(c, n, b).indices; }, false});
+  out.push_back({"Poisson disk", [b](const Surfels& c, std::size_t n) { return c.select(poisson_disk_simplify(c, n, b).indices); }, false});
+  out.push_back({"voxel grid", [b](const Surfels& c, std::size_t n) { return c.select(voxel_grid_simplify(c, n, b).indices); }, false});
+  out.push_back({"uniform random", [b](const Surfels& c, std::size_t n) { return c.select(uniform_random_simplify(c, n, b).indices); }, false});
   return out;
 }
 
@@ -163,9 +173,8 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
   for (const Method& m : all) {
     if (m.position_only) continue;  // the patch is flat and grey: the same samples
     const auto t0 = std::chrono::steady_clock::now();
-    const std::vector<std::uint32_t> idx = m.select(patch, patch_count);
+    const Surfels samples = m.select(patch, patch_count);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const Surfels samples = patch.select(idx);
     const SimplificationMetrics metrics = measure_simplification(patch, samples, {.surface_area_m2 = patch_area});
     const RadialPowerSpectrum p = radial_power_spectrum(samples.positions, max_frequency, 90);
     report["flat_patch"]["methods"][m.name] = {{"evenness", metrics.mean_spacing_rel},
@@ -230,9 +239,8 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
   }
   for (const Method& m : all) {
     const auto t0 = std::chrono::steady_clock::now();
-    const std::vector<std::uint32_t> idx = m.select(head, head_count);
+    const Surfels samples = m.select(head, head_count);
     const double seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
-    const Surfels samples = head.select(idx);
     const std::vector<float> nn = nearest_neighbour_distances(samples.positions);
     const SimplificationMetrics metrics = measure_simplification(head, samples, {.surface_area_m2 = head_area});
     report["head"]["methods"][m.name] = {{"evenness", metrics.mean_spacing_rel},
@@ -241,8 +249,8 @@ void run_eval_sampling(const EvalSamplingOptions& o, const DataRoot& data) {
                                          {"seconds", seconds}};
     for (int r = 0; r < 2; ++r) {
       std::vector<double> in_region;
-      for (std::size_t j = 0; j < idx.size(); ++j)
-        if ((head.weights[idx[j]] < 1.0f) == (r == 1)) in_region.push_back(nn[j]);
+      for (std::size_t j = 0; j < samples.size(); ++j)
+        if ((samples.weights[j] < 1.0f) == (r == 1)) in_region.push_back(nn[j]);
       const double hex = std::sqrt(2.0 * region_area[r] / (std::sqrt(3.0) * static_cast<double>(std::max<std::size_t>(in_region.size(), 1))));
       std::vector<double> bins(kHistBins, 0.0), centres(kHistBins);
       double mean = 0.0;

@@ -107,7 +107,13 @@ nlohmann::json spectral_json(const SpectralSamplerConfig& c) {
           {"relaxation", c.relaxation == SpectralRelaxation::kDelta ? "delta" : "none"},
           {"relaxation_sweeps", c.relaxation_sweeps},
           {"relaxation_step_radius", c.relaxation_step_radius},
-          {"relaxation_sharpness", c.relaxation_sharpness}};
+          {"relaxation_sharpness", c.relaxation_sharpness},
+          {"positions", c.positions == SpectralPositions::kSurface ? "surface" : "input"},
+          {"surface_iterations", c.surface_iterations},
+          {"surface_step", c.surface_step},
+          {"surface_reach", c.surface_reach},
+          {"surface_sharpness", c.surface_sharpness},
+          {"surface_fit_radius", c.surface_fit_radius}};
 }
 
 /// Evenness of the spectral samples of the same target with the normal and
@@ -120,7 +126,7 @@ double spectral_evenness_position_only(const Surfels& cloud, const SampleTarget&
   position_only.sigma_n = 0.0f;
   position_only.sigma_c_rgb = 0.0f;
   const SpectralSampling s = SpectralSampler(position_only)(cloud, target);
-  return measure_simplification(cloud, cloud.select(s.indices), {.surface_area_m2 = area_m2}).mean_spacing_rel;
+  return measure_simplification(cloud, sampled_points(cloud, s), {.surface_area_m2 = area_m2}).mean_spacing_rel;
 }
 
 void run_simplify(const SimplifyOptions& opt) {
@@ -161,12 +167,16 @@ void run_simplify(const SimplifyOptions& opt) {
   nlohmann::json params;
   ConsoleProgress bar;
   std::vector<std::uint32_t> indices;
+  Surfels out;
+  bool new_points = false;  // positions: surface: the samples are not input points
   double simplify_s = 0.0;
   const double cpu_simplify0 = process_cpu_seconds();
   switch (method) {
     case SimplifyMethod::kSpectral: {
       const SpectralSampling s = SpectralSampler(config.spectral)(cloud, target, bar.callback());
       indices = s.indices;
+      out = sampled_points(cloud, s);
+      new_points = !s.positions.empty();
       simplify_s = s.seconds;
       params = spectral_json(config.spectral);
       params["sigma_p_mm_found"] = s.sigma_p_mm;
@@ -194,6 +204,7 @@ void run_simplify(const SimplifyOptions& opt) {
                                  : method == SimplifyMethod::kVoxel ? voxel_grid_simplify(cloud, wanted, config.baselines)
                                                                     : poisson_disk_simplify(cloud, wanted, config.baselines);
       indices = b.indices;
+      out = cloud.select(indices);
       simplify_s = b.seconds;
       params = {{"seed", config.baselines.seed},
                 {"target_tolerance_rel", config.baselines.target_tolerance_rel},
@@ -205,14 +216,15 @@ void run_simplify(const SimplifyOptions& opt) {
     }
   }
   const double simplify_cpu_s = process_cpu_seconds() - cpu_simplify0;
-  Surfels out = cloud.select(indices);
   spdlog::info("{}: {} -> {} points in {:.3f} s", opt.method, cloud.size(), out.size(), simplify_s);
   double color_s = 0.0, color_cpu_s = 0.0;
   if (method == SimplifyMethod::kSpectral && cloud.has_colors() && !opt.no_color_regression) {
     const KernelBandwidths kernel{params["sigma_p_mm_found"].get<float>(), config.spectral.sigma_n,
                                   config.spectral.sigma_c_rgb};
     const double cpu0 = process_cpu_seconds();
-    const ColorRegression colors = regress_colors(cloud, indices, kernel, config.color_regression, bar.callback());
+    // Samples on the surface (positions: surface) are new points: eq. 5 at their own positions.
+    const ColorRegression colors = new_points ? regress_colors(cloud, out, kernel, config.color_regression, bar.callback())
+                                         : regress_colors(cloud, indices, kernel, config.color_regression, bar.callback());
     color_cpu_s = process_cpu_seconds() - cpu0;
     out.colors = to_srgb8(colors.colors);
     color_s = colors.seconds;

@@ -4,6 +4,7 @@
 add_library(facestream_resample
   src/spectral_engine.cpp
   src/spectral_sampler.cpp
+  src/surface_spreading.cpp
   src/color_regression.cpp
   src/baselines.cpp
   src/simplification_metrics.cpp

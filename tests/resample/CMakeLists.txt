@@ -1,7 +1,7 @@
 facestream_test(resample_test
   SOURCES spectral_sampler_test.cpp color_regression_test.cpp baselines_test.cpp simplification_metrics_test.cpp
           resample_config_test.cpp spectral_relaxation_test.cpp spectral_greedy_test.cpp
-          spectral_elimination_test.cpp
+          spectral_elimination_test.cpp spectral_surface_test.cpp
   LIBS facestream_resample facestream_geometry TBB::tbb)
 
 # The issue-4 benchmark (Lee Perry-Smith at 1,004k points). CGAL's point-set

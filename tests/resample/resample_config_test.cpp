@@ -32,6 +32,13 @@ TEST(ResampleConfig, ShippedFileMatchesTheDefaults) {
   EXPECT_EQ(c.spectral.elimination_limit_rel, d.elimination_limit_rel);
   EXPECT_EQ(c.spectral.elimination_stop_spacing, d.elimination_stop_spacing);
   EXPECT_EQ(c.spectral.elimination_pool_fraction, d.elimination_pool_fraction);
+  EXPECT_EQ(c.spectral.positions, d.positions);
+  EXPECT_EQ(c.spectral.surface_iterations, d.surface_iterations);
+  EXPECT_EQ(c.spectral.surface_step, d.surface_step);
+  EXPECT_EQ(c.spectral.surface_reach, d.surface_reach);
+  EXPECT_EQ(c.spectral.surface_sharpness, d.surface_sharpness);
+  EXPECT_EQ(c.spectral.surface_fit_radius, d.surface_fit_radius);
+  EXPECT_EQ(c.spectral.surface_max_move, d.surface_max_move);
   const ColorRegressionConfig r;
   EXPECT_EQ(c.color_regression.radius, r.radius);
   EXPECT_EQ(c.color_regression.tolerance_rgb, r.tolerance_rgb);
@@ -55,6 +62,12 @@ TEST(ResampleConfig, RejectsOutOfRangeAndUnknownKeys) {
   EXPECT_FACESTREAM_ERROR(
       ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    selection: fps\n", "t.yaml")),
       ErrorCode::kConfig, "threshold, greedy");
+  EXPECT_FACESTREAM_ERROR(
+      ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    positions: moved\n", "t.yaml")),
+      ErrorCode::kConfig, "input, surface");
+  EXPECT_FACESTREAM_ERROR(
+      ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    surface_step: 0\n", "t.yaml")),
+      ErrorCode::kConfig, "surface_step");
   EXPECT_EQ(ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    selection: greedy\n", "t.yaml"))
                 .spectral.selection,
             SpectralSelection::kGreedy);

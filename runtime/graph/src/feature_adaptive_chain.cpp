@@ -191,11 +191,16 @@ Surfels simplify_with_weights(const Surfels& labelled, const SampleTarget& targe
                               SpectralSampling* sampling, double* seconds_color, const ProgressFn& progress) {
   if (!labelled.has_weights()) precondition_failed("simplify_with_weights: the cloud carries no weights");
   SpectralSampling s = SpectralSampler(resample.spectral)(labelled, target, progress);
-  Surfels out = labelled.select(s.indices);
+  Surfels out = sampled_points(labelled, s);
   const auto t0 = std::chrono::steady_clock::now();
   if (labelled.has_colors()) {
     const KernelBandwidths kernel{s.sigma_p_mm, resample.spectral.sigma_n, resample.spectral.sigma_c_rgb};
-    out.colors = to_srgb8(regress_colors(labelled, s.indices, kernel, resample.color_regression, progress).colors);
+    // Samples on the surface (positions: surface) are new points: eq. 5 at
+    // their own positions and normals.
+    const ColorRegression colors = s.positions.empty()
+                                       ? regress_colors(labelled, s.indices, kernel, resample.color_regression, progress)
+                                       : regress_colors(labelled, out, kernel, resample.color_regression, progress);
+    out.colors = to_srgb8(colors.colors);
   }
   if (seconds_color) *seconds_color = seconds_since(t0);
   if (sampling) *sampling = std::move(s);

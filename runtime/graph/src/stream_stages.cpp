@@ -645,6 +645,15 @@ void ResampleStage::publish() {
     set->splats.normals.push_back(base_.normals[i]);
     set->splats.colors.push_back(base_.colors[i]);
   }
+  // positions: surface: the samples are new points on the surface; each
+  // keeps the colour of the input point it started from (eq. 5 over the
+  // whole set on every update would cost more than the update itself).
+  if (std::vector<glm::vec3> on_surface = sampler_->sample_positions(); !on_surface.empty()) {
+    set->offsets.resize(samples.size());
+    for (std::size_t k = 0; k < samples.size(); ++k) set->offsets[k] = on_surface[k] - base_.positions[samples[k]];
+    set->splats.positions = std::move(on_surface);
+    set->splats.normals = sampler_->sample_normals();
+  }
   set->splats.radii = splat_radii(set->splats.positions, radius_);
   std::lock_guard lock(mutex_);
   set->version = (latest_ ? latest_->version : 0) + 1;
@@ -797,6 +806,9 @@ void RenderWorker::ensure_uploaded(const std::shared_ptr<const SampleSet>& set) 
 void RenderWorker::apply_expression(std::span<const float> weights) {
   if (!uploaded_ || uploaded_->indices.empty()) return;
   face_->deform(weights, uploaded_->indices, deformed_);
+  // Samples off the dense points ride on their start point: the offset is a
+  // fraction of the sample spacing, over which the face moves almost rigidly.
+  for (std::size_t k = 0; k < uploaded_->offsets.size(); ++k) deformed_.positions[k] += uploaded_->offsets[k];
   renderer_->update(deformed_, 0, deformed_.size());
 }
 

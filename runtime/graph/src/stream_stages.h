@@ -200,6 +200,11 @@ struct SampleSet {
   std::uint64_t version = 0;
   std::vector<std::uint32_t> indices;  ///< into the dense model, ascending
   Surfels splats;  ///< positions, normals, colours, radii (model frame, neutral expression)
+  /// positions: surface (the splats are new points on the surface): each
+  /// splat's offset from its dense point indices[k] at the neutral
+  /// expression, which a deformed frame adds to the deformed dense point.
+  /// Empty when the splats are the dense points.
+  std::vector<glm::vec3> offsets;
 };
 
 /// Incremental spectral re-sampling at its own rate: post() queues weight

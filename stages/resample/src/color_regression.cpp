@@ -10,6 +10,7 @@
 #include <atomic>
 #include <chrono>
 #include <cmath>
+#include <limits>
 
 #include <glm/geometric.hpp>
 #include <tbb/blocked_range.h>
@@ -31,22 +32,26 @@ ColorRegressionConfig ColorRegressionConfig::from_config(const ConfigNode& node)
   return c;
 }
 
-ColorRegression regress_colors(const Surfels& cloud, std::span<const std::uint32_t> samples,
-                               const KernelBandwidths& kernel, const ColorRegressionConfig& config,
-                               const ProgressFn& progress) {
+namespace {
+
+/// One query of the regression: where it sits and its kernel scale.
+struct ColorQuery {
+  glm::vec3 position;
+  glm::vec3 normal;  ///< unused when the normal term is off
+  float weight;
+};
+
+/// eq. 5 at `count` queries, query(k) giving the k-th. Shared by the subset
+/// and the point-set forms.
+template <typename Query>
+ColorRegression regress(const Surfels& cloud, std::size_t count, Query&& query, bool use_normals,
+                        const KernelBandwidths& kernel, const ColorRegressionConfig& config, const ProgressFn& progress) {
   const auto t0 = std::chrono::steady_clock::now();
-  if (!cloud.has_colors()) fail(ErrorCode::kInput, "colour regression: the point cloud has no colours");
-  if (!(kernel.sigma_p_mm > 0.0f))
-    fail(ErrorCode::kInput, "colour regression: sigma_p_mm must be > 0, got {}", kernel.sigma_p_mm);
-  for (const std::uint32_t s : samples)
-    if (s >= cloud.size())
-      fail(ErrorCode::kInput, "colour regression: sample index {} out of range ({} points)", s, cloud.size());
   ColorRegression out;
-  out.colors.resize(samples.size());
-  if (samples.empty()) return out;
+  out.colors.resize(count);
+  if (count == 0) return out;
 
   const float sigma_p = kernel.sigma_p_mm * 1e-3f;
-  const bool use_normals = cloud.has_normals() && kernel.sigma_n > 0.0f;
   const float inv_n2 = use_normals ? 1.0f / (kernel.sigma_n * kernel.sigma_n) : 0.0f;
   const bool robust = kernel.sigma_c_rgb > 0.0f;
   const float inv_c2 = robust ? 1.0f / (kernel.sigma_c_rgb * kernel.sigma_c_rgb) : 0.0f;
@@ -57,23 +62,22 @@ ColorRegression regress_colors(const Surfels& cloud, std::span<const std::uint32
 
   report(progress, 0.0, "colour regression");
   std::atomic<std::size_t> steps{0}, not_converged{0};
-  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, samples.size(), 64), [&](const tbb::blocked_range<std::size_t>& r) {
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, count, 64), [&](const tbb::blocked_range<std::size_t>& r) {
     std::vector<glm::vec3> colour;
     std::vector<float> weight;
     std::size_t local_steps = 0, local_nc = 0;
     for (std::size_t k = r.begin(); k != r.end(); ++k) {
-      const std::uint32_t q = samples[k];
-      const glm::vec3 pq = cloud.positions[q];
-      const float w = weight_at(cloud, q);
-      const float alpha = 1.0f / (sigma_p * w * sigma_p * w);
+      const ColorQuery q = query(k);
+      const glm::vec3 pq = q.position;
+      const float alpha = 1.0f / (sigma_p * q.weight * sigma_p * q.weight);
       colour.clear();
       weight.clear();
-      grid.for_each_near(pq, config.radius * sigma_p * w, [&](std::uint32_t i) {
+      grid.for_each_near(pq, config.radius * sigma_p * q.weight, [&](std::uint32_t i) {
         const glm::vec3 d = cloud.positions[i] - pq;
         float e = alpha * glm::dot(d, d);
         if (e >= r2) return;
         if (use_normals) {
-          const glm::vec3 dn = cloud.normals[i] - cloud.normals[q];
+          const glm::vec3 dn = cloud.normals[i] - q.normal;
           e += glm::dot(dn, dn) * inv_n2;
           if (e >= r2) return;
         }
@@ -87,7 +91,21 @@ ColorRegression regress_colors(const Surfels& cloud, std::span<const std::uint32
         c += weight[i] * colour[i];
         sum += weight[i];
       }
-      c /= sum;  // the sample itself is in its own neighbourhood: sum >= 1
+      if (!(sum > 0.0f)) {
+        // Only a point set's query can have no input point in its kernel
+        // (an input point is in its own): take the nearest input point's.
+        float best = std::numeric_limits<float>::max();
+        const float limit = 2.0f * (glm::length(pq - b.center()) + b.diagonal());
+        for (float reach = 2.0f * config.radius * sigma_p * q.weight; best == std::numeric_limits<float>::max() && reach < limit;
+             reach *= 4.0f)
+          grid.for_each_near(pq, reach, [&](std::uint32_t i) {
+            const glm::vec3 d = cloud.positions[i] - pq;
+            if (glm::dot(d, d) < best) best = glm::dot(d, d), c = glm::vec3(cloud.colors[i]) * (1.0f / 255.0f);
+          });
+        out.colors[k] = c;
+        continue;
+      }
+      c /= sum;
       if (robust) {
         std::uint32_t it = 0;
         bool converged = false;
@@ -118,10 +136,55 @@ ColorRegression regress_colors(const Surfels& cloud, std::span<const std::uint32
     not_converged += local_nc;
   });
   report(progress, 1.0, "colour regression");
-  out.mean_iterations = static_cast<double>(steps.load()) / static_cast<double>(samples.size());
+  out.mean_iterations = static_cast<double>(steps.load()) / static_cast<double>(count);
   out.not_converged = not_converged.load();
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
+}
+
+void check_regression_input(const Surfels& cloud, const KernelBandwidths& kernel) {
+  if (!cloud.has_colors()) fail(ErrorCode::kInput, "colour regression: the point cloud has no colours");
+  if (!(kernel.sigma_p_mm > 0.0f))
+    fail(ErrorCode::kInput, "colour regression: sigma_p_mm must be > 0, got {}", kernel.sigma_p_mm);
+}
+
+}  // namespace
+
+ColorRegression regress_colors(const Surfels& cloud, std::span<const std::uint32_t> samples,
+                               const KernelBandwidths& kernel, const ColorRegressionConfig& config,
+                               const ProgressFn& progress) {
+  check_regression_input(cloud, kernel);
+  for (const std::uint32_t s : samples)
+    if (s >= cloud.size())
+      fail(ErrorCode::kInput, "colour regression: sample index {} out of range ({} points)", s, cloud.size());
+  const bool use_normals = cloud.has_normals() && kernel.sigma_n > 0.0f;
+  return regress(
+      cloud, samples.size(),
+      [&](std::size_t k) {
+        const std::uint32_t q = samples[k];
+        return ColorQuery{cloud.positions[q], use_normals ? cloud.normals[q] : glm::vec3(0.0f), weight_at(cloud, q)};
+      },
+      use_normals, kernel, config, progress);
+}
+
+ColorRegression regress_colors(const Surfels& cloud, const Surfels& points, const KernelBandwidths& kernel,
+                               const ColorRegressionConfig& config, const ProgressFn& progress) {
+  check_regression_input(cloud, kernel);
+  points.validate();
+  for (std::size_t k = 0; k < points.size(); ++k)
+    if (!(std::isfinite(points.positions[k].x) && std::isfinite(points.positions[k].y) &&
+          std::isfinite(points.positions[k].z)))
+      fail(ErrorCode::kInput, "colour regression: point {} has a non-finite position", k);
+  for (std::size_t k = 0; points.has_weights() && k < points.size(); ++k)
+    if (!(points.weights[k] > 0.0f && points.weights[k] <= 1.0f))
+      fail(ErrorCode::kInput, "colour regression: point {} has weight {} outside (0, 1]", k, points.weights[k]);
+  const bool use_normals = cloud.has_normals() && points.has_normals() && kernel.sigma_n > 0.0f;
+  return regress(
+      cloud, points.size(),
+      [&](std::size_t k) {
+        return ColorQuery{points.positions[k], use_normals ? points.normals[k] : glm::vec3(0.0f), weight_at(points, k)};
+      },
+      use_normals, kernel, config, progress);
 }
 
 std::vector<glm::u8vec3> to_srgb8(std::span<const glm::vec3> colors) {

@@ -236,6 +236,7 @@
 #include "facestream/core/error.h"
 #include "radix_sort.h"
 #include "spectral_engine.h"
+#include "surface_spreading.h"
 
 namespace facestream {
 
@@ -488,6 +489,12 @@ void for_each_ranged_setting(Config& c, F&& f) {
   f("elimination_limit_rel", c.elimination_limit_rel, ValueRange{0.0, 1.0, false, true});
   f("elimination_stop_spacing", c.elimination_stop_spacing, ValueRange::open(0, c.elimination_reach));
   f("elimination_pool_fraction", c.elimination_pool_fraction, ValueRange::open_closed(0, 1));
+  f("surface_iterations", c.surface_iterations, ValueRange::at_most(1000));
+  f("surface_step", c.surface_step, ValueRange::open_closed(0, 1));
+  f("surface_reach", c.surface_reach, ValueRange::open_closed(0, 8));
+  f("surface_sharpness", c.surface_sharpness, ValueRange::open_closed(0, 100));
+  f("surface_fit_radius", c.surface_fit_radius, ValueRange::open_closed(0, 8));
+  f("surface_max_move", c.surface_max_move, ValueRange::open_closed(0, 8));
   // The step plus the kernel's reach must stay inside the neighbourhood the
   // relaxation gathers: at most neighbourhood_radius − sqrt(ln(1e4) / sharpness).
   f("relaxation_step_radius", c.relaxation_step_radius,
@@ -517,7 +524,51 @@ std::size_t select_at_tau(SpectralEngine& engine, const SpectralSamplerConfig& c
                                0.0, 1.0);
 }
 
+/// True where positions: surface applies to `cloud` (it needs normals).
+bool spreads(const SpectralSamplerConfig& c, const Surfels& cloud) {
+  return c.positions == SpectralPositions::kSurface && cloud.has_normals();
+}
+
+/// The spreading settings of `c` at sigma_p (metres).
+resample_detail::SpreadSettings spread_settings(const SpectralSamplerConfig& c, float sigma_p_m) {
+  resample_detail::SpreadSettings s;
+  s.sigma_p_m = sigma_p_m;
+  s.inv_sigma_n2 = c.sigma_n > 0.0f ? 1.0f / (c.sigma_n * c.sigma_n) : 0.0f;
+  s.inv_sigma_c2 = c.sigma_c_rgb > 0.0f ? 1.0f / (c.sigma_c_rgb * c.sigma_c_rgb) : 0.0f;
+  s.iterations = c.surface_iterations;
+  s.reach = c.surface_reach;
+  s.sharpness = c.surface_sharpness;
+  s.step = c.surface_step;
+  s.fit_radius = c.surface_fit_radius;
+  s.max_move = c.surface_max_move;
+  return s;
+}
+
+/// positions: surface for a whole cloud (unit normals): spreads the samples
+/// `out.indices` and fills out.positions / out.normals.
+void spread_output(const Surfels& cloud, const SpectralSamplerConfig& c, SpectralSampling& out) {
+  const float sigma_p_m = out.sigma_p_mm * 1e-3f;
+  const resample_detail::SurfaceFit surface(cloud, c.surface_fit_radius * sigma_p_m);
+  resample_detail::SpreadSamples samples =
+      resample_detail::samples_at_inputs(surface, out.indices, sigma_p_m, c.surface_fit_radius);
+  resample_detail::spread_on_surface(surface, spread_settings(c, sigma_p_m), samples);
+  out.positions = std::move(samples.positions);
+  out.normals = std::move(samples.normals);
+}
+
 }  // namespace
+
+Surfels sampled_points(const Surfels& cloud, const SpectralSampling& sampling) {
+  Surfels out = cloud.select(sampling.indices);
+  if (!sampling.positions.empty()) {
+    if (sampling.positions.size() != sampling.indices.size() || sampling.normals.size() != sampling.indices.size())
+      precondition_failed("sampled_points: {} positions and {} normals for {} samples", sampling.positions.size(),
+                          sampling.normals.size(), sampling.indices.size());
+    out.positions = sampling.positions;
+    out.normals = sampling.normals;
+  }
+  return out;
+}
 
 SpectralSamplerConfig SpectralSamplerConfig::from_config(const ConfigNode& node) {
   SpectralSamplerConfig c;
@@ -529,6 +580,7 @@ SpectralSamplerConfig SpectralSamplerConfig::from_config(const ConfigNode& node)
   node.read("seed", c.seed);
   node.read("pilot_min_points", c.pilot_min_points);
   node.read_enum("relaxation", c.relaxation, {{"none", SpectralRelaxation::kNone}, {"delta", SpectralRelaxation::kDelta}});
+  node.read_enum("positions", c.positions, {{"input", SpectralPositions::kInput}, {"surface", SpectralPositions::kSurface}});
   node.read_enum("selection", c.selection,
                  {{"threshold", SpectralSelection::kThreshold},
                   {"greedy", SpectralSelection::kGreedy},
@@ -578,6 +630,7 @@ SpectralSampling SpectralSampler::at_scale(const Surfels& cloud_in, float sigma_
   out.indices = engine.sample_indices();
   out.sigma_p_mm = sigma_p_mm;
   out.threshold_passes = 1;
+  if (spreads(config_, cloud)) spread_output(cloud, config_, out);
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }
@@ -733,6 +786,11 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
   }
   out.indices = engine->sample_indices();
   phases.record("output", nullptr);
+  if (spreads(config_, cloud)) {
+    spread_output(cloud, config_, out);
+    phases.record("surface", nullptr);
+    out.phases.back().samples = out.indices.size();
+  }
   out.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return out;
 }
@@ -748,6 +806,13 @@ struct IncrementalSpectralSampler::Impl {
   std::vector<std::uint32_t> region_inputs;    ///< input indices set in last_region
   std::vector<std::uint32_t> samples;          ///< current selection, input indices ascending
   resample_detail::StampSet dirty_cells;       ///< grid cells holding points of the current update
+  // positions: surface only: the cloud the samples lie on (its weights kept
+  // up to date), its grid, and the samples' surface points, one per entry
+  // of `samples`.
+  float sigma_p_m = 0.0f;
+  Surfels surface_cloud;
+  std::unique_ptr<resample_detail::SurfaceFit> surface;
+  resample_detail::SpreadSamples spread;
 };
 
 IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, SpectralSamplerConfig config,
@@ -772,6 +837,18 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
   impl_->last_region.assign(cloud.size(), 0);
   impl_->samples = impl_->engine->sample_indices();
   impl_->dirty_cells = resample_detail::StampSet(impl_->engine->cell_count());
+  if (spreads(config, cloud)) {
+    impl_->sigma_p_m = sigma_p_mm * 1e-3f;
+    impl_->surface_cloud.positions = cloud.positions;
+    impl_->surface_cloud.normals = cloud.normals;
+    impl_->surface_cloud.colors = cloud.colors;
+    impl_->surface_cloud.weights = cloud.has_weights() ? cloud.weights : std::vector<float>(cloud.size(), 1.0f);
+    impl_->surface = std::make_unique<resample_detail::SurfaceFit>(impl_->surface_cloud,
+                                                                   config.surface_fit_radius * impl_->sigma_p_m);
+    impl_->spread =
+        resample_detail::samples_at_inputs(*impl_->surface, impl_->samples, impl_->sigma_p_m, config.surface_fit_radius);
+    resample_detail::spread_on_surface(*impl_->surface, spread_settings(config, impl_->sigma_p_m), impl_->spread);
+  }
 }
 
 IncrementalSpectralSampler::~IncrementalSpectralSampler() = default;
@@ -780,9 +857,44 @@ IncrementalSpectralSampler& IncrementalSpectralSampler::operator=(IncrementalSpe
 
 std::vector<std::uint32_t> IncrementalSpectralSampler::samples() const { return impl_->samples; }
 
+std::vector<glm::vec3> IncrementalSpectralSampler::sample_positions() const { return impl_->spread.positions; }
+
+std::vector<glm::vec3> IncrementalSpectralSampler::sample_normals() const { return impl_->spread.normals; }
+
 float IncrementalSpectralSampler::cell_size_m() const { return impl_->engine->cell_size_m(); }
 
 std::vector<std::uint8_t> IncrementalSpectralSampler::last_region_mask() const { return impl_->last_region; }
+
+void IncrementalSpectralSampler::spread_region(std::span<const std::uint32_t> merged,
+                                               std::span<const std::uint32_t> fresh) {
+  // The kept samples keep their surface points bit for bit (fixed
+  // neighbours); the region's new samples start at their input points and
+  // are spread against them, as the full run spreads every sample.
+  resample_detail::SpreadSamples fresh_points =
+      resample_detail::samples_at_inputs(*impl_->surface, fresh, impl_->sigma_p_m, impl_->config.surface_fit_radius);
+  resample_detail::SpreadSamples next;
+  next.resize(merged.size());
+  std::vector<std::uint8_t> movable(merged.size(), 0);
+  std::size_t old_k = 0, fresh_k = 0;
+  for (std::size_t k = 0; k < merged.size(); ++k) {
+    const std::uint32_t i = merged[k];
+    const bool is_fresh = fresh_k < fresh.size() && fresh[fresh_k] == i;
+    const resample_detail::SpreadSamples* from = &fresh_points;
+    std::size_t at = fresh_k;
+    if (is_fresh) {
+      ++fresh_k;
+      movable[k] = 1;
+    } else {
+      while (impl_->samples[old_k] != i) ++old_k;  // both ascending: the kept sample is ahead
+      from = &impl_->spread;
+      at = old_k;
+    }
+    next.positions[k] = from->positions[at], next.normals[k] = from->normals[at];
+    next.colours[k] = from->colours[at], next.weights[k] = from->weights[at];
+  }
+  resample_detail::spread_on_surface(*impl_->surface, spread_settings(impl_->config, impl_->sigma_p_m), next, movable);
+  impl_->spread = std::move(next);
+}
 
 IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std::uint32_t> indices,
                                                              std::span<const float> weights) {
@@ -813,6 +925,7 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   for (std::size_t k = 0; k < locals.size(); ++k) {
     if (k + kAhead < locals.size()) engine.prefetch_point(locals[k + kAhead]);
     engine.set_weight(locals[k], weights[k]);
+    if (impl_->surface) impl_->surface_cloud.weights[indices[k]] = weights[k];
     const std::uint32_t cell = engine.cell_of(locals[k]);
     if (impl_->dirty_cells.insert(cell)) dirty.push_back(cell);
   }
@@ -859,6 +972,7 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
     if (!impl_->last_region[i]) kept.push_back(i);
   std::vector<std::uint32_t> merged(kept.size() + fresh.size());
   std::merge(kept.begin(), kept.end(), fresh.begin(), fresh.end(), merged.begin());
+  if (impl_->surface) spread_region(merged, fresh);
   impl_->samples = std::move(merged);
   stats.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   return stats;

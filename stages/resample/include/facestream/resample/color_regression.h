@@ -64,6 +64,16 @@ ColorRegression regress_colors(const Surfels& cloud, std::span<const std::uint32
                                const KernelBandwidths& kernel, const ColorRegressionConfig& config,
                                const ProgressFn& progress = {});
 
+/// Colour at every point of `points` by eq. 5, for samples that are not
+/// input points (positions: surface). Each point's kernel uses its own
+/// position, normal (when both clouds have normals) and weight (absent
+/// means 1). A point with no input point inside its kernel gets its nearest
+/// input point's colour. `cloud` must have colours (Error(kInput)
+/// otherwise), and `points` finite positions and weights in (0, 1].
+/// Returns one colour per point, in order.
+ColorRegression regress_colors(const Surfels& cloud, const Surfels& points, const KernelBandwidths& kernel,
+                               const ColorRegressionConfig& config, const ProgressFn& progress = {});
+
 /// Rounds [0, 1] sRGB colours to 8 bits (clamped).
 std::vector<glm::u8vec3> to_srgb8(std::span<const glm::vec3> colors);
 

@@ -31,6 +31,8 @@
 #include <string>
 #include <vector>
 
+#include <glm/vec3.hpp>
+
 #include "facestream/core/config.h"
 #include "facestream/core/progress.h"
 #include "facestream/geometry/surfels.h"
@@ -60,6 +62,17 @@ enum class SpectralRelaxation { kNone, kDelta };
 /// every input point starts as a sample and the most crowded one is removed
 /// until the count is reached ("Sample elimination" in spectral_sampler.cpp).
 enum class SpectralSelection { kThreshold, kGreedy, kElimination };
+
+/// Where the samples end up. kInput: at the selected input points (the
+/// result is a subset of the input). kSurface: after the selection (and any
+/// relaxation sweeps) each sample moves continuously over the surface, by a
+/// repulsion among neighbouring samples in the kernel metric projected onto
+/// the input's local plane fit (issue 26; "surface spreading" in
+/// src/surface_spreading.cpp): the samples are then new points, with
+/// positions and normals from the fit; colours come from eq. 5 at the new
+/// positions (regress_colors over a point set). Needs normals: a cloud
+/// without them keeps the input points.
+enum class SpectralPositions { kInput, kSurface };
 
 /// The `resample.spectral` block. Every field is the YAML key of the same name.
 struct SpectralSamplerConfig {
@@ -163,6 +176,26 @@ struct SpectralSamplerConfig {
   /// in a full run and in any incremental region), in (0, 1]. Smaller is
   /// faster and less even.
   float elimination_pool_fraction = 1.0f;
+  /// Where the samples end up ("input" | "surface"), see SpectralPositions.
+  SpectralPositions positions = SpectralPositions::kInput;
+  /// positions: surface: Jacobi steps of the repulsion, count (0 = only the
+  /// plane fit at the input points).
+  std::uint32_t surface_iterations = 16;
+  /// positions: surface: fraction of the weighted mean offset from the
+  /// neighbours that one step moves a sample, in (0, 1].
+  float surface_step = 0.5f;
+  /// positions: surface: neighbours farther than this push no more, kernel
+  /// units (distance / (sigma_p w), with the pair's mean w), in (0, 8].
+  float surface_reach = 2.0f;
+  /// positions: surface: sharpness s of the repulsion weight exp(-s d^2),
+  /// per squared kernel unit, > 0: larger weighs the nearest neighbours more.
+  float surface_sharpness = 1.3f;
+  /// positions: surface: radius of the input points the plane is fitted to,
+  /// kernel units at the sample's own scale, in (0, 8].
+  float surface_fit_radius = 1.0f;
+  /// positions: surface: longest move of one step, kernel units at the
+  /// sample's own scale, in (0, 8] (keeps close pairs from overshooting).
+  float surface_max_move = 0.3f;
 
   /// Reads the keys of a `resample.spectral` mapping; errors name file:line: key.
   static SpectralSamplerConfig from_config(const ConfigNode& node);
@@ -180,7 +213,7 @@ struct SampleTarget {
 /// say where the time goes and never influence the selection).
 struct SpectralPhase {
   /// "validate", "area", "pilot", "grid", "pass", "greedy", "eliminate",
-  /// "top-up", "trim", "relax" or "output"
+  /// "top-up", "trim", "relax", "surface" or "output"
   std::string name;
   double seconds = 0.0;             ///< wall time
   double cpu_seconds = 0.0;         ///< CPU time of the whole process (all threads) during the phase
@@ -195,7 +228,13 @@ struct SpectralPhase {
 
 /// Result of a spectral simplification.
 struct SpectralSampling {
-  std::vector<std::uint32_t> indices;  ///< selected input indices, ascending
+  /// Selected input indices, ascending. With positions: surface, the input
+  /// point each sample started from (its labels and weight come from there).
+  std::vector<std::uint32_t> indices;
+  /// positions: surface only (else empty): each sample's position and unit
+  /// normal on the surface, one per entry of `indices`, in the same order.
+  std::vector<glm::vec3> positions;
+  std::vector<glm::vec3> normals;
   float sigma_p_mm = 0.0f;             ///< positional bandwidth used
   std::uint32_t threshold_passes = 0;  ///< full threshold passes run (target search)
   std::size_t threshold_count = 0;     ///< samples after the last threshold pass
@@ -244,6 +283,12 @@ class SpectralSampler {
   SpectralSamplerConfig config_;
 };
 
+/// The samples of `sampling` as points: `cloud.select(sampling.indices)`
+/// with every attribute kept in step, and, where the sampling placed new
+/// points (positions: surface), their positions and normals. Colours are
+/// the start points' own: re-estimate them with regress_colors().
+Surfels sampled_points(const Surfels& cloud, const SpectralSampling& sampling);
+
 /// Statistics of one incremental update.
 struct IncrementalUpdate {
   std::size_t changed_points = 0;  ///< points whose weight was set
@@ -283,6 +328,10 @@ class IncrementalSpectralSampler {
   /// Current selection: input indices, ascending (a copy of a list kept up
   /// to date by every update; no scan of the cloud).
   std::vector<std::uint32_t> samples() const;
+  /// With positions: surface, the current samples' positions and unit
+  /// normals (one per entry of samples(), same order); empty otherwise.
+  std::vector<glm::vec3> sample_positions() const;
+  std::vector<glm::vec3> sample_normals() const;
   /// Sets the weights of points `indices` (input indices) to `weights` (same
   /// length, each in (0, 1]) and re-samples the affected region.
   /// Throws Error(kInput) for an index out of range or a weight outside (0, 1].
@@ -293,6 +342,10 @@ class IncrementalSpectralSampler {
   std::vector<std::uint8_t> last_region_mask() const;
 
  private:
+  /// positions: surface: spreads the region's new samples `fresh` (input
+  /// indices, ascending) against the kept ones; `merged` is the new selection.
+  void spread_region(std::span<const std::uint32_t> merged, std::span<const std::uint32_t> fresh);
+
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };

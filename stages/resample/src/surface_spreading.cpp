@@ -1,0 +1,226 @@
+// Surface spreading (issue 26, `positions: surface`).
+//
+// Why: the threshold pass and the Delta sweeps choose among the input
+// points, and a hexagonal packing snapped to i.i.d. points ten times as
+// dense scores only 0.80 on the evenness scale (measured on branch
+// issue-26-lloyd); WLOP reaches 0.88 by placing new points. So after the
+// selection each sample is moved continuously over the surface.
+//
+// The scheme (a LOP/WLOP-style repulsion, Lipman et al. 2007, Huang et al.
+// 2009, in the sampler's kernel metric):
+//  - Kernel distance between samples a and b:
+//      d^2 = |p_a - p_b|^2 / (sigma_p (w_a + w_b) / 2)^2
+//            + |n_a - n_b|^2 / sigma_n^2 + |c_a - c_b|^2 / sigma_c^2,
+//    the sampler's metric with the pair's mean positional scale, so a
+//    w = 0.5 region keeps four times the density of w = 1, and the normal and
+//    colour terms weaken the push across creases and colour edges, keeping
+//    the extra samples the selection placed there.
+//  - One step moves a sample by `step` times the weighted mean of its
+//    offsets from its neighbours within `reach`, weights exp(-s d^2): the
+//    nearest neighbours dominate, a sample crowded on one side moves away from
+//    it, and a sample in a hexagonal neighbourhood stays (the offsets cancel).
+//    Normalising by the weights makes the step scale-free: the same fraction
+//    of the local spacing at any density.
+//  - The move is kept in the sample's tangent plane, then projected onto the
+//    surface: the plane through the Gaussian mean of the input points within
+//    `fit_radius` (kernel units at the sample's scale) with their mean
+//    normal. The normal, the kernel colour and the weight are read there too.
+//    A move whose projection has no input point near (past the boundary of
+//    the scan) is not taken, so samples never leave the surface.
+//  - Jacobi steps: every sample's move is computed from the previous step's
+//    positions and written to its own slot, so the result is the same for
+//    any thread count and any partition. Neighbours are found in a grid of
+//    the samples rebuilt each step (cells of reach * sigma_p), built only
+//    over the samples that move and the fixed ones near them, so an
+//    incremental update costs in proportion to its region.
+#include "surface_spreading.h"
+
+#include <algorithm>
+#include <atomic>
+#include <cmath>
+
+#include <glm/geometric.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+namespace facestream::resample_detail {
+
+namespace {
+
+/// A projection whose nearest input point is farther than this many sigma_p w
+/// lies off the scan (past its boundary or across a hole): the nearest input
+/// point of a point on the scan is ~0.2 sigma_p away at 10-15 % kept.
+constexpr float kOffSurfaceRel = 0.3f;
+
+glm::vec3 colour_of(const Surfels& cloud, std::uint32_t i) { return glm::vec3(cloud.colors[i]) * (1.0f / 255.0f); }
+
+}  // namespace
+
+SurfaceFit::SurfaceFit(const Surfels& cloud, float max_radius_m) : cloud_(cloud) {
+  const Bounds b = bounds_of(cloud.positions);
+  // Cells twice the largest radius: a query visits 2^3 cells, not 3^3.
+  grid_.build(cloud.positions, clamp_cell_size(2.0f * max_radius_m, b.diagonal()), b.min);
+}
+
+SurfaceFit::Fit SurfaceFit::project(const glm::vec3& p, float radius_m) const {
+  Fit out;
+  const float r2 = radius_m * radius_m;
+  const float inv_bw2 = 4.0f / r2;  // Gaussian bandwidth radius / 2
+  const bool colours = cloud_.has_colors();
+  glm::vec3 mean_p(0.0f), mean_n(0.0f), mean_c(0.0f);
+  float total = 0.0f, nearest2 = r2;
+  std::uint32_t nearest = 0;
+  grid_.for_each_near(p, radius_m, [&](std::uint32_t i) {
+    const glm::vec3 d = cloud_.positions[i] - p;
+    const float e = glm::dot(d, d);
+    if (e >= r2) return;
+    const float w = std::exp(-e * inv_bw2);
+    mean_p += w * cloud_.positions[i];
+    mean_n += w * cloud_.normals[i];
+    if (colours) mean_c += w * colour_of(cloud_, i);
+    total += w;
+    if (e < nearest2 || (e == nearest2 && i < nearest)) nearest2 = e, nearest = i;
+  });
+  if (!(total > 0.0f)) return out;
+  const float n_len = glm::length(mean_n);
+  if (!(n_len > 1e-6f)) return out;  // opposing normals (a thin sheet): no plane
+  mean_p /= total;
+  out.normal = mean_n / n_len;
+  out.position = p - glm::dot(p - mean_p, out.normal) * out.normal;
+  out.colour = mean_c / total;
+  out.weight = weight_at(cloud_, nearest);
+  out.nearest_m = std::sqrt(nearest2);
+  out.ok = true;
+  return out;
+}
+
+SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::uint32_t> indices, float sigma_p_m,
+                                float fit_radius) {
+  const Surfels& cloud = surface.cloud();
+  SpreadSamples s;
+  s.resize(indices.size());
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, indices.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
+    for (std::size_t k = r.begin(); k != r.end(); ++k) {
+      const std::uint32_t i = indices[k];
+      const float w = weight_at(cloud, i);
+      const SurfaceFit::Fit f = surface.project(cloud.positions[i], fit_radius * sigma_p_m * w);
+      // The point itself is always within its own radius, so the fit is ok
+      // unless the neighbours' normals cancel; then keep the input point.
+      s.positions[k] = f.ok ? f.position : cloud.positions[i];
+      s.normals[k] = f.ok ? f.normal : cloud.normals[i];
+      s.colours[k] = cloud.has_colors() ? colour_of(cloud, i) : glm::vec3(0.0f);
+      s.weights[k] = w;
+    }
+  });
+  return s;
+}
+
+std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& settings, SpreadSamples& samples,
+                              std::span<const std::uint8_t> movable) {
+  const std::size_t n = samples.size();
+  if (n == 0 || settings.iterations == 0) return 0;
+  const bool all_move = movable.empty();
+  const float sigma = settings.sigma_p_m;
+  // w <= 1: the widest pair scale is sigma_p. Cells twice the query radius:
+  // a query visits 2^3 cells, not 3^3 (the cell lookups, not the distance
+  // tests, were most of a step).
+  const float cell = 2.0f * settings.reach * sigma;
+  const float reach2 = settings.reach * settings.reach;
+
+  // The samples that take part: the movers, and the fixed samples within a
+  // cell ring of one (their positions never change, so once is enough).
+  std::vector<std::uint32_t> active;  // sample ids, ascending
+  std::vector<std::uint32_t> movers;  // positions in `active` of the movers
+  if (all_move) {
+    active.resize(n);
+    movers.resize(n);
+    for (std::uint32_t k = 0; k < n; ++k) active[k] = movers[k] = k;
+  } else {
+    std::vector<glm::vec3> moving;
+    for (std::size_t k = 0; k < n; ++k)
+      if (movable[k]) moving.push_back(samples.positions[k]);
+    if (moving.empty()) return 0;
+    const Bounds b = bounds_of(moving);
+    const PointGrid near_movers(moving, clamp_cell_size(cell, b.diagonal() + 2.0f * cell), b.min);
+    for (std::uint32_t k = 0; k < n; ++k) {
+      bool take = movable[k] != 0;
+      if (!take) {
+        const glm::vec3& p = samples.positions[k];
+        // Cheap reject first: outside the movers' box grown by a cell.
+        if (glm::all(glm::greaterThanEqual(p, b.min - cell)) && glm::all(glm::lessThanEqual(p, b.max + cell)))
+          near_movers.for_each_near(p, 0.5f * cell, [&take](std::uint32_t) { take = true; });
+      }
+      if (take) {
+        if (movable[k]) movers.push_back(static_cast<std::uint32_t>(active.size()));
+        active.push_back(k);
+      }
+    }
+  }
+  const std::size_t m = active.size();
+  std::vector<glm::vec3> pos(m), nrm(m), col(m), next_pos, next_nrm, next_col;
+  std::vector<float> wt(m), next_wt;
+  for (std::size_t a = 0; a < m; ++a) {
+    const std::uint32_t k = active[a];
+    pos[a] = samples.positions[k], nrm[a] = samples.normals[k], col[a] = samples.colours[k], wt[a] = samples.weights[k];
+  }
+  std::atomic<std::size_t> moves{0};
+  PointGrid grid;
+  for (std::uint32_t it = 0; it < settings.iterations; ++it) {
+    const Bounds b = bounds_of(pos);
+    grid.build(pos, clamp_cell_size(cell, b.diagonal()), b.min);
+    next_pos = pos, next_nrm = nrm, next_col = col, next_wt = wt;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, movers.size(), 128), [&](const tbb::blocked_range<std::size_t>& r) {
+      std::size_t local_moves = 0;
+      for (std::size_t t = r.begin(); t != r.end(); ++t) {
+        const std::uint32_t a = movers[t];
+        const glm::vec3 p = pos[a];
+        const float wa = wt[a];
+        glm::vec3 offset(0.0f);
+        float total = 0.0f;
+        // Cells visited in a fixed order and each cell's samples in id
+        // order: the sums are the same on any thread.
+        grid.for_each_near(p, settings.reach * sigma * (wa + 1.0f) * 0.5f, [&](std::uint32_t j) {
+          if (j == a) return;
+          const glm::vec3 dp = p - pos[j];
+          const float h = sigma * (wa + wt[j]) * 0.5f;
+          float d2 = glm::dot(dp, dp) / (h * h);
+          if (d2 >= reach2) return;
+          if (settings.inv_sigma_n2 > 0.0f) {
+            const glm::vec3 dn = nrm[a] - nrm[j];
+            d2 += glm::dot(dn, dn) * settings.inv_sigma_n2;
+          }
+          if (settings.inv_sigma_c2 > 0.0f) {
+            const glm::vec3 dc = col[a] - col[j];
+            d2 += glm::dot(dc, dc) * settings.inv_sigma_c2;
+          }
+          if (d2 >= reach2) return;
+          const float phi = std::exp(-settings.sharpness * d2);
+          offset += phi * dp;
+          total += phi;
+        });
+        if (!(total > 0.0f)) continue;
+        glm::vec3 move = (settings.step / total) * offset;
+        move -= glm::dot(move, nrm[a]) * nrm[a];  // stay in the tangent plane
+        const float h = sigma * wa;
+        // At most max_move kernel units a step: a close pair, where the
+        // nearest neighbour's offset dominates, would otherwise overshoot.
+        const float len2 = glm::dot(move, move), max_move = settings.max_move * h;
+        if (len2 > max_move * max_move) move *= max_move / std::sqrt(len2);
+        const SurfaceFit::Fit f = surface.project(p + move, settings.fit_radius * h);
+        if (!f.ok || f.nearest_m > kOffSurfaceRel * h) continue;  // off the scan: stay
+        next_pos[a] = f.position, next_nrm[a] = f.normal, next_wt[a] = f.weight;
+        if (surface.cloud().has_colors()) next_col[a] = f.colour;
+        ++local_moves;
+      }
+      moves += local_moves;
+    });
+    std::swap(pos, next_pos), std::swap(nrm, next_nrm), std::swap(col, next_col), std::swap(wt, next_wt);
+  }
+  for (const std::uint32_t a : movers) {
+    const std::uint32_t k = active[a];
+    samples.positions[k] = pos[a], samples.normals[k] = nrm[a], samples.colours[k] = col[a], samples.weights[k] = wt[a];
+  }
+  return moves.load();
+}
+
+}  // namespace facestream::resample_detail

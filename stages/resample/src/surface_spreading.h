@@ -1,0 +1,89 @@
+// Surface spreading (issue 26, `positions: surface`): moves the spectral
+// samples off the input points, continuously over the surface, until they
+// are spread evenly in the sampler's kernel metric (private to
+// facestream_resample). The scheme is written out at the top of
+// surface_spreading.cpp.
+#pragma once
+
+#include <cstddef>
+#include <cstdint>
+#include <span>
+#include <vector>
+
+#include <glm/vec3.hpp>
+
+#include "facestream/geometry/surfels.h"
+#include "point_grid.h"
+
+namespace facestream::resample_detail {
+
+/// The parameters of one spreading run, in the sampler's kernel units
+/// (positional distance over sigma_p w) unless named otherwise.
+struct SpreadSettings {
+  float sigma_p_m = 1e-3f;     ///< positional bandwidth, metres (> 0)
+  float inv_sigma_n2 = 0.0f;   ///< 1 / sigma_n^2 of the normal term; 0 = off
+  float inv_sigma_c2 = 0.0f;   ///< 1 / sigma_c^2 of the colour term (sRGB on [0, 1]); 0 = off
+  std::uint32_t iterations = 8;
+  float reach = 2.5f;          ///< neighbours farther than this (kernel units) do not push
+  float sharpness = 1.0f;      ///< repulsion weight exp(-sharpness d^2), per kernel unit^2
+  float step = 0.5f;           ///< fraction of the weighted mean offset moved per iteration, in (0, 1]
+  float fit_radius = 1.2f;     ///< surface fit neighbourhood, kernel units at the sample's scale
+  float max_move = 0.3f;       ///< longest move of one step, kernel units at the sample's scale
+};
+
+/// The input surface the samples are projected onto: its points (positions,
+/// unit normals, colours, weights) in a grid. Keeps a reference to `cloud`,
+/// which must outlive it and must have normals.
+class SurfaceFit {
+ public:
+  /// `max_radius_m`: the largest fit radius (metres) that will be asked for.
+  SurfaceFit(const Surfels& cloud, float max_radius_m);
+
+  /// A point on the surface and the attributes there.
+  struct Fit {
+    glm::vec3 position{0.0f};
+    glm::vec3 normal{0.0f};
+    glm::vec3 colour{0.0f};  ///< Gaussian mean of the neighbours' colours, sRGB on [0, 1] (0 without colours)
+    float weight = 1.0f;     ///< feature weight of the nearest input point
+    float nearest_m = 0.0f;  ///< distance from the query to its nearest input point, metres
+    bool ok = false;         ///< false where no input point lies within the radius
+  };
+  /// Projects `p` onto the plane of the Gaussian-weighted (bandwidth
+  /// radius / 2) mean position and mean normal of the input points within
+  /// `radius_m` of it (one step of a plane MLS projection). Thread-safe.
+  Fit project(const glm::vec3& p, float radius_m) const;
+
+  const Surfels& cloud() const { return cloud_; }
+
+ private:
+  const Surfels& cloud_;
+  PointGrid grid_;
+};
+
+/// The samples being spread, one entry per sample (structure of arrays).
+struct SpreadSamples {
+  std::vector<glm::vec3> positions;
+  std::vector<glm::vec3> normals;  ///< unit, from the surface fit
+  std::vector<glm::vec3> colours;  ///< sRGB on [0, 1]: the kernel's colour term
+  std::vector<float> weights;      ///< feature weight w in (0, 1]
+  std::size_t size() const { return positions.size(); }
+  void resize(std::size_t n) { positions.resize(n), normals.resize(n), colours.resize(n), weights.resize(n); }
+};
+
+/// Starts each sample at its input point `indices[k]`, projected onto the
+/// surface (so every output is a surface-fit point, moved or not).
+SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::uint32_t> indices, float sigma_p_m,
+                                float fit_radius);
+
+/// Moves the samples with movable[k] != 0 (movable empty = all) by
+/// `settings.iterations` Jacobi steps of a repulsion among neighbouring
+/// samples in the kernel metric, each step kept in the tangent plane and
+/// projected back onto the surface; the others stay where they are (fixed
+/// neighbours). A step that would leave the input surface (no input point
+/// near, the boundary) is not taken. Deterministic: every step reads only
+/// the previous one's positions, so any thread count gives the same bits.
+/// Returns the number of sample moves made over all iterations.
+std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& settings, SpreadSamples& samples,
+                              std::span<const std::uint8_t> movable = {});
+
+}  // namespace facestream::resample_detail

@@ -1,0 +1,197 @@
+// Tests of `positions: surface` (issue 26): the spectral samples moved off the
+// input points, over the surface, to spread evenly. They lie on the surface,
+// are more even than the input-point samples, keep the feature density, are
+// the same for any thread count, and incremental re-sampling keeps the
+// samples outside the changed region bit for bit. Small synthetic surfaces,
+// so they are quick under ASan.
+#include <cmath>
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <glm/geometric.hpp>
+#include <gtest/gtest.h>
+#include <tbb/global_control.h>
+
+#include "facestream/geometry/knn.h"
+#include "facestream/resample/color_regression.h"
+#include "facestream/resample/simplification_metrics.h"
+#include "facestream/resample/spectral_sampler.h"
+#include "synthetic_clouds.h"
+
+namespace facestream {
+namespace {
+
+SpectralSamplerConfig with_positions(SpectralPositions positions, float sigma_n, float sigma_c) {
+  SpectralSamplerConfig c;
+  c.sigma_n = sigma_n;
+  c.sigma_c_rgb = sigma_c;
+  c.positions = positions;
+  return c;
+}
+
+double evenness(const Surfels& samples, const Surfels& cloud, double area_m2) {
+  return measure_simplification(cloud, samples, {.surface_area_m2 = area_m2}).mean_spacing_rel;
+}
+
+TEST(SpectralSurface, SpreadsTheSamplesOfAFlatPatchMoreEvenlyThanTheInputPoints) {
+  // i.i.d. input at 10x the sample density, position only. Measured: 0.747
+  // at the input points, 0.90 on the surface (a hexagonal packing is 1).
+  const Surfels cloud = test::plane_patch(40000, 0.1f, 21);
+  const SampleTarget target{.count = 4000};
+  const SpectralSampling input = SpectralSampler(with_positions(SpectralPositions::kInput, 0.0f, 0.0f))(cloud, target);
+  const SpectralSampling surface =
+      SpectralSampler(with_positions(SpectralPositions::kSurface, 0.0f, 0.0f))(cloud, target);
+  EXPECT_TRUE(input.positions.empty()) << "input points need no positions of their own";
+  ASSERT_EQ(surface.indices, input.indices) << "the same selection, then moved";
+  ASSERT_EQ(surface.positions.size(), 4000u);
+  ASSERT_EQ(surface.normals.size(), 4000u);
+  const double before = evenness(sampled_points(cloud, input), cloud, 0.01);
+  const double after = evenness(sampled_points(cloud, surface), cloud, 0.01);
+  RecordProperty("evenness_input_points", std::to_string(before));
+  RecordProperty("evenness_surface", std::to_string(after));
+  EXPECT_GT(after, before + 0.1) << before << " -> " << after;
+  EXPECT_GT(after, 0.87);
+  for (std::size_t k = 0; k < surface.positions.size(); ++k) {
+    ASSERT_NEAR(surface.positions[k].z, 0.0f, 1e-9f) << "sample " << k << " left the plane";
+    ASSERT_NEAR(surface.normals[k].z, 1.0f, 1e-6f);
+  }
+  // No sample leaves the scan: each has an input point within 0.3 sigma_p
+  // (past the patch's edges a move that would leave it is not taken).
+  const KnnIndex index(cloud.positions);
+  float farthest_m = 0.0f;
+  for (const glm::vec3& p : surface.positions) {
+    std::uint32_t i = 0;
+    float d2 = 0.0f;
+    index.nearest(p, 1, &i, &d2);
+    farthest_m = std::max(farthest_m, std::sqrt(d2));
+  }
+  EXPECT_LE(farthest_m, 0.3f * surface.sigma_p_mm * 1e-3f);
+  ASSERT_EQ(surface.phases.back().name, "surface");
+}
+
+TEST(SpectralSurface, SamplesLieOnTheSphereWithItsNormals) {
+  // The full kernel (normal term live). The plane fit of a sphere of 50 mm
+  // over a radius of ~2 mm is off by ~r^2 / 2R = 0.04 mm at most.
+  const float radius = 0.05f;
+  const Surfels cloud = test::sphere(30000, radius, 22);
+  const double area = 4.0 * M_PI * radius * radius;
+  const SampleTarget target{.count = 3000};
+  const SpectralSampling input = SpectralSampler(with_positions(SpectralPositions::kInput, 0.5f, 0.15f))(cloud, target);
+  const SpectralSampling surface = SpectralSampler(with_positions(SpectralPositions::kSurface, 0.5f, 0.15f))(cloud, target);
+  double worst = 0.0;
+  for (std::size_t k = 0; k < surface.positions.size(); ++k) {
+    const glm::vec3 p = surface.positions[k];
+    worst = std::max(worst, double(std::abs(glm::length(p) - radius)));
+    ASSERT_NEAR(glm::length(surface.normals[k]), 1.0f, 1e-5f);
+    ASSERT_GT(glm::dot(surface.normals[k], glm::normalize(p)), 0.999f) << "sample " << k;
+  }
+  RecordProperty("worst_distance_to_sphere_mm", std::to_string(worst * 1e3));
+  EXPECT_LT(worst, 5e-5) << "metres";
+  const double before = evenness(sampled_points(cloud, input), cloud, area);
+  const double after = evenness(sampled_points(cloud, surface), cloud, area);
+  EXPECT_GT(after, before + 0.05) << before << " -> " << after;
+}
+
+TEST(SpectralSurface, SameSamplesWithAnyThreadCount) {
+  const Surfels cloud = test::sphere(20000, 0.05f, 23);
+  const SpectralSampler sampler(with_positions(SpectralPositions::kSurface, 0.5f, 0.15f));
+  const SpectralSampling parallel = sampler(cloud, {.count = 2000});
+  const SpectralSampling at_scale = sampler.at_scale(cloud, 1.0f);
+  ASSERT_FALSE(at_scale.positions.empty());
+  for (const std::size_t threads : {1, 3}) {
+    tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
+    const SpectralSampling again = sampler(cloud, {.count = 2000});
+    EXPECT_EQ(again.positions, parallel.positions) << threads << " threads";
+    EXPECT_EQ(again.normals, parallel.normals) << threads << " threads";
+    EXPECT_EQ(sampler.at_scale(cloud, 1.0f).positions, at_scale.positions) << threads << " threads";
+  }
+}
+
+TEST(SpectralSurface, KeepsFourTimesTheDensityWhereTheWeightIsAHalf) {
+  Surfels cloud = test::plane_patch(120000, 0.2f, 4);
+  test::set_disc_weight(cloud, {0.1f, 0.1f}, 0.04f, 0.5f);
+  const SpectralSampling got =
+      SpectralSampler(with_positions(SpectralPositions::kSurface, 0.0f, 0.0f)).at_scale(cloud, 2.0f);
+  // Samples per area in the disc interior and in a ring well outside it.
+  std::size_t in_disc = 0, in_ring = 0;
+  for (const glm::vec3& p : got.positions) {
+    const float r = glm::length(glm::vec2(p) - glm::vec2(0.1f, 0.1f));
+    in_disc += r < 0.035f;
+    in_ring += r > 0.05f && r < 0.09f;
+  }
+  const double ratio = (double(in_disc) / (0.035 * 0.035)) / (double(in_ring) / (0.09 * 0.09 - 0.05 * 0.05));
+  RecordProperty("density_ratio", std::to_string(ratio));
+  EXPECT_GE(ratio, 3.5);
+  EXPECT_LE(ratio, 4.5);
+}
+
+TEST(SpectralSurface, WithoutNormalsTheSamplesStayInputPoints) {
+  Surfels cloud = test::plane_patch(10000, 0.1f, 5);
+  cloud.normals.clear();
+  const SpectralSampling got = SpectralSampler(with_positions(SpectralPositions::kSurface, 0.0f, 0.0f))(cloud, {.count = 1000});
+  EXPECT_TRUE(got.positions.empty());
+  EXPECT_EQ(sampled_points(cloud, got).positions, cloud.select(got.indices).positions);
+}
+
+TEST(SpectralSurface, IncrementalKeepsTheOutsideBitForBit) {
+  Surfels cloud = test::plane_patch(50000, 0.14f, 24);
+  const SpectralSamplerConfig config = with_positions(SpectralPositions::kSurface, 0.0f, 0.0f);
+  const float sigma_mm = 2.0f;
+  IncrementalSpectralSampler inc(cloud, config, sigma_mm, 1);
+  const std::vector<std::uint32_t> before = inc.samples();
+  const std::vector<glm::vec3> before_at = inc.sample_positions();
+  const SpectralSampling full = SpectralSampler(config).at_scale(cloud, sigma_mm);
+  ASSERT_EQ(before, full.indices) << "same state as a full run";
+  ASSERT_EQ(before_at, full.positions) << "same state as a full run";
+  std::vector<std::uint32_t> changed;
+  for (std::uint32_t i = 0; i < cloud.size(); ++i)
+    if (glm::length(glm::vec2(cloud.positions[i]) - glm::vec2(0.05f, 0.08f)) < 0.018f) changed.push_back(i);
+  const IncrementalUpdate stats = inc.update_weights(changed, std::vector<float>(changed.size(), 0.5f));
+  EXPECT_GT(stats.added, stats.removed);
+  const std::vector<std::uint8_t> region = inc.last_region_mask();
+  std::map<std::uint32_t, glm::vec3> was, is;
+  for (std::size_t k = 0; k < before.size(); ++k) was[before[k]] = before_at[k];
+  const std::vector<std::uint32_t> after = inc.samples();
+  const std::vector<glm::vec3> after_at = inc.sample_positions();
+  ASSERT_EQ(after_at.size(), after.size());
+  for (std::size_t k = 0; k < after.size(); ++k) is[after[k]] = after_at[k];
+  std::size_t outside = 0;
+  for (const auto& [i, p] : was)
+    if (!region[i]) {
+      ++outside;
+      ASSERT_TRUE(is.contains(i)) << "sample of point " << i << " outside the region went";
+      ASSERT_EQ(is[i], p) << "sample of point " << i << " outside the region moved";
+    }
+  for (const auto& [i, p] : is) {
+    ASSERT_TRUE(region[i] || was.contains(i)) << "sample of point " << i << " outside the region came";
+    ASSERT_NEAR(p.z, 0.0f, 1e-9f) << "sample of point " << i << " left the plane";
+  }
+  EXPECT_GT(outside, before.size() / 2);
+  // The same update with one thread: the same positions.
+  tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+  IncrementalSpectralSampler serial(cloud, config, sigma_mm, 1);
+  serial.update_weights(changed, std::vector<float>(changed.size(), 0.5f));
+  EXPECT_EQ(serial.samples(), after);
+  EXPECT_EQ(serial.sample_positions(), after_at);
+}
+
+TEST(ColorRegressionAtPoints, AtTheInputPointsEqualsTheSubsetForm) {
+  Surfels cloud = test::plane_patch(5000, 0.05f, 6);
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+    cloud.colors[i] = cloud.positions[i].x < 0.025f ? glm::u8vec3(200, 40, 40) : glm::u8vec3(30, 30, 220);
+  std::vector<std::uint32_t> samples;
+  for (std::uint32_t i = 0; i < cloud.size(); i += 10) samples.push_back(i);
+  const KernelBandwidths kernel{1.0f, 0.5f, 0.15f};
+  const ColorRegression subset = regress_colors(cloud, samples, kernel, ColorRegressionConfig{});
+  const ColorRegression points = regress_colors(cloud, cloud.select(samples), kernel, ColorRegressionConfig{});
+  EXPECT_EQ(points.colors, subset.colors);
+  // A point off every input point's kernel takes its nearest input point's colour.
+  Surfels far;
+  far.positions = {glm::vec3(-0.2f, 0.01f, 0.0f)};
+  EXPECT_NEAR(regress_colors(cloud, far, kernel, ColorRegressionConfig{}).colors[0].r, 200.0f / 255.0f, 1e-6f);
+}
+
+}  // namespace
+}  // namespace facestream
