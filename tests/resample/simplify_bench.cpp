@@ -139,9 +139,11 @@ void run(benchmark::State& state, Fn&& simplify, bool weighted = false) {
 
 Surfels spectral_with(const Surfels& cloud, double ratio, const SpectralSamplerConfig& c) {
   const SpectralSampling s = SpectralSampler(c)(cloud, {.ratio = ratio});
-  Surfels out = cloud.select(s.indices);
+  Surfels out = sampled_points(cloud, s);
   const KernelBandwidths k{s.sigma_p_mm, c.sigma_n, c.sigma_c_rgb};
-  out.colors = to_srgb8(regress_colors(cloud, s.indices, k, config().color_regression).colors);
+  out.colors = to_srgb8((s.positions.empty() ? regress_colors(cloud, s.indices, k, config().color_regression)
+                                             : regress_colors(cloud, out, k, config().color_regression))
+                            .colors);
   return out;
 }
 /// configs/resample.yaml with the relaxation sweeps on (issue 26's "after",
@@ -170,12 +172,12 @@ void BM_SpectralOldScheme(benchmark::State& state) {
 }
 void BM_SpectralPositionOnly(benchmark::State& state) {
   run(state, [](const Surfels& cloud, double ratio) {
-    return cloud.select(SpectralSampler(position_only(relaxed()))(cloud, {.ratio = ratio}).indices);
+    return sampled_points(cloud, SpectralSampler(position_only(relaxed()))(cloud, {.ratio = ratio}));
   });
 }
 void BM_SpectralPositionOnlyOldScheme(benchmark::State& state) {
   run(state, [](const Surfels& cloud, double ratio) {
-    return cloud.select(SpectralSampler(position_only(old_scheme()))(cloud, {.ratio = ratio}).indices);
+    return sampled_points(cloud, SpectralSampler(position_only(old_scheme()))(cloud, {.ratio = ratio}));
   });
 }
 void BM_SpectralOldSchemeWeightedBall(benchmark::State& state) {
@@ -193,7 +195,7 @@ void BM_VoxelGridWeightedBall(benchmark::State& state) {
 }
 void BM_SpectralNoColorRegression(benchmark::State& state) {
   run(state, [](const Surfels& cloud, double ratio) {
-    return cloud.select(SpectralSampler(relaxed())(cloud, {.ratio = ratio}).indices);
+    return sampled_points(cloud, SpectralSampler(relaxed())(cloud, {.ratio = ratio}));
   });
 }
 void BM_SpectralNoColorRegressionOldScheme(benchmark::State& state) {
@@ -314,6 +316,12 @@ void incremental_5_percent(benchmark::State& state, const SpectralSamplerConfig&
 }
 void BM_Incremental5Percent(benchmark::State& state) { incremental_5_percent(state, relaxed()); }
 void BM_Incremental5PercentOldScheme(benchmark::State& state) { incremental_5_percent(state, old_scheme()); }
+/// positions: surface (issue 26) after the single pass (arg 0) or the relaxation (arg 1).
+void BM_Incremental5PercentSurface(benchmark::State& state) {
+  SpectralSamplerConfig c = state.range(0) > 0 ? relaxed() : old_scheme();
+  c.positions = SpectralPositions::kSurface;
+  incremental_5_percent(state, c);
+}
 /// Greedy maximum-Delta selection (issue 26), arg = relaxation sweeps after it.
 void BM_Incremental5PercentGreedy(benchmark::State& state) {
   SpectralSamplerConfig c = old_scheme();
@@ -364,6 +372,7 @@ BENCHMARK(BM_CgalWlop)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillis
 #endif
 BENCHMARK(BM_Incremental5Percent)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Incremental5PercentOldScheme)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Incremental5PercentSurface)->Arg(0)->Arg(1)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Incremental5PercentGreedy)->Arg(0)->Arg(2)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Incremental5PercentElimination)->Arg(0)->Arg(2)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 

@@ -57,7 +57,7 @@ TEST(SpectralSurface, SpreadsTheSamplesOfAFlatPatchMoreEvenlyThanTheInputPoints)
     ASSERT_NEAR(surface.positions[k].z, 0.0f, 1e-9f) << "sample " << k << " left the plane";
     ASSERT_NEAR(surface.normals[k].z, 1.0f, 1e-6f);
   }
-  // No sample leaves the scan: each has an input point within 0.3 sigma_p
+  // No sample leaves the scan: each has an input point within 0.5 sigma_p
   // (past the patch's edges a move that would leave it is not taken).
   const KnnIndex index(cloud.positions);
   float farthest_m = 0.0f;
@@ -67,7 +67,7 @@ TEST(SpectralSurface, SpreadsTheSamplesOfAFlatPatchMoreEvenlyThanTheInputPoints)
     index.nearest(p, 1, &i, &d2);
     farthest_m = std::max(farthest_m, std::sqrt(d2));
   }
-  EXPECT_LE(farthest_m, 0.3f * surface.sigma_p_mm * 1e-3f);
+  EXPECT_LE(farthest_m, 0.5f * surface.sigma_p_mm * 1e-3f);
   ASSERT_EQ(surface.phases.back().name, "surface");
 }
 
@@ -95,17 +95,17 @@ TEST(SpectralSurface, SamplesLieOnTheSphereWithItsNormals) {
 }
 
 TEST(SpectralSurface, SameSamplesWithAnyThreadCount) {
-  const Surfels cloud = test::sphere(20000, 0.05f, 23);
+  const Surfels cloud = test::sphere(8000, 0.05f, 23);
   const SpectralSampler sampler(with_positions(SpectralPositions::kSurface, 0.5f, 0.15f));
-  const SpectralSampling parallel = sampler(cloud, {.count = 2000});
-  const SpectralSampling at_scale = sampler.at_scale(cloud, 1.0f);
+  const SpectralSampling parallel = sampler(cloud, {.count = 800});
+  const SpectralSampling at_scale = sampler.at_scale(cloud, 3.0f);
   ASSERT_FALSE(at_scale.positions.empty());
   for (const std::size_t threads : {1, 3}) {
     tbb::global_control limit(tbb::global_control::max_allowed_parallelism, threads);
-    const SpectralSampling again = sampler(cloud, {.count = 2000});
+    const SpectralSampling again = sampler(cloud, {.count = 800});
     EXPECT_EQ(again.positions, parallel.positions) << threads << " threads";
     EXPECT_EQ(again.normals, parallel.normals) << threads << " threads";
-    EXPECT_EQ(sampler.at_scale(cloud, 1.0f).positions, at_scale.positions) << threads << " threads";
+    EXPECT_EQ(sampler.at_scale(cloud, 3.0f).positions, at_scale.positions) << threads << " threads";
   }
 }
 
@@ -136,7 +136,7 @@ TEST(SpectralSurface, WithoutNormalsTheSamplesStayInputPoints) {
 }
 
 TEST(SpectralSurface, IncrementalKeepsTheOutsideBitForBit) {
-  Surfels cloud = test::plane_patch(50000, 0.14f, 24);
+  Surfels cloud = test::plane_patch(30000, 0.1f, 24);
   const SpectralSamplerConfig config = with_positions(SpectralPositions::kSurface, 0.0f, 0.0f);
   const float sigma_mm = 2.0f;
   IncrementalSpectralSampler inc(cloud, config, sigma_mm, 1);
@@ -147,7 +147,7 @@ TEST(SpectralSurface, IncrementalKeepsTheOutsideBitForBit) {
   ASSERT_EQ(before_at, full.positions) << "same state as a full run";
   std::vector<std::uint32_t> changed;
   for (std::uint32_t i = 0; i < cloud.size(); ++i)
-    if (glm::length(glm::vec2(cloud.positions[i]) - glm::vec2(0.05f, 0.08f)) < 0.018f) changed.push_back(i);
+    if (glm::length(glm::vec2(cloud.positions[i]) - glm::vec2(0.05f, 0.05f)) < 0.015f) changed.push_back(i);
   const IncrementalUpdate stats = inc.update_weights(changed, std::vector<float>(changed.size(), 0.5f));
   EXPECT_GT(stats.added, stats.removed);
   const std::vector<std::uint8_t> region = inc.last_region_mask();

@@ -120,6 +120,16 @@
 // input spacing: a hexagonal packing snapped to points 6.7 times as dense
 // (15 %) loses about a tenth of its nearest-neighbour distance.
 //
+// Surface positions (issue 26)
+// ----------------------------
+// With `positions: surface`, after the selection, the top-up or trim and
+// the relaxation sweeps, the samples leave the input points: a repulsion
+// among neighbouring samples in the kernel metric, each step projected onto
+// the plane fit of the nearby input points (surface_spreading.cpp). The
+// selection (indices) is unchanged and stays the result's `indices`; the
+// new positions and normals come beside it. An incremental update spreads
+// the region's new samples with the kept samples as fixed neighbours.
+//
 // Greedy selection (issue 26; design note 4.6)
 // --------------------------------------------
 // `selection: greedy` replaces the pass in random order by greedy maximum-

@@ -49,8 +49,9 @@ namespace {
 
 /// A projection whose nearest input point is farther than this many sigma_p w
 /// lies off the scan (past its boundary or across a hole): the nearest input
-/// point of a point on the scan is ~0.2 sigma_p away at 10-15 % kept.
-constexpr float kOffSurfaceRel = 0.3f;
+/// point of a point on the scan is ~0.2 sigma_p away at 10-15 % kept (0.3
+/// instead: 0.01 less even on a flat patch, moves into gaps of the input refused).
+constexpr float kOffSurfaceRel = 0.5f;
 
 glm::vec3 colour_of(const Surfels& cloud, std::uint32_t i) { return glm::vec3(cloud.colors[i]) * (1.0f / 255.0f); }
 

@@ -7,7 +7,8 @@
 // is the design note it follows.
 //
 // What it does: picks a subset of the input points (each keeps its position
-// and normal) so that the Gaussian kernel
+// and normal; with `positions: surface` each is then moved over the surface
+// to spread evenly) so that the Gaussian kernel
 //     k(x, y) = exp(-|x - y|^2),  x = [p / (sigma_p w), n / sigma_n, c / sigma_c]
 // is well represented by the samples. A candidate is accepted when its
 // Schur complement  Delta = k(x,x) - k^T K^-1 k  against the samples near it
@@ -18,7 +19,9 @@
 // Inputs:  a Surfels cloud (positions required; normals, colours, weights
 //          optional: absent normals/colours drop that term, absent weights
 //          mean w = 1); a target (count, ratio, or none = use sigma_p_mm).
-// Outputs: SpectralSampling: the selected input indices and the scale used.
+// Outputs: SpectralSampling: the selected input indices and the scale used;
+//          with `positions: surface` also each sample's new position and
+//          normal on the surface (sampled_points() makes the point set).
 // YAML:    the `resample.spectral` block of configs/resample.yaml.
 // Threads: TBB inside; the result is bit-identical for a given seed whatever
 //          the thread count (see "Parallelism" in the .cpp).
@@ -306,7 +309,9 @@ struct IncrementalUpdate {
 /// same scheme as a full run (SpectralSampler::at_scale with the same config
 /// and sigma_p): the threshold pass or greedy selection (`selection`, over the
 /// region's points, with the outside samples as fixed neighbours), then the
-/// relaxation sweeps over the region's samples. Without relaxation the result equals a full re-run with
+/// relaxation sweeps over the region's samples, then (positions: surface) the
+/// surface spreading of the region's new samples against the kept ones, whose
+/// surface points stay bit for bit. Without relaxation the result equals a full re-run with
 /// the new weights except where a change would have cascaded across the
 /// region border; relaxed, it has as many samples, as evenly spread, but not
 /// the same ones (tests/resample measure both).
