@@ -34,6 +34,7 @@ resample:
     surface_sharpness: 1.3       # surface: repulsion weight exp(-s d^2), per kernel unit^2 (1: 0.02 less even at 15 %, 1.6 or more: unstable)
     surface_fit_radius: 1.0      # surface: input points the local plane is fitted to, kernel units at the sample's scale
     surface_max_move: 0.3        # surface: longest move of one step, kernel units at the sample's scale
+    surface_fit_sigma_n: 0.5     # surface: normal bandwidth of the plane fit, unitless (as sigma_n), in [0, 4]; 0 = plain plane fit
   color_regression:              # eq. 5
     radius: 2.5                  # neighbourhood, kernel units of the position and normal terms
     tolerance_rgb: 1.0e-4        # stop when no channel moves more than this, sRGB units on [0, 1]

@@ -39,6 +39,7 @@ TEST(ResampleConfig, ShippedFileMatchesTheDefaults) {
   EXPECT_EQ(c.spectral.surface_sharpness, d.surface_sharpness);
   EXPECT_EQ(c.spectral.surface_fit_radius, d.surface_fit_radius);
   EXPECT_EQ(c.spectral.surface_max_move, d.surface_max_move);
+  EXPECT_EQ(c.spectral.surface_fit_sigma_n, d.surface_fit_sigma_n);
   const ColorRegressionConfig r;
   EXPECT_EQ(c.color_regression.radius, r.radius);
   EXPECT_EQ(c.color_regression.tolerance_rgb, r.tolerance_rgb);

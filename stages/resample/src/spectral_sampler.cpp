@@ -505,6 +505,7 @@ void for_each_ranged_setting(Config& c, F&& f) {
   f("surface_sharpness", c.surface_sharpness, ValueRange::open_closed(0, 100));
   f("surface_fit_radius", c.surface_fit_radius, ValueRange::open_closed(0, 8));
   f("surface_max_move", c.surface_max_move, ValueRange::open_closed(0, 8));
+  f("surface_fit_sigma_n", c.surface_fit_sigma_n, ValueRange::closed(0, 4));
   // The step plus the kernel's reach must stay inside the neighbourhood the
   // relaxation gathers: at most neighbourhood_radius − sqrt(ln(1e4) / sharpness).
   f("relaxation_step_radius", c.relaxation_step_radius,
@@ -551,6 +552,7 @@ resample_detail::SpreadSettings spread_settings(const SpectralSamplerConfig& c, 
   s.step = c.surface_step;
   s.fit_radius = c.surface_fit_radius;
   s.max_move = c.surface_max_move;
+  s.fit_inv_sigma_n2 = c.surface_fit_sigma_n > 0.0f ? 1.0f / (c.surface_fit_sigma_n * c.surface_fit_sigma_n) : 0.0f;
   return s;
 }
 
@@ -559,9 +561,9 @@ resample_detail::SpreadSettings spread_settings(const SpectralSamplerConfig& c, 
 void spread_output(const Surfels& cloud, const SpectralSamplerConfig& c, SpectralSampling& out) {
   const float sigma_p_m = out.sigma_p_mm * 1e-3f;
   const resample_detail::SurfaceFit surface(cloud, c.surface_fit_radius * sigma_p_m);
-  resample_detail::SpreadSamples samples =
-      resample_detail::samples_at_inputs(surface, out.indices, sigma_p_m, c.surface_fit_radius);
-  resample_detail::spread_on_surface(surface, spread_settings(c, sigma_p_m), samples);
+  const resample_detail::SpreadSettings settings = spread_settings(c, sigma_p_m);
+  resample_detail::SpreadSamples samples = resample_detail::samples_at_inputs(surface, out.indices, settings);
+  resample_detail::spread_on_surface(surface, settings, samples);
   out.positions = std::move(samples.positions);
   out.normals = std::move(samples.normals);
 }
@@ -855,8 +857,8 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
     impl_->surface_cloud.weights = cloud.has_weights() ? cloud.weights : std::vector<float>(cloud.size(), 1.0f);
     impl_->surface = std::make_unique<resample_detail::SurfaceFit>(impl_->surface_cloud,
                                                                    config.surface_fit_radius * impl_->sigma_p_m);
-    impl_->spread =
-        resample_detail::samples_at_inputs(*impl_->surface, impl_->samples, impl_->sigma_p_m, config.surface_fit_radius);
+    impl_->spread = resample_detail::samples_at_inputs(*impl_->surface, impl_->samples,
+                                                       spread_settings(config, impl_->sigma_p_m));
     resample_detail::spread_on_surface(*impl_->surface, spread_settings(config, impl_->sigma_p_m), impl_->spread);
   }
 }
@@ -881,7 +883,7 @@ void IncrementalSpectralSampler::spread_region(std::span<const std::uint32_t> me
   // neighbours); the region's new samples start at their input points and
   // are spread against them, as the full run spreads every sample.
   resample_detail::SpreadSamples fresh_points =
-      resample_detail::samples_at_inputs(*impl_->surface, fresh, impl_->sigma_p_m, impl_->config.surface_fit_radius);
+      resample_detail::samples_at_inputs(*impl_->surface, fresh, spread_settings(impl_->config, impl_->sigma_p_m));
   resample_detail::SpreadSamples next;
   next.resize(merged.size());
   std::vector<std::uint8_t> movable(merged.size(), 0);

@@ -24,9 +24,14 @@
 //  - The move is kept in the sample's tangent plane, then projected onto the
 //    surface: the plane through the Gaussian mean of the input points within
 //    `fit_radius` (kernel units at the sample's scale) with their mean
-//    normal. The normal, the kernel colour and the weight are read there too.
+//    normal, each input point weighted also by how well its normal agrees
+//    with the sample's (RIMLS-like; a plain plane fit across the lip line
+//    pulled the samples into the crease and cost the lips ~6 dB in Fig. 4).
+//    The normal, the kernel colour and the weight are read there too.
 //    A move whose projection has no input point near (past the boundary of
-//    the scan) is not taken, so samples never leave the surface.
+//    the scan) is not taken, so samples never leave the surface; nor is one
+//    into a region of another feature weight (the nearest input point's), so
+//    each region keeps its samples.
 //  - Jacobi steps: every sample's move is computed from the previous step's
 //    positions and written to its own slot, so the result is the same for
 //    any thread count and any partition. Neighbours are found in a grid of
@@ -63,7 +68,8 @@ SurfaceFit::SurfaceFit(const Surfels& cloud, float max_radius_m) : cloud_(cloud)
   grid_.build(cloud.positions, clamp_cell_size(2.0f * max_radius_m, b.diagonal()), b.min);
 }
 
-SurfaceFit::Fit SurfaceFit::project(const glm::vec3& p, float radius_m) const {
+SurfaceFit::Fit SurfaceFit::project(const glm::vec3& p, float radius_m, const glm::vec3& normal,
+                                    float inv_sigma_n2) const {
   Fit out;
   const float r2 = radius_m * radius_m;
   const float inv_bw2 = 4.0f / r2;  // Gaussian bandwidth radius / 2
@@ -75,7 +81,8 @@ SurfaceFit::Fit SurfaceFit::project(const glm::vec3& p, float radius_m) const {
     const glm::vec3 d = cloud_.positions[i] - p;
     const float e = glm::dot(d, d);
     if (e >= r2) return;
-    const float w = std::exp(-e * inv_bw2);
+    const glm::vec3 dn = cloud_.normals[i] - normal;
+    const float w = std::exp(-e * inv_bw2 - glm::dot(dn, dn) * inv_sigma_n2);
     mean_p += w * cloud_.positions[i];
     mean_n += w * cloud_.normals[i];
     if (colours) mean_c += w * colour_of(cloud_, i);
@@ -95,8 +102,8 @@ SurfaceFit::Fit SurfaceFit::project(const glm::vec3& p, float radius_m) const {
   return out;
 }
 
-SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::uint32_t> indices, float sigma_p_m,
-                                float fit_radius) {
+SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::uint32_t> indices,
+                                const SpreadSettings& settings) {
   const Surfels& cloud = surface.cloud();
   SpreadSamples s;
   s.resize(indices.size());
@@ -104,7 +111,8 @@ SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::
     for (std::size_t k = r.begin(); k != r.end(); ++k) {
       const std::uint32_t i = indices[k];
       const float w = weight_at(cloud, i);
-      const SurfaceFit::Fit f = surface.project(cloud.positions[i], fit_radius * sigma_p_m * w);
+      const SurfaceFit::Fit f = surface.project(cloud.positions[i], settings.fit_radius * settings.sigma_p_m * w,
+                                                cloud.normals[i], settings.fit_inv_sigma_n2);
       // The point itself is always within its own radius, so the fit is ok
       // unless the neighbours' normals cancel; then keep the input point.
       s.positions[k] = f.ok ? f.position : cloud.positions[i];
@@ -207,8 +215,12 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
         // nearest neighbour's offset dominates, would otherwise overshoot.
         const float len2 = glm::dot(move, move), max_move = settings.max_move * h;
         if (len2 > max_move * max_move) move *= max_move / std::sqrt(len2);
-        const SurfaceFit::Fit f = surface.project(p + move, settings.fit_radius * h);
+        const SurfaceFit::Fit f = surface.project(p + move, settings.fit_radius * h, nrm[a], settings.fit_inv_sigma_n2);
         if (!f.ok || f.nearest_m > kOffSurfaceRel * h) continue;  // off the scan: stay
+        // Into a region of another feature weight: stay. The denser side
+        // pushes harder across the border, so thin feature strips (brows,
+        // eyelids) would leak their samples into the skin.
+        if (f.weight != wa) continue;
         next_pos[a] = f.position, next_nrm[a] = f.normal, next_wt[a] = f.weight;
         if (surface.cloud().has_colors()) next_col[a] = f.colour;
         ++local_moves;

@@ -29,6 +29,7 @@ struct SpreadSettings {
   float step = 0.5f;           ///< fraction of the weighted mean offset moved per iteration, in (0, 1]
   float fit_radius = 1.2f;     ///< surface fit neighbourhood, kernel units at the sample's scale
   float max_move = 0.3f;       ///< longest move of one step, kernel units at the sample's scale
+  float fit_inv_sigma_n2 = 4.0f;  ///< 1 / sigma_n^2 of the fit's normal weight (0 = plain plane fit)
 };
 
 /// The input surface the samples are projected onto: its points (positions,
@@ -48,10 +49,13 @@ class SurfaceFit {
     float nearest_m = 0.0f;  ///< distance from the query to its nearest input point, metres
     bool ok = false;         ///< false where no input point lies within the radius
   };
-  /// Projects `p` onto the plane of the Gaussian-weighted (bandwidth
-  /// radius / 2) mean position and mean normal of the input points within
-  /// `radius_m` of it (one step of a plane MLS projection). Thread-safe.
-  Fit project(const glm::vec3& p, float radius_m) const;
+  /// Projects `p` onto the plane of the weighted mean position and mean
+  /// normal of the input points within `radius_m` of it (one step of a plane
+  /// MLS projection). Weights: a Gaussian of bandwidth radius / 2 in
+  /// position times exp(-|n_i - normal|^2 * inv_sigma_n2), so across a crease
+  /// (the lip line) only the side whose normals agree with the sample's own
+  /// counts, as in RIMLS. Thread-safe.
+  Fit project(const glm::vec3& p, float radius_m, const glm::vec3& normal, float inv_sigma_n2) const;
 
   const Surfels& cloud() const { return cloud_; }
 
@@ -63,7 +67,10 @@ class SurfaceFit {
 /// The samples being spread, one entry per sample (structure of arrays).
 struct SpreadSamples {
   std::vector<glm::vec3> positions;
-  std::vector<glm::vec3> normals;  ///< unit, from the surface fit
+  /// Unit, from the surface fit. (The nearest input point's normal instead,
+  /// which keeps the scan's normal-map detail, rendered 0.5-0.8 dB worse in
+  /// Fig. 4.)
+  std::vector<glm::vec3> normals;
   std::vector<glm::vec3> colours;  ///< sRGB on [0, 1]: the kernel's colour term
   std::vector<float> weights;      ///< feature weight w in (0, 1]
   std::size_t size() const { return positions.size(); }
@@ -72,8 +79,8 @@ struct SpreadSamples {
 
 /// Starts each sample at its input point `indices[k]`, projected onto the
 /// surface (so every output is a surface-fit point, moved or not).
-SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::uint32_t> indices, float sigma_p_m,
-                                float fit_radius);
+SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::uint32_t> indices,
+                                const SpreadSettings& settings);
 
 /// Moves the samples with movable[k] != 0 (movable empty = all) by
 /// `settings.iterations` Jacobi steps of a repulsion among neighbouring

@@ -199,6 +199,11 @@ struct SpectralSamplerConfig {
   /// positions: surface: longest move of one step, kernel units at the
   /// sample's own scale, in (0, 8] (keeps close pairs from overshooting).
   float surface_max_move = 0.3f;
+  /// positions: surface: normal bandwidth of the plane fit, unitless (as
+  /// sigma_n), in [0, 4]: input points whose normal differs from the
+  /// sample's weigh exp(-|n_i - n|^2 / s^2) less, so a fit across a crease
+  /// keeps to the sample's side. 0 = a plain plane fit.
+  float surface_fit_sigma_n = 0.5f;
 
   /// Reads the keys of a `resample.spectral` mapping; errors name file:line: key.
   static SpectralSamplerConfig from_config(const ConfigNode& node);
