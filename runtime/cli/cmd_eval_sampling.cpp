@@ -3,7 +3,9 @@
 // maximum-Delta selection (selection: greedy) alone and with 1 or 2
 // relaxation sweeps, the single pass with the relaxation sweeps
 // (relaxation: delta) and without (the old scheme), each also with the normal
-// and colour terms off (position only, head only), then Poisson disk, voxel
+// and colour terms off (position only, head only), the single pass and the
+// relaxation each followed by surface positions (positions: surface: the
+// samples moved off the input points, over the surface), then Poisson disk, voxel
 // grid and uniform random, on
 //  - a flat patch of i.i.d. points: the radially averaged power spectrum and
 //    a picture of the points (how sampling papers show blue noise);

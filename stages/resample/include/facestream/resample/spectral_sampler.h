@@ -74,7 +74,10 @@ enum class SpectralSelection { kThreshold, kGreedy, kElimination };
 /// src/surface_spreading.cpp): the samples are then new points, with
 /// positions and normals from the fit; colours come from eq. 5 at the new
 /// positions (regress_colors over a point set). Needs normals: a cloud
-/// without them keeps the input points.
+/// without them keeps the input points. kInput by default: on the 1,004k
+/// head kSurface lifts the evenness at 15 % from 0.708 to 0.851 (0.857
+/// after the relaxation sweeps) but costs the Fig. 4 feature regions ~1.2 dB
+/// of gain and an incremental update 13 times its CPU time (README, "Evenness").
 enum class SpectralPositions { kInput, kSurface };
 
 /// The `resample.spectral` block. Every field is the YAML key of the same name.
