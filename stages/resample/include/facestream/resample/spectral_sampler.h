@@ -7,7 +7,8 @@
 // is the design note it follows.
 //
 // What it does: picks a subset of the input points (each keeps its position
-// and normal) so that the Gaussian kernel
+// and normal; with `positions: surface` each is then moved over the surface
+// to spread evenly) so that the Gaussian kernel
 //     k(x, y) = exp(-|x - y|^2),  x = [p / (sigma_p w), n / sigma_n, c / sigma_c]
 // is well represented by the samples. A candidate is accepted when its
 // Schur complement  Delta = k(x,x) - k^T K^-1 k  against the samples near it
@@ -18,7 +19,9 @@
 // Inputs:  a Surfels cloud (positions required; normals, colours, weights
 //          optional: absent normals/colours drop that term, absent weights
 //          mean w = 1); a target (count, ratio, or none = use sigma_p_mm).
-// Outputs: SpectralSampling: the selected input indices and the scale used.
+// Outputs: SpectralSampling: the selected input indices and the scale used;
+//          with `positions: surface` also each sample's new position and
+//          normal on the surface (sampled_points() makes the point set).
 // YAML:    the `resample.spectral` block of configs/resample.yaml.
 // Threads: TBB inside; the result is bit-identical for a given seed whatever
 //          the thread count (see "Parallelism" in the .cpp).
@@ -30,6 +33,8 @@
 #include <span>
 #include <string>
 #include <vector>
+
+#include <glm/vec3.hpp>
 
 #include "facestream/core/config.h"
 #include "facestream/core/progress.h"
@@ -60,6 +65,20 @@ enum class SpectralRelaxation { kNone, kDelta };
 /// every input point starts as a sample and the most crowded one is removed
 /// until the count is reached ("Sample elimination" in spectral_sampler.cpp).
 enum class SpectralSelection { kThreshold, kGreedy, kElimination };
+
+/// Where the samples end up. kInput: at the selected input points (the
+/// result is a subset of the input). kSurface: after the selection (and any
+/// relaxation sweeps) each sample moves continuously over the surface, by a
+/// repulsion among neighbouring samples in the kernel metric projected onto
+/// the input's local plane fit (issue 26; "surface spreading" in
+/// src/surface_spreading.cpp): the samples are then new points, with
+/// positions and normals from the fit; colours come from eq. 5 at the new
+/// positions (regress_colors over a point set). Needs normals: a cloud
+/// without them keeps the input points. kInput by default: on the 1,004k
+/// head kSurface lifts the evenness at 15 % from 0.708 to 0.851 (0.857
+/// after the relaxation sweeps) but costs the Fig. 4 feature regions ~1.2 dB
+/// of gain and an incremental update 13 times its CPU time (README, "Evenness").
+enum class SpectralPositions { kInput, kSurface };
 
 /// The `resample.spectral` block. Every field is the YAML key of the same name.
 struct SpectralSamplerConfig {
@@ -163,6 +182,31 @@ struct SpectralSamplerConfig {
   /// in a full run and in any incremental region), in (0, 1]. Smaller is
   /// faster and less even.
   float elimination_pool_fraction = 1.0f;
+  /// Where the samples end up ("input" | "surface"), see SpectralPositions.
+  SpectralPositions positions = SpectralPositions::kInput;
+  /// positions: surface: Jacobi steps of the repulsion, count (0 = only the
+  /// plane fit at the input points).
+  std::uint32_t surface_iterations = 16;
+  /// positions: surface: fraction of the weighted mean offset from the
+  /// neighbours that one step moves a sample, in (0, 1].
+  float surface_step = 0.5f;
+  /// positions: surface: neighbours farther than this push no more, kernel
+  /// units (distance / (sigma_p w), with the pair's mean w), in (0, 8].
+  float surface_reach = 2.0f;
+  /// positions: surface: sharpness s of the repulsion weight exp(-s d^2),
+  /// per squared kernel unit, > 0: larger weighs the nearest neighbours more.
+  float surface_sharpness = 1.3f;
+  /// positions: surface: radius of the input points the plane is fitted to,
+  /// kernel units at the sample's own scale, in (0, 8].
+  float surface_fit_radius = 1.0f;
+  /// positions: surface: longest move of one step, kernel units at the
+  /// sample's own scale, in (0, 8] (keeps close pairs from overshooting).
+  float surface_max_move = 0.3f;
+  /// positions: surface: normal bandwidth of the plane fit, unitless (as
+  /// sigma_n), in [0, 4]: input points whose normal differs from the
+  /// sample's weigh exp(-|n_i - n|^2 / s^2) less, so a fit across a crease
+  /// keeps to the sample's side. 0 = a plain plane fit.
+  float surface_fit_sigma_n = 0.5f;
 
   /// Reads the keys of a `resample.spectral` mapping; errors name file:line: key.
   static SpectralSamplerConfig from_config(const ConfigNode& node);
@@ -180,7 +224,7 @@ struct SampleTarget {
 /// say where the time goes and never influence the selection).
 struct SpectralPhase {
   /// "validate", "area", "pilot", "grid", "pass", "greedy", "eliminate",
-  /// "top-up", "trim", "relax" or "output"
+  /// "top-up", "trim", "relax", "surface" or "output"
   std::string name;
   double seconds = 0.0;             ///< wall time
   double cpu_seconds = 0.0;         ///< CPU time of the whole process (all threads) during the phase
@@ -195,7 +239,13 @@ struct SpectralPhase {
 
 /// Result of a spectral simplification.
 struct SpectralSampling {
-  std::vector<std::uint32_t> indices;  ///< selected input indices, ascending
+  /// Selected input indices, ascending. With positions: surface, the input
+  /// point each sample started from (its labels and weight come from there).
+  std::vector<std::uint32_t> indices;
+  /// positions: surface only (else empty): each sample's position and unit
+  /// normal on the surface, one per entry of `indices`, in the same order.
+  std::vector<glm::vec3> positions;
+  std::vector<glm::vec3> normals;
   float sigma_p_mm = 0.0f;             ///< positional bandwidth used
   std::uint32_t threshold_passes = 0;  ///< full threshold passes run (target search)
   std::size_t threshold_count = 0;     ///< samples after the last threshold pass
@@ -244,6 +294,12 @@ class SpectralSampler {
   SpectralSamplerConfig config_;
 };
 
+/// The samples of `sampling` as points: `cloud.select(sampling.indices)`
+/// with every attribute kept in step, and, where the sampling placed new
+/// points (positions: surface), their positions and normals. Colours are
+/// the start points' own: re-estimate them with regress_colors().
+Surfels sampled_points(const Surfels& cloud, const SpectralSampling& sampling);
+
 /// Statistics of one incremental update.
 struct IncrementalUpdate {
   std::size_t changed_points = 0;  ///< points whose weight was set
@@ -261,7 +317,9 @@ struct IncrementalUpdate {
 /// same scheme as a full run (SpectralSampler::at_scale with the same config
 /// and sigma_p): the threshold pass or greedy selection (`selection`, over the
 /// region's points, with the outside samples as fixed neighbours), then the
-/// relaxation sweeps over the region's samples. Without relaxation the result equals a full re-run with
+/// relaxation sweeps over the region's samples, then (positions: surface) the
+/// surface spreading of the region's new samples against the kept ones, whose
+/// surface points stay bit for bit. Without relaxation the result equals a full re-run with
 /// the new weights except where a change would have cascaded across the
 /// region border; relaxed, it has as many samples, as evenly spread, but not
 /// the same ones (tests/resample measure both).
@@ -283,6 +341,10 @@ class IncrementalSpectralSampler {
   /// Current selection: input indices, ascending (a copy of a list kept up
   /// to date by every update; no scan of the cloud).
   std::vector<std::uint32_t> samples() const;
+  /// With positions: surface, the current samples' positions and unit
+  /// normals (one per entry of samples(), same order); empty otherwise.
+  std::vector<glm::vec3> sample_positions() const;
+  std::vector<glm::vec3> sample_normals() const;
   /// Sets the weights of points `indices` (input indices) to `weights` (same
   /// length, each in (0, 1]) and re-samples the affected region.
   /// Throws Error(kInput) for an index out of range or a weight outside (0, 1].
@@ -293,6 +355,10 @@ class IncrementalSpectralSampler {
   std::vector<std::uint8_t> last_region_mask() const;
 
  private:
+  /// positions: surface: spreads the region's new samples `fresh` (input
+  /// indices, ascending) against the kept ones; `merged` is the new selection.
+  void spread_region(std::span<const std::uint32_t> merged, std::span<const std::uint32_t> fresh);
+
   struct Impl;
   std::unique_ptr<Impl> impl_;
 };
