@@ -171,15 +171,18 @@ struct ReplaySource::Impl {
   std::optional<std::int64_t> start_ns;   // clock time of the first frame's due time
   ReplayStats stats;
 
-  // One consumer_busy answer per capture instant (due time rounded to the
-  // shortest frame period), shared by every camera's decoder: the frames of
-  // one instant are skipped or kept together, so the consumer's sets stay
-  // whole instead of losing members to per-camera decisions.
+  // One consumer_busy answer per capture instant (due time since the start
+  // rounded to the shortest frame period, so the frames of one instant, a
+  // few ms apart across cameras, share it wherever the start falls), shared
+  // by every camera's decoder: the frames of one instant are skipped or kept
+  // together, so the consumer's sets stay whole instead of losing members to
+  // per-camera decisions.
   std::mutex busy_mutex;
   std::map<std::int64_t, bool> busy_by_instant;
   std::int64_t instant_ns = 1;
   bool consumer_busy_at(std::int64_t due_ns) {
-    const std::int64_t instant = (due_ns + instant_ns / 2) / instant_ns;
+    const std::int64_t since_start = due_ns - start_ns_shared.load(std::memory_order_acquire);
+    const std::int64_t instant = (since_start + instant_ns / 2) / instant_ns;
     std::lock_guard lock(busy_mutex);
     const auto it = busy_by_instant.find(instant);
     if (it != busy_by_instant.end()) return it->second;
