@@ -14,6 +14,7 @@
 
 #include "facestream/core/clock.h"
 #include "facestream/core/error.h"
+#include "test_support.h"
 
 namespace facestream::network {
 namespace {
@@ -325,13 +326,7 @@ TEST(NetworkConfig, RetransmissionNeedsEachCamerasFeedbackPort) {
   EXPECT_EQ(c.cameras[0].feedback_port, 6200);
   const ConfigNode missing = ConfigNode::parse(
       "network:\n  retransmission: {enabled: true}\n  cameras:\n    - {id: a, port: 6000, clock_host: h}\n", "net.yaml");
-  try {
-    (void)ReceiveConfig::from_config(missing.child("network"));
-    FAIL() << "a camera without its feedback port accepted";
-  } catch (const Error& e) {
-    EXPECT_NE(std::string(e.what()).find("feedback_port"), std::string::npos) << e.what();
-    EXPECT_NE(std::string(e.what()).find("net.yaml"), std::string::npos) << e.what();
-  }
+  EXPECT_FACESTREAM_ERROR((void)ReceiveConfig::from_config(missing.child("network")), ErrorCode::kConfig, "feedback_port");
   const ConfigNode send = ConfigNode::parse(
       "send:\n  source:\n    sequence: a\n  retransmission: {enabled: true, buffer_ms: 50, first_feedback_port: 7000}\n",
       "send.yaml");
