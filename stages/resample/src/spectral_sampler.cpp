@@ -556,14 +556,22 @@ resample_detail::SpreadSettings spread_settings(const SpectralSamplerConfig& c, 
   return s;
 }
 
+/// The samples `indices` started at their input points and spread over
+/// `surface`: what a full run of positions: surface produces.
+resample_detail::SpreadSamples spread_from_inputs(const resample_detail::SurfaceFit& surface,
+                                                  std::span<const std::uint32_t> indices,
+                                                  const resample_detail::SpreadSettings& settings) {
+  resample_detail::SpreadSamples samples = resample_detail::samples_at_inputs(surface, indices, settings);
+  resample_detail::spread_on_surface(surface, settings, samples);
+  return samples;
+}
+
 /// positions: surface for a whole cloud (unit normals): spreads the samples
 /// `out.indices` and fills out.positions / out.normals.
 void spread_output(const Surfels& cloud, const SpectralSamplerConfig& c, SpectralSampling& out) {
   const float sigma_p_m = out.sigma_p_mm * 1e-3f;
   const resample_detail::SurfaceFit surface(cloud, c.surface_fit_radius * sigma_p_m);
-  const resample_detail::SpreadSettings settings = spread_settings(c, sigma_p_m);
-  resample_detail::SpreadSamples samples = resample_detail::samples_at_inputs(surface, out.indices, settings);
-  resample_detail::spread_on_surface(surface, settings, samples);
+  resample_detail::SpreadSamples samples = spread_from_inputs(surface, out.indices, spread_settings(c, sigma_p_m));
   out.positions = std::move(samples.positions);
   out.normals = std::move(samples.normals);
 }
@@ -818,10 +826,10 @@ struct IncrementalSpectralSampler::Impl {
   std::vector<std::uint32_t> region_inputs;    ///< input indices set in last_region
   std::vector<std::uint32_t> samples;          ///< current selection, input indices ascending
   resample_detail::StampSet dirty_cells;       ///< grid cells holding points of the current update
-  // positions: surface only: the cloud the samples lie on (its weights kept
-  // up to date), its grid, and the samples' surface points, one per entry
-  // of `samples`.
-  float sigma_p_m = 0.0f;
+  // positions: surface only: the spreading's settings at this sampler's
+  // sigma_p, the cloud the samples lie on (its weights kept up to date), its
+  // grid, and the samples' surface points, one per entry of `samples`.
+  resample_detail::SpreadSettings spread_settings;
   Surfels surface_cloud;
   std::unique_ptr<resample_detail::SurfaceFit> surface;
   resample_detail::SpreadSamples spread;
@@ -850,16 +858,15 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
   impl_->samples = impl_->engine->sample_indices();
   impl_->dirty_cells = resample_detail::StampSet(impl_->engine->cell_count());
   if (spreads(config, cloud)) {
-    impl_->sigma_p_m = sigma_p_mm * 1e-3f;
+    const float sigma_p_m = sigma_p_mm * 1e-3f;
     impl_->surface_cloud.positions = cloud.positions;
     impl_->surface_cloud.normals = cloud.normals;
     impl_->surface_cloud.colors = cloud.colors;
     impl_->surface_cloud.weights = cloud.has_weights() ? cloud.weights : std::vector<float>(cloud.size(), 1.0f);
     impl_->surface = std::make_unique<resample_detail::SurfaceFit>(impl_->surface_cloud,
-                                                                   config.surface_fit_radius * impl_->sigma_p_m);
-    impl_->spread = resample_detail::samples_at_inputs(*impl_->surface, impl_->samples,
-                                                       spread_settings(config, impl_->sigma_p_m));
-    resample_detail::spread_on_surface(*impl_->surface, spread_settings(config, impl_->sigma_p_m), impl_->spread);
+                                                                   config.surface_fit_radius * sigma_p_m);
+    impl_->spread_settings = spread_settings(config, sigma_p_m);
+    impl_->spread = spread_from_inputs(*impl_->surface, impl_->samples, impl_->spread_settings);
   }
 }
 
@@ -883,7 +890,7 @@ void IncrementalSpectralSampler::spread_region(std::span<const std::uint32_t> me
   // neighbours); the region's new samples start at their input points and
   // are spread against them, as the full run spreads every sample.
   resample_detail::SpreadSamples fresh_points =
-      resample_detail::samples_at_inputs(*impl_->surface, fresh, spread_settings(impl_->config, impl_->sigma_p_m));
+      resample_detail::samples_at_inputs(*impl_->surface, fresh, impl_->spread_settings);
   resample_detail::SpreadSamples next;
   next.resize(merged.size());
   std::vector<std::uint8_t> movable(merged.size(), 0);
@@ -904,7 +911,7 @@ void IncrementalSpectralSampler::spread_region(std::span<const std::uint32_t> me
     next.positions[k] = from->positions[at], next.normals[k] = from->normals[at];
     next.colours[k] = from->colours[at], next.weights[k] = from->weights[at];
   }
-  resample_detail::spread_on_surface(*impl_->surface, spread_settings(impl_->config, impl_->sigma_p_m), next, movable);
+  resample_detail::spread_on_surface(*impl_->surface, impl_->spread_settings, next, movable);
   impl_->spread = std::move(next);
 }
 
