@@ -45,6 +45,7 @@ struct PipelineFixture {
   std::filesystem::path sequence;
   PipelineConfig config;
   PipelineConfig avatar;  // configs/avatar-replay.yaml with the same overrides
+  ExpressionFitter::Config multiview_fit;  // avatar-replay.yaml's own avatar fit, for the multi-view tests
   std::unique_ptr<SequenceReader> reader;
   std::uint64_t frames = 0;
 };
@@ -66,6 +67,7 @@ PipelineFixture& fixture() {
     const ExpressionFitter::Config per_camera_fit = PipelineConfig::load(project_config_dir() / "avatar-live.yaml").avatar.fit;
     for (auto [file, c] : {std::pair{"demo.yaml", &x.config}, std::pair{"avatar-replay.yaml", &x.avatar}}) {
       *c = PipelineConfig::load(project_config_dir() / file);
+      if (c == &x.avatar) x.multiview_fit = c->avatar.fit;
       c->source.sequence = x.sequence;
       c->aam_model = recording.aam_model;
       // The IMM-58 model trains in seconds; the shipped configs' 68-point one
@@ -844,7 +846,7 @@ TEST(MultiViewTracker, DrivesTheAvatarThroughTheGraph) {
   REQUIRE_FIXTURE();
   PipelineConfig c = fixture().avatar;
   c.tracking_method = PipelineConfig::TrackingMethod::kMultiView;
-  c.avatar.fit = PipelineConfig::load(project_config_dir() / "avatar-replay.yaml").avatar.fit;  // the shipped multi-view fit
+  c.avatar.fit = fixture().multiview_fit;
   TrackingAccuracy accuracy(*fixture().reader, DeformableFaceModel(c.face, c.face_seed, std::nullopt, test::data_root()).expression_names());
   PipelineHooks hooks;
   hooks.on_frame = [&](const PipelineFrame& f) { accuracy.add(f); };
