@@ -357,10 +357,9 @@ TEST_F(NetemTest, TwentyMillisecondsOfJitterIsAbsorbedByTheJitterBuffer) {
   netem("delay 20ms 20ms");
   const auto figs = stream(4.0, 50, 2.0);
   print("jitter 20 ms, buffer 50 ms:", figs);
-  // 3 ms, not the clean link's 1: a sender report's clock and RTP time are
-  // read a descheduled moment apart on the VM's emulated CPUs, and jitter
-  // delays the reports that would correct it (measured 0.91 ms alone,
-  // 2.06 ms beside the rest of tools/test).
+  // 3 ms, not the clean link's 1: on the VM's emulated CPUs the jittered
+  // camera's error depends on the host's load (measured 0.91 ms with the
+  // test alone, 2.06 ms beside the rest of tools/test).
   expect_whole_and_on_time(figs[0], "cam0", 3.0);
   expect_whole_and_on_time(figs[1], "cam1");
   if (const auto behind = machine_behind(figs[1])) GTEST_SKIP() << *behind;
