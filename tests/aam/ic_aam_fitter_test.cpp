@@ -1,6 +1,8 @@
 // IcAamFitter: project-out inverse compositional fitting on IMM.
 #include "facestream/aam/ic_aam_fitter.h"
 
+#include <algorithm>
+#include <cstdio>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -62,6 +64,52 @@ TEST(IcAamFitter, RecoversAKnownShapeOnATrainingImage) {
     EXPECT_FALSE(r.failed);
     EXPECT_GT(r.confidence, 0.0f);
   }
+}
+
+// The shape prior's centre (AamShapeConstraint::prior_at_start). Started at
+// the true shape of unseen faces far from the mean, a fit under a passive
+// constraint (every K 0) with the prior at the mean shape is drawn towards
+// the mean, so its shape parameters shrink and it leaves the truth; with the
+// prior at the start it stays closer to the truth and keeps more of the
+// shape's distance from the mean. This is what lets the 2D+3D tracker's
+// AAMs follow an expression instead of shrinking it towards neutral.
+TEST(IcAamFitter, APriorAtTheStartKeepsAShapeThatThePriorAtTheMeanShrinks) {
+  const auto imm = FACESTREAM_REQUIRE_DATASET("imm");
+  const auto training = test::load_imm(imm, 1, 10, {1, 3, 4, 5});
+  const auto images = test::load_imm(imm, 11, 20, {1, 3, 4, 5});  // faces the model has not seen
+  AamTrainingConfig c;
+  c.variant = FeatureVariant::kIntensity;
+  auto model = std::make_shared<const AamModel>(train_aam(test::as_training(training), c));
+  const IcAamFitter fitter(model, IcAamFitter::Config{});
+  // The four faces furthest from the mean shape.
+  std::vector<std::pair<float, std::size_t>> far;
+  for (std::size_t i = 0; i < images.size(); ++i) {
+    Similarity pose;
+    std::vector<float> p(model->shape.component_count());
+    model->shape.decompose(images[i].truth.interleaved(), pose, p);
+    far.emplace_back(model->shape.mahalanobis(p), i);
+  }
+  std::sort(far.rbegin(), far.rend());
+  float error_mean = 0, error_start = 0, distance_mean = 0, distance_start = 0, distance_truth = 0;
+  for (int k = 0; k < 4; ++k) {
+    const test::ImmImage& im = images[far[static_cast<std::size_t>(k)].second];
+    AamShapeConstraint passive{im.truth, std::vector<float>(im.truth.size(), 0.0f)};
+    const AamFitResult at_mean = fitter.fit(im.gray, im.truth, -1, &passive);
+    passive.prior_at_start = true;
+    const AamFitResult at_start = fitter.fit(im.gray, im.truth, -1, &passive);
+    ASSERT_FALSE(at_mean.landmarks.empty());
+    ASSERT_FALSE(at_start.landmarks.empty());
+    error_mean += test::mean_error_px(at_mean.landmarks, im.truth) / 4;
+    error_start += test::mean_error_px(at_start.landmarks, im.truth) / 4;
+    distance_mean += model->shape.mahalanobis(at_mean.shape_params) / 4;
+    distance_start += model->shape.mahalanobis(at_start.shape_params) / 4;
+    distance_truth += far[static_cast<std::size_t>(k)].first / 4;
+  }
+  std::printf("started at the truth, mean of 4 faces: prior at the mean %.2f px, %.2f sigma from the mean shape; "
+              "at the start %.2f px, %.2f sigma (truth %.2f sigma)\n",
+              error_mean, distance_mean, error_start, distance_start, distance_truth);
+  EXPECT_LT(error_start, error_mean);
+  EXPECT_GT(distance_start, distance_mean);
 }
 
 TEST(IcAamFitter, EmptyOrGreyImageIsAFailedFitNotACrash) {

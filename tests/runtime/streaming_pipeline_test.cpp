@@ -77,6 +77,11 @@ PipelineFixture& fixture() {
       // ... and the avatar fit of the shipped per-camera config: the
       // multi-view configs regularise harder for landmarks 7x as accurate.
       c->avatar.fit = per_camera_fit;
+      // ... and the mean-shape prior: a model of frontal photos drifts off a
+      // turned face without it (these tests: 5.1 px median at the start
+      // prior, 4.2 at the mean); the render-trained model of the shipped
+      // configs fits closer with its prior at the start (the sweep below).
+      c->multiview.shape_prior_at_start = false;
       c->face.points = 60000;
       c->target_splats = 12000;
       c->warmup_frames = 0;
@@ -932,7 +937,9 @@ SweepFixture& sweep_fixture() {
 TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
   SweepFixture& sw = sweep_fixture();
   if (!sw.ready) GTEST_SKIP() << sw.skip_reason;
-  const auto tracker_ptr = make_multiview_tracker(*sw.reader, sw.model, fixture().avatar.multiview);
+  MultiViewTrackerConfig shipped = fixture().avatar.multiview;
+  shipped.shape_prior_at_start = true;  // as configs/avatar-replay.yaml for its render-trained model
+  const auto tracker_ptr = make_multiview_tracker(*sw.reader, sw.model, shipped);
   MultiViewFaceTracker& tracker = *tracker_ptr;
   const std::size_t camera_count = tracker.camera_count();
   struct Band {

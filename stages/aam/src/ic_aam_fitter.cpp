@@ -150,6 +150,8 @@ AamFitResult IcAamFitter::fit_gray(const cv::Mat& gray, std::vector<float> shape
     return true;
   };
   if (!project_onto_model(shape_xy)) return result;
+  // The shape prior's centre in shape parameters (model units).
+  const std::vector<float> prior_centre = constraint && constraint->prior_at_start ? params : std::vector<float>(n, 0.0f);
 
   // Projected-out residual RMS at `xy_crop`, appearance parameters into `lambda`
   // (nullptr: not needed). Returns a negative value for a flat appearance.
@@ -200,11 +202,11 @@ AamFitResult IcAamFitter::fit_gray(const cv::Mat& gray, std::vector<float> shape
       // appearance variation drop out of the update (M&B eq. 44).
       for (std::size_t q = 0; q < pc; ++q) appearance[q] -= level.mean_appearance[q];
       for (std::size_t j = 0; j < k; ++j) dp[j] = aam_detail::dot(level.update_matrix.data() + j * pc, appearance.data(), pc);
-      // Shape prior: + M·σ²Λ⁻¹·p with p in frame pixels (frame_scale × model units).
+      // Shape prior: + M·σ²Λ⁻¹·(p − p₀) with p in frame pixels (frame_scale × model units).
       for (std::size_t j = 0; j < k; ++j) {
         const float* g = level.prior_matrix.data() + j * k;
         float acc = 0;
-        for (std::size_t i = 0; i < n; ++i) acc += g[4 + i] * params[i];
+        for (std::size_t i = 0; i < n; ++i) acc += g[4 + i] * (params[i] - prior_centre[i]);
         dp[j] += acc * level.frame_scale;
       }
       // W(x; Δp)⁻¹ to first order moves the base vertices by −Σ Δp_j b_j.

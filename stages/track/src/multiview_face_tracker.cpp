@@ -69,6 +69,7 @@ MultiViewTrackerConfig MultiViewTrackerConfig::from_config(const ConfigNode& nod
   if (c.rigid_landmarks.size() < 4) node.fail("rigid_landmarks", "need at least 4 for a pose");
   node.read("free_shapes", c.free_shapes);
   node.read("joint_pose", c.joint_pose);
+  node.read("shape_prior_at_start", c.shape_prior_at_start);
   node.read_in_range("max_step_deg", c.max_step_deg, ValueRange::above(0.0));
   node.read_in_range("max_step_m", c.max_step_m, ValueRange::above(0.0));
   node.read_in_range("min_facing_cos", c.min_facing_cos, ValueRange::closed(-1.0, 1.0));
@@ -189,8 +190,9 @@ void MultiViewFaceTracker::fit_views_from_projection(std::span<const cv::Mat> fr
       view.cpu_ns += thread_cpu_now_ns() - cpu0;
       return;
     }
-    const AamShapeConstraint constraint =
+    AamShapeConstraint constraint =
         tied_constraint(projected, aam_vertex_targets(links_, view.model_px), static_cast<float>(config_.constraint_weight));
+    constraint.prior_at_start = config_.shape_prior_at_start;
     const bool resume = from_previous_fit && !view.fit.landmarks.empty() && view.outcome != MultiViewView::Outcome::kNoFrame &&
                         view.outcome != MultiViewView::Outcome::kOutside;
     const Landmarks& init = resume ? view.fit.landmarks : projected;

@@ -72,6 +72,14 @@ struct AamShapeConstraint {
   /// the vertex free; K weighs the pull against the vertex's own update,
   /// so K = 1 meets halfway.
   std::vector<float> weight;
+  /// Where the model's Gaussian shape prior (aam.appearance.residual_variance)
+  /// pulls: false, towards the mean shape, as for a fit from a detection;
+  /// true, towards the shape the fit starts from. Under a 2D+3D constraint
+  /// the start is the 3D face's projection and the constraint already keeps
+  /// the shape on a face, so a prior at the mean only shrinks every
+  /// expression towards neutral (rig-2cam: the fitted mouth widened by 55 %
+  /// of a smile's true widening at the mean, 95 % at the start).
+  bool prior_at_start = false;
 };
 
 class IcAamFitter {

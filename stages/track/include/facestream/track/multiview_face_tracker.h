@@ -83,6 +83,12 @@ struct MultiViewTrackerConfig {
   /// fit the weights at the rigid pass's pose (false: landmarks a 2D AAM
   /// places with a bias, brows and jaw, then cannot tilt the head).
   bool joint_pose = true;
+  /// multiview.shape_prior_at_start: each view's AAM shape prior pulls
+  /// towards the shape its fit starts from (the 3D face's projection, or the
+  /// last pass's fit) rather than the mean shape (AamShapeConstraint::
+  /// prior_at_start). Applies only with constraint_weight > 0: the
+  /// constraint is what keeps the shape on a face.
+  bool shape_prior_at_start = true;
   /// multiview.free_shapes: expression shapes the fit may use (names of the
   /// face model's shapes); empty = all. Shapes that mimic a small head
   /// motion trade off against the pose in a 2D fit.
