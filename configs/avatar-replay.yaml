@@ -34,7 +34,7 @@ pipeline:
       passes: 2                   # per frame: a rigid pass (pose to rigid_landmarks), then joint passes, [1, 4]
       rigid_landmarks: [27, 33, 36, 39, 42, 45, 48, 54]  # iBUG-68: bridge, subnasale, eye and mouth corners
       joint_pose: false           # false: the joint pass fits the weights at the rigid pass's pose (rig-2cam: 3.1 vs 4.5 deg median)
-      shape_prior_at_start: true  # each AAM's shape prior pulls towards its start (the 3D face's projection), not the mean shape, which shrank every expression towards neutral (rig-2cam, fast: landmarks 1.53 -> 1.35 px, mouth widening on a smile 55 -> 95 % of the truth)
+      shape_prior_at_start: true  # each AAM's shape prior pulls towards its start (the 3D face's projection), not the mean shape, which shrank every expression towards neutral (rig-2cam, fast: landmarks 1.53 -> 1.38 px; the fitted mouth widens by 74-81 % of a smile's true widening, was 49-54 %)
       free_shapes: [browDown_L, browDown_R, browInnerUp_L, browInnerUp_R, eyeBlink_L, eyeBlink_R, eyeSquint_L, eyeSquint_R, jawOpen, mouthFunnel, mouthPucker, mouthSmile_L, mouthSmile_R]  # the weights the fit may move: the shapes the AAM's training renders show (configs/aam-training-renders.yaml expressions.groups); the rest stay 0, since a shape the 2D model never saw only soaks up its errors (rig-2cam, fast: mouthPucker r 0.06 -> 0.92 against the 24 before)
       max_disagreement_rel_iod: 0.12  # a view whose AAM is further from the 3D face than this (RMS, fraction of the eye-corner distance) is not used
       max_step_deg: 6             # a fit turning further from the prediction than this per frame slipped, degrees

@@ -77,8 +77,8 @@ struct AamShapeConstraint {
   /// true, towards the shape the fit starts from. Under a 2D+3D constraint
   /// the start is the 3D face's projection and the constraint already keeps
   /// the shape on a face, so a prior at the mean only shrinks every
-  /// expression towards neutral (rig-2cam: the fitted mouth widened by 55 %
-  /// of a smile's true widening at the mean, 95 % at the start).
+  /// expression towards neutral (rig-2cam: the fitted mouth widened by
+  /// 49-54 % of a smile's true widening at the mean, 74-81 % at the start).
   bool prior_at_start = false;
 };
 
