@@ -66,14 +66,16 @@ TEST_F(AamModelFile, RoundTripIsExact) {
   EXPECT_EQ(r.features.canny_falloff_px, model_.features.canny_falloff_px);
   EXPECT_EQ(r.features.lcn_dog_sigma_px, model_.features.lcn_dog_sigma_px);
   EXPECT_EQ(r.features.lcn_dog_k, model_.features.lcn_dog_k);
+  EXPECT_EQ(r.features.lcn_dog_coarse_sigma_px, model_.features.lcn_dog_coarse_sigma_px);
 }
 
-// Byte offsets of the feature settings in a version-4 file: after the
+// Byte offsets of the feature settings in a version-5 file: after the
 // 20-byte header, the variant and seven feature floats, then version 3's
 // five (canny_distance_px, lcn_*), then version 4's four (canny_map,
-// canny_falloff_px, lcn_dog_sigma_px, lcn_dog_k).
+// canny_falloff_px, lcn_dog_sigma_px, lcn_dog_k), then version 5's one
+// (lcn_dog_coarse_sigma_px).
 constexpr std::size_t kHeader = 8 + 4 + 8, kGammaAt = kHeader + 3 * 4, kVersion3At = kHeader + 8 * 4,
-                      kVersion4At = kVersion3At + 5 * 4;
+                      kVersion4At = kVersion3At + 5 * 4, kVersion5At = kVersion4At + 4 * 4;
 
 // `bytes` as a file of `version`: its header and CRC rewritten to match.
 void restamp(std::vector<char>& bytes, std::uint32_t version) {
@@ -102,7 +104,26 @@ TEST_F(AamModelFile, CannyMapRoundTrips) {
   EXPECT_FACESTREAM_ERROR(AamModel::load(dir_ / "bad_map.fsaam"), ErrorCode::kModel, "corrupt model: Canny map 7");
 }
 
-// A version-3 file lacks version 4's four settings. Its Canny map follows
+// A version-5 file stores dog_lcn's coarse-level σ; a version-4 file lacks
+// it and reads as one σ at every level (0), as such a model was trained.
+TEST_F(AamModelFile, CoarseSigmaRoundTripsAndVersionFourReadsWithoutIt) {
+  AamModel m = model_;
+  m.features.lcn_dog_sigma_px = 0.6f;
+  m.features.lcn_dog_coarse_sigma_px = 1.0f;
+  m.save(dir_ / "v5.fsaam");
+  EXPECT_EQ(AamModel::load(dir_ / "v5.fsaam").features.lcn_dog_coarse_sigma_px, 1.0f);
+  auto bytes = read_all(dir_ / "v5.fsaam");
+  bytes.erase(bytes.begin() + kVersion5At, bytes.begin() + kVersion5At + 4);
+  restamp(bytes, 4);
+  write_all(dir_ / "v4.fsaam", bytes);
+  const AamModel r = AamModel::load(dir_ / "v4.fsaam");
+  EXPECT_EQ(r.features.lcn_dog_coarse_sigma_px, 0.0f);
+  EXPECT_EQ(r.features.lcn_dog_sigma_px, 0.6f);
+  EXPECT_EQ(r.crop_margin, model_.crop_margin);
+  EXPECT_EQ(r.levels.size(), model_.levels.size());
+}
+
+// A version-3 file lacks version 4's four settings (and version 5's one). Its Canny map follows
 // from canny_distance_px as it did then (the distance map when > 0, else
 // the blurred binary map), and its dog_lcn used the dog variant's σ and k.
 TEST_F(AamModelFile, VersionThreeFileReadsItsCannyMapFromTheDistance) {
@@ -113,7 +134,7 @@ TEST_F(AamModelFile, VersionThreeFileReadsItsCannyMapFromTheDistance) {
     m.features.lcn_dog_sigma_px = 0.7f;             // nor this
     m.save(dir_ / "v4.fsaam");
     auto bytes = read_all(dir_ / "v4.fsaam");
-    bytes.erase(bytes.begin() + kVersion4At, bytes.begin() + kVersion4At + 4 * 4);
+    bytes.erase(bytes.begin() + kVersion4At, bytes.begin() + kVersion4At + 5 * 4);
     restamp(bytes, 3);
     write_all(dir_ / "v3.fsaam", bytes);
     const AamModel r = AamModel::load(dir_ / "v3.fsaam");
@@ -127,15 +148,15 @@ TEST_F(AamModelFile, VersionThreeFileReadsItsCannyMapFromTheDistance) {
   }
 }
 
-// A version-1 file is the version-4 layout without the version-3 and -4
+// A version-1 file is the version-5 layout without the version-3 to -5
 // feature settings (canny_distance_px, the lcn_* values, canny_map,
-// canny_falloff_px, lcn_dog_*: the 36 bytes after variant and the seven older feature
+// canny_falloff_px, lcn_dog_*: the 40 bytes after variant and the seven older feature
 // floats) and without dog_gamma (the 4 bytes after variant, dog_sigma_px and
 // dog_k); it reads as eq. 4 on linear grey levels, γ = 1, the newer
 // settings at their defaults, and everything else as stored.
 TEST_F(AamModelFile, VersionOneFileReadsWithLinearDog) {
   auto bytes = read_all(file_);
-  bytes.erase(bytes.begin() + kVersion3At, bytes.begin() + kVersion3At + 9 * 4);
+  bytes.erase(bytes.begin() + kVersion3At, bytes.begin() + kVersion3At + 10 * 4);
   bytes.erase(bytes.begin() + kGammaAt, bytes.begin() + kGammaAt + 4);
   restamp(bytes, 1);
   write_all(dir_ / "v1.fsaam", bytes);

@@ -92,5 +92,28 @@ TEST(FeatureConfig, RejectsBadValuesNamingTheKey) {
   EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(g.child("f")), ErrorCode::kConfig, "dog_gamma");
 }
 
+// dog_lcn's coarse-level σ (lcn_dog_coarse_sigma_px) replaces its σ at every
+// level but the finest, and nothing else; 0 keeps one σ for all levels. The
+// coarser level's feature image then is the one a σ-1 model computes there.
+TEST(FeatureConfig, CoarseLevelsTakeDogLcnsCoarseSigma) {
+  const ConfigNode n = ConfigNode::parse("f:\n  lcn_dog_sigma_px: 0.6\n  lcn_dog_coarse_sigma_px: 1.0\n", "aam.yaml");
+  const FeatureConfig c = FeatureConfig::from_config(n.child("f"));
+  EXPECT_EQ(c.at_level(0).lcn_dog_sigma_px, 0.6f);
+  EXPECT_EQ(c.at_level(1).lcn_dog_sigma_px, 1.0f);
+  EXPECT_EQ(c.at_level(2).lcn_dog_sigma_px, 1.0f);
+  EXPECT_EQ(c.at_level(1).lcn_sigma_px, c.lcn_sigma_px);
+  EXPECT_EQ(c.at_level(1).dog_sigma_px, c.dog_sigma_px);
+  FeatureConfig one_sigma;
+  one_sigma.lcn_dog_sigma_px = 1.0f;
+  const cv::Mat g = ramp_with_square();
+  const cv::Mat coarse = compute_feature_image(g, FeatureVariant::kDogLcn, c.at_level(1));
+  EXPECT_EQ(cv::norm(coarse, compute_feature_image(g, FeatureVariant::kDogLcn, one_sigma), cv::NORM_INF), 0.0);
+  EXPECT_GT(cv::norm(compute_feature_image(g, FeatureVariant::kDogLcn, c.at_level(0)), coarse, cv::NORM_INF), 0.0);
+  const FeatureConfig same = FeatureConfig::from_config(ConfigNode::parse("f:\n  lcn_dog_sigma_px: 0.6\n", "aam.yaml").child("f"));
+  EXPECT_EQ(same.at_level(1).lcn_dog_sigma_px, 0.6f);
+  const ConfigNode bad = ConfigNode::parse("f:\n  lcn_dog_coarse_sigma_px: -1\n", "aam.yaml");
+  EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(bad.child("f")), ErrorCode::kConfig, "lcn_dog_coarse_sigma_px");
+}
+
 }  // namespace
 }  // namespace facestream

@@ -134,6 +134,7 @@ void AamModel::save(const std::filesystem::path& file) const {
   w.scalar(features.canny_falloff_px);
   w.scalar(features.lcn_dog_sigma_px);
   w.scalar(features.lcn_dog_k);
+  w.scalar(features.lcn_dog_coarse_sigma_px);
   w.scalar(crop_margin);
   w.scalar(box_init.scale_per_box_width);
   w.scalar(box_init.dx_per_box_width);
@@ -256,6 +257,12 @@ AamModel AamModel::load(const std::filesystem::path& file) {
     if (!(m.features.lcn_dog_sigma_px > 0.0f && m.features.lcn_dog_k > 1.0f))
       fail(ErrorCode::kModel, "'{}': corrupt model: dog_lcn σ {} px, k {}", file.string(), m.features.lcn_dog_sigma_px,
            m.features.lcn_dog_k);
+  }
+  // Version 5 stores dog_lcn's σ at the coarser levels (earlier: 0, the finest level's σ).
+  if (version >= 5) {
+    m.features.lcn_dog_coarse_sigma_px = r.scalar<float>();
+    if (!(m.features.lcn_dog_coarse_sigma_px >= 0.0f))
+      fail(ErrorCode::kModel, "'{}': corrupt model: dog_lcn coarse σ {} px", file.string(), m.features.lcn_dog_coarse_sigma_px);
   }
   m.crop_margin = r.scalar<float>();
   m.box_init.scale_per_box_width = r.scalar<float>();

@@ -234,6 +234,7 @@ AamModel train_aam(std::span<const AamTrainingSample> samples, const AamTraining
   for (int li = 0; li < config.levels; ++li) {
     const float width = config.mean_shape_width_px * std::pow(config.level_scale, static_cast<float>(li));
     AamLevel level = make_level(model.shape, width, config.frame_margin_px, channels);
+    const FeatureConfig level_features = config.features.at_level(li);
     aam_detail::build_warp_table(level, model.shape.triangles());
     const std::size_t pc = level.pixel_count() * channels;
     cv::Mat data(static_cast<int>(samples.size()), static_cast<int>(pc), CV_32F);
@@ -245,7 +246,7 @@ AamModel train_aam(std::span<const AamTrainingSample> samples, const AamTraining
       model.shape.decompose(xy, pose, params);
       const FaceCrop crop = aam_detail::make_face_crop(gray[i], xy, level.frame_scale / pose.scale(), config.crop_margin);
       if (crop.gray.empty()) continue;
-      const cv::Mat feature = compute_feature_image(crop.gray, config.variant, config.features);
+      const cv::Mat feature = compute_feature_image(crop.gray, config.variant, level_features);
       std::vector<float> in_crop(xy.size());
       aam_detail::image_to_crop(crop, xy, in_crop);
       float* row = data.ptr<float>(rows);

@@ -65,6 +65,7 @@ FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
   f.read("lcn_gamma", c.lcn_gamma);
   f.read("lcn_dog_sigma_px", c.lcn_dog_sigma_px);
   f.read("lcn_dog_k", c.lcn_dog_k);
+  f.read("lcn_dog_coarse_sigma_px", c.lcn_dog_coarse_sigma_px);
   f.read("lcn_sigma_px", c.lcn_sigma_px);
   f.read("lcn_floor", c.lcn_floor);
   f.read("lcn_clip", c.lcn_clip);
@@ -86,9 +87,17 @@ FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
   if (!(c.lcn_gamma > 0 && c.lcn_gamma <= 1)) f.fail("lcn_gamma", fmt::format("must be in (0, 1], got {}", c.lcn_gamma));
   if (!(c.lcn_dog_sigma_px > 0)) f.fail("lcn_dog_sigma_px", fmt::format("must be > 0, got {}", c.lcn_dog_sigma_px));
   if (!(c.lcn_dog_k > 1)) f.fail("lcn_dog_k", fmt::format("must be > 1, got {}", c.lcn_dog_k));
+  if (!(c.lcn_dog_coarse_sigma_px >= 0))
+    f.fail("lcn_dog_coarse_sigma_px", fmt::format("must be >= 0 (0 = lcn_dog_sigma_px), got {}", c.lcn_dog_coarse_sigma_px));
   if (!(c.lcn_sigma_px > 0)) f.fail("lcn_sigma_px", fmt::format("must be > 0, got {}", c.lcn_sigma_px));
   if (!(c.lcn_floor >= 0 && c.lcn_floor <= 1)) f.fail("lcn_floor", fmt::format("must be in [0, 1], got {}", c.lcn_floor));
   if (!(c.lcn_clip > 0)) f.fail("lcn_clip", fmt::format("must be > 0, got {}", c.lcn_clip));
+  return c;
+}
+
+FeatureConfig FeatureConfig::at_level(int level) const {
+  FeatureConfig c = *this;
+  if (level > 0 && lcn_dog_coarse_sigma_px > 0) c.lcn_dog_sigma_px = lcn_dog_coarse_sigma_px;
   return c;
 }
 

@@ -182,7 +182,7 @@ AamFitResult IcAamFitter::fit_gray(const cv::Mat& gray, std::vector<float> shape
     const aam_detail::FaceCrop crop =
         aam_detail::make_face_crop(gray, shape_xy, level.frame_scale / pose.scale(), m.crop_margin);
     if (crop.gray.empty()) return result;
-    const cv::Mat feature = compute_feature_image(crop.gray, m.variant, m.features);
+    const cv::Mat feature = compute_feature_image(crop.gray, m.variant, m.features.at_level(li));
     aam_detail::image_to_crop(crop, shape_xy, crop_xy);
     appearance.resize(pc);
     const float* inv = base_inverse_[li].data();

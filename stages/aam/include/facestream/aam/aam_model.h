@@ -93,8 +93,8 @@ struct AamModel {
 
 /// Written; 2 added features.dog_gamma, 3 canny_distance_px, the lcn_*
 /// settings and dog_lcn, 4 canny_map, canny_falloff_px, lcn_dog_sigma_px
-/// and lcn_dog_k.
-inline constexpr std::uint32_t kAamModelVersion = 4;
+/// and lcn_dog_k, 5 lcn_dog_coarse_sigma_px.
+inline constexpr std::uint32_t kAamModelVersion = 5;
 inline constexpr std::uint32_t kAamModelOldestVersion = 1;  ///< still read (dog_gamma = 1)
 
 /// CRC-32 (IEEE 802.3, reflected, as zlib) of `size` bytes.

@@ -79,6 +79,12 @@ struct FeatureConfig {
   /// eq. 4 (the dog variant keeps dog_sigma_px and dog_k); > 0 and > 1.
   float lcn_dog_sigma_px = 1.0f;
   float lcn_dog_k = 1.6f;
+  /// aam.features.lcn_dog_coarse_sigma_px: σ of dog_lcn's eq. 4 at every
+  /// level coarser than the finest, reference-frame pixels of that level;
+  /// 0 = lcn_dog_sigma_px at every level. A fine σ holds the fit closer
+  /// under hard light, but at the coarse level, where a fit from a detection
+  /// box starts far off, it makes more IMM fits fail; σ 1 there does not.
+  float lcn_dog_coarse_sigma_px = 0.0f;
   /// aam.features.lcn_sigma_px: σ of the Gaussian window over which the DoG
   /// response is divided by its local RMS, reference-frame pixels, > 0. A
   /// shadowed half of the face then carries as much contrast as the lit one.
@@ -93,6 +99,11 @@ struct FeatureConfig {
   float lcn_clip = 3.0f;
 
   static FeatureConfig from_config(const ConfigNode& features);
+
+  /// The settings that level `level` (0 = finest) computes its feature
+  /// image with: these, with lcn_dog_coarse_sigma_px (when > 0) as
+  /// dog_lcn's σ at the coarser levels.
+  [[nodiscard]] FeatureConfig at_level(int level) const;
 };
 
 /// Computes the feature image of `gray` (CV_32FC1, grey levels 0..255).
