@@ -10,8 +10,9 @@
 # Why key lights only (README "Hard light"): hard lamps in training make the
 # intensity AAM itself hold under hard light, so the ratio to intensity that
 # the paper claims (≤ 0.5) is measured only when the training lights are
-# mild. With these renders dog_lcn is at 0.54 / 0.48 × intensity (seeds
-# 25 / 26) and holds to its frontal fit in 91 / 90 % of the stills.
+# mild. With these renders dog_lcn (configs/aam.yaml: σ 0.6 at the finest
+# level, 1 at the coarse one) is at 0.48 / 0.41 × intensity (seeds 25 / 26)
+# and holds to its frontal fit in 90 / 93 % of the stills.
 aam_renders:
   seed: 1                       # every random draw: faces, poses, expressions, lights
   count: 400                    # images

@@ -90,10 +90,20 @@ aam:
     #   window 6: 0.0165 / 90 %;  σ 1.5: 0.0238 / 87 %;  lcn_gamma 0.5: 0.0179;
     #   lcn_clip 2: 0.0170;  σ 0.7, window 4: 0.0138 / 92 %, IMM 0.0472;
     #   σ 0.85, window 4: IMM 0.0437;  σ 0.7: 0.0128 / 88 %;  σ 0.5: 0.0122 / 84 %.
-    # A finer DoG holds better to the frontal fit but costs IMM accuracy, so
-    # σ stays 1 and the window widens to 4.
-    lcn_dog_sigma_px: 1.0
+    # A finer DoG holds better to the frontal fit but costs IMM accuracy, and
+    # the cost comes from the coarse level: σ 0.7 everywhere leaves 12 % of
+    # IMM's well-lit fits off by > 0.08 (σ 1: 3 %; fine 0.7, coarse 1: 2.5 %).
+    # So the coarse level keeps σ 1 (lcn_dog_coarse_sigma_px) and only the
+    # finest level is finer. With 400 key-light renders, window 4 (validation
+    # median to the frontal fit / within 0.05; IMM well-lit NME, intensity 0.0421):
+    #   σ 1 both levels: 0.0164 / 96 %, IMM 0.0425;  σ 0.7 both: 0.0125 / 94 %, 0.0472;
+    #   fine 1, coarse 0.7: IMM 0.0463;  fine 0.7, coarse 1: 0.0126 / 97 %, 0.0421;
+    #   fine 0.6, coarse 1: 0.0120 / 97 %, 0.0420;  fine 0.5, coarse 1: IMM 0.0436;
+    #   fine 0.7, coarse 1.2: IMM 0.0422.  Tried at σ 1 (validation, IMM):
+    #   lcn_floor 0.3: 0.0162, 0.0424;  lcn_clip 2: 0.0158, 0.0424;  lcn_dog_k 2: 0.0169, 0.0423.
+    lcn_dog_sigma_px: 0.6
     lcn_dog_k: 1.6           # > 1
+    lcn_dog_coarse_sigma_px: 1.0   # σ of eq. 4 at the coarser levels, reference-frame px of the level; 0 = lcn_dog_sigma_px
     lcn_sigma_px: 4.0
     lcn_floor: 0.1           # local RMS floored at this fraction of the crop's global RMS (noise in flat areas), [0, 1]
     lcn_clip: 3.0            # tanh compression level, in local RMS units, > 0
@@ -116,7 +126,7 @@ aam:
     spotlight_types: [5]
     welllit_types: [1, 2, 6]
     rotated_types: [3, 4]    # the head turned ~30 deg left/right: IMM's real turned faces (held-out subjects only)
-    variants: [intensity, dog, canny, igo, dog_lcn]   # dog_lcn: issue 25 (lcn_sigma_px 4: well-lit NME 0.0425 vs intensity 0.0421, spotlight 0.0478 vs 0.0446; canny, magnitude map: 0.0527, 0.0547)
+    variants: [intensity, dog, canny, igo, dog_lcn]   # dog_lcn: issue 25 (σ 0.6 / coarse 1, window 4: well-lit NME 0.0420 vs intensity 0.0421, spotlight 0.0495 vs 0.0446; canny, magnitude map: 0.0527, 0.0547)
     ced_max_nme: 0.1
     tracked_shift_px: 2.0    # simulated inter-frame motion for the tracked-frame timing
     facemark:                # the cv::face::FacemarkAAM anchor

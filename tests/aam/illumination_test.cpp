@@ -8,9 +8,11 @@
 #include <gtest/gtest.h>
 #include <opencv2/imgproc.hpp>
 
+#include "facestream/aam/aam_settings.h"
 #include "facestream/aam/feature_image.h"
 #include "facestream/aam/ic_aam_fitter.h"
 #include "facestream/aam/illumination_eval.h"
+#include "facestream/core/data_root.h"
 #include "imm_subset.h"
 #include "test_support.h"
 
@@ -178,15 +180,19 @@ TEST(IlluminationEval, ImmAndIbugFitsAreScoredOnTheSamePoints) {
 // multiplied by a ramp down to 0.3 of the light at the far edge (a side
 // window), on held-out IMM faces. The robust variant's fit must move by less
 // than 0.01 of the outer-eye-corner distance on average (~1 px at IMM's
-// ~95 px eye spacing); intensity is printed beside it for reference.
+// ~95 px eye spacing); intensity is printed beside it for reference. Both
+// with the shipped feature settings (configs/aam.yaml: dog_lcn's finer σ at
+// the finest level, σ 1 at the coarse one).
 TEST(IlluminationFit, AShadingRampMovesTheDogLcnFitByLittle) {
   const auto imm = FACESTREAM_REQUIRE_DATASET("imm");
+  const FeatureConfig shipped = AamSettings::load(project_config_dir() / "aam.yaml").training.features;
   const auto train = test::load_imm(imm, 1, 16, {1, 2, 3, 4, 6});
   const auto test_images = test::load_imm(imm, 37, 40, {1});
   ASSERT_EQ(test_images.size(), 4u);
   const auto moved = [&](FeatureVariant v) {
     AamTrainingConfig c;
     c.variant = v;
+    c.features = shipped;
     const IcAamFitter fitter(std::make_shared<const AamModel>(train_aam(test::as_training(train), c)), IcAamFitter::Config{});
     double sum = 0;
     for (const auto& im : test_images) {
@@ -212,7 +218,7 @@ TEST(IlluminationFit, AShadingRampMovesTheDogLcnFitByLittle) {
   };
   const double robust = moved(FeatureVariant::kDogLcn), intensity = moved(FeatureVariant::kIntensity);
   std::printf("shading ramp: the fit moves by NME %.4f (dog_lcn), %.4f (intensity)\n", robust, intensity);
-  EXPECT_LT(robust, 0.01);  // 0.0027 measured (intensity 0.0126)
+  EXPECT_LT(robust, 0.01);  // 0.0031 measured (σ 1 at both levels: 0.0027; intensity 0.0126)
 }
 
 }  // namespace
