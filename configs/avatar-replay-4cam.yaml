@@ -104,7 +104,7 @@ pipeline:
     identity: -1                  # ICT identity shape 0 ... 9 for the avatar's face, -1 = pipeline.model.identity (set there: one face, named once)
     identity_weight: 1.0          # its weight, unitless
     fit:                          # stages/avatar/expression_fitter.h
-      regularization: 0.3         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: 0.2 let a 2-frame mouthFunnel blip reach 0.27 on a neutral face (intensity model, rig-2cam)
+      regularization: 0.4         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: 0.3 left browDown_L at 0.16 on neutral frames of this face (0.13 at 0.4; mean error over the goal shapes 0.93 at both)
       temporal_smoothing: 0.3     # weight on |w - w_prev|^2, same units: trades jitter for lag
       iterations: 20              # most alternations / LM iterations per frame
       tolerance: 0.0001           # stop when no weight moves more than this, unitless
