@@ -411,7 +411,7 @@ void HeadStage::process(Packet& p) {
 // The pose and weights to draw with: this set's, or the last ones while the
 // face is lost (the model freezes at its last pose and expression).
 void HeadStage::publish(Packet& p) const {
-  if (expression_) {
+  if (avatar_.enabled) {
     p.expression = last_expression_;
     p.frame.expression_weights = last_expression_;
   }
@@ -434,7 +434,7 @@ void HeadStage::process_tracked_head(Packet& p) {
   if (head.fitted) {
     p.frame.fused = fusion_->fuse(p.frame.landmarks, &pose);
     last_pose_ = pose;
-    if (expression_ && head.weights.size() == last_expression_.size()) {
+    if (avatar_.enabled && head.weights.size() == last_expression_.size()) {
       last_expression_ = head.weights;
       p.frame.expression_fitted = true;
     }

@@ -113,7 +113,10 @@ class TrackingStage final : public SetStage {
 /// model freezes), in the set and in frame.avatar_* / expression_weights.
 class HeadStage final : public SetStage {
  public:
-  /// `expression` null: no avatar (the pose comes from the fusion alone).
+  /// `expression`: the per-camera path's avatar fit; null without an avatar
+  /// (the pose comes from the fusion alone) or when the multi-view tracker
+  /// already fitted the pose and weights (frame.head), which are then drawn
+  /// if avatar.enabled.
   /// `cameras`: the calibration, for the one-camera (pixel) fit.
   HeadStage(std::unique_ptr<LandmarkFusion> fusion, std::unique_ptr<ExpressionFitter> expression,
             std::size_t expression_count, const PipelineConfig::Avatar& avatar, std::vector<PinholeCamera> cameras,

@@ -213,8 +213,11 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
                                                s.config.avatar.ignore_ibug, s.config.multiview,
                                                s.config.aam_model.string()),
         &s.metrics);
+  // The per-camera path fits the avatar's weights to the fused landmarks;
+  // the multi-view tracker's weights come out of its own 3D fit.
   std::unique_ptr<ExpressionFitter> expression;
-  if (s.config.avatar.enabled) expression = std::make_unique<ExpressionFitter>(landmark_model, s.config.avatar.fit);
+  if (s.config.avatar.enabled && s.config.tracking_method == PipelineConfig::TrackingMethod::kPerCamera)
+    expression = std::make_unique<ExpressionFitter>(landmark_model, s.config.avatar.fit);
   std::vector<PoseAnchor> anchors;
   for (const LandmarkCorrespondence& c : imm_to_ibug68()) {
     PoseAnchor a;
