@@ -6,7 +6,7 @@ render:
   radius:                       # eq. 6: r = h_l * h_g * r0
     r0_m: 0                     # base radius r0, metres; 0 = the cloud's mean nearest-neighbour distance
     h_g: 2.0                    # global factor h_g (unitless): how far disks overlap their neighbours
-    h_l_min: 0.6                # clamp of the local factor h_l = d_nn / mean(d_nn) (unitless)
+    h_l_min: 0.3                # clamp of the local factor h_l = d_nn / mean(d_nn) (unitless); a w = 0.5 sample sits at ~0.5 (0.6: every feature sample sized by the skin, Fig. 4 features -1.1 dB)
     h_l_max: 2.5
   splat:
     depth_offset_m: 0.0015      # epsilon, metres: visibility-pass offset; disks this close behind the front blend

@@ -51,6 +51,7 @@ TEST(SplatRadii, FollowEquationSixWithClamps) {
   const std::vector<glm::vec3> p = {{0, 0, 0}, {0.001f, 0, 0}, {0.002f, 0, 0}, {0.003f, 0, 0}, {0.010f, 0, 0}};
   RenderConfig::Radius radius;
   radius.h_g = 2.0f;
+  radius.h_l_min = 0.6f;  // the clamp under test, not the shipped 0.3
   const std::vector<float> r = splat_radii(p, radius);
   ASSERT_EQ(r.size(), 5u);
   const double mean = 0.0022;

@@ -44,7 +44,11 @@ struct RenderConfig {
     float h_g = 2.0f;
     /// Clamp of h_l = d_nn / mean(d_nn) (unitless): random samples have
     /// near-duplicates (h_l → 0, a hole-maker) and isolated points (h_l ≫ 1).
-    float h_l_min = 0.6f;
+    /// 0.3: feature-adaptive samples where w = 0.5 sit at h_l ~0.5, so 0.6
+    /// drew every one of them at 0.6 · h_g · mean(d_nn), a size set by the
+    /// skin's spacing (Fig. 4 features at 10 %: 34.8 → 35.9 dB with 0.3, the
+    /// random baseline unchanged; 0.2 gives the same).
+    float h_l_min = 0.3f;
     float h_l_max = 2.5f;
   } radius;
 
