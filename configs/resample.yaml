@@ -35,6 +35,7 @@ resample:
     surface_fit_radius: 1.0      # surface: input points the local plane is fitted to, kernel units at the sample's scale
     surface_max_move: 0.3        # surface: longest move of one step, kernel units at the sample's scale
     surface_fit_sigma_n: 0.5     # surface: normal bandwidth of the plane fit, unitless (as sigma_n), in [0, 4]; 0 = plain plane fit
+    surface_still_below_weight: 1.0 # surface: samples of feature weight below this stay at their input points (plane-fitted), unitless in [0, 1]; 0 = all move (features move: Fig. 4 features -3.8 dB at 15 %)
   color_regression:              # eq. 5
     radius: 2.5                  # neighbourhood, kernel units of the position and normal terms
     tolerance_rgb: 1.0e-4        # stop when no channel moves more than this, sRGB units on [0, 1]

@@ -40,6 +40,7 @@ TEST(ResampleConfig, ShippedFileMatchesTheDefaults) {
   EXPECT_EQ(c.spectral.surface_fit_radius, d.surface_fit_radius);
   EXPECT_EQ(c.spectral.surface_max_move, d.surface_max_move);
   EXPECT_EQ(c.spectral.surface_fit_sigma_n, d.surface_fit_sigma_n);
+  EXPECT_EQ(c.spectral.surface_still_below_weight, d.surface_still_below_weight);
   const ColorRegressionConfig r;
   EXPECT_EQ(c.color_regression.radius, r.radius);
   EXPECT_EQ(c.color_regression.tolerance_rgb, r.tolerance_rgb);
@@ -69,6 +70,9 @@ TEST(ResampleConfig, RejectsOutOfRangeAndUnknownKeys) {
   EXPECT_FACESTREAM_ERROR(
       ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    surface_step: 0\n", "t.yaml")),
       ErrorCode::kConfig, "surface_step");
+  EXPECT_FACESTREAM_ERROR(
+      ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    surface_still_below_weight: 2\n", "t.yaml")),
+      ErrorCode::kConfig, "surface_still_below_weight");
   EXPECT_EQ(ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    selection: greedy\n", "t.yaml"))
                 .spectral.selection,
             SpectralSelection::kGreedy);

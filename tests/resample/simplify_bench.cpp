@@ -322,6 +322,14 @@ void BM_Incremental5PercentSurface(benchmark::State& state) {
   c.positions = SpectralPositions::kSurface;
   incremental_5_percent(state, c);
 }
+/// positions: surface with the feature samples moving too
+/// (surface_still_below_weight 0, the scheme before they were kept still).
+void BM_Incremental5PercentSurfaceFeaturesMove(benchmark::State& state) {
+  SpectralSamplerConfig c = old_scheme();
+  c.positions = SpectralPositions::kSurface;
+  c.surface_still_below_weight = 0.0f;
+  incremental_5_percent(state, c);
+}
 /// Greedy maximum-Delta selection (issue 26), arg = relaxation sweeps after it.
 void BM_Incremental5PercentGreedy(benchmark::State& state) {
   SpectralSamplerConfig c = old_scheme();
@@ -373,6 +381,7 @@ BENCHMARK(BM_CgalWlop)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillis
 BENCHMARK(BM_Incremental5Percent)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Incremental5PercentOldScheme)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Incremental5PercentSurface)->Arg(0)->Arg(1)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_Incremental5PercentSurfaceFeaturesMove)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Incremental5PercentGreedy)->Arg(0)->Arg(2)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_Incremental5PercentElimination)->Arg(0)->Arg(2)->Iterations(7)->Unit(benchmark::kMillisecond)->UseRealTime();
 

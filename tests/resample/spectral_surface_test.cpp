@@ -127,6 +127,35 @@ TEST(SpectralSurface, KeepsFourTimesTheDensityWhereTheWeightIsAHalf) {
   EXPECT_LE(ratio, 4.5);
 }
 
+TEST(SpectralSurface, FeatureSamplesStayAtTheirInputPoints) {
+  // surface_still_below_weight 1 (the default): the w = 0.5 disc's samples
+  // keep the input points the selection chose (on a plane the plane fit is
+  // the point itself) while the skin around them spreads; at 0 they move too.
+  Surfels cloud = test::plane_patch(20000, 0.1f, 6);
+  test::set_disc_weight(cloud, {0.05f, 0.05f}, 0.02f, 0.5f);
+  SpectralSamplerConfig config = with_positions(SpectralPositions::kSurface, 0.0f, 0.0f);
+  ASSERT_EQ(config.surface_still_below_weight, 1.0f);
+  const auto count_moved = [&cloud](const SpectralSampling& s, float weight) {
+    std::size_t moved = 0, of = 0;
+    for (std::size_t k = 0; k < s.indices.size(); ++k) {
+      if (cloud.weights[s.indices[k]] != weight) continue;
+      ++of;
+      moved += glm::length(s.positions[k] - cloud.positions[s.indices[k]]) > 1e-7f;
+    }
+    return std::pair{moved, of};
+  };
+  const SpectralSampling still = SpectralSampler(config).at_scale(cloud, 3.0f);
+  const auto [features_moved, features] = count_moved(still, 0.5f);
+  const auto [skin_moved, skin] = count_moved(still, 1.0f);
+  ASSERT_GT(features, 100u);
+  EXPECT_EQ(features_moved, 0u) << "of " << features << " feature samples";
+  EXPECT_GT(skin_moved, skin * 9 / 10) << "of " << skin << " skin samples";
+  config.surface_still_below_weight = 0.0f;
+  const SpectralSampling all = SpectralSampler(config).at_scale(cloud, 3.0f);
+  EXPECT_EQ(all.indices, still.indices) << "the same selection";
+  EXPECT_GT(count_moved(all, 0.5f).first, features * 9 / 10);
+}
+
 TEST(SpectralSurface, WithoutNormalsTheSamplesStayInputPoints) {
   Surfels cloud = test::plane_patch(10000, 0.1f, 5);
   cloud.normals.clear();

@@ -506,6 +506,7 @@ void for_each_ranged_setting(Config& c, F&& f) {
   f("surface_fit_radius", c.surface_fit_radius, ValueRange::open_closed(0, 8));
   f("surface_max_move", c.surface_max_move, ValueRange::open_closed(0, 8));
   f("surface_fit_sigma_n", c.surface_fit_sigma_n, ValueRange::closed(0, 4));
+  f("surface_still_below_weight", c.surface_still_below_weight, ValueRange::closed(0, 1));
   // The step plus the kernel's reach must stay inside the neighbourhood the
   // relaxation gathers: at most neighbourhood_radius − sqrt(ln(1e4) / sharpness).
   f("relaxation_step_radius", c.relaxation_step_radius,
@@ -553,6 +554,7 @@ resample_detail::SpreadSettings spread_settings(const SpectralSamplerConfig& c, 
   s.fit_radius = c.surface_fit_radius;
   s.max_move = c.surface_max_move;
   s.fit_inv_sigma_n2 = c.surface_fit_sigma_n > 0.0f ? 1.0f / (c.surface_fit_sigma_n * c.surface_fit_sigma_n) : 0.0f;
+  s.still_below_weight = c.surface_still_below_weight;
   return s;
 }
 

@@ -32,6 +32,13 @@
 //    the scan) is not taken, so samples never leave the surface; nor is one
 //    into a region of another feature weight (the nearest input point's), so
 //    each region keeps its samples.
+//  - Samples of a feature weight below `still_below_weight` (by default the
+//    w = 0.5 features) never move and stay their input points with their own
+//    normals; they push the others as fixed neighbours. Spreading inside a
+//    feature region evens out the extra samples the selection's normal and
+//    colour terms put on brow hairs, lid creases and the lip line: at 15 %
+//    that cost the Fig. 4 features 3.8 dB, and 4 steps instead of 16 still
+//    3.0 dB, so it is where the samples sit, not how far they went.
 //  - Jacobi steps: every sample's move is computed from the previous step's
 //    positions and written to its own slot, so the result is the same for
 //    any thread count and any partition. Neighbours are found in a grid of
@@ -111,6 +118,17 @@ SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::
     for (std::size_t k = r.begin(); k != r.end(); ++k) {
       const std::uint32_t i = indices[k];
       const float w = weight_at(cloud, i);
+      if (w < settings.still_below_weight) {
+        // A sample that never moves stays the input point, with its own
+        // normal: the plane fit's smoothed normal cost the Fig. 4 features
+        // 0.8 dB at 10 % (35.9 -> 35.2 dB), and skipping the fit is most of
+        // an incremental update's saving.
+        s.positions[k] = cloud.positions[i];
+        s.normals[k] = cloud.normals[i];
+        s.colours[k] = cloud.has_colors() ? colour_of(cloud, i) : glm::vec3(0.0f);
+        s.weights[k] = w;
+        continue;
+      }
       const SurfaceFit::Fit f = surface.project(cloud.positions[i], settings.fit_radius * settings.sigma_p_m * w,
                                                 cloud.normals[i], settings.fit_inv_sigma_n2);
       // The point itself is always within its own radius, so the fit is ok
@@ -135,24 +153,34 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
   // tests, were most of a step).
   const float cell = 2.0f * settings.reach * sigma;
   const float reach2 = settings.reach * settings.reach;
+  // Movers: asked to move and not of a weight kept still. A mover's weight
+  // never changes (moves into another weight are refused), so this holds
+  // through every step.
+  std::vector<std::uint8_t> mover_flag(n);
+  std::size_t mover_count = 0;
+  for (std::size_t k = 0; k < n; ++k) {
+    mover_flag[k] = (all_move || movable[k] != 0) && samples.weights[k] >= settings.still_below_weight;
+    mover_count += mover_flag[k];
+  }
+  if (mover_count == 0) return 0;
 
   // The samples that take part: the movers, and the fixed samples within a
   // cell ring of one (their positions never change, so once is enough).
   std::vector<std::uint32_t> active;  // sample ids, ascending
   std::vector<std::uint32_t> movers;  // positions in `active` of the movers
-  if (all_move) {
+  if (mover_count == n) {
     active.resize(n);
     movers.resize(n);
     for (std::uint32_t k = 0; k < n; ++k) active[k] = movers[k] = k;
   } else {
     std::vector<glm::vec3> moving;
+    moving.reserve(mover_count);
     for (std::size_t k = 0; k < n; ++k)
-      if (movable[k]) moving.push_back(samples.positions[k]);
-    if (moving.empty()) return 0;
+      if (mover_flag[k]) moving.push_back(samples.positions[k]);
     const Bounds b = bounds_of(moving);
     const PointGrid near_movers(moving, clamp_cell_size(cell, b.diagonal() + 2.0f * cell), b.min);
     for (std::uint32_t k = 0; k < n; ++k) {
-      bool take = movable[k] != 0;
+      bool take = mover_flag[k] != 0;
       if (!take) {
         const glm::vec3& p = samples.positions[k];
         // Cheap reject first: outside the movers' box grown by a cell.
@@ -160,7 +188,7 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
           near_movers.for_each_near(p, 0.5f * cell, [&take](std::uint32_t) { take = true; });
       }
       if (take) {
-        if (movable[k]) movers.push_back(static_cast<std::uint32_t>(active.size()));
+        if (mover_flag[k]) movers.push_back(static_cast<std::uint32_t>(active.size()));
         active.push_back(k);
       }
     }

@@ -30,6 +30,7 @@ struct SpreadSettings {
   float fit_radius = 1.2f;     ///< surface fit neighbourhood, kernel units at the sample's scale
   float max_move = 0.3f;       ///< longest move of one step, kernel units at the sample's scale
   float fit_inv_sigma_n2 = 4.0f;  ///< 1 / sigma_n^2 of the fit's normal weight (0 = plain plane fit)
+  float still_below_weight = 0.0f;  ///< samples of a weight below this never move (fixed neighbours); 0 = all move
 };
 
 /// The input surface the samples are projected onto: its points (positions,
@@ -78,11 +79,14 @@ struct SpreadSamples {
 };
 
 /// Starts each sample at its input point `indices[k]`, projected onto the
-/// surface (so every output is a surface-fit point, moved or not).
+/// surface (so every output that moves is a surface-fit point, moved or
+/// not); a sample of a weight below settings.still_below_weight, which never
+/// moves, stays the input point itself with its own normal.
 SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::uint32_t> indices,
                                 const SpreadSettings& settings);
 
-/// Moves the samples with movable[k] != 0 (movable empty = all) by
+/// Moves the samples with movable[k] != 0 (movable empty = all) and a
+/// weight of at least settings.still_below_weight by
 /// `settings.iterations` Jacobi steps of a repulsion among neighbouring
 /// samples in the kernel metric, each step kept in the tangent plane and
 /// projected back onto the surface; the others stay where they are (fixed

@@ -74,10 +74,11 @@ enum class SpectralSelection { kThreshold, kGreedy, kElimination };
 /// src/surface_spreading.cpp): the samples are then new points, with
 /// positions and normals from the fit; colours come from eq. 5 at the new
 /// positions (regress_colors over a point set). Needs normals: a cloud
-/// without them keeps the input points. kInput by default: on the 1,004k
-/// head kSurface lifts the evenness at 15 % from 0.708 to 0.851 (0.857
-/// after the relaxation sweeps) but costs the Fig. 4 feature regions ~1.2 dB
-/// of gain and an incremental update 13 times its CPU time (README, "Evenness").
+/// without them keeps the input points. Samples of a feature weight below
+/// surface_still_below_weight (the w = 0.5 features, by default) stay their
+/// input points. kInput by default: on the 1,004k head kSurface lifts the
+/// evenness at 15 % from 0.708 to 0.835 (0.851 with the features moving
+/// too), but an incremental update takes twice the CPU time (README, "Evenness").
 enum class SpectralPositions { kInput, kSurface };
 
 /// The `resample.spectral` block. Every field is the YAML key of the same name.
@@ -207,6 +208,17 @@ struct SpectralSamplerConfig {
   /// sample's weigh exp(-|n_i - n|^2 / s^2) less, so a fit across a crease
   /// keeps to the sample's side. 0 = a plain plane fit.
   float surface_fit_sigma_n = 0.5f;
+  /// positions: surface: samples of a feature weight below this stay where
+  /// the selection put them (their input point, projected onto the plane
+  /// fit), unitless in [0, 1]; 0 = every sample moves. They still push the
+  /// samples that move. 1 (features stay): spreading inside the w = 0.5
+  /// regions evens out the extra samples the selection's normal and colour
+  /// terms place on brow hairs, lid creases and the lip line, which cost the
+  /// Fig. 4 features 3.8 dB at 15 % (39.2 -> 35.3 dB; 4 steps instead of 16
+  /// still 3.0 dB, moved samples snapped back to input points still 2.3 dB:
+  /// it is where the samples sit, not how far they went), while skin moves
+  /// cost them 0.3 dB (README, "Evenness").
+  float surface_still_below_weight = 1.0f;
 
   /// Reads the keys of a `resample.spectral` mapping; errors name file:line: key.
   static SpectralSamplerConfig from_config(const ConfigNode& node);
