@@ -44,6 +44,7 @@ pipeline:
       verify_max_offset_rel: 0.35   # lost if the cascade finds faces but none centred within this of the projected face, fraction of the detection's width
       verify_min_facing_cos: 0.77   # ... or finds it there while the fit turns further than this (cosine, ~40 deg) from that camera: a frontal detection looks at the camera
       velocity_damping: 0.8       # fraction of the last frame-to-frame motion the prediction extrapolates, [0, 1]
+      weight_velocity_damping: 0.5 # the same for the expression weights a frame starts from (the AAMs' projection, the weights the rigid pass holds), [0, 1]: a blink under way no longer tilts the rigid pass (rig-2cam, fast: rotation 1.42 / 8.3 -> 1.34 / 7.7 deg; 0.8 lost one ring frame, 1.0 a 9.8 deg ring maximum)
       reacquire_start_level: 1    # AAM level a view restarts at after a frame without a fit
     max_gap_frames: 3             # re-detect a camera whose last tracked frame is further back than this
     fit_failure_residual_rms: 1.0 # normalised appearance units: a tracked fit above it is re-detected (rig renders fit at 0.7-0.95; 0.75 lost half the frames)

@@ -62,6 +62,7 @@ MultiViewTrackerConfig MultiViewTrackerConfig::from_config(const ConfigNode& nod
   node.read_in_range("verify_min_facing_cos", c.verify_min_facing_cos, ValueRange::closed(-1.0, 1.0));
 
   node.read_in_range("velocity_damping", c.velocity_damping, ValueRange::closed(0.0, 1.0));
+  node.read_in_range("weight_velocity_damping", c.weight_velocity_damping, ValueRange::closed(0.0, 1.0));
   node.read_in_range("reacquire_start_level", c.reacquire_start_level, ValueRange::at_least(0));
   node.read("rigid_landmarks", c.rigid_landmarks);
   for (int l : c.rigid_landmarks)
@@ -316,6 +317,16 @@ std::optional<MultiViewFaceTracker::Pose> MultiViewFaceTracker::predict(std::uin
   return p;
 }
 
+std::vector<float> MultiViewFaceTracker::predict_weights(std::uint64_t frames_ahead) const {
+  if (!before_last_ || last_step_ == 0 || weights_before_.size() != weights_.size()) return weights_;
+  const double f =
+      config_.weight_velocity_damping * static_cast<double>(frames_ahead) / static_cast<double>(last_step_);
+  std::vector<float> w(weights_.size());
+  for (std::size_t k = 0; k < w.size(); ++k)
+    w[k] = static_cast<float>(std::clamp(weights_[k] + f * (weights_[k] - weights_before_[k]), 0.0, 1.0));
+  return w;
+}
+
 bool MultiViewFaceTracker::acquire(std::span<const cv::Mat> frames, MultiViewFrame& out) {
   tbb::parallel_for(std::size_t{0}, cameras_.size(), [&](std::size_t v) {
     MultiViewView& view = out.views[v];
@@ -382,6 +393,13 @@ bool MultiViewFaceTracker::fit_passes(std::span<const cv::Mat> frames, MultiView
   for (int pass = 0; pass < config_.passes; ++pass) {
     fit_views_from_projection(frames, out, pose, weights, pass == 0 ? first_level : 0, pass > 0);
     expression_.set_previous(previous_frame);
+    if (pass == 0 && config_.passes > 1 && previous_frame && weights.size() == previous_frame->weights.size()) {
+      // The rigid pass holds the weights the frame starts from (the
+      // prediction), not the last frame's.
+      ExpressionFit start = *previous_frame;
+      start.weights = weights;
+      expression_.set_previous(std::move(start));
+    }
     if (!fit_3d(out, &pose, pass == 0 && config_.passes > 1)) return pass > 0;
     pose = {out.head_R, out.head_t};
     weights = out.weights;
@@ -403,7 +421,7 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
     const int level = coasted_ > 0 || ahead > 2 ? config_.reacquire_start_level : 0;
     const std::optional<ExpressionFit> previous_frame = expression_.previous();
     Pose pose = predicted;
-    std::vector<float> weights = weights_;
+    std::vector<float> weights = predict_weights(ahead);
     fitted = fit_passes(frames, out, pose, weights, level);
     // A fit that jumped away from the prediction slipped off the face.
     if (fitted) {
@@ -464,6 +482,7 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
   // Remember the fit and project it into every view with a frame.
   if (last_) {
     before_last_ = last_;
+    weights_before_ = weights_;
     last_step_ = std::max<std::uint64_t>(1, frame_index - last_index_);
   }
   last_ = Pose{out.head_R, out.head_t};

@@ -146,6 +146,11 @@ struct MultiViewTrackerConfig {
   /// multiview.velocity_damping: fraction of the last frame-to-frame motion
   /// the prediction extrapolates, [0, 1] (0: the last pose).
   double velocity_damping = 0.8;
+  /// multiview.weight_velocity_damping: the same for the expression weights
+  /// the frame starts from (and the rigid pass holds), [0, 1] (0: the last
+  /// weights). The rigid landmarks (eye and mouth corners) move with a blink
+  /// or a smile, so weights a frame late tilt the rigid pass.
+  double weight_velocity_damping = 0.5;
   /// multiview.reacquire_start_level: AAM level a view starts at when the
   /// face was not accepted in the previous frame (coarser converges from
   /// further), ≥ 0 (clamped to the model's coarsest).
@@ -253,6 +258,12 @@ class MultiViewFaceTracker {
                   int first_level);
   bool acquire(std::span<const cv::Mat> frames, MultiViewFrame& out);
   std::optional<Pose> predict(std::uint64_t frames_ahead) const;
+  /// The expression weights `frames_ahead` frames after the last fit, by a
+  /// damped constant velocity (weight_velocity_damping), clamped to [0, 1]:
+  /// a blink or smile under way is then already in the frame's start (the
+  /// AAMs' starting projection and the weights the rigid pass holds), so it
+  /// tilts the rigid pass less. The last weights without two fits in a row.
+  std::vector<float> predict_weights(std::uint64_t frames_ahead) const;
   bool faces_a_used_camera(const Pose& pose) const;
   /// Cosine between the face's forward axis at `pose` and the direction from
   /// the face to camera v: 1 looking straight at it, 0 in profile.
@@ -286,6 +297,7 @@ class MultiViewFaceTracker {
   std::uint64_t verified_index_ = 0; ///< frame of the last detection check (or acquisition)
   std::optional<std::uint64_t> previous_index_;
   std::vector<float> weights_;       ///< the last fitted weights
+  std::vector<float> weights_before_;  ///< the fit's before them (with before_last_)
   int coasted_ = 0;                  ///< frames since the last accepted fit
 };
 
