@@ -166,17 +166,13 @@ void run_simplify(const SimplifyOptions& opt) {
   report["target"] = {{"count", wanted}, {"ratio", static_cast<double>(wanted) / static_cast<double>(cloud.size())}};
   nlohmann::json params;
   ConsoleProgress bar;
-  std::vector<std::uint32_t> indices;
   Surfels out;
-  bool new_points = false;  // positions: surface: the samples are not input points
   double simplify_s = 0.0;
   const double cpu_simplify0 = process_cpu_seconds();
   switch (method) {
     case SimplifyMethod::kSpectral: {
       const SpectralSampling s = SpectralSampler(config.spectral)(cloud, target, bar.callback());
-      indices = s.indices;
       out = sampled_points(cloud, s);
-      new_points = !s.positions.empty();
       simplify_s = s.seconds;
       params = spectral_json(config.spectral);
       params["sigma_p_mm_found"] = s.sigma_p_mm;
@@ -203,8 +199,7 @@ void run_simplify(const SimplifyOptions& opt) {
       const BaselineSampling b = method == SimplifyMethod::kUniform ? uniform_random_simplify(cloud, wanted, config.baselines)
                                  : method == SimplifyMethod::kVoxel ? voxel_grid_simplify(cloud, wanted, config.baselines)
                                                                     : poisson_disk_simplify(cloud, wanted, config.baselines);
-      indices = b.indices;
-      out = cloud.select(indices);
+      out = cloud.select(b.indices);
       simplify_s = b.seconds;
       params = {{"seed", config.baselines.seed},
                 {"target_tolerance_rel", config.baselines.target_tolerance_rel},
@@ -222,9 +217,10 @@ void run_simplify(const SimplifyOptions& opt) {
     const KernelBandwidths kernel{params["sigma_p_mm_found"].get<float>(), config.spectral.sigma_n,
                                   config.spectral.sigma_c_rgb};
     const double cpu0 = process_cpu_seconds();
-    // Samples on the surface (positions: surface) are new points: eq. 5 at their own positions.
-    const ColorRegression colors = new_points ? regress_colors(cloud, out, kernel, config.color_regression, bar.callback())
-                                         : regress_colors(cloud, indices, kernel, config.color_regression, bar.callback());
+    // eq. 5 at the samples' own positions, normals and weights: the same
+    // colours as at their input points where they are input points, and the
+    // right ones where positions: surface moved them.
+    const ColorRegression colors = regress_colors(cloud, out, kernel, config.color_regression, bar.callback());
     color_cpu_s = process_cpu_seconds() - cpu0;
     out.colors = to_srgb8(colors.colors);
     color_s = colors.seconds;

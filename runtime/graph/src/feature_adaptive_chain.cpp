@@ -195,12 +195,9 @@ Surfels simplify_with_weights(const Surfels& labelled, const SampleTarget& targe
   const auto t0 = std::chrono::steady_clock::now();
   if (labelled.has_colors()) {
     const KernelBandwidths kernel{s.sigma_p_mm, resample.spectral.sigma_n, resample.spectral.sigma_c_rgb};
-    // Samples on the surface (positions: surface) are new points: eq. 5 at
-    // their own positions and normals.
-    const ColorRegression colors = s.positions.empty()
-                                       ? regress_colors(labelled, s.indices, kernel, resample.color_regression, progress)
-                                       : regress_colors(labelled, out, kernel, resample.color_regression, progress);
-    out.colors = to_srgb8(colors.colors);
+    // eq. 5 at the samples' own positions, normals and weights (input
+    // points or, with positions: surface, new ones).
+    out.colors = to_srgb8(regress_colors(labelled, out, kernel, resample.color_regression, progress).colors);
   }
   if (seconds_color) *seconds_color = seconds_since(t0);
   if (sampling) *sampling = std::move(s);
