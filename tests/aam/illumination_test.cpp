@@ -132,7 +132,7 @@ TEST(IlluminationEvalConfig, RejectsBadValuesNamingTheKey) {
   const ConfigNode f = ConfigNode::parse("f:\n  lcn_sigma_px: 0\n", "aam.yaml");
   EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(f.child("f")), ErrorCode::kConfig, "lcn_sigma_px");
   const ConfigNode m = ConfigNode::parse("f:\n  canny_map: hough\n", "aam.yaml");
-  EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(m.child("f")), ErrorCode::kConfig, "unknown map 'hough'");
+  EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(m.child("f")), ErrorCode::kConfig, "unknown value 'hough'");
   const ConfigNode d = ConfigNode::parse("f:\n  canny_map: falloff\n  canny_distance_px: 4\n", "aam.yaml");
   EXPECT_FACESTREAM_ERROR(FeatureConfig::from_config(d.child("f")), ErrorCode::kConfig, "canny_distance_px");
   const ConfigNode l = ConfigNode::parse("f:\n  canny_map: falloff\n  canny_falloff_px: 0\n", "aam.yaml");

@@ -53,14 +53,11 @@ FeatureConfig FeatureConfig::from_config(const ConfigNode& f) {
   f.read("igo_sigma_px", c.igo_sigma_px);
   // Before canny_map existed, canny_distance_px > 0 alone chose the distance map.
   c.canny_map = c.canny_distance_px > 0 ? CannyMap::kDistance : CannyMap::kBlurred;
-  if (f.has("canny_map")) {
-    std::string name;
-    f.read("canny_map", name);
-    bool known = false;
-    for (CannyMap m : {CannyMap::kBlurred, CannyMap::kDistance, CannyMap::kMagnitude, CannyMap::kFalloff})
-      if (to_string(m) == name) c.canny_map = m, known = true;
-    if (!known) f.fail("canny_map", fmt::format("unknown map '{}' (accepted: blurred, distance, magnitude, falloff)", name));
-  }
+  f.read_enum("canny_map", c.canny_map,
+              {{"blurred", CannyMap::kBlurred},
+               {"distance", CannyMap::kDistance},
+               {"magnitude", CannyMap::kMagnitude},
+               {"falloff", CannyMap::kFalloff}});
   f.read("canny_falloff_px", c.canny_falloff_px);
   f.read("lcn_gamma", c.lcn_gamma);
   f.read("lcn_dog_sigma_px", c.lcn_dog_sigma_px);
