@@ -307,10 +307,14 @@ bool MultiViewFaceTracker::faces_a_used_camera(const Pose& pose) const {
   return false;
 }
 
+double MultiViewFaceTracker::extrapolation(double damping, std::uint64_t frames_ahead) const {
+  return damping * static_cast<double>(frames_ahead) / static_cast<double>(last_step_);
+}
+
 std::optional<MultiViewFaceTracker::Pose> MultiViewFaceTracker::predict(std::uint64_t frames_ahead) const {
   if (!last_) return std::nullopt;
   if (!before_last_ || last_step_ == 0) return last_;
-  const double f = config_.velocity_damping * static_cast<double>(frames_ahead) / static_cast<double>(last_step_);
+  const double f = extrapolation(config_.velocity_damping, frames_ahead);
   Pose p;
   p.R = rotation_exp(f * rotation_log(last_->R * glm::transpose(before_last_->R))) * last_->R;
   p.t = last_->t + f * (last_->t - before_last_->t);
@@ -319,8 +323,7 @@ std::optional<MultiViewFaceTracker::Pose> MultiViewFaceTracker::predict(std::uin
 
 std::vector<float> MultiViewFaceTracker::predict_weights(std::uint64_t frames_ahead) const {
   if (!before_last_ || last_step_ == 0 || weights_before_.size() != weights_.size()) return weights_;
-  const double f =
-      config_.weight_velocity_damping * static_cast<double>(frames_ahead) / static_cast<double>(last_step_);
+  const double f = extrapolation(config_.weight_velocity_damping, frames_ahead);
   std::vector<float> w(weights_.size());
   for (std::size_t k = 0; k < w.size(); ++k)
     w[k] = static_cast<float>(std::clamp(weights_[k] + f * (weights_[k] - weights_before_[k]), 0.0, 1.0));

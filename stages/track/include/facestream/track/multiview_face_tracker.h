@@ -257,6 +257,10 @@ class MultiViewFaceTracker {
   bool fit_passes(std::span<const cv::Mat> frames, MultiViewFrame& out, Pose& pose, std::vector<float>& weights,
                   int first_level);
   bool acquire(std::span<const cv::Mat> frames, MultiViewFrame& out);
+  /// The fraction of the last frame-to-frame motion (over last_step_
+  /// frames) to add for a prediction `frames_ahead` frames after the last
+  /// fit: damping · frames_ahead / last_step_ (last_step_ > 0).
+  double extrapolation(double damping, std::uint64_t frames_ahead) const;
   std::optional<Pose> predict(std::uint64_t frames_ahead) const;
   /// The expression weights `frames_ahead` frames after the last fit, by a
   /// damped constant velocity (weight_velocity_damping), clamped to [0, 1]:
