@@ -32,8 +32,11 @@ pipeline:
       rigid_landmarks: [27, 33, 36, 39, 42, 45, 48, 54]  # iBUG-68: bridge, subnasale, eye and mouth corners
       joint_pose: false           # false: the joint pass fits the weights at the rigid pass's pose (rig-2cam: 3.1 vs 4.5 deg median)
       shape_prior_at_start: true  # each AAM's shape prior pulls towards its start (the 3D face's projection), not the mean shape, which shrank every expression towards neutral (rig-2cam, fast: landmarks 1.53 -> 1.38 px; the fitted mouth widens by 74-81 % of a smile's true widening, was 49-54 %)
+      neutral_calibration_frames: 8  # the first this many tracked frames are taken as the neutral face, and the model's landmarks move to where the AAMs put them (0: never); fast, with max_disagreement 0.08: rig-2cam rotation 1.34 / 7.7 -> 0.86 / 7.3 deg, position 2.7 -> 1.5 mm; 4-camera ring 2.45 / 8.2 -> 1.56 / 5.1 deg, 3.8 -> 2.7 mm
+      neutral_calibration_max_offset_m: 0.005  # longest offset of one landmark, metres (the rig's are 0.1-1.6 mm)
+      neutral_calibration_ridge: 0.1  # Tikhonov weight on an offset, relative to its data term's mean curvature, unitless (0.3: the same, 1: ring 1.76 deg)
       free_shapes: [browDown_L, browDown_R, browInnerUp_L, browInnerUp_R, eyeBlink_L, eyeBlink_R, eyeSquint_L, eyeSquint_R, jawOpen, mouthFunnel, mouthPucker, mouthSmile_L, mouthSmile_R]  # the weights the fit may move: the shapes the AAM's training renders show (configs/aam-training-renders.yaml expressions.groups); the rest stay 0, since a shape the 2D model never saw only soaks up its errors (rig-2cam, fast: mouthPucker r 0.06 -> 0.92 against the 24 before)
-      max_disagreement_rel_iod: 0.12  # a view whose AAM is further from the 3D face than this (RMS, fraction of the eye-corner distance) is not used
+      max_disagreement_rel_iod: 0.08  # a view whose AAM is further from the 3D face than this (RMS, fraction of the eye-corner distance) is not used; with the neutral calibration, 0.12 let one glitching view (11.6 px off) start a slide (rig-2cam, fast: 20 views lost)
       max_step_deg: 6             # a fit turning further from the prediction than this per frame slipped, degrees
       max_step_m: 0.02            # ... or moving further than this per frame, metres
       min_facing_cos: 0.17        # a fit facing away from every camera (cosine) slipped

@@ -633,6 +633,32 @@ TEST(ExpressionFitter, ResetForgetsThePreviousFrame) {
   EXPECT_FALSE(fitter.has_previous());
 }
 
+// set_neutral moves the face the fit explains: landmarks observed on a face
+// whose neutral differs from the model's (a tracker's calibrated face) are
+// fitted exactly once the model takes that neutral, and not before; the
+// expression shapes stay the model's. A wrong landmark count is refused.
+TEST(ExpressionFitter, SetNeutralFitsTheFaceItIsGiven) {
+  LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  std::mt19937 rng(11);
+  const std::vector<float> truth = random_weights(53, rng);
+  LandmarkBlendshapeModel personal = model;
+  std::uniform_real_distribution<double> offset(-0.002, 0.002);
+  for (glm::dvec3& p : personal.neutral) p += glm::dvec3(offset(rng), offset(rng), offset(rng));
+  const Pose pose{head_rotation(10, 5, -3), {0.0, 0.1, 0.6}};
+  const Landmarks3d seen = observe_3d(personal, truth, pose, 0, rng);
+  ExpressionFitter fitter(model, exact_config());
+  const double before = fitter.fit_3d(seen).rms_residual;
+  fitter.reset();
+  fitter.set_neutral(personal.neutral);
+  const ExpressionFit fit = fitter.fit_3d(seen);
+  std::printf("personal neutral (2 mm offsets): rms %.2e m with it, %.2e m with the model's; max |w error| %.2e\n",
+              fit.rms_residual, before, max_abs_error(fit.weights, truth));
+  EXPECT_LT(fit.rms_residual, 1e-6);
+  EXPECT_GT(before, 1e-4);
+  EXPECT_LT(max_abs_error(fit.weights, truth), 1e-3);
+  EXPECT_THROW(fitter.set_neutral(std::vector<glm::dvec3>(67)), std::invalid_argument);
+}
+
 // (10) project() is cv::projectPoints for every supported distortion model.
 TEST(ExpressionFitter, ProjectMatchesOpenCv) {
   std::mt19937 rng(11);

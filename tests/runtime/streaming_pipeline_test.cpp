@@ -845,6 +845,57 @@ TEST(MultiViewTracker, ACameraTheFaceTurnsAwayFromIsLeftOut) {
   EXPECT_LT(e[1 - away].median(), 8.0);
 }
 
+// The neutral calibration (neutral_calibration_frames): after the first
+// tracked frames of a neutral face the model's landmarks sit where the AAMs
+// place them on that face, so on the neutral frames that follow the AAMs
+// and the 3D face's projection agree more closely than without it, and no
+// more weight appears on shapes that are off. Side by side on the same
+// recording (neutral until frame 18).
+TEST(MultiViewTracker, TheNeutralCalibrationMovesTheModelToWhereTheAamsSeeTheNeutralFace) {
+  REQUIRE_FIXTURE();
+  struct Neutral {
+    double disagreement_px = 0;  // mean over the used views of the later neutral frames
+    double max_off_weight = 0;
+    double rotation_deg = 0;     // median over the later neutral frames
+  };
+  const auto measure = [&](int calibration_frames) {
+    MultiViewTrackerConfig config = fx.avatar.multiview;
+    config.neutral_calibration_frames = calibration_frames;
+    const auto tracker = make_multiview_tracker(*fx.reader, fx.avatar.aam_model, config);
+    std::vector<MultiViewFrame> frames;
+    run_multiview(*tracker, &frames);
+    Neutral n;
+    int views = 0;
+    std::vector<double> rotation;
+    for (std::size_t f = 10; f < frames.size(); ++f) {
+      const FrameGroundTruth* gt = fx.reader->ground_truth_for(f);
+      if (!gt || !frames[f].fitted()) continue;
+      if (*std::max_element(gt->expression_weights.begin(), gt->expression_weights.end()) > 0.02f) continue;
+      for (const MultiViewView& v : frames[f].views)
+        if (v.outcome == MultiViewView::Outcome::kUsed) {
+          n.disagreement_px += v.disagreement_px;
+          ++views;
+        }
+      for (float w : frames[f].weights) n.max_off_weight = std::max(n.max_off_weight, static_cast<double>(w));
+      const glm::dmat3 d = frames[f].head_R * glm::transpose(gt->head_R);
+      rotation.push_back(std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 57.29577951308232);
+    }
+    EXPECT_GT(views, 4) << "later neutral frames with used views";
+    n.disagreement_px /= std::max(views, 1);
+    std::sort(rotation.begin(), rotation.end());
+    n.rotation_deg = rotation.empty() ? NAN : rotation[rotation.size() / 2];
+    return n;
+  };
+  const Neutral off = measure(0), on = measure(fx.avatar.multiview.neutral_calibration_frames);
+  std::printf("neutral frames after the calibration (%d frames): AAM-to-model disagreement %.2f px (%.2f without), "
+              "largest weight %.3f (%.3f), rotation error median %.2f deg (%.2f)\n",
+              fx.avatar.multiview.neutral_calibration_frames, on.disagreement_px, off.disagreement_px, on.max_off_weight,
+              off.max_off_weight, on.rotation_deg, off.rotation_deg);
+  ASSERT_GT(fx.avatar.multiview.neutral_calibration_frames, 0) << "the shipped config calibrates";
+  EXPECT_LT(on.disagreement_px, 0.8 * off.disagreement_px);
+  EXPECT_LE(on.max_off_weight, off.max_off_weight + 0.02);
+}
+
 // The same recording through the streaming graph with method: multiview:
 // every view is placed, and the avatar's weights come out of the 3D fit.
 TEST(MultiViewTracker, DrivesTheAvatarThroughTheGraph) {

@@ -209,6 +209,15 @@ ExpressionFitter::ExpressionFitter(LandmarkBlendshapeModel model, const Config& 
 
 void ExpressionFitter::reset() { previous_.reset(); }
 
+void ExpressionFitter::set_neutral(std::vector<glm::dvec3> neutral) {
+  if (neutral.size() != model_.landmark_count())
+    precondition_failed("ExpressionFitter::set_neutral: {} landmarks for a model of {}", neutral.size(),
+                        model_.landmark_count());
+  for (const glm::dvec3& p : neutral)
+    if (!finite(p)) precondition_failed("ExpressionFitter::set_neutral: a landmark is not finite");
+  model_.neutral = std::move(neutral);
+}
+
 // fit_3d ----------------------------------------------------------------------
 
 ExpressionFit ExpressionFitter::fit_3d(const Landmarks3d& observed) {

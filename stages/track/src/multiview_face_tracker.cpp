@@ -71,6 +71,9 @@ MultiViewTrackerConfig MultiViewTrackerConfig::from_config(const ConfigNode& nod
   node.read("free_shapes", c.free_shapes);
   node.read("joint_pose", c.joint_pose);
   node.read("shape_prior_at_start", c.shape_prior_at_start);
+  node.read_in_range("neutral_calibration_frames", c.neutral_calibration_frames, ValueRange::at_least(0));
+  node.read_in_range("neutral_calibration_max_offset_m", c.neutral_calibration_max_offset_m, ValueRange::above(0.0));
+  node.read_in_range("neutral_calibration_ridge", c.neutral_calibration_ridge, ValueRange::above(0.0));
   node.read_in_range("max_step_deg", c.max_step_deg, ValueRange::above(0.0));
   node.read_in_range("max_step_m", c.max_step_m, ValueRange::above(0.0));
   node.read_in_range("min_facing_cos", c.min_facing_cos, ValueRange::closed(-1.0, 1.0));
@@ -252,6 +255,66 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
   }
   out.fit_3d_cpu_ns += thread_cpu_now_ns() - cpu0;
   return ok;
+}
+
+void MultiViewFaceTracker::calibrate_neutral(const MultiViewFrame& out) {
+  const std::size_t L = kModelLandmarks;
+  if (calibration_.curvature.empty()) {
+    calibration_.curvature.assign(L, glm::dmat3(0.0));
+    calibration_.rhs.assign(L, glm::dvec3(0.0));
+  }
+  // Residual of landmark l in a view, linear in its model-frame offset d:
+  // a − p(R(n + d) + t) ≈ (a − p(Rn + t)) − J·d, with J = ∂p/∂d by central
+  // differences (millimetre steps; the projection is smooth at that scale).
+  // The face is taken as neutral: its weights are 0 here, whatever the fit
+  // read into the AAMs' offsets.
+  constexpr double kStep = 1e-3;
+  for (std::size_t v = 0; v < cameras_.size(); ++v) {
+    const MultiViewView& view = out.views[v];
+    if (view.outcome != MultiViewView::Outcome::kUsed) continue;
+    const Landmarks2d seen = observed_model_landmarks(links_, view.fit.landmarks, {});
+    for (std::size_t l = 0; l < L; ++l) {
+      const double c = seen.weights[l] * view.facing_weight;
+      if (!(c > 0.0)) continue;
+      const glm::dvec3 n = face_.neutral[l];
+      const auto p = project(mono_[v], out.head_R * n + out.head_t);
+      if (!p) continue;
+      glm::dvec2 jac[3];
+      bool ok = true;
+      for (int j = 0; j < 3 && ok; ++j) {
+        glm::dvec3 e(0.0);
+        e[j] = kStep;
+        const auto hi = project(mono_[v], out.head_R * (n + e) + out.head_t);
+        const auto lo = project(mono_[v], out.head_R * (n - e) + out.head_t);
+        ok = hi && lo;
+        if (ok) jac[j] = (*hi - *lo) / (2.0 * kStep);
+      }
+      if (!ok) continue;
+      const glm::dvec2 r = seen.pixels[l] - *p;
+      for (int i = 0; i < 3; ++i) {
+        calibration_.rhs[l][i] += c * glm::dot(jac[i], r);
+        for (int j = 0; j < 3; ++j) calibration_.curvature[l][j][i] += c * glm::dot(jac[i], jac[j]);
+      }
+    }
+  }
+  if (++calibration_.frames < config_.neutral_calibration_frames) return;
+  std::vector<glm::dvec3> neutral = face_.neutral;
+  for (std::size_t l = 0; l < L; ++l) {
+    glm::dmat3 A = calibration_.curvature[l];
+    const double scale = (A[0][0] + A[1][1] + A[2][2]) / 3.0;
+    if (!(scale > 0.0)) continue;  // a landmark no view saw keeps the model's place
+    for (int i = 0; i < 3; ++i) A[i][i] += config_.neutral_calibration_ridge * scale;
+    glm::dvec3 d = glm::inverse(A) * calibration_.rhs[l];
+    const double length = glm::length(d);
+    if (!std::isfinite(length)) continue;
+    if (length > config_.neutral_calibration_max_offset_m) d *= config_.neutral_calibration_max_offset_m / length;
+    neutral[l] += d;
+  }
+  face_.neutral = neutral;
+  expression_.set_neutral(std::move(neutral));
+  calibration_.applied = true;
+  calibration_.curvature.clear();
+  calibration_.rhs.clear();
 }
 
 void MultiViewFaceTracker::start_check(std::span<const cv::Mat> frames, MultiViewFrame& out) {
@@ -492,6 +555,8 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
   last_index_ = frame_index;
   weights_ = out.weights;
   coasted_ = 0;
+  if (config_.neutral_calibration_frames > 0 && !calibration_.applied && out.state == MultiViewFrame::State::kTracking)
+    calibrate_neutral(out);
   for (std::size_t v = 0; v < cameras_.size(); ++v)
     if (out.views[v].outcome != MultiViewView::Outcome::kNoFrame) out.views[v].model_px = project_face(v, *last_, weights_);
   return out;

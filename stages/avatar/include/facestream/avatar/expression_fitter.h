@@ -243,6 +243,11 @@ class ExpressionFitter {
   const std::optional<ExpressionFit>& previous() const { return previous_; }
 
   const LandmarkBlendshapeModel& model() const { return model_; }
+  /// Replaces the model's neutral landmarks (a tracker adapting the model to
+  /// the face it sees); the expression shapes stay. Throws
+  /// std::invalid_argument unless `neutral` has the model's landmark count
+  /// and every point is finite.
+  void set_neutral(std::vector<glm::dvec3> neutral);
   const Config& config() const { return config_; }
 
  private:

@@ -89,6 +89,25 @@ struct MultiViewTrackerConfig {
   /// prior_at_start). Applies only with constraint_weight > 0: the
   /// constraint is what keeps the shape on a face.
   bool shape_prior_at_start = true;
+  /// multiview.neutral_calibration_frames: the first this many tracked
+  /// frames are taken to show the face neutral, and the model's neutral
+  /// landmarks then move to where the AAMs placed them (per landmark, one 3D
+  /// offset in the model frame, least squares over those frames and views).
+  /// A 2D AAM fits a face it was not trained on with small systematic
+  /// offsets (rig-2cam, every AAM started at the true face: brows 1.5 px
+  /// low, mouth corners 1.7 px high, nose 1.2 px high), which the 3D fit
+  /// reads as browDown and a pitch; calibrated, the model expects them (as
+  /// a live-capture app's "calibrate on a neutral face"). The calibration is
+  /// kept when the face is lost (the same person); 0: none.
+  int neutral_calibration_frames = 8;
+  /// multiview.neutral_calibration_max_offset_m: longest offset of one
+  /// landmark, metres (> 0); a longer solution is shortened to it.
+  double neutral_calibration_max_offset_m = 0.005;
+  /// multiview.neutral_calibration_ridge: Tikhonov weight on each offset,
+  /// relative to the mean curvature of its data term, unitless (> 0): the
+  /// depth of a landmark that every view sees head-on is barely observed,
+  /// and stays near the model's.
+  double neutral_calibration_ridge = 0.1;
   /// multiview.free_shapes: expression shapes the fit may use (names of the
   /// face model's shapes); empty = all. Shapes that mimic a small head
   /// motion trade off against the pose in a 2D fit.
@@ -96,7 +115,7 @@ struct MultiViewTrackerConfig {
   /// multiview.max_disagreement_rel_iod: a view whose AAM shape is further
   /// from the 3D face's projection than this (RMS over the tied vertices,
   /// relative to the projected outer-eye-corner distance) is not used, > 0.
-  double max_disagreement_rel_iod = 0.12;
+  double max_disagreement_rel_iod = 0.08;
   /// multiview.max_step_deg, max_step_m: a fit whose head pose is further
   /// than this from the prediction, per frame since the last fit (degrees;
   /// metres), is a failed fit: a head does not turn 10° or move 3 cm in a
@@ -245,6 +264,10 @@ class MultiViewFaceTracker {
   /// Fits pose and weights to the used views (`rigid`: the pose alone, to
   /// the rigid landmarks); false if the fit throws.
   bool fit_3d(MultiViewFrame& out, const Pose* start, bool rigid);
+  /// Adds a tracked frame's views to the neutral calibration and, at
+  /// config.neutral_calibration_frames frames, moves the model's neutral
+  /// landmarks by the solved offsets (face_ and the 3D fit's model).
+  void calibrate_neutral(const MultiViewFrame& out);
   void fit_views_from_projection(std::span<const cv::Mat> frames, MultiViewFrame& out, const Pose& pose,
                                  std::span<const float> weights, int start_level, bool from_previous_fit);
   /// The staged fit of one frame from `pose` and `weights` (updated in
@@ -286,6 +309,15 @@ class MultiViewFaceTracker {
   std::future<bool> check_;  ///< the check in flight (declared after its detector: destroyed first, waiting for it)
   LandmarkBlendshapeModel face_;
   ExpressionFitter expression_;
+  /// The neutral calibration's normal equations, per model landmark: the
+  /// offset's 3 × 3 curvature and right-hand side, summed over its frames.
+  struct NeutralCalibration {
+    std::vector<glm::dmat3> curvature;
+    std::vector<glm::dvec3> rhs;
+    int frames = 0;
+    bool applied = false;
+  };
+  NeutralCalibration calibration_;
   std::vector<PinholeCamera> cameras_;
   std::vector<MonoCamera> mono_;
   AamModelLinks links_;
