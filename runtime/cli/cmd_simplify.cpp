@@ -110,6 +110,7 @@ nlohmann::json spectral_json(const SpectralSamplerConfig& c) {
           {"relaxation_sharpness", c.relaxation_sharpness},
           {"positions", c.positions == SpectralPositions::kSurface ? "surface" : "input"},
           {"surface_iterations", c.surface_iterations},
+          {"surface_incremental_iterations", c.surface_incremental_iterations},
           {"surface_step", c.surface_step},
           {"surface_reach", c.surface_reach},
           {"surface_sharpness", c.surface_sharpness},

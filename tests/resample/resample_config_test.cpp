@@ -34,6 +34,7 @@ TEST(ResampleConfig, ShippedFileMatchesTheDefaults) {
   EXPECT_EQ(c.spectral.elimination_pool_fraction, d.elimination_pool_fraction);
   EXPECT_EQ(c.spectral.positions, d.positions);
   EXPECT_EQ(c.spectral.surface_iterations, d.surface_iterations);
+  EXPECT_EQ(c.spectral.surface_incremental_iterations, d.surface_incremental_iterations);
   EXPECT_EQ(c.spectral.surface_step, d.surface_step);
   EXPECT_EQ(c.spectral.surface_reach, d.surface_reach);
   EXPECT_EQ(c.spectral.surface_sharpness, d.surface_sharpness);

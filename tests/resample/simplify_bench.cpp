@@ -313,6 +313,32 @@ void incremental_5_percent(benchmark::State& state, const SpectralSamplerConfig&
   state.counters["added"] = static_cast<double>(last.added);
   state.counters["removed"] = static_cast<double>(last.removed);
   state.counters["sigma_p_mm"] = sigma_mm;
+  if (spectral_config.positions == SpectralPositions::kSurface) {
+    // How even the region's moved samples end up: the mean distance from
+    // each w = 1 sample of the region (the halo) to its nearest other sample,
+    // after the update and in a full run at the same weights.
+    sampler.update_weights(region, half);
+    Surfels weighted = *cloud;
+    weighted.weights.assign(cloud->size(), 1.0f);
+    for (const std::uint32_t i : region) weighted.weights[i] = 0.5f;
+    const SpectralSampling full = SpectralSampler(spectral_config).at_scale(weighted, sigma_mm);
+    const std::vector<std::uint8_t> mask = sampler.last_region_mask();
+    const auto halo_mean_nn_mm = [&](const std::vector<std::uint32_t>& indices, const std::vector<glm::vec3>& at) {
+      const KnnIndex samples(at);
+      double sum = 0.0;
+      std::size_t count = 0;
+      std::uint32_t nn[2];
+      float nn_d2[2];
+      for (std::size_t k = 0; k < indices.size(); ++k) {
+        if (!mask[indices[k]] || weighted.weights[indices[k]] != 1.0f) continue;
+        samples.nearest(at[k], 2, nn, nn_d2);
+        sum += std::sqrt(static_cast<double>(nn_d2[1])), ++count;
+      }
+      return count > 0 ? 1e3 * sum / static_cast<double>(count) : 0.0;
+    };
+    state.counters["halo_nn_mm"] = halo_mean_nn_mm(sampler.samples(), sampler.sample_positions());
+    state.counters["halo_nn_full_run_mm"] = halo_mean_nn_mm(full.indices, full.positions);
+  }
 }
 void BM_Incremental5Percent(benchmark::State& state) { incremental_5_percent(state, relaxed()); }
 void BM_Incremental5PercentOldScheme(benchmark::State& state) { incremental_5_percent(state, old_scheme()); }

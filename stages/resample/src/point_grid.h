@@ -163,6 +163,21 @@ class PointGrid {
     return out;
   }
 
+  /// Calls fn(begin, end) with the CSR range (cell_begin) of every non-empty
+  /// cell overlapping the cube of half-width `radius` around `p`, in the same
+  /// order as for_each_near: for data stored in the grid's cell order.
+  template <typename Fn>
+  void for_each_cell_near(const glm::vec3& p, float radius, Fn&& fn) const {
+    const CellCoord lo = coord_of(p - glm::vec3(radius));
+    const CellCoord hi = coord_of(p + glm::vec3(radius));
+    for (std::int32_t x = lo.x; x <= hi.x; ++x)
+      for (std::int32_t y = lo.y; y <= hi.y; ++y)
+        for (std::int32_t z = lo.z; z <= hi.z; ++z) {
+          const std::int64_t cell = find({x, y, z});
+          if (cell >= 0) fn(begin_[static_cast<std::size_t>(cell)], begin_[static_cast<std::size_t>(cell) + 1]);
+        }
+  }
+
   /// Calls fn(point index) for every point in the cells overlapping the cube
   /// of half-width `radius` around `p` (a superset of the ball; callers filter).
   template <typename Fn>

@@ -500,6 +500,7 @@ void for_each_ranged_setting(Config& c, F&& f) {
   f("elimination_stop_spacing", c.elimination_stop_spacing, ValueRange::open(0, c.elimination_reach));
   f("elimination_pool_fraction", c.elimination_pool_fraction, ValueRange::open_closed(0, 1));
   f("surface_iterations", c.surface_iterations, ValueRange::at_most(1000));
+  f("surface_incremental_iterations", c.surface_incremental_iterations, ValueRange::at_most(1000));
   f("surface_step", c.surface_step, ValueRange::open_closed(0, 1));
   f("surface_reach", c.surface_reach, ValueRange::open_closed(0, 8));
   f("surface_sharpness", c.surface_sharpness, ValueRange::open_closed(0, 100));
@@ -829,10 +830,10 @@ struct IncrementalSpectralSampler::Impl {
   std::vector<std::uint32_t> samples;          ///< current selection, input indices ascending
   resample_detail::StampSet dirty_cells;       ///< grid cells holding points of the current update
   // positions: surface only: the spreading's settings at this sampler's
-  // sigma_p, the cloud the samples lie on (its weights kept up to date), its
-  // grid, and the samples' surface points, one per entry of `samples`.
+  // sigma_p, the surface the samples lie on (its own copy of the cloud, its
+  // weights kept up to date), and the samples' surface points, one per entry
+  // of `samples`.
   resample_detail::SpreadSettings spread_settings;
-  Surfels surface_cloud;
   std::unique_ptr<resample_detail::SurfaceFit> surface;
   resample_detail::SpreadSamples spread;
 };
@@ -861,14 +862,11 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
   impl_->dirty_cells = resample_detail::StampSet(impl_->engine->cell_count());
   if (spreads(config, cloud)) {
     const float sigma_p_m = sigma_p_mm * 1e-3f;
-    impl_->surface_cloud.positions = cloud.positions;
-    impl_->surface_cloud.normals = cloud.normals;
-    impl_->surface_cloud.colors = cloud.colors;
-    impl_->surface_cloud.weights = cloud.has_weights() ? cloud.weights : std::vector<float>(cloud.size(), 1.0f);
-    impl_->surface = std::make_unique<resample_detail::SurfaceFit>(impl_->surface_cloud,
-                                                                   config.surface_fit_radius * sigma_p_m);
+    impl_->surface = std::make_unique<resample_detail::SurfaceFit>(cloud, config.surface_fit_radius * sigma_p_m);
     impl_->spread_settings = spread_settings(config, sigma_p_m);
     impl_->spread = spread_from_inputs(*impl_->surface, impl_->samples, impl_->spread_settings);
+    // Built like a full run, then updated with the incremental step count.
+    impl_->spread_settings.iterations = config.surface_incremental_iterations;
   }
 }
 
@@ -946,7 +944,7 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   for (std::size_t k = 0; k < locals.size(); ++k) {
     if (k + kAhead < locals.size()) engine.prefetch_point(locals[k + kAhead]);
     engine.set_weight(locals[k], weights[k]);
-    if (impl_->surface) impl_->surface_cloud.weights[indices[k]] = weights[k];
+    if (impl_->surface) impl_->surface->set_weight(indices[k], weights[k]);
     const std::uint32_t cell = engine.cell_of(locals[k]);
     if (impl_->dirty_cells.insert(cell)) dirty.push_back(cell);
   }

@@ -64,15 +64,30 @@ namespace {
 /// point of a point on the scan is ~0.2 sigma_p away at 10-15 % kept (0.3
 /// instead: 0.01 less even on a flat patch, moves into gaps of the input refused).
 constexpr float kOffSurfaceRel = 0.5f;
-
-glm::vec3 colour_of(const Surfels& cloud, std::uint32_t i) { return glm::vec3(cloud.colors[i]) * (1.0f / 255.0f); }
+/// SurfaceFit's grid cells, in fit radii: twice the largest radius, so a
+/// query visits 2^3 cells, not 3^3 (cells of one radius, with the cells off
+/// the ball skipped, cost 20 % more: the lookups, not the points, decide).
+constexpr float kFitCellRel = 2.0f;
 
 }  // namespace
 
-SurfaceFit::SurfaceFit(const Surfels& cloud, float max_radius_m) : cloud_(cloud) {
+SurfaceFit::SurfaceFit(const Surfels& cloud, float max_radius_m) : has_colours_(cloud.has_colors()) {
   const Bounds b = bounds_of(cloud.positions);
-  // Cells twice the largest radius: a query visits 2^3 cells, not 3^3.
-  grid_.build(cloud.positions, clamp_cell_size(2.0f * max_radius_m, b.diagonal()), b.min);
+  grid_.build(cloud.positions, clamp_cell_size(kFitCellRel * max_radius_m, b.diagonal()), b.min);
+  const std::size_t n = cloud.size();
+  positions_.resize(n), normals_.resize(n), weights_.resize(n), input_of_.resize(n), slot_of_.resize(n);
+  if (has_colours_) colours_.resize(n);
+  std::uint32_t slot = 0;
+  for (std::uint32_t cell = 0; cell < grid_.cell_count(); ++cell)
+    for (const std::uint32_t i : grid_.points_in(cell)) {
+      positions_[slot] = cloud.positions[i];
+      normals_[slot] = cloud.normals[i];
+      if (has_colours_) colours_[slot] = cloud.colors[i];
+      weights_[slot] = weight_at(cloud, i);
+      input_of_[slot] = i;
+      slot_of_[i] = slot;
+      ++slot;
+    }
 }
 
 SurfaceFit::Fit SurfaceFit::project(const glm::vec3& p, float radius_m, const glm::vec3& normal,
@@ -80,21 +95,24 @@ SurfaceFit::Fit SurfaceFit::project(const glm::vec3& p, float radius_m, const gl
   Fit out;
   const float r2 = radius_m * radius_m;
   const float inv_bw2 = 4.0f / r2;  // Gaussian bandwidth radius / 2
-  const bool colours = cloud_.has_colors();
   glm::vec3 mean_p(0.0f), mean_n(0.0f), mean_c(0.0f);
   float total = 0.0f, nearest2 = r2;
-  std::uint32_t nearest = 0;
-  grid_.for_each_near(p, radius_m, [&](std::uint32_t i) {
-    const glm::vec3 d = cloud_.positions[i] - p;
-    const float e = glm::dot(d, d);
-    if (e >= r2) return;
-    const glm::vec3 dn = cloud_.normals[i] - normal;
-    const float w = std::exp(-e * inv_bw2 - glm::dot(dn, dn) * inv_sigma_n2);
-    mean_p += w * cloud_.positions[i];
-    mean_n += w * cloud_.normals[i];
-    if (colours) mean_c += w * colour_of(cloud_, i);
-    total += w;
-    if (e < nearest2 || (e == nearest2 && i < nearest)) nearest2 = e, nearest = i;
+  std::uint32_t nearest = 0, nearest_slot = 0;
+  // Cells in a fixed order, each cell's points in input order: the sums are
+  // the same on any thread.
+  grid_.for_each_cell_near(p, radius_m, [&](std::uint32_t begin, std::uint32_t end) {
+    for (std::uint32_t s = begin; s < end; ++s) {
+      const glm::vec3 d = positions_[s] - p;
+      const float e = glm::dot(d, d);
+      if (e >= r2) continue;
+      const glm::vec3 dn = normals_[s] - normal;
+      const float w = std::exp(-e * inv_bw2 - glm::dot(dn, dn) * inv_sigma_n2);
+      mean_p += w * positions_[s];
+      mean_n += w * normals_[s];
+      if (has_colours_) mean_c += w * colour_at(s);
+      total += w;
+      if (e < nearest2 || (e == nearest2 && input_of_[s] < nearest)) nearest2 = e, nearest = input_of_[s], nearest_slot = s;
+    }
   });
   if (!(total > 0.0f)) return out;
   const float n_len = glm::length(mean_n);
@@ -103,7 +121,7 @@ SurfaceFit::Fit SurfaceFit::project(const glm::vec3& p, float radius_m, const gl
   out.normal = mean_n / n_len;
   out.position = p - glm::dot(p - mean_p, out.normal) * out.normal;
   out.colour = mean_c / total;
-  out.weight = weight_at(cloud_, nearest);
+  out.weight = weights_[nearest_slot];
   out.nearest_m = std::sqrt(nearest2);
   out.ok = true;
   return out;
@@ -111,31 +129,30 @@ SurfaceFit::Fit SurfaceFit::project(const glm::vec3& p, float radius_m, const gl
 
 SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::uint32_t> indices,
                                 const SpreadSettings& settings) {
-  const Surfels& cloud = surface.cloud();
   SpreadSamples s;
   s.resize(indices.size());
   tbb::parallel_for(tbb::blocked_range<std::size_t>(0, indices.size(), 256), [&](const tbb::blocked_range<std::size_t>& r) {
     for (std::size_t k = r.begin(); k != r.end(); ++k) {
       const std::uint32_t i = indices[k];
-      const float w = weight_at(cloud, i);
+      const float w = surface.weight(i);
       if (w < settings.still_below_weight) {
         // A sample that never moves stays the input point, with its own
         // normal: the plane fit's smoothed normal cost the Fig. 4 features
         // 0.8 dB at 10 % (35.9 -> 35.2 dB), and skipping the fit is most of
         // an incremental update's saving.
-        s.positions[k] = cloud.positions[i];
-        s.normals[k] = cloud.normals[i];
-        s.colours[k] = cloud.has_colors() ? colour_of(cloud, i) : glm::vec3(0.0f);
+        s.positions[k] = surface.position(i);
+        s.normals[k] = surface.normal(i);
+        s.colours[k] = surface.colour(i);
         s.weights[k] = w;
         continue;
       }
-      const SurfaceFit::Fit f = surface.project(cloud.positions[i], settings.fit_radius * settings.sigma_p_m * w,
-                                                cloud.normals[i], settings.fit_inv_sigma_n2);
+      const SurfaceFit::Fit f = surface.project(surface.position(i), settings.fit_radius * settings.sigma_p_m * w,
+                                                surface.normal(i), settings.fit_inv_sigma_n2);
       // The point itself is always within its own radius, so the fit is ok
       // unless the neighbours' normals cancel; then keep the input point.
-      s.positions[k] = f.ok ? f.position : cloud.positions[i];
-      s.normals[k] = f.ok ? f.normal : cloud.normals[i];
-      s.colours[k] = cloud.has_colors() ? colour_of(cloud, i) : glm::vec3(0.0f);
+      s.positions[k] = f.ok ? f.position : surface.position(i);
+      s.normals[k] = f.ok ? f.normal : surface.normal(i);
+      s.colours[k] = surface.colour(i);
       s.weights[k] = w;
     }
   });
@@ -179,13 +196,34 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
       if (mover_flag[k]) moving.push_back(samples.positions[k]);
     const Bounds b = bounds_of(moving);
     const PointGrid near_movers(moving, clamp_cell_size(cell, b.diagonal() + 2.0f * cell), b.min);
+    // A fixed sample takes part where the cube of half a cell around it
+    // overlaps a cell holding a mover: where it lies in such a cell grown by
+    // half a cell, i.e. in one of the 4 x 4 x 4 half-cells around it. Those
+    // half-cells go in a set first, so each sample costs one lookup (eight
+    // lookups in the movers' grid per sample of their box, a sixth of the
+    // whole spreading of an incremental update, before).
+    const float half = 0.5f * near_movers.cell_size(), inv_half = 1.0f / half;
+    FlatCellMap near_cells;
+    near_cells.reset(64 * near_movers.cell_count());
+    for (std::uint32_t c = 0; c < near_movers.cell_count(); ++c) {
+      const CellCoord m = near_movers.coord(c);
+      for (std::int32_t x = 2 * m.x - 1; x <= 2 * m.x + 2; ++x)
+        for (std::int32_t y = 2 * m.y - 1; y <= 2 * m.y + 2; ++y)
+          for (std::int32_t z = 2 * m.z - 1; z <= 2 * m.z + 2; ++z) {
+            const std::uint64_t key = pack_cell(x, y, z);
+            if (near_cells.find(key) == FlatCellMap::kMissing) near_cells.insert(key, 0);
+          }
+    }
     for (std::uint32_t k = 0; k < n; ++k) {
       bool take = mover_flag[k] != 0;
       if (!take) {
         const glm::vec3& p = samples.positions[k];
         // Cheap reject first: outside the movers' box grown by a cell.
-        if (glm::all(glm::greaterThanEqual(p, b.min - cell)) && glm::all(glm::lessThanEqual(p, b.max + cell)))
-          near_movers.for_each_near(p, 0.5f * cell, [&take](std::uint32_t) { take = true; });
+        if (glm::all(glm::greaterThanEqual(p, b.min - cell)) && glm::all(glm::lessThanEqual(p, b.max + cell))) {
+          const glm::vec3 h = glm::floor((p - b.min) * inv_half);
+          take = near_cells.find(pack_cell(static_cast<std::int64_t>(h.x), static_cast<std::int64_t>(h.y),
+                                           static_cast<std::int64_t>(h.z))) != FlatCellMap::kMissing;
+        }
       }
       if (take) {
         if (mover_flag[k]) movers.push_back(static_cast<std::uint32_t>(active.size()));
@@ -250,7 +288,7 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
         // eyelids) would leak their samples into the skin.
         if (f.weight != wa) continue;
         next_pos[a] = f.position, next_nrm[a] = f.normal, next_wt[a] = f.weight;
-        if (surface.cloud().has_colors()) next_col[a] = f.colour;
+        if (surface.has_colours()) next_col[a] = f.colour;
         ++local_moves;
       }
       moves += local_moves;

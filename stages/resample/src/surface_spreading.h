@@ -11,6 +11,7 @@
 #include <vector>
 
 #include <glm/vec3.hpp>
+#include <glm/gtc/type_precision.hpp>
 
 #include "facestream/geometry/surfels.h"
 #include "point_grid.h"
@@ -33,9 +34,12 @@ struct SpreadSettings {
   float still_below_weight = 0.0f;  ///< samples of a weight below this never move (fixed neighbours); 0 = all move
 };
 
-/// The input surface the samples are projected onto: its points (positions,
-/// unit normals, colours, weights) in a grid. Keeps a reference to `cloud`,
-/// which must outlive it and must have normals.
+/// The input surface the samples are projected onto: its own copy of the
+/// points (positions, unit normals, colours, weights), stored cell by cell in
+/// the order of its grid, so a fit reads a few contiguous runs. The one copy
+/// an incremental sampler keeps of the cloud for the fit (its weights kept
+/// up to date through set_weight). `cloud` must have normals; it is not
+/// referenced after construction.
 class SurfaceFit {
  public:
   /// `max_radius_m`: the largest fit radius (metres) that will be asked for.
@@ -58,11 +62,30 @@ class SurfaceFit {
   /// counts, as in RIMLS. Thread-safe.
   Fit project(const glm::vec3& p, float radius_m, const glm::vec3& normal, float inv_sigma_n2) const;
 
-  const Surfels& cloud() const { return cloud_; }
+  bool has_colours() const { return has_colours_; }
+  /// Input point `i`'s position, unit normal, colour (sRGB on [0, 1], 0
+  /// without colours) and feature weight.
+  const glm::vec3& position(std::uint32_t i) const { return positions_[slot_of_[i]]; }
+  const glm::vec3& normal(std::uint32_t i) const { return normals_[slot_of_[i]]; }
+  glm::vec3 colour(std::uint32_t i) const { return colour_at(slot_of_[i]); }
+  float weight(std::uint32_t i) const { return weights_[slot_of_[i]]; }
+  /// Sets input point `i`'s feature weight (incremental updates). Not
+  /// thread-safe against project().
+  void set_weight(std::uint32_t i, float w) { weights_[slot_of_[i]] = w; }
 
  private:
-  const Surfels& cloud_;
+  glm::vec3 colour_at(std::uint32_t slot) const {
+    return has_colours_ ? glm::vec3(colours_[slot]) * (1.0f / 255.0f) : glm::vec3(0.0f);
+  }
   PointGrid grid_;
+  bool has_colours_ = false;
+  // Per slot, in the grid's cell order (each cell's points in input order).
+  std::vector<glm::vec3> positions_;
+  std::vector<glm::vec3> normals_;
+  std::vector<glm::u8vec3> colours_;  ///< empty without colours
+  std::vector<float> weights_;
+  std::vector<std::uint32_t> input_of_;  ///< slot -> input index
+  std::vector<std::uint32_t> slot_of_;   ///< input index -> slot
 };
 
 /// The samples being spread, one entry per sample (structure of arrays).

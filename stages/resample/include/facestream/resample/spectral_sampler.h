@@ -188,6 +188,10 @@ struct SpectralSamplerConfig {
   /// positions: surface: Jacobi steps of the repulsion, count (0 = only the
   /// plane fit at the input points).
   std::uint32_t surface_iterations = 16;
+  /// positions: surface: Jacobi steps of an incremental update's repulsion,
+  /// count. Its new samples start among fixed neighbours that are already
+  /// spread, so they need fewer steps than a full run (README, "Evenness").
+  std::uint32_t surface_incremental_iterations = 8;
   /// positions: surface: fraction of the weighted mean offset from the
   /// neighbours that one step moves a sample, in (0, 1].
   float surface_step = 0.5f;
