@@ -37,6 +37,8 @@ resample:
     surface_max_move: 0.3        # surface: longest move of one step, kernel units at the sample's scale
     surface_fit_sigma_n: 0.5     # surface: normal bandwidth of the plane fit, unitless (as sigma_n), in [0, 4]; 0 = plain plane fit
     surface_still_below_weight: 1.0 # surface: samples of feature weight below this stay at their input points (plane-fitted), unitless in [0, 1]; 0 = all move (features move: Fig. 4 features -3.8 dB at 15 %)
+    surface_still_sweeps: 0      # surface: relaxation sweeps (relaxation_sharpness) moving the still samples among input points of their weight, count; 0 = off (issue 26, see README)
+    surface_still_step_radius: 1.1 # surface: farthest move of one of those sweeps, kernel units (<= neighbourhood_radius - relaxation cutoff, 1.14 here; 0.8: half the gain)
   color_regression:              # eq. 5
     radius: 2.5                  # neighbourhood, kernel units of the position and normal terms
     tolerance_rgb: 1.0e-4        # stop when no channel moves more than this, sRGB units on [0, 1]

@@ -111,6 +111,8 @@ nlohmann::json spectral_json(const SpectralSamplerConfig& c) {
           {"positions", c.positions == SpectralPositions::kSurface ? "surface" : "input"},
           {"surface_iterations", c.surface_iterations},
           {"surface_incremental_iterations", c.surface_incremental_iterations},
+          {"surface_still_sweeps", c.surface_still_sweeps},
+          {"surface_still_step_radius", c.surface_still_step_radius},
           {"surface_step", c.surface_step},
           {"surface_reach", c.surface_reach},
           {"surface_sharpness", c.surface_sharpness},

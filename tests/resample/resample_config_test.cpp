@@ -42,6 +42,8 @@ TEST(ResampleConfig, ShippedFileMatchesTheDefaults) {
   EXPECT_EQ(c.spectral.surface_max_move, d.surface_max_move);
   EXPECT_EQ(c.spectral.surface_fit_sigma_n, d.surface_fit_sigma_n);
   EXPECT_EQ(c.spectral.surface_still_below_weight, d.surface_still_below_weight);
+  EXPECT_EQ(c.spectral.surface_still_sweeps, d.surface_still_sweeps);
+  EXPECT_EQ(c.spectral.surface_still_step_radius, d.surface_still_step_radius);
   const ColorRegressionConfig r;
   EXPECT_EQ(c.color_regression.radius, r.radius);
   EXPECT_EQ(c.color_regression.tolerance_rgb, r.tolerance_rgb);

@@ -170,6 +170,20 @@ void BM_Spectral(benchmark::State& state) { run(state, spectral); }
 void BM_SpectralOldScheme(benchmark::State& state) {
   run(state, [](const Surfels& cloud, double ratio) { return spectral_with(cloud, ratio, old_scheme()); });
 }
+/// positions: surface (issue 26) after the single pass, full kernel and position only.
+SpectralSamplerConfig surface_scheme() {
+  SpectralSamplerConfig c = old_scheme();
+  c.positions = SpectralPositions::kSurface;
+  return c;
+}
+void BM_SpectralSurface(benchmark::State& state) {
+  run(state, [](const Surfels& cloud, double ratio) { return spectral_with(cloud, ratio, surface_scheme()); });
+}
+void BM_SpectralSurfacePositionOnly(benchmark::State& state) {
+  run(state, [](const Surfels& cloud, double ratio) {
+    return sampled_points(cloud, SpectralSampler(position_only(surface_scheme()))(cloud, {.ratio = ratio}));
+  });
+}
 void BM_SpectralPositionOnly(benchmark::State& state) {
   run(state, [](const Surfels& cloud, double ratio) {
     return sampled_points(cloud, SpectralSampler(position_only(relaxed()))(cloud, {.ratio = ratio}));
@@ -390,6 +404,8 @@ void BM_PeakRss(benchmark::State& state) {
 BENCHMARK(BM_PeakRss)->Iterations(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Spectral)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralOldScheme)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SpectralSurface)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SpectralSurfacePositionOnly)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralPositionOnly)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralPositionOnlyOldScheme)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralWeightedBall)->Arg(15)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();

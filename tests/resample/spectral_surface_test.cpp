@@ -156,6 +156,72 @@ TEST(SpectralSurface, FeatureSamplesStayAtTheirInputPoints) {
   EXPECT_GT(count_moved(all, 0.5f).first, features * 9 / 10);
 }
 
+TEST(SpectralSurface, StillSweepsSpreadTheFeatureSamplesAmongTheirInputPoints) {
+  // surface_still_sweeps: the w = 0.5 disc's samples move, but only to other
+  // input points of the disc, and end up farther apart; the count and the
+  // skin's share stay; the same for any thread count.
+  Surfels cloud = test::plane_patch(20000, 0.1f, 6);
+  test::set_disc_weight(cloud, {0.05f, 0.05f}, 0.02f, 0.5f);
+  SpectralSamplerConfig config = with_positions(SpectralPositions::kSurface, 0.0f, 0.0f);
+  const SpectralSampling before = SpectralSampler(config).at_scale(cloud, 3.0f);
+  config.surface_still_sweeps = 2;
+  const SpectralSampling after = SpectralSampler(config).at_scale(cloud, 3.0f);
+  ASSERT_EQ(after.indices.size(), before.indices.size());
+  const auto disc = [&cloud](const SpectralSampling& s) {
+    Surfels out;
+    for (std::size_t k = 0; k < s.indices.size(); ++k)
+      if (cloud.weights[s.indices[k]] == 0.5f) {
+        EXPECT_EQ(s.positions[k], cloud.positions[s.indices[k]]) << "feature sample " << k << " left its input point";
+        EXPECT_EQ(s.normals[k], cloud.normals[s.indices[k]]);
+        out.positions.push_back(s.positions[k]);
+      }
+    return out;
+  };
+  const Surfels disc_before = disc(before), disc_after = disc(after);
+  ASSERT_GT(disc_before.size(), 100u);
+  EXPECT_EQ(disc_after.size(), disc_before.size()) << "moves stay inside the disc";
+  EXPECT_NE(after.indices, before.indices) << "some feature samples moved";
+  const auto mean_nn = [](const Surfels& s) {
+    const KnnIndex index(s.positions);
+    double sum = 0.0;
+    std::uint32_t nn[2];
+    float d2[2];
+    for (const glm::vec3& p : s.positions) index.nearest(p, 2, nn, d2), sum += std::sqrt(static_cast<double>(d2[1]));
+    return sum / static_cast<double>(s.size());
+  };
+  EXPECT_GT(mean_nn(disc_after), 1.03 * mean_nn(disc_before));
+  tbb::global_control one(tbb::global_control::max_allowed_parallelism, 1);
+  const SpectralSampling serial = SpectralSampler(config).at_scale(cloud, 3.0f);
+  EXPECT_EQ(serial.indices, after.indices);
+  EXPECT_EQ(serial.positions, after.positions);
+}
+
+TEST(SpectralSurface, IncrementalUpdateTakesItsOwnStepCount) {
+  // surface_incremental_iterations 0: an update's new samples keep their
+  // start points (the plane fit at their input points); the initial state is
+  // still the full run's (surface_iterations).
+  Surfels cloud = test::plane_patch(20000, 0.1f, 7);
+  SpectralSamplerConfig config = with_positions(SpectralPositions::kSurface, 0.0f, 0.0f);
+  config.surface_incremental_iterations = 0;
+  IncrementalSpectralSampler inc(cloud, config, 3.0f, 1);
+  EXPECT_EQ(inc.sample_positions(), SpectralSampler(config).at_scale(cloud, 3.0f).positions);
+  std::vector<std::uint32_t> changed;
+  for (std::uint32_t i = 0; i < cloud.size(); ++i)
+    if (glm::length(glm::vec2(cloud.positions[i]) - glm::vec2(0.05f, 0.05f)) < 0.01f) changed.push_back(i);
+  // 0.9: the changed samples still move (not below surface_still_below_weight).
+  inc.update_weights(changed, std::vector<float>(changed.size(), 0.9f));
+  const std::vector<std::uint8_t> region = inc.last_region_mask();
+  const std::vector<std::uint32_t> samples = inc.samples();
+  const std::vector<glm::vec3> at = inc.sample_positions();
+  std::size_t in_region = 0;
+  for (std::size_t k = 0; k < samples.size(); ++k)
+    if (region[samples[k]]) {
+      ++in_region;
+      EXPECT_EQ(at[k], cloud.positions[samples[k]]) << "a new sample of the region moved";
+    }
+  EXPECT_GT(in_region, 20u);
+}
+
 TEST(SpectralSurface, WithoutNormalsTheSamplesStayInputPoints) {
   Surfels cloud = test::plane_patch(10000, 0.1f, 5);
   cloud.normals.clear();

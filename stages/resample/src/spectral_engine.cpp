@@ -1173,6 +1173,8 @@ std::size_t SpectralEngine::relax_cell(std::uint32_t c, float step2, RelaxScratc
   std::size_t moves = 0;
   for (const auto& [rank, unused_slot] : scratch.slots) {
     const std::uint32_t self = local_order_[rank];
+    const bool by_weight = relax_below_weight_ <= 1.0f;
+    if (by_weight && !(weights_[self] < relax_below_weight_)) continue;  // a fixed site
     const KernelPoint& sp = points_[self];
     const float alpha = sp.alpha;  // the moving sample keeps its scale while it moves
     // Every other sample within energy_r + the step radius of the sample's
@@ -1231,6 +1233,7 @@ std::size_t SpectralEngine::relax_cell(std::uint32_t c, float step2, RelaxScratc
       const auto [first_point, end_point] = cell_points(nb.cell);
       for (std::uint32_t local = first_point; local < end_point; ++local) {
         if (is_sample_[local]) continue;
+        if (by_weight && weights_[local] != weights_[self]) continue;  // each weight's region keeps its samples
         const KernelPoint& x = points_[local];
         const float dx = x.p[0] - sp.p[0], dy = x.p[1] - sp.p[1], dz = x.p[2] - sp.p[2];
         if (alpha * (dx * dx + dy * dy + dz * dz) > step2) continue;
@@ -1267,8 +1270,10 @@ std::size_t SpectralEngine::relax_cell(std::uint32_t c, float step2, RelaxScratc
   return moves;
 }
 
-std::size_t SpectralEngine::relax(std::span<const std::uint32_t> region_cells, std::uint32_t sweeps, float step_radius) {
+std::size_t SpectralEngine::relax(std::span<const std::uint32_t> region_cells, std::uint32_t sweeps, float step_radius,
+                                  float only_below_weight) {
   if (sweeps == 0 || sample_count_ == 0) return 0;
+  relax_below_weight_ = only_below_weight;
   // Cells in 27 classes by their coordinates modulo 3. Relaxing a cell reads
   // and writes only the cells within one of it (its samples' neighbourhoods
   // are at most one neighbourhood radius, one cell, wide; a sample moves at

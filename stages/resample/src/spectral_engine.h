@@ -259,7 +259,13 @@ class SpectralEngine {
   /// changes; the count is kept. The same for any thread count (cells in 8
   /// classes by coordinates modulo 3, a class in parallel). Returns the moves made.
   /// step_radius + relaxation_cutoff() must not exceed neighbourhood_radius.
-  std::size_t relax(std::span<const std::uint32_t> region_cells, std::uint32_t sweeps, float step_radius);
+  /// With `only_below_weight` <= 1, only the samples of a feature weight
+  /// below it move, each only to points of its own weight; the others are
+  /// fixed sites (positions: surface relaxes its still feature samples so).
+  std::size_t relax(std::span<const std::uint32_t> region_cells, std::uint32_t sweeps, float step_radius,
+                    float only_below_weight = kRelaxEveryWeight);
+  /// relax()'s default: every sample may move, to any point.
+  static constexpr float kRelaxEveryWeight = 2.0f;
 
   /// Delta of local point `q` against the current samples (double arithmetic
   /// regardless of the config; for tests and diagnostics).
@@ -382,6 +388,7 @@ class SpectralEngine {
   std::vector<std::uint8_t> relax_region_;
   std::vector<std::uint32_t> relax_moved_;
   std::uint32_t relax_sweep_ = 0;
+  float relax_below_weight_ = kRelaxEveryWeight;  ///< relax(): only samples below this weight move
   std::size_t sample_count_ = 0;
   EngineCounters counters_;
   // eliminate(): per point, its place in the current pool (kNotInPool

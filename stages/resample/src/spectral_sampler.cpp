@@ -508,9 +508,12 @@ void for_each_ranged_setting(Config& c, F&& f) {
   f("surface_max_move", c.surface_max_move, ValueRange::open_closed(0, 8));
   f("surface_fit_sigma_n", c.surface_fit_sigma_n, ValueRange::closed(0, 4));
   f("surface_still_below_weight", c.surface_still_below_weight, ValueRange::closed(0, 1));
+  f("surface_still_sweeps", c.surface_still_sweeps, ValueRange::at_most(1000));
   // The step plus the kernel's reach must stay inside the neighbourhood the
   // relaxation gathers: at most neighbourhood_radius − sqrt(ln(1e4) / sharpness).
   f("relaxation_step_radius", c.relaxation_step_radius,
+    ValueRange::open_closed(0, c.neighbourhood_radius - resample_detail::relaxation_cutoff(c)));
+  f("surface_still_step_radius", c.surface_still_step_radius,
     ValueRange::open_closed(0, c.neighbourhood_radius - resample_detail::relaxation_cutoff(c)));
 }
 
@@ -540,6 +543,15 @@ std::size_t select_at_tau(SpectralEngine& engine, const SpectralSamplerConfig& c
 /// True where positions: surface applies to `cloud` (it needs normals).
 bool spreads(const SpectralSamplerConfig& c, const Surfels& cloud) {
   return c.positions == SpectralPositions::kSurface && cloud.has_normals();
+}
+
+/// positions: surface: relaxes the samples kept still (below
+/// surface_still_below_weight) among the input points of `region_cells`
+/// (empty = all), the other samples fixed; nothing unless spreading applies.
+void relax_still_samples(SpectralEngine& engine, const SpectralSamplerConfig& c, bool spreading,
+                         std::span<const std::uint32_t> region_cells) {
+  if (!spreading || c.surface_still_sweeps == 0 || !(c.surface_still_below_weight > 0.0f)) return;
+  engine.relax(region_cells, c.surface_still_sweeps, c.surface_still_step_radius, c.surface_still_below_weight);
 }
 
 /// The spreading settings of `c` at sigma_p (metres).
@@ -650,6 +662,7 @@ SpectralSampling SpectralSampler::at_scale(const Surfels& cloud_in, float sigma_
   SpectralSampling out;
   out.threshold_count = engine.sample_count();  // the engine's own count (== indices.size(), tested)
   engine.relax({}, relaxation_sweeps(config_), config_.relaxation_step_radius);
+  relax_still_samples(engine, config_, spreads(config_, cloud), {});
   out.indices = engine.sample_indices();
   out.sigma_p_mm = sigma_p_mm;
   out.threshold_passes = 1;
@@ -807,6 +820,10 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
     engine->relax({}, sweeps, config_.relaxation_step_radius);
     phases.record("relax", engine.get());
   }
+  if (spreads(config_, cloud) && config_.surface_still_sweeps > 0) {
+    relax_still_samples(*engine, config_, true, {});
+    phases.record("relax still", engine.get());
+  }
   out.indices = engine->sample_indices();
   phases.record("output", nullptr);
   if (spreads(config_, cloud)) {
@@ -857,6 +874,7 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
   impl_->engine = std::make_unique<SpectralEngine>(cloud, config, sigma_p_mm * 1e-3f, order, 1.0f);
   select_at_tau(*impl_->engine, config, impl_->engine->local_order(), {});
   impl_->engine->relax({}, relaxation_sweeps(config), config.relaxation_step_radius);
+  relax_still_samples(*impl_->engine, config, spreads(config, cloud), {});
   impl_->last_region.assign(cloud.size(), 0);
   impl_->samples = impl_->engine->sample_indices();
   impl_->dirty_cells = resample_detail::StampSet(impl_->engine->cell_count());
@@ -978,7 +996,10 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   stats.added = select_at_tau(engine, impl_->config, candidates, {});
   // The same relaxation as the full run, over the region's samples only,
   // with the samples outside as fixed sites (so they stay bit for bit).
-  if (!region.empty()) engine.relax(region, relaxation_sweeps(impl_->config), impl_->config.relaxation_step_radius);
+  if (!region.empty()) {
+    engine.relax(region, relaxation_sweeps(impl_->config), impl_->config.relaxation_step_radius);
+    relax_still_samples(engine, impl_->config, impl_->surface != nullptr, region);
+  }
   // The selection: the old one outside the region, merged with the region's new samples.
   std::vector<std::uint32_t> fresh;
   fresh.reserve(stats.added);

@@ -223,6 +223,15 @@ struct SpectralSamplerConfig {
   /// it is where the samples sit, not how far they went), while skin moves
   /// cost them 0.3 dB (README, "Evenness").
   float surface_still_below_weight = 1.0f;
+  /// positions: surface: sweeps of the relaxation (relaxation_sharpness)
+  /// that move the still samples (surface_still_below_weight) among the input
+  /// points of their own weight, before the others spread; the other samples
+  /// are fixed sites. Count, 0 = off. The still samples stay input points,
+  /// with their own normals and colours.
+  std::uint32_t surface_still_sweeps = 0;
+  /// positions: surface: farthest move of one of those sweeps, kernel units
+  /// (as relaxation_step_radius, and bounded alike).
+  float surface_still_step_radius = 1.1f;
 
   /// Reads the keys of a `resample.spectral` mapping; errors name file:line: key.
   static SpectralSamplerConfig from_config(const ConfigNode& node);
@@ -240,7 +249,7 @@ struct SampleTarget {
 /// say where the time goes and never influence the selection).
 struct SpectralPhase {
   /// "validate", "area", "pilot", "grid", "pass", "greedy", "eliminate",
-  /// "top-up", "trim", "relax", "surface" or "output"
+  /// "top-up", "trim", "relax", "relax still", "surface" or "output"
   std::string name;
   double seconds = 0.0;             ///< wall time
   double cpu_seconds = 0.0;         ///< CPU time of the whole process (all threads) during the phase
