@@ -187,7 +187,7 @@ struct SpectralSamplerConfig {
   SpectralPositions positions = SpectralPositions::kInput;
   /// positions: surface: Jacobi steps of the repulsion, count (0 = only the
   /// plane fit at the input points).
-  std::uint32_t surface_iterations = 16;
+  std::uint32_t surface_iterations = 32;
   /// positions: surface: Jacobi steps of an incremental update's repulsion,
   /// count. Its new samples start among fixed neighbours that are already
   /// spread, so they need fewer steps than a full run (README, "Evenness").
