@@ -912,23 +912,30 @@ void IncrementalSpectralSampler::spread_region(std::span<const std::uint32_t> me
   resample_detail::SpreadSamples next;
   next.resize(merged.size());
   std::vector<std::uint8_t> movable(merged.size(), 0);
-  std::size_t old_k = 0, fresh_k = 0;
-  for (std::size_t k = 0; k < merged.size(); ++k) {
-    const std::uint32_t i = merged[k];
-    const bool is_fresh = fresh_k < fresh.size() && fresh[fresh_k] == i;
-    const resample_detail::SpreadSamples* from = &fresh_points;
-    std::size_t at = fresh_k;
-    if (is_fresh) {
-      ++fresh_k;
-      movable[k] = 1;
-    } else {
-      while (impl_->samples[old_k] != i) ++old_k;  // both ascending: the kept sample is ahead
-      from = &impl_->spread;
-      at = old_k;
+  // In blocks, in parallel: each block finds where it starts in the fresh
+  // and the old lists by binary search (all three ascending), then merges.
+  const std::span<const std::uint32_t> old = impl_->samples;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, merged.size(), 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+    const std::uint32_t first = merged[r.begin()];
+    std::size_t fresh_k = static_cast<std::size_t>(std::lower_bound(fresh.begin(), fresh.end(), first) - fresh.begin());
+    std::size_t old_k = static_cast<std::size_t>(std::lower_bound(old.begin(), old.end(), first) - old.begin());
+    for (std::size_t k = r.begin(); k != r.end(); ++k) {
+      const std::uint32_t i = merged[k];
+      const bool is_fresh = fresh_k < fresh.size() && fresh[fresh_k] == i;
+      const resample_detail::SpreadSamples* from = &fresh_points;
+      std::size_t at = fresh_k;
+      if (is_fresh) {
+        ++fresh_k;
+        movable[k] = 1;
+      } else {
+        while (old[old_k] != i) ++old_k;  // both ascending: the kept sample is ahead
+        from = &impl_->spread;
+        at = old_k;
+      }
+      next.positions[k] = from->positions[at], next.normals[k] = from->normals[at];
+      next.colours[k] = from->colours[at], next.weights[k] = from->weights[at];
     }
-    next.positions[k] = from->positions[at], next.normals[k] = from->normals[at];
-    next.colours[k] = from->colours[at], next.weights[k] = from->weights[at];
-  }
+  });
   resample_detail::spread_on_surface(*impl_->surface, impl_->spread_settings, next, movable);
   impl_->spread = std::move(next);
 }

@@ -214,21 +214,23 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
             if (near_cells.find(key) == FlatCellMap::kMissing) near_cells.insert(key, 0);
           }
     }
-    for (std::uint32_t k = 0; k < n; ++k) {
-      bool take = mover_flag[k] != 0;
-      if (!take) {
+    // Which samples take part, in parallel (1 = fixed and near a mover), then
+    // listed in id order.
+    std::vector<std::uint8_t> near_flag(n, 0);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, n, 8192), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t k = r.begin(); k != r.end(); ++k) {
+        if (mover_flag[k]) continue;
         const glm::vec3& p = samples.positions[k];
         // Cheap reject first: outside the movers' box grown by a cell.
-        if (glm::all(glm::greaterThanEqual(p, b.min - cell)) && glm::all(glm::lessThanEqual(p, b.max + cell))) {
-          const glm::vec3 h = glm::floor((p - b.min) * inv_half);
-          take = near_cells.find(pack_cell(static_cast<std::int64_t>(h.x), static_cast<std::int64_t>(h.y),
-                                           static_cast<std::int64_t>(h.z))) != FlatCellMap::kMissing;
-        }
+        if (!glm::all(glm::greaterThanEqual(p, b.min - cell)) || !glm::all(glm::lessThanEqual(p, b.max + cell))) continue;
+        const glm::vec3 h = glm::floor((p - b.min) * inv_half);
+        near_flag[k] = near_cells.find(pack_cell(static_cast<std::int64_t>(h.x), static_cast<std::int64_t>(h.y),
+                                                 static_cast<std::int64_t>(h.z))) != FlatCellMap::kMissing;
       }
-      if (take) {
-        if (mover_flag[k]) movers.push_back(static_cast<std::uint32_t>(active.size()));
-        active.push_back(k);
-      }
+    });
+    for (std::uint32_t k = 0; k < n; ++k) {
+      if (mover_flag[k]) movers.push_back(static_cast<std::uint32_t>(active.size()));
+      if (mover_flag[k] || near_flag[k]) active.push_back(k);
     }
   }
   const std::size_t m = active.size();
