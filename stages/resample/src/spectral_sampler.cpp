@@ -128,7 +128,12 @@
 // the plane fit of the nearby input points (surface_spreading.cpp). The
 // selection (indices) is unchanged and stays the result's `indices`; the
 // new positions and normals come beside it. An incremental update spreads
-// the region's new samples with the kept samples as fixed neighbours.
+// the region's new samples with the kept samples as fixed neighbours, in
+// surface_incremental_iterations steps (fewer than a full run's: they start
+// among neighbours that are spread already). With surface_still_sweeps the
+// still (feature) samples first take relaxation sweeps among the input
+// points of their own weight, the others fixed (in a full run and in an
+// update's region alike).
 //
 // Greedy selection (issue 26; design note 4.6)
 // --------------------------------------------

@@ -343,8 +343,10 @@ struct IncrementalUpdate {
 /// and sigma_p): the threshold pass or greedy selection (`selection`, over the
 /// region's points, with the outside samples as fixed neighbours), then the
 /// relaxation sweeps over the region's samples, then (positions: surface) the
+/// still samples' sweeps (surface_still_sweeps) over the region and the
 /// surface spreading of the region's new samples against the kept ones, whose
-/// surface points stay bit for bit. Without relaxation the result equals a full re-run with
+/// surface points stay bit for bit, in surface_incremental_iterations steps
+/// (a full run takes surface_iterations). Without relaxation the result equals a full re-run with
 /// the new weights except where a change would have cascaded across the
 /// region border; relaxed, it has as many samples, as evenly spread, but not
 /// the same ones (tests/resample measure both).
