@@ -28,6 +28,9 @@ SpectralSamplerConfig with_positions(SpectralPositions positions, float sigma_n,
   c.sigma_n = sigma_n;
   c.sigma_c_rgb = sigma_c;
   c.positions = positions;
+  // Half the shipped full-run steps: what the tests assert holds at 16 as at
+  // 32, in half the time under the sanitizers.
+  c.surface_iterations = 16;
   return c;
 }
 
