@@ -28,7 +28,8 @@ resample:
     elimination_stop_spacing: 0.975 # elimination without a target (incremental): stop when the most crowded sample weighs one neighbour this far, kernel units (< reach)
     elimination_pool_fraction: 1.0 # elimination: fraction of the input points that start as samples, fraction in (0, 1]
     positions: input             # input (samples are input points) | surface (then moved over the surface to spread evenly, issue 26, see README)
-    surface_iterations: 16       # surface: repulsion steps, count
+    surface_iterations: 32       # surface: repulsion steps of a full run, count (16: evenness at 15 % 0.835 instead of 0.846, in 0.6 times the time; step 0.8 instead: unstable)
+    surface_incremental_iterations: 8 # surface: repulsion steps of an incremental update, count (its new samples start among spread ones; 16: 7-11 ms more, the region's w = 1 samples 1.4 % farther apart)
     surface_step: 0.5            # surface: fraction of the weighted mean offset from the neighbours moved per step, in (0, 1]
     surface_reach: 2.0           # surface: neighbours farther than this push no more, kernel units (distance / (sigma_p w))
     surface_sharpness: 1.3       # surface: repulsion weight exp(-s d^2), per kernel unit^2 (1: 0.02 less even at 15 %, 1.6 or more: unstable)
@@ -36,6 +37,8 @@ resample:
     surface_max_move: 0.3        # surface: longest move of one step, kernel units at the sample's scale
     surface_fit_sigma_n: 0.5     # surface: normal bandwidth of the plane fit, unitless (as sigma_n), in [0, 4]; 0 = plain plane fit
     surface_still_below_weight: 1.0 # surface: samples of feature weight below this stay at their input points (plane-fitted), unitless in [0, 1]; 0 = all move (features move: Fig. 4 features -3.8 dB at 15 %)
+    surface_still_sweeps: 0      # surface: relaxation sweeps (relaxation_sharpness) moving the still samples among input points of their weight, count; 0 = off (issue 26, see README)
+    surface_still_step_radius: 1.1 # surface: farthest move of one of those sweeps, kernel units (<= neighbourhood_radius - relaxation cutoff, 1.14 here; 0.8: half the gain)
   color_regression:              # eq. 5
     radius: 2.5                  # neighbourhood, kernel units of the position and normal terms
     tolerance_rgb: 1.0e-4        # stop when no channel moves more than this, sRGB units on [0, 1]

@@ -170,6 +170,20 @@ void BM_Spectral(benchmark::State& state) { run(state, spectral); }
 void BM_SpectralOldScheme(benchmark::State& state) {
   run(state, [](const Surfels& cloud, double ratio) { return spectral_with(cloud, ratio, old_scheme()); });
 }
+/// positions: surface (issue 26) after the single pass, full kernel and position only.
+SpectralSamplerConfig surface_scheme() {
+  SpectralSamplerConfig c = old_scheme();
+  c.positions = SpectralPositions::kSurface;
+  return c;
+}
+void BM_SpectralSurface(benchmark::State& state) {
+  run(state, [](const Surfels& cloud, double ratio) { return spectral_with(cloud, ratio, surface_scheme()); });
+}
+void BM_SpectralSurfacePositionOnly(benchmark::State& state) {
+  run(state, [](const Surfels& cloud, double ratio) {
+    return sampled_points(cloud, SpectralSampler(position_only(surface_scheme()))(cloud, {.ratio = ratio}));
+  });
+}
 void BM_SpectralPositionOnly(benchmark::State& state) {
   run(state, [](const Surfels& cloud, double ratio) {
     return sampled_points(cloud, SpectralSampler(position_only(relaxed()))(cloud, {.ratio = ratio}));
@@ -313,6 +327,32 @@ void incremental_5_percent(benchmark::State& state, const SpectralSamplerConfig&
   state.counters["added"] = static_cast<double>(last.added);
   state.counters["removed"] = static_cast<double>(last.removed);
   state.counters["sigma_p_mm"] = sigma_mm;
+  if (spectral_config.positions == SpectralPositions::kSurface) {
+    // How even the region's moved samples end up: the mean distance from
+    // each w = 1 sample of the region (the halo) to its nearest other sample,
+    // after the update and in a full run at the same weights.
+    sampler.update_weights(region, half);
+    Surfels weighted = *cloud;
+    weighted.weights.assign(cloud->size(), 1.0f);
+    for (const std::uint32_t i : region) weighted.weights[i] = 0.5f;
+    const SpectralSampling full = SpectralSampler(spectral_config).at_scale(weighted, sigma_mm);
+    const std::vector<std::uint8_t> mask = sampler.last_region_mask();
+    const auto halo_mean_nn_mm = [&](const std::vector<std::uint32_t>& indices, const std::vector<glm::vec3>& at) {
+      const KnnIndex samples(at);
+      double sum = 0.0;
+      std::size_t count = 0;
+      std::uint32_t nn[2];
+      float nn_d2[2];
+      for (std::size_t k = 0; k < indices.size(); ++k) {
+        if (!mask[indices[k]] || weighted.weights[indices[k]] != 1.0f) continue;
+        samples.nearest(at[k], 2, nn, nn_d2);
+        sum += std::sqrt(static_cast<double>(nn_d2[1])), ++count;
+      }
+      return count > 0 ? 1e3 * sum / static_cast<double>(count) : 0.0;
+    };
+    state.counters["halo_nn_mm"] = halo_mean_nn_mm(sampler.samples(), sampler.sample_positions());
+    state.counters["halo_nn_full_run_mm"] = halo_mean_nn_mm(full.indices, full.positions);
+  }
 }
 void BM_Incremental5Percent(benchmark::State& state) { incremental_5_percent(state, relaxed()); }
 void BM_Incremental5PercentOldScheme(benchmark::State& state) { incremental_5_percent(state, old_scheme()); }
@@ -364,6 +404,8 @@ void BM_PeakRss(benchmark::State& state) {
 BENCHMARK(BM_PeakRss)->Iterations(1)->Unit(benchmark::kMillisecond);
 BENCHMARK(BM_Spectral)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralOldScheme)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SpectralSurface)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SpectralSurfacePositionOnly)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralPositionOnly)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralPositionOnlyOldScheme)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralWeightedBall)->Arg(15)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();

@@ -128,7 +128,12 @@
 // the plane fit of the nearby input points (surface_spreading.cpp). The
 // selection (indices) is unchanged and stays the result's `indices`; the
 // new positions and normals come beside it. An incremental update spreads
-// the region's new samples with the kept samples as fixed neighbours.
+// the region's new samples with the kept samples as fixed neighbours, in
+// surface_incremental_iterations steps (fewer than a full run's: they start
+// among neighbours that are spread already). With surface_still_sweeps the
+// still (feature) samples first take relaxation sweeps among the input
+// points of their own weight, the others fixed (in a full run and in an
+// update's region alike).
 //
 // Greedy selection (issue 26; design note 4.6)
 // --------------------------------------------
@@ -500,6 +505,7 @@ void for_each_ranged_setting(Config& c, F&& f) {
   f("elimination_stop_spacing", c.elimination_stop_spacing, ValueRange::open(0, c.elimination_reach));
   f("elimination_pool_fraction", c.elimination_pool_fraction, ValueRange::open_closed(0, 1));
   f("surface_iterations", c.surface_iterations, ValueRange::at_most(1000));
+  f("surface_incremental_iterations", c.surface_incremental_iterations, ValueRange::at_most(1000));
   f("surface_step", c.surface_step, ValueRange::open_closed(0, 1));
   f("surface_reach", c.surface_reach, ValueRange::open_closed(0, 8));
   f("surface_sharpness", c.surface_sharpness, ValueRange::open_closed(0, 100));
@@ -507,9 +513,12 @@ void for_each_ranged_setting(Config& c, F&& f) {
   f("surface_max_move", c.surface_max_move, ValueRange::open_closed(0, 8));
   f("surface_fit_sigma_n", c.surface_fit_sigma_n, ValueRange::closed(0, 4));
   f("surface_still_below_weight", c.surface_still_below_weight, ValueRange::closed(0, 1));
+  f("surface_still_sweeps", c.surface_still_sweeps, ValueRange::at_most(1000));
   // The step plus the kernel's reach must stay inside the neighbourhood the
   // relaxation gathers: at most neighbourhood_radius − sqrt(ln(1e4) / sharpness).
   f("relaxation_step_radius", c.relaxation_step_radius,
+    ValueRange::open_closed(0, c.neighbourhood_radius - resample_detail::relaxation_cutoff(c)));
+  f("surface_still_step_radius", c.surface_still_step_radius,
     ValueRange::open_closed(0, c.neighbourhood_radius - resample_detail::relaxation_cutoff(c)));
 }
 
@@ -539,6 +548,15 @@ std::size_t select_at_tau(SpectralEngine& engine, const SpectralSamplerConfig& c
 /// True where positions: surface applies to `cloud` (it needs normals).
 bool spreads(const SpectralSamplerConfig& c, const Surfels& cloud) {
   return c.positions == SpectralPositions::kSurface && cloud.has_normals();
+}
+
+/// positions: surface: relaxes the samples kept still (below
+/// surface_still_below_weight) among the input points of `region_cells`
+/// (empty = all), the other samples fixed; nothing unless spreading applies.
+void relax_still_samples(SpectralEngine& engine, const SpectralSamplerConfig& c, bool spreading,
+                         std::span<const std::uint32_t> region_cells) {
+  if (!spreading || c.surface_still_sweeps == 0 || !(c.surface_still_below_weight > 0.0f)) return;
+  engine.relax(region_cells, c.surface_still_sweeps, c.surface_still_step_radius, c.surface_still_below_weight);
 }
 
 /// The spreading settings of `c` at sigma_p (metres).
@@ -649,6 +667,7 @@ SpectralSampling SpectralSampler::at_scale(const Surfels& cloud_in, float sigma_
   SpectralSampling out;
   out.threshold_count = engine.sample_count();  // the engine's own count (== indices.size(), tested)
   engine.relax({}, relaxation_sweeps(config_), config_.relaxation_step_radius);
+  relax_still_samples(engine, config_, spreads(config_, cloud), {});
   out.indices = engine.sample_indices();
   out.sigma_p_mm = sigma_p_mm;
   out.threshold_passes = 1;
@@ -806,6 +825,10 @@ SpectralSampling SpectralSampler::operator()(const Surfels& cloud_in, const Samp
     engine->relax({}, sweeps, config_.relaxation_step_radius);
     phases.record("relax", engine.get());
   }
+  if (spreads(config_, cloud) && config_.surface_still_sweeps > 0) {
+    relax_still_samples(*engine, config_, true, {});
+    phases.record("relax still", engine.get());
+  }
   out.indices = engine->sample_indices();
   phases.record("output", nullptr);
   if (spreads(config_, cloud)) {
@@ -829,10 +852,10 @@ struct IncrementalSpectralSampler::Impl {
   std::vector<std::uint32_t> samples;          ///< current selection, input indices ascending
   resample_detail::StampSet dirty_cells;       ///< grid cells holding points of the current update
   // positions: surface only: the spreading's settings at this sampler's
-  // sigma_p, the cloud the samples lie on (its weights kept up to date), its
-  // grid, and the samples' surface points, one per entry of `samples`.
+  // sigma_p, the surface the samples lie on (its own copy of the cloud, its
+  // weights kept up to date), and the samples' surface points, one per entry
+  // of `samples`.
   resample_detail::SpreadSettings spread_settings;
-  Surfels surface_cloud;
   std::unique_ptr<resample_detail::SurfaceFit> surface;
   resample_detail::SpreadSamples spread;
 };
@@ -856,19 +879,17 @@ IncrementalSpectralSampler::IncrementalSpectralSampler(const Surfels& cloud_in, 
   impl_->engine = std::make_unique<SpectralEngine>(cloud, config, sigma_p_mm * 1e-3f, order, 1.0f);
   select_at_tau(*impl_->engine, config, impl_->engine->local_order(), {});
   impl_->engine->relax({}, relaxation_sweeps(config), config.relaxation_step_radius);
+  relax_still_samples(*impl_->engine, config, spreads(config, cloud), {});
   impl_->last_region.assign(cloud.size(), 0);
   impl_->samples = impl_->engine->sample_indices();
   impl_->dirty_cells = resample_detail::StampSet(impl_->engine->cell_count());
   if (spreads(config, cloud)) {
     const float sigma_p_m = sigma_p_mm * 1e-3f;
-    impl_->surface_cloud.positions = cloud.positions;
-    impl_->surface_cloud.normals = cloud.normals;
-    impl_->surface_cloud.colors = cloud.colors;
-    impl_->surface_cloud.weights = cloud.has_weights() ? cloud.weights : std::vector<float>(cloud.size(), 1.0f);
-    impl_->surface = std::make_unique<resample_detail::SurfaceFit>(impl_->surface_cloud,
-                                                                   config.surface_fit_radius * sigma_p_m);
+    impl_->surface = std::make_unique<resample_detail::SurfaceFit>(cloud, config.surface_fit_radius * sigma_p_m);
     impl_->spread_settings = spread_settings(config, sigma_p_m);
     impl_->spread = spread_from_inputs(*impl_->surface, impl_->samples, impl_->spread_settings);
+    // Built like a full run, then updated with the incremental step count.
+    impl_->spread_settings.iterations = config.surface_incremental_iterations;
   }
 }
 
@@ -896,23 +917,30 @@ void IncrementalSpectralSampler::spread_region(std::span<const std::uint32_t> me
   resample_detail::SpreadSamples next;
   next.resize(merged.size());
   std::vector<std::uint8_t> movable(merged.size(), 0);
-  std::size_t old_k = 0, fresh_k = 0;
-  for (std::size_t k = 0; k < merged.size(); ++k) {
-    const std::uint32_t i = merged[k];
-    const bool is_fresh = fresh_k < fresh.size() && fresh[fresh_k] == i;
-    const resample_detail::SpreadSamples* from = &fresh_points;
-    std::size_t at = fresh_k;
-    if (is_fresh) {
-      ++fresh_k;
-      movable[k] = 1;
-    } else {
-      while (impl_->samples[old_k] != i) ++old_k;  // both ascending: the kept sample is ahead
-      from = &impl_->spread;
-      at = old_k;
+  // In blocks, in parallel: each block finds where it starts in the fresh
+  // and the old lists by binary search (all three ascending), then merges.
+  const std::span<const std::uint32_t> old = impl_->samples;
+  tbb::parallel_for(tbb::blocked_range<std::size_t>(0, merged.size(), 16384), [&](const tbb::blocked_range<std::size_t>& r) {
+    const std::uint32_t first = merged[r.begin()];
+    std::size_t fresh_k = static_cast<std::size_t>(std::lower_bound(fresh.begin(), fresh.end(), first) - fresh.begin());
+    std::size_t old_k = static_cast<std::size_t>(std::lower_bound(old.begin(), old.end(), first) - old.begin());
+    for (std::size_t k = r.begin(); k != r.end(); ++k) {
+      const std::uint32_t i = merged[k];
+      const bool is_fresh = fresh_k < fresh.size() && fresh[fresh_k] == i;
+      const resample_detail::SpreadSamples* from = &fresh_points;
+      std::size_t at = fresh_k;
+      if (is_fresh) {
+        ++fresh_k;
+        movable[k] = 1;
+      } else {
+        while (old[old_k] != i) ++old_k;  // both ascending: the kept sample is ahead
+        from = &impl_->spread;
+        at = old_k;
+      }
+      next.positions[k] = from->positions[at], next.normals[k] = from->normals[at];
+      next.colours[k] = from->colours[at], next.weights[k] = from->weights[at];
     }
-    next.positions[k] = from->positions[at], next.normals[k] = from->normals[at];
-    next.colours[k] = from->colours[at], next.weights[k] = from->weights[at];
-  }
+  });
   resample_detail::spread_on_surface(*impl_->surface, impl_->spread_settings, next, movable);
   impl_->spread = std::move(next);
 }
@@ -946,7 +974,7 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   for (std::size_t k = 0; k < locals.size(); ++k) {
     if (k + kAhead < locals.size()) engine.prefetch_point(locals[k + kAhead]);
     engine.set_weight(locals[k], weights[k]);
-    if (impl_->surface) impl_->surface_cloud.weights[indices[k]] = weights[k];
+    if (impl_->surface) impl_->surface->set_weight(indices[k], weights[k]);
     const std::uint32_t cell = engine.cell_of(locals[k]);
     if (impl_->dirty_cells.insert(cell)) dirty.push_back(cell);
   }
@@ -980,7 +1008,10 @@ IncrementalUpdate IncrementalSpectralSampler::update_weights(std::span<const std
   stats.added = select_at_tau(engine, impl_->config, candidates, {});
   // The same relaxation as the full run, over the region's samples only,
   // with the samples outside as fixed sites (so they stay bit for bit).
-  if (!region.empty()) engine.relax(region, relaxation_sweeps(impl_->config), impl_->config.relaxation_step_radius);
+  if (!region.empty()) {
+    engine.relax(region, relaxation_sweeps(impl_->config), impl_->config.relaxation_step_radius);
+    relax_still_samples(engine, impl_->config, impl_->surface != nullptr, region);
+  }
   // The selection: the old one outside the region, merged with the region's new samples.
   std::vector<std::uint32_t> fresh;
   fresh.reserve(stats.added);

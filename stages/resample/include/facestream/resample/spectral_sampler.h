@@ -187,7 +187,11 @@ struct SpectralSamplerConfig {
   SpectralPositions positions = SpectralPositions::kInput;
   /// positions: surface: Jacobi steps of the repulsion, count (0 = only the
   /// plane fit at the input points).
-  std::uint32_t surface_iterations = 16;
+  std::uint32_t surface_iterations = 32;
+  /// positions: surface: Jacobi steps of an incremental update's repulsion,
+  /// count. Its new samples start among fixed neighbours that are already
+  /// spread, so they need fewer steps than a full run (README, "Evenness").
+  std::uint32_t surface_incremental_iterations = 8;
   /// positions: surface: fraction of the weighted mean offset from the
   /// neighbours that one step moves a sample, in (0, 1].
   float surface_step = 0.5f;
@@ -219,6 +223,15 @@ struct SpectralSamplerConfig {
   /// it is where the samples sit, not how far they went), while skin moves
   /// cost them 0.3 dB (README, "Evenness").
   float surface_still_below_weight = 1.0f;
+  /// positions: surface: sweeps of the relaxation (relaxation_sharpness)
+  /// that move the still samples (surface_still_below_weight) among the input
+  /// points of their own weight, before the others spread; the other samples
+  /// are fixed sites. Count, 0 = off. The still samples stay input points,
+  /// with their own normals and colours.
+  std::uint32_t surface_still_sweeps = 0;
+  /// positions: surface: farthest move of one of those sweeps, kernel units
+  /// (as relaxation_step_radius, and bounded alike).
+  float surface_still_step_radius = 1.1f;
 
   /// Reads the keys of a `resample.spectral` mapping; errors name file:line: key.
   static SpectralSamplerConfig from_config(const ConfigNode& node);
@@ -236,7 +249,7 @@ struct SampleTarget {
 /// say where the time goes and never influence the selection).
 struct SpectralPhase {
   /// "validate", "area", "pilot", "grid", "pass", "greedy", "eliminate",
-  /// "top-up", "trim", "relax", "surface" or "output"
+  /// "top-up", "trim", "relax", "relax still", "surface" or "output"
   std::string name;
   double seconds = 0.0;             ///< wall time
   double cpu_seconds = 0.0;         ///< CPU time of the whole process (all threads) during the phase
@@ -330,8 +343,10 @@ struct IncrementalUpdate {
 /// and sigma_p): the threshold pass or greedy selection (`selection`, over the
 /// region's points, with the outside samples as fixed neighbours), then the
 /// relaxation sweeps over the region's samples, then (positions: surface) the
+/// still samples' sweeps (surface_still_sweeps) over the region and the
 /// surface spreading of the region's new samples against the kept ones, whose
-/// surface points stay bit for bit. Without relaxation the result equals a full re-run with
+/// surface points stay bit for bit, in surface_incremental_iterations steps
+/// (a full run takes surface_iterations). Without relaxation the result equals a full re-run with
 /// the new weights except where a change would have cascaded across the
 /// region border; relaxed, it has as many samples, as evenly spread, but not
 /// the same ones (tests/resample measure both).
