@@ -28,8 +28,8 @@ SpectralSamplerConfig with_positions(SpectralPositions positions, float sigma_n,
   c.sigma_n = sigma_n;
   c.sigma_c_rgb = sigma_c;
   c.positions = positions;
-  // Half the shipped full-run steps: what the tests assert holds at 16 as at
-  // 32, in half the time under the sanitizers.
+  // A quarter of the shipped full-run steps: what the tests assert held at
+  // 16 as at 32, in a fraction of the time under the sanitizers.
   c.surface_iterations = 16;
   return c;
 }
@@ -133,10 +133,13 @@ TEST(SpectralSurface, KeepsFourTimesTheDensityWhereTheWeightIsAHalf) {
 TEST(SpectralSurface, FeatureSamplesStayAtTheirInputPoints) {
   // surface_still_below_weight 1 (the default): the w = 0.5 disc's samples
   // keep the input points the selection chose (on a plane the plane fit is
-  // the point itself) while the skin around them spreads; at 0 they move too.
+  // the point itself) while the skin around them spreads; at 0 they move
+  // too, and so they do with a position-only kernel (no normal or colour
+  // term placed them). The plane's normals are all the same, so its normal
+  // term changes no kernel value, only that rule.
   Surfels cloud = test::plane_patch(20000, 0.1f, 6);
   test::set_disc_weight(cloud, {0.05f, 0.05f}, 0.02f, 0.5f);
-  SpectralSamplerConfig config = with_positions(SpectralPositions::kSurface, 0.0f, 0.0f);
+  SpectralSamplerConfig config = with_positions(SpectralPositions::kSurface, 0.5f, 0.0f);
   ASSERT_EQ(config.surface_still_below_weight, 1.0f);
   const auto count_moved = [&cloud](const SpectralSampling& s, float weight) {
     std::size_t moved = 0, of = 0;
@@ -157,6 +160,10 @@ TEST(SpectralSurface, FeatureSamplesStayAtTheirInputPoints) {
   const SpectralSampling all = SpectralSampler(config).at_scale(cloud, 3.0f);
   EXPECT_EQ(all.indices, still.indices) << "the same selection";
   EXPECT_GT(count_moved(all, 0.5f).first, features * 9 / 10);
+  const SpectralSampling position_only =
+      SpectralSampler(with_positions(SpectralPositions::kSurface, 0.0f, 0.0f)).at_scale(cloud, 3.0f);
+  EXPECT_EQ(position_only.indices, still.indices) << "the same selection";
+  EXPECT_GT(count_moved(position_only, 0.5f).first, features * 9 / 10) << "position only: every sample spreads";
 }
 
 TEST(SpectralSurface, StillSweepsSpreadTheFeatureSamplesAmongTheirInputPoints) {
@@ -165,7 +172,8 @@ TEST(SpectralSurface, StillSweepsSpreadTheFeatureSamplesAmongTheirInputPoints) {
   // skin's share stay; the same for any thread count.
   Surfels cloud = test::plane_patch(20000, 0.1f, 6);
   test::set_disc_weight(cloud, {0.05f, 0.05f}, 0.02f, 0.5f);
-  SpectralSamplerConfig config = with_positions(SpectralPositions::kSurface, 0.0f, 0.0f);
+  // A normal term (a no-op on the plane) keeps the features still.
+  SpectralSamplerConfig config = with_positions(SpectralPositions::kSurface, 0.5f, 0.0f);
   const SpectralSampling before = SpectralSampler(config).at_scale(cloud, 3.0f);
   config.surface_still_sweeps = 2;
   const SpectralSampling after = SpectralSampler(config).at_scale(cloud, 3.0f);

@@ -572,7 +572,10 @@ resample_detail::SpreadSettings spread_settings(const SpectralSamplerConfig& c, 
   s.fit_radius = c.surface_fit_radius;
   s.max_move = c.surface_max_move;
   s.fit_inv_sigma_n2 = c.surface_fit_sigma_n > 0.0f ? 1.0f / (c.surface_fit_sigma_n * c.surface_fit_sigma_n) : 0.0f;
-  s.still_below_weight = c.surface_still_below_weight;
+  // The still samples keep what the kernel's normal and colour terms placed
+  // (surface_still_below_weight's note); a kernel without those terms
+  // placed nothing to keep, so there every sample spreads.
+  s.still_below_weight = c.sigma_n > 0.0f || c.sigma_c_rgb > 0.0f ? c.surface_still_below_weight : 0.0f;
   return s;
 }
 

@@ -187,7 +187,7 @@ struct SpectralSamplerConfig {
   SpectralPositions positions = SpectralPositions::kInput;
   /// positions: surface: Jacobi steps of the repulsion, count (0 = only the
   /// plane fit at the input points).
-  std::uint32_t surface_iterations = 32;
+  std::uint32_t surface_iterations = 64;
   /// positions: surface: Jacobi steps of an incremental update's repulsion,
   /// count. Its new samples start among fixed neighbours that are already
   /// spread, so they need fewer steps than a full run (README, "Evenness").
@@ -222,6 +222,9 @@ struct SpectralSamplerConfig {
   /// still 3.0 dB, moved samples snapped back to input points still 2.3 dB:
   /// it is where the samples sit, not how far they went), while skin moves
   /// cost them 0.3 dB (README, "Evenness").
+  /// Applies only to a kernel with a normal or colour term (sigma_n or
+  /// sigma_c_rgb > 0): without them the selection placed nothing to keep,
+  /// and every sample spreads.
   float surface_still_below_weight = 1.0f;
   /// positions: surface: sweeps of the relaxation (relaxation_sharpness)
   /// that move the still samples (surface_still_below_weight) among the input
