@@ -182,15 +182,9 @@ class PointGrid {
   /// of half-width `radius` around `p` (a superset of the ball; callers filter).
   template <typename Fn>
   void for_each_near(const glm::vec3& p, float radius, Fn&& fn) const {
-    const CellCoord lo = coord_of(p - glm::vec3(radius));
-    const CellCoord hi = coord_of(p + glm::vec3(radius));
-    for (std::int32_t x = lo.x; x <= hi.x; ++x)
-      for (std::int32_t y = lo.y; y <= hi.y; ++y)
-        for (std::int32_t z = lo.z; z <= hi.z; ++z) {
-          const std::int64_t cell = find({x, y, z});
-          if (cell < 0) continue;
-          for (const std::uint32_t i : points_in(static_cast<std::uint32_t>(cell))) fn(i);
-        }
+    for_each_cell_near(p, radius, [&](std::uint32_t begin, std::uint32_t end) {
+      for (std::uint32_t k = begin; k < end; ++k) fn(items_[k]);
+    });
   }
 
  private:
