@@ -91,17 +91,16 @@ MultiViewFaceTracker::MultiViewFaceTracker(std::shared_ptr<const AamModel> aam, 
                                            std::string_view aam_name)
     : aam_(aam),
       fitter_(aam, fit),
-      face_(face),
       expression_(std::move(face), expression),
       cameras_(std::move(cameras)),
       links_(aam_model_links(aam_->shape.point_count(), ignore_model_landmarks, aam_name)),
       config_(config) {
   if (cameras_.empty()) throw std::invalid_argument("MultiViewFaceTracker: no cameras");
-  if (face_.landmark_count() != kModelLandmarks)
+  if (expression_.model().landmark_count() != kModelLandmarks)
     throw std::invalid_argument("MultiViewFaceTracker: the face model must have the 68 iBUG landmarks");
   rigid_.assign(kModelLandmarks, 0);
   for (int l : config_.rigid_landmarks) rigid_.at(static_cast<std::size_t>(l)) = 1;
-  free_shapes_ = free_shape_mask(face_, config_.free_shapes, "pipeline.tracking.multiview.free_shapes");
+  free_shapes_ = free_shape_mask(expression_.model(), config_.free_shapes, "pipeline.tracking.multiview.free_shapes");
   for (const PinholeCamera& c : cameras_) {
     mono_.push_back(mono_camera(c));
     detectors_.push_back(std::make_unique<FaceDetector>(detect));
@@ -133,7 +132,7 @@ void MultiViewFaceTracker::warm_up() {
 std::vector<glm::dvec2> MultiViewFaceTracker::project_face(std::size_t v, const Pose& pose,
                                                            std::span<const float> weights) const {
   const std::vector<glm::dvec3> model =
-      weights.empty() ? face_.neutral : face_.landmarks(weights);
+      weights.empty() ? face().neutral : face().landmarks(weights);
   std::vector<glm::dvec2> px(model.size(), glm::dvec2(kNaN));
   for (std::size_t l = 0; l < model.size(); ++l)
     if (const auto p = project(mono_[v], pose.R * model[l] + pose.t)) px[l] = *p;
@@ -276,7 +275,7 @@ void MultiViewFaceTracker::calibrate_neutral(const MultiViewFrame& out) {
     for (std::size_t l = 0; l < L; ++l) {
       const double c = seen.weights[l] * view.facing_weight;
       if (!(c > 0.0)) continue;
-      const glm::dvec3 n = face_.neutral[l];
+      const glm::dvec3 n = face().neutral[l];
       const auto p = project(mono_[v], out.head_R * n + out.head_t);
       if (!p) continue;
       glm::dvec2 jac[3];
@@ -298,7 +297,7 @@ void MultiViewFaceTracker::calibrate_neutral(const MultiViewFrame& out) {
     }
   }
   if (++calibration_.frames < config_.neutral_calibration_frames) return;
-  std::vector<glm::dvec3> neutral = face_.neutral;
+  std::vector<glm::dvec3> neutral = face().neutral;
   for (std::size_t l = 0; l < L; ++l) {
     glm::dmat3 A = calibration_.curvature[l];
     const double scale = (A[0][0] + A[1][1] + A[2][2]) / 3.0;
@@ -310,7 +309,6 @@ void MultiViewFaceTracker::calibrate_neutral(const MultiViewFrame& out) {
     if (length > config_.neutral_calibration_max_offset_m) d *= config_.neutral_calibration_max_offset_m / length;
     neutral[l] += d;
   }
-  face_.neutral = neutral;
   expression_.set_neutral(std::move(neutral));
   calibration_.applied = true;
   calibration_.curvature.clear();

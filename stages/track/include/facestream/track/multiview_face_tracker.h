@@ -264,9 +264,11 @@ class MultiViewFaceTracker {
   /// Fits pose and weights to the used views (`rigid`: the pose alone, to
   /// the rigid landmarks); false if the fit throws.
   bool fit_3d(MultiViewFrame& out, const Pose* start, bool rigid);
+  /// The face model at its 68 landmarks: the 3D fit's own.
+  const LandmarkBlendshapeModel& face() const { return expression_.model(); }
   /// Adds a tracked frame's views to the neutral calibration and, at
   /// config.neutral_calibration_frames frames, moves the model's neutral
-  /// landmarks by the solved offsets (face_ and the 3D fit's model).
+  /// landmarks by the solved offsets.
   void calibrate_neutral(const MultiViewFrame& out);
   void fit_views_from_projection(std::span<const cv::Mat> frames, MultiViewFrame& out, const Pose& pose,
                                  std::span<const float> weights, int start_level, bool from_previous_fit);
@@ -307,7 +309,8 @@ class MultiViewFaceTracker {
   bool frontal_cascade_only_ = true;  ///< no profile cascade: a detection is a face turned to the camera
   std::unique_ptr<FaceDetector> check_detector_;  ///< the periodic check's own: it runs beside track()
   std::future<bool> check_;  ///< the check in flight (declared after its detector: destroyed first, waiting for it)
-  LandmarkBlendshapeModel face_;
+  /// The 3D fit, and with it the one copy of the face model (its neutral
+  /// calibrated in place, calibrate_neutral).
   ExpressionFitter expression_;
   /// The neutral calibration's normal equations, per model landmark: the
   /// offset's 3 × 3 curvature and right-hand side, summed over its frames.
