@@ -222,10 +222,7 @@ VirtualRig::VirtualRig(const RigConfig& config, const DataRoot& data, const Prog
   render.shading.diffuse = 0.0f;
   render.shading.specular = 0.0f;
   render.output.clear_color_rgb = {96.0f, 100.0f, 108.0f};
-  // The face's samples are uniform, not feature-weighted: the clamp the
-  // rig's recordings were made and measured with (the render default went to
-  // 0.3 for feature-adaptive clouds, issue 26).
-  render.radius.h_l_min = 0.6f;
+  render.radius.h_l_min = RenderConfig::Radius::kUniformSamplesHlMin;  // the face's samples are uniform
   s.renderer = std::make_unique<SplatRenderer>(render, s.gl->info());
   std::vector<glm::vec3> vertices;
   s.face.deform(std::vector<float>(s.face.expression_names.size(), 0.0f), vertices);

@@ -214,11 +214,8 @@ DeformableFaceModel::DeformableFaceModel(const FaceModelConfig& face, std::uint6
   std::iota(all.begin(), all.end(), 0u);
   m.evaluate(zero, all, m.neutral.positions, m.neutral.normals);
   m.neutral.colors = m.face.sample_albedo;
-  // The face's samples are uniform, not feature-weighted: its radii keep
-  // the clamp they were measured with (the render default went to 0.3 for
-  // feature-adaptive clouds, issue 26), so the rig's renders stay as they were.
   RenderConfig::Radius radius = RenderConfig{}.radius;
-  radius.h_l_min = 0.6f;
+  radius.h_l_min = RenderConfig::Radius::kUniformSamplesHlMin;  // the face's samples are uniform
   m.neutral.radii = splat_radii(m.neutral.positions, radius);
 }
 

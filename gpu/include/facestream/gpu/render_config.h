@@ -50,6 +50,11 @@ struct RenderConfig {
     /// random baseline unchanged; 0.2 gives the same).
     float h_l_min = 0.3f;
     float h_l_max = 2.5f;
+    /// h_l_min for a uniformly sampled face (the virtual rig's and the
+    /// avatar's, not feature-weighted): the clamp the rig's recordings and
+    /// their measured figures were made with before the default above went
+    /// to 0.3 for feature-adaptive clouds (issue 26).
+    static constexpr float kUniformSamplesHlMin = 0.6f;
   } radius;
 
   /// render.splat: the surface-splatting passes.
