@@ -550,13 +550,22 @@ bool spreads(const SpectralSamplerConfig& c, const Surfels& cloud) {
   return c.positions == SpectralPositions::kSurface && cloud.has_normals();
 }
 
-/// positions: surface: relaxes the samples kept still (below
-/// surface_still_below_weight) among the input points of `region_cells`
-/// (empty = all), the other samples fixed; nothing unless spreading applies.
+/// positions: surface: the weight below which samples stay still. They keep
+/// what the kernel's normal and colour terms placed (surface_still_below_weight's
+/// note); a kernel without those terms placed nothing to keep, so there every
+/// sample spreads (0).
+float still_below_weight(const SpectralSamplerConfig& c) {
+  return c.sigma_n > 0.0f || c.sigma_c_rgb > 0.0f ? c.surface_still_below_weight : 0.0f;
+}
+
+/// positions: surface: relaxes the samples kept still (still_below_weight)
+/// among the input points of `region_cells` (empty = all), the other
+/// samples fixed; nothing unless spreading applies.
 void relax_still_samples(SpectralEngine& engine, const SpectralSamplerConfig& c, bool spreading,
                          std::span<const std::uint32_t> region_cells) {
-  if (!spreading || c.surface_still_sweeps == 0 || !(c.surface_still_below_weight > 0.0f)) return;
-  engine.relax(region_cells, c.surface_still_sweeps, c.surface_still_step_radius, c.surface_still_below_weight);
+  const float still_below = still_below_weight(c);
+  if (!spreading || c.surface_still_sweeps == 0 || !(still_below > 0.0f)) return;
+  engine.relax(region_cells, c.surface_still_sweeps, c.surface_still_step_radius, still_below);
 }
 
 /// The spreading settings of `c` at sigma_p (metres).
@@ -572,10 +581,7 @@ resample_detail::SpreadSettings spread_settings(const SpectralSamplerConfig& c, 
   s.fit_radius = c.surface_fit_radius;
   s.max_move = c.surface_max_move;
   s.fit_inv_sigma_n2 = c.surface_fit_sigma_n > 0.0f ? 1.0f / (c.surface_fit_sigma_n * c.surface_fit_sigma_n) : 0.0f;
-  // The still samples keep what the kernel's normal and colour terms placed
-  // (surface_still_below_weight's note); a kernel without those terms
-  // placed nothing to keep, so there every sample spreads.
-  s.still_below_weight = c.sigma_n > 0.0f || c.sigma_c_rgb > 0.0f ? c.surface_still_below_weight : 0.0f;
+  s.still_below_weight = still_below_weight(c);
   return s;
 }
 
