@@ -283,6 +283,54 @@ TEST(SpectralSurface, IncrementalKeepsTheOutsideBitForBit) {
   EXPECT_EQ(serial.sample_positions(), after_at);
 }
 
+TEST(SpectralSurface, IncrementalColoursAreTheSurfacesWhereTheSamplesNowLie) {
+  // A colour ramp across x, steep enough that the half-spacing a sample
+  // moves changes its colour: the colours the incremental sampler reports
+  // (what the live stream draws) are the ramp's at the sample's new surface
+  // point, not its start point's, before and after an update.
+  Surfels cloud = test::plane_patch(20000, 0.1f, 9);
+  auto ramp = [](const glm::vec3& p) { return 20.0f + 2000.0f * p.x; };  // 8-bit levels, 2 per mm
+  for (std::size_t i = 0; i < cloud.size(); ++i)
+    cloud.colors[i] = glm::u8vec3(static_cast<std::uint8_t>(std::lround(ramp(cloud.positions[i]))), 128, 128);
+  const SpectralSamplerConfig config = with_positions(SpectralPositions::kSurface, 0.0f, 0.0f);
+  IncrementalSpectralSampler inc(cloud, config, 3.0f, 1);
+  auto errors = [&](double& start_error, double& reported_error, std::size_t& moved) {
+    const std::vector<std::uint32_t> samples = inc.samples();
+    const std::vector<glm::vec3> at = inc.sample_positions();
+    const std::vector<glm::u8vec3> colours = inc.sample_colors();
+    ASSERT_EQ(colours.size(), samples.size());
+    start_error = reported_error = 0.0;
+    moved = 0;
+    for (std::size_t k = 0; k < samples.size(); ++k) {
+      const glm::vec3& p = at[k];
+      // Away from the patch's edges, where the neighbourhood is one-sided.
+      if (p.x < 0.01f || p.x > 0.09f || p.y < 0.01f || p.y > 0.09f) continue;
+      if (glm::length(p - cloud.positions[samples[k]]) < 2e-4f) continue;  // moved at least 0.2 mm
+      ++moved;
+      start_error += std::abs(static_cast<double>(cloud.colors[samples[k]].r) - ramp(p));
+      reported_error += std::abs(static_cast<double>(colours[k].r) - ramp(p));
+      ASSERT_EQ(colours[k].g, 128);
+    }
+    start_error /= static_cast<double>(moved);
+    reported_error /= static_cast<double>(moved);
+  };
+  double start = 0.0, reported = 0.0;
+  std::size_t moved = 0;
+  errors(start, reported, moved);
+  EXPECT_GT(moved, 100u);
+  EXPECT_GT(start, 0.8) << "the samples moved far enough for their start colour to be off";
+  EXPECT_LT(reported, 0.5 * start);
+  std::vector<std::uint32_t> changed;
+  for (std::uint32_t i = 0; i < cloud.size(); ++i)
+    if (glm::length(glm::vec2(cloud.positions[i]) - glm::vec2(0.05f, 0.05f)) < 0.015f) changed.push_back(i);
+  inc.update_weights(changed, std::vector<float>(changed.size(), 0.9f));
+  errors(start, reported, moved);
+  EXPECT_LT(reported, 0.5 * start) << "after an update";
+  // Without colours there are none to report.
+  cloud.colors.clear();
+  EXPECT_TRUE(IncrementalSpectralSampler(cloud, config, 3.0f, 1).sample_colors().empty());
+}
+
 TEST(ColorRegressionAtPoints, AtTheInputPointsEqualsTheSubsetForm) {
   Surfels cloud = test::plane_patch(5000, 0.05f, 6);
   for (std::size_t i = 0; i < cloud.size(); ++i)

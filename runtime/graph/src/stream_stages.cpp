@@ -645,14 +645,17 @@ void ResampleStage::publish() {
     set->splats.normals.push_back(base_.normals[i]);
     set->splats.colors.push_back(base_.colors[i]);
   }
-  // positions: surface: the samples are new points on the surface; each
-  // keeps the colour of the input point it started from (eq. 5 over the
-  // whole set on every update would cost more than the update itself).
+  // positions: surface: the samples are new points on the surface, coloured
+  // by the surface fit that placed them (eq. 5 over the whole set on every
+  // update would cost more than the update itself; the start point's colour
+  // lies up to half a spacing away).
   if (std::vector<glm::vec3> on_surface = sampler_->sample_positions(); !on_surface.empty()) {
     set->offsets.resize(samples.size());
     for (std::size_t k = 0; k < samples.size(); ++k) set->offsets[k] = on_surface[k] - base_.positions[samples[k]];
     set->splats.positions = std::move(on_surface);
     set->splats.normals = sampler_->sample_normals();
+    if (std::vector<glm::u8vec3> colours = sampler_->sample_colors(); !colours.empty())
+      set->splats.colors = std::move(colours);
   }
   set->splats.radii = splat_radii(set->splats.positions, radius_);
   std::lock_guard lock(mutex_);

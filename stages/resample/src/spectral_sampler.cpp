@@ -244,6 +244,7 @@
 #include <random>
 #include <unordered_map>
 
+#include <glm/common.hpp>
 #include <glm/geometric.hpp>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
@@ -911,6 +912,15 @@ std::vector<std::uint32_t> IncrementalSpectralSampler::samples() const { return 
 std::vector<glm::vec3> IncrementalSpectralSampler::sample_positions() const { return impl_->spread.positions; }
 
 std::vector<glm::vec3> IncrementalSpectralSampler::sample_normals() const { return impl_->spread.normals; }
+
+std::vector<glm::u8vec3> IncrementalSpectralSampler::sample_colors() const {
+  std::vector<glm::u8vec3> out;
+  if (!impl_->surface || !impl_->surface->has_colours()) return out;
+  out.reserve(impl_->spread.size());
+  for (const glm::vec3& c : impl_->spread.colours)
+    out.emplace_back(glm::round(glm::clamp(c, 0.0f, 1.0f) * 255.0f));
+  return out;
+}
 
 float IncrementalSpectralSampler::cell_size_m() const { return impl_->engine->cell_size_m(); }
 

@@ -35,6 +35,7 @@
 #include <vector>
 
 #include <glm/vec3.hpp>
+#include <glm/gtc/type_precision.hpp>
 
 #include "facestream/core/config.h"
 #include "facestream/core/progress.h"
@@ -375,6 +376,13 @@ class IncrementalSpectralSampler {
   /// normals (one per entry of samples(), same order); empty otherwise.
   std::vector<glm::vec3> sample_positions() const;
   std::vector<glm::vec3> sample_normals() const;
+  /// With positions: surface and a cloud with colours, the current samples'
+  /// sRGB colours (same order as samples()): at a moved sample, the Gaussian
+  /// mean of the input colours around its surface point (the fit that placed
+  /// it, so it costs nothing); at a sample kept still, its input point's own.
+  /// Empty otherwise. Cheaper than eq. 5 (regress_colors) over the whole set
+  /// on every update, and closer to it than the start point's colour.
+  std::vector<glm::u8vec3> sample_colors() const;
   /// Sets the weights of points `indices` (input indices) to `weights` (same
   /// length, each in (0, 1]) and re-samples the affected region.
   /// Throws Error(kInput) for an index out of range or a weight outside (0, 1].
