@@ -198,6 +198,9 @@ void BM_SpectralOldSchemeWeightedBall(benchmark::State& state) {
   run(state, [](const Surfels& cloud, double ratio) { return spectral_with(cloud, ratio, old_scheme()); }, true);
 }
 void BM_SpectralWeightedBall(benchmark::State& state) { run(state, spectral, true); }
+void BM_SpectralSurfaceWeightedBall(benchmark::State& state) {
+  run(state, [](const Surfels& cloud, double ratio) { return spectral_with(cloud, ratio, surface_scheme()); }, true);
+}
 void BM_VoxelGridWeightedBall(benchmark::State& state) {
   run(
       state,
@@ -409,8 +412,9 @@ BENCHMARK(BM_SpectralSurfacePositionOnly)->Arg(15)->Arg(10)->Iterations(1)->Unit
 BENCHMARK(BM_SpectralPositionOnly)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralPositionOnlyOldScheme)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralWeightedBall)->Arg(15)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_SpectralOldSchemeWeightedBall)->Arg(15)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
-BENCHMARK(BM_VoxelGridWeightedBall)->Arg(15)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SpectralOldSchemeWeightedBall)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_SpectralSurfaceWeightedBall)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
+BENCHMARK(BM_VoxelGridWeightedBall)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralNoColorRegression)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_SpectralNoColorRegressionOldScheme)->Arg(15)->Arg(10)->Iterations(1)->Unit(benchmark::kMillisecond)->UseRealTime();
 BENCHMARK(BM_VoxelGrid)->Arg(15)->Arg(10)->Iterations(2)->Unit(benchmark::kMillisecond)->UseRealTime();
