@@ -8,6 +8,7 @@
 #include <algorithm>
 #include <cstring>
 #include <sstream>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -181,16 +182,43 @@ std::vector<EglDeviceInfo> list_egl_devices() {
   return out;
 }
 
+namespace {
+
+/// eglGetPlatformDisplayEXT attributes: with EGL_KHR_display_reference, a
+/// display whose eglInitialize / eglTerminate calls are counted, so that one
+/// context's end terminates it only when it was the last user.
+std::vector<EGLint> display_attributes(bool counted) {
+  if (counted) return {EGL_TRACK_REFERENCES_KHR, EGL_TRUE, EGL_NONE};
+  return {EGL_NONE};
+}
+
+bool counts_display_references() {
+  return egl::has_extension(eglQueryString(EGL_NO_DISPLAY, EGL_EXTENSIONS), "EGL_KHR_display_reference");
+}
+
+}  // namespace
+
 struct EglContext::State {
   EGLDisplay display = EGL_NO_DISPLAY;
   EGLContext context = EGL_NO_CONTEXT;
   GlInfo info;
+  /// Whether eglTerminate may be called: only on a display that counts its
+  /// references. The display of a device (or the surfaceless platform) is
+  /// one handle for the whole process, and an uncounted eglTerminate ends
+  /// it for every other context on it (their next eglMakeCurrent fails with
+  /// EGL_BAD_DISPLAY). Uncounted, it stays initialised until EGL's own
+  /// clean-up at process exit, and the next context reuses it.
+  bool counted = false;
 
   ~State() {
     if (display == EGL_NO_DISPLAY) return;
     if (eglGetCurrentContext() == context) eglMakeCurrent(display, EGL_NO_SURFACE, EGL_NO_SURFACE, EGL_NO_CONTEXT);
     if (context != EGL_NO_CONTEXT) eglDestroyContext(display, context);
-    eglTerminate(display);
+    release(display);
+  }
+
+  void release(EGLDisplay d) const {
+    if (counted) eglTerminate(d);
   }
 
   // Initialises `candidate`, creates the context and makes it current.
@@ -213,7 +241,7 @@ struct EglContext::State {
       created = egl::create_gl45_context(candidate, 0, debug, nullptr, retry_error);
       if (created == EGL_NO_CONTEXT) {
         error += "; without a config: " + retry_error;
-        eglTerminate(candidate);
+        release(candidate);
         return false;
       }
     }
@@ -221,7 +249,7 @@ struct EglContext::State {
     if (eglMakeCurrent(candidate, EGL_NO_SURFACE, EGL_NO_SURFACE, created) != EGL_TRUE) {
       error = egl::failure("eglMakeCurrent(no surface)");
       eglDestroyContext(candidate, created);
-      eglTerminate(candidate);
+      release(candidate);
       return false;
     }
     display = candidate;
@@ -235,6 +263,8 @@ struct EglContext::State {
 
 EglContext::EglContext(const HeadlessOptions& options) : state_(std::make_unique<State>()) {
   const DeviceEntryPoints p = load_device_entry_points();
+  state_->counted = counts_display_references();
+  const std::vector<EGLint> attributes = display_attributes(state_->counted);
   std::vector<std::string> attempts;
   const std::vector<EGLDeviceEXT> devices = query_devices(p);
   if (!devices.empty() && p.get_platform_display) {
@@ -255,7 +285,7 @@ EglContext::EglContext(const HeadlessOptions& options) : state_(std::make_unique
     const auto& chosen = described[static_cast<std::size_t>(index)];
     std::string error;
     const EGLDisplay display =
-        p.get_platform_display(EGL_PLATFORM_DEVICE_EXT, devices[static_cast<std::size_t>(index)], nullptr);
+        p.get_platform_display(EGL_PLATFORM_DEVICE_EXT, devices[static_cast<std::size_t>(index)], attributes.data());
     if (state_->try_display(display, options.debug, error)) {
       state_->info.platform = fmt::format("EGL device #{}", index);
       state_->info.device = chosen.name;
@@ -270,7 +300,7 @@ EglContext::EglContext(const HeadlessOptions& options) : state_(std::make_unique
   const char* client = eglQueryString(EGL_NO_DISPLAY, EGL_EXTENSIONS);
   if (p.get_platform_display && egl::has_extension(client, "EGL_MESA_platform_surfaceless")) {
     std::string error;
-    const EGLDisplay display = p.get_platform_display(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, nullptr);
+    const EGLDisplay display = p.get_platform_display(EGL_PLATFORM_SURFACELESS_MESA, EGL_DEFAULT_DISPLAY, attributes.data());
     if (state_->try_display(display, options.debug, error)) {
       state_->info.platform = "EGL surfaceless";
       return;
