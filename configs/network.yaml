@@ -73,6 +73,7 @@ pipeline:
     target_splats: 20000          # samples of the first pass (uniform weights); feature regions add to it
     min_interval_ms: 250          # least time between two incremental passes, milliseconds
     thread_nice: 19               # nice value of the re-sampling thread, [0, 19]: at 19 a pass runs on what tracking and rendering leave
+    positions: input              # input | surface | sampler (the config's): where the live samples lie; surface made the incremental pass 5x slower (realtime rig-2cam, p50 338 vs 68 ms) and the drawn samples 3x older (15 vs 5 frames)
   render:
     config: configs/render.yaml
     method: points                # splat | compute | points: at 320x240, 23.6k samples look clean as hole-filled points, at a third of splat's CPU (8.4 vs 34 ms on llvmpipe)

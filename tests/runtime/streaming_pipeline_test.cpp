@@ -17,6 +17,7 @@
 #include <set>
 #include <thread>
 
+#include <fmt/format.h>
 #include <glm/geometric.hpp>
 #include <opencv2/imgcodecs.hpp>
 #include <gtest/gtest.h>
@@ -276,6 +277,19 @@ TEST(StreamingPipeline, StopEndsARealtimeLoopAfterTheSetsInFlight) {
   // After the stop only what was already in the graph (max_in_flight sets)
   // and at most one more synchronised set per camera may still come out.
   EXPECT_LE(frames - frames_when_stopped, fx.config.max_in_flight + 2) << "the loop went on after the stop";
+}
+
+TEST(PipelineConfig, LiveSamplePositionsOverrideTheSamplersOrDeferToIt) {
+  const auto positions = [](const char* value) {
+    return PipelineConfig::from_config(
+               ConfigNode::parse(fmt::format("pipeline:\n  resample:\n    positions: {}\n", value), "p.yaml"))
+        .resample_positions;
+  };
+  EXPECT_EQ(PipelineConfig{}.resample_positions, SpectralPositions::kInput);
+  EXPECT_EQ(positions("input"), SpectralPositions::kInput);
+  EXPECT_EQ(positions("surface"), SpectralPositions::kSurface);
+  EXPECT_EQ(positions("sampler"), std::nullopt);
+  EXPECT_FACESTREAM_ERROR(positions("moved"), ErrorCode::kConfig, "positions");
 }
 
 TEST(StreamingPipeline, MissingSequenceOrModelIsAClearError) {

@@ -233,7 +233,8 @@ StreamingPipeline::StreamingPipeline(const PipelineConfig& config, const Pipelin
 
   // Weights, resampling, rendering, output.
   facestream::report(progress, 0.6, "first spectral sampling pass");
-  const ResampleConfig resample = ResampleConfig::load(s.config.resample_config);
+  ResampleConfig resample = ResampleConfig::load(s.config.resample_config);
+  if (s.config.resample_positions) resample.spectral.positions = *s.config.resample_positions;
   const RenderConfig render = RenderConfig::load(s.config.render_config);
   const DeformableFaceModel* avatar_face = s.config.avatar.enabled ? s.face.get() : nullptr;
   {

@@ -6,6 +6,7 @@
 
 #include <cstdint>
 #include <filesystem>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -16,6 +17,7 @@
 #include "facestream/features/model_labels.h"
 #include "facestream/gpu/render_config.h"
 #include "facestream/network/rtp_camera.h"
+#include "facestream/resample/spectral_sampler.h"
 #include "facestream/track/landmark_fusion.h"
 #include "facestream/track/multiview_face_tracker.h"
 
@@ -100,6 +102,13 @@ struct PipelineConfig {
   /// at 19 it runs on what tracking and rendering leave, so it never starves
   /// them (the drawn samples get older instead: `counts.sample_age_frames`).
   int resample_nice = 19;
+  /// pipeline.resample.positions: where the live samples lie, overriding the
+  /// sampler config's `positions`: input (the input points), surface (moved
+  /// over the surface, issue 26) or sampler (the config's own). Input by
+  /// default: moving an update's ~10k new samples cost the stream's
+  /// incremental pass 5x its time (realtime rig-2cam, p50 338 vs 68 ms) and
+  /// the drawn samples three times the age (15 vs 5 frames), at 30 fps either way.
+  std::optional<SpectralPositions> resample_positions = SpectralPositions::kInput;
   /// pipeline.render
   std::filesystem::path render_config = "configs/render.yaml";
   SplatMethod render_method = SplatMethod::kSplat;
