@@ -27,7 +27,7 @@ resample:
     elimination_limit_rel: 0.6   # elimination: pairs closer than this fraction of the reach weigh as if that far, fraction in [0, 1)
     elimination_stop_spacing: 0.975 # elimination without a target (incremental): stop when the most crowded sample weighs one neighbour this far, kernel units (< reach)
     elimination_pool_fraction: 1.0 # elimination: fraction of the input points that start as samples, fraction in (0, 1]
-    positions: input             # input (samples are input points) | surface (then moved over the surface to spread evenly, issue 26, see README)
+    positions: surface           # input (samples are input points) | surface (then moved over the surface to spread evenly, issue 26, see README: evenness 0.708 -> 0.855 at 15 %, position only 0.717 -> 0.886; the live stream picks its own, pipeline.resample.positions)
     surface_iterations: 64       # surface: repulsion steps of a full run, count (1,004k head, 15 % / 10 %: 32 steps 0.846 / 0.843, position only 0.877 / -; 64: 0.855 / 0.852, position only 0.886 / 0.885, in ~1.7x the time; step 0.8 instead: unstable)
     surface_incremental_iterations: 8 # surface: repulsion steps of an incremental update, count (its new samples start among spread ones; 16: 7-11 ms more, the region's w = 1 samples 1.4 % farther apart)
     surface_step: 0.5            # surface: fraction of the weighted mean offset from the neighbours moved per step, in (0, 1]

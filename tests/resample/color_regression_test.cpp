@@ -50,6 +50,7 @@ EdgeError edge_error(const Surfels& cloud, const std::vector<std::uint32_t>& sam
 TEST(ColorRegression, StepEdgeSurvivesWhileSigmaCInfinityBlursIt) {
   const Surfels cloud = step_edge_plane();
   SpectralSamplerConfig config;
+  config.positions = SpectralPositions::kInput;  // the selection at the input points
   // Eq. 5 on the threshold pass's samples: relaxed ones crowd the edge a
   // little more (a sample feels no repulsion from across a colour edge), and
   // a sample within a small fraction of the spacing of the edge is the case

@@ -151,12 +151,14 @@ Surfels spectral_with(const Surfels& cloud, double ratio, const SpectralSamplerC
 SpectralSamplerConfig relaxed() {
   SpectralSamplerConfig c = config().spectral;
   c.relaxation = SpectralRelaxation::kDelta;
+  c.positions = SpectralPositions::kInput;
   return c;
 }
-/// configs/resample.yaml with the old single pass (issue 26's "before").
+/// configs/resample.yaml with the old single pass at the input points (issue 26's "before").
 SpectralSamplerConfig old_scheme() {
   SpectralSamplerConfig c = config().spectral;
   c.relaxation = SpectralRelaxation::kNone;
+  c.positions = SpectralPositions::kInput;
   return c;
 }
 Surfels spectral(const Surfels& cloud, double ratio) { return spectral_with(cloud, ratio, relaxed()); }

@@ -21,6 +21,7 @@ namespace {
 
 SpectralSamplerConfig with_selection(SpectralSelection selection, float sigma_n, float sigma_c) {
   SpectralSamplerConfig c;
+  c.positions = SpectralPositions::kInput;  // the selection at the input points (positions: surface has its own tests)
   c.sigma_n = sigma_n;
   c.sigma_c_rgb = sigma_c;
   c.selection = selection;

@@ -21,6 +21,7 @@ namespace {
 
 SpectralSamplerConfig with_relaxation(SpectralRelaxation relaxation, float sigma_n, float sigma_c) {
   SpectralSamplerConfig c;
+  c.positions = SpectralPositions::kInput;  // the selection at the input points (positions: surface has its own tests)
   c.sigma_n = sigma_n;
   c.sigma_c_rgb = sigma_c;
   c.relaxation = relaxation;
@@ -158,6 +159,7 @@ TEST(SpectralRelaxation, KeepsFourTimesTheDensityWhereTheWeightIsAHalf) {
 
 TEST(SpectralRelaxation, RejectsAStepThatReachesPastTheNeighbourhood) {
   SpectralSamplerConfig c;
+  c.positions = SpectralPositions::kInput;  // the selection at the input points (positions: surface has its own tests)
   c.relaxation_step_radius = 2.0f;  // + the repulsion's reach 1.36 > neighbourhood_radius 2.5
   EXPECT_THROW(SpectralSampler{c}, std::invalid_argument);
   c.relaxation_step_radius = 0.8f;

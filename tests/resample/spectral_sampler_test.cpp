@@ -106,6 +106,7 @@ Surfels rich_surface(std::size_t n, std::uint64_t seed) {
 
 SpectralSamplerConfig exact_config() {
   SpectralSamplerConfig c;
+  c.positions = SpectralPositions::kInput;  // the selection at the input points (positions: surface has its own tests)
   c.sigma_n = 0.8f;
   c.sigma_c_rgb = 0.3f;
   c.tau = 0.5f;
@@ -218,6 +219,7 @@ TEST(SpectralSampler, AcceptedPointsRespectTheHardDiskRadius) {
 TEST(SpectralSampler, ResultDoesNotDependOnThreadCount) {
   const Surfels cloud = test::sphere(30000, 0.1f, 11);
   SpectralSamplerConfig config;
+  config.positions = SpectralPositions::kInput;  // the selection at the input points
   config.seed = 3;
   const SpectralSampler sampler(config);
   const SampleTarget target{.count = 3000};
@@ -253,6 +255,7 @@ TEST(SpectralSampler, RigidMotionLeavesTheSelectionUnchanged) {
 TEST(SpectralSampler, HitsTheTargetCountOnASphere) {
   const Surfels cloud = test::sphere(60000, 0.1f, 1);
   SpectralSamplerConfig config;
+  config.positions = SpectralPositions::kInput;  // the selection at the input points
   const SpectralSampler sampler(config);
   for (const std::size_t target : {1500u, 6000u}) {
     const SpectralSampling got = sampler(cloud, {.count = target});
@@ -269,6 +272,7 @@ TEST(SpectralSampler, PilotPredictsTheCountOfTheFullPass) {
   // needs a single full pass.
   const Surfels cloud = test::plane_patch(200000, 0.4f, 8);
   SpectralSamplerConfig config;
+  config.positions = SpectralPositions::kInput;  // the selection at the input points
   config.sigma_n = 0.0f;
   config.pilot_min_points = 1000;
   const SpectralSampling got = SpectralSampler(config)(cloud, {.count = 4000});
@@ -296,6 +300,7 @@ TEST(SpectralSampler, SamplesAreBlueNoise) {
   const double area = 4.0 * M_PI * radius * radius;
   const std::size_t target = 4000;
   SpectralSamplerConfig config;
+  config.positions = SpectralPositions::kInput;  // the selection at the input points
   config.sigma_n = 0.0f;  // sphere: curvature is uniform anyway
   config.relaxation = SpectralRelaxation::kNone;  // the pass's hard-disk bound (relaxation trades it for evenness)
   const SpectralSampling got = SpectralSampler(config)(cloud, {.count = target});
@@ -317,6 +322,7 @@ TEST(SpectralSampler, FeatureWeightQuadruplesTheDensity) {
   Surfels cloud = test::plane_patch(120000, 0.2f, 4);
   test::set_disc_weight(cloud, {0.1f, 0.1f}, 0.04f, 0.5f);
   SpectralSamplerConfig config;
+  config.positions = SpectralPositions::kInput;  // the selection at the input points
   config.sigma_n = 0.0f;
   config.sigma_c_rgb = 0.0f;
   const SpectralSampling got = SpectralSampler(config).at_scale(cloud, 2.0f);
@@ -346,6 +352,7 @@ TEST(SpectralSampler, FeatureWeightQuadruplesTheDensity) {
 TEST(IncrementalSpectralSampler, ChangesNothingOutsideTheRegionAndMatchesAFullRerunInside) {
   Surfels cloud = test::plane_patch(100000, 0.2f, 5);
   SpectralSamplerConfig config;
+  config.positions = SpectralPositions::kInput;  // the selection at the input points
   config.sigma_n = 0.0f;
   // The pass's sample-by-sample agreement; relaxed, the region's samples
   // settle in another local optimum than the full run's (same count and
@@ -398,6 +405,7 @@ TEST(IncrementalSpectralSampler, ReSamplingEveryCellReproducesTheFullRerun) {
   // whole cloud: the update must then be exactly the full pass.
   Surfels cloud = test::plane_patch(20000, 0.1f, 6);
   SpectralSamplerConfig config;
+  config.positions = SpectralPositions::kInput;  // the selection at the input points
   config.sigma_n = 0.0f;
   const float sigma_mm = 2.0f;
   IncrementalSpectralSampler inc(cloud, config, sigma_mm, 1);
@@ -418,6 +426,7 @@ TEST(IncrementalSpectralSampler, RestoringTheWeightsRestoresTheSamplesExactly) {
   // a different state (spectral_relaxation_test.cpp checks what holds then).
   const Surfels cloud = test::plane_patch(60000, 0.15f, 8);
   SpectralSamplerConfig config;
+  config.positions = SpectralPositions::kInput;  // the selection at the input points
   config.sigma_n = 0.0f;
   config.relaxation = SpectralRelaxation::kNone;
   IncrementalSpectralSampler inc(cloud, config, 2.0f, 1);
@@ -440,6 +449,7 @@ TEST(IncrementalSpectralSampler, AWiderHaloReachesTwoCellsAndStillFreezesTheOuts
   // path of the dilation.
   const Surfels cloud = test::plane_patch(60000, 0.15f, 9);
   SpectralSamplerConfig config;
+  config.positions = SpectralPositions::kInput;  // the selection at the input points
   config.sigma_n = 0.0f;
   const glm::vec2 centre(0.07f, 0.07f);
   const float radius = 0.015f;

@@ -185,7 +185,7 @@ struct SpectralSamplerConfig {
   /// faster and less even.
   float elimination_pool_fraction = 1.0f;
   /// Where the samples end up ("input" | "surface"), see SpectralPositions.
-  SpectralPositions positions = SpectralPositions::kInput;
+  SpectralPositions positions = SpectralPositions::kSurface;
   /// positions: surface: Jacobi steps of the repulsion, count (0 = only the
   /// plane fit at the input points).
   std::uint32_t surface_iterations = 64;
