@@ -41,10 +41,18 @@
 //    3.0 dB, so it is where the samples sit, not how far they went.
 //  - Jacobi steps: every sample's move is computed from the previous step's
 //    positions and written to its own slot, so the result is the same for
-//    any thread count and any partition. Neighbours are found in a grid of
-//    the samples rebuilt each step (cells of reach * sigma_p), built only
-//    over the samples that move and the fixed ones near them, so an
-//    incremental update costs in proportion to its region.
+//    any thread count and any partition. Only the samples that move and the
+//    fixed ones near them take part, so an incremental update costs in
+//    proportion to its region.
+//  - Where the time goes, and the caches that keep it low (none changes
+//    which points a sum runs over, only its order, fixed and thread-
+//    independent): a mover's neighbours come from Verlet lists
+//    (NeighbourLists: built with a skin, rebuilt when too many samples have
+//    outrun it), and its fit from the input points cached around it
+//    (SurfaceFit::gather, renewed when it moves past a skin), not from grid
+//    lookups each step (which cost half a step, and visited 5x the points in
+//    the fit's ball); the samples are processed in Z-order, so neighbouring
+//    movers read the same input points from the cache.
 #include "surface_spreading.h"
 
 #include <algorithm>
@@ -68,6 +76,181 @@ constexpr float kOffSurfaceRel = 0.5f;
 /// query visits 2^3 cells, not 3^3 (cells of one radius, with the cells off
 /// the ball skipped, cost 20 % more: the lookups, not the points, decide).
 constexpr float kFitCellRel = 2.0f;
+/// A mover's cached input points (for the fit) reach this many kernel units
+/// (at its scale) past the fit radius; the list holds until the sample has
+/// moved that far from where it was gathered.
+constexpr float kFitSkinRel = 0.2f;
+/// The movers' neighbour lists (Verlet lists) reach this many sigma_p past
+/// the repulsion's reach (NeighbourLists).
+constexpr float kNeighbourSkinRel = 0.5f;
+/// NeighbourLists are rebuilt once more than this share of the movers has
+/// moved half the skin since the last build.
+constexpr float kFastShare = 0.05f;
+
+/// The candidate neighbours of the movers, kept over the steps (Verlet
+/// lists): each mover's list holds the samples within its reach plus a skin
+/// when the lists were built. A pair's distance changes by at most the two
+/// samples' moves since, so a pair of samples that have both moved less than
+/// half the skin is on its list while within reach. The few samples that
+/// move farther (0.1 % still move ~0.2 sigma_p a step after 60 steps, so a
+/// global test alone would rebuild every step) are "fast": their pairs are
+/// found each step from where they are now, in the build's grid, until
+/// there are too many of them and all lists are rebuilt. Every list, base
+/// and extra, is in ascending sample order, and for_each() visits the
+/// same candidates in the same order whatever the skin or the build times
+/// were, up to those out of reach, which the caller drops: neither threads
+/// nor the skin change a result.
+class NeighbourLists {
+ public:
+  /// `movers`: positions (ascending) in the active samples of the samples
+  /// that move, of `active_count` active ones; `reach_m`: the repulsion's
+  /// reach at w = 1 (metres); `skin_m`: the lists' skin (metres).
+  NeighbourLists(std::span<const std::uint32_t> movers, std::size_t active_count, float reach_m, float skin_m)
+      : movers_(movers), reach_m_(reach_m), skin_m_(skin_m), mover_of_(active_count, kNone), near_(movers.size()) {
+    for (std::uint32_t t = 0; t < movers.size(); ++t) mover_of_[movers[t]] = t;
+  }
+
+  /// Brings the lists up to date with the active samples' positions `pos`
+  /// and weights `wt` (before every step).
+  void update(std::span<const glm::vec3> pos, std::span<const float> wt) {
+    if (!built_) return rebuild(pos, wt);
+    fast_.assign(pos.size(), 0);
+    const float slow2 = 0.49f * 0.49f * skin_m_ * skin_m_;  // 0.49: float rounding must not drop a pair on the rim
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, movers_.size(), 4096), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t t = r.begin(); t != r.end(); ++t) {
+        const std::uint32_t a = movers_[t];
+        const glm::vec3 d = pos[a] - built_at_[a];
+        fast_[a] = glm::dot(d, d) >= slow2;
+      }
+    });
+    fast_ids_.clear();
+    for (const std::uint32_t a : movers_)
+      if (fast_[a]) fast_ids_.push_back(a);
+    if (static_cast<float>(fast_ids_.size()) > kFastShare * static_cast<float>(movers_.size())) return rebuild(pos, wt);
+    find_fast_pairs(pos, wt);
+  }
+
+  /// Calls fn(j) for every candidate neighbour j (a position in the active
+  /// samples) of mover `t`, ascending: a superset of those within its reach.
+  template <typename Fn>
+  void for_each(std::size_t t, Fn&& fn) const {
+    const std::uint32_t a = movers_[t];
+    if (fast_[a]) {
+      for (const std::uint32_t j : own_[fast_index_[a]]) fn(j);
+      return;
+    }
+    // The base list without the fast samples, merged with the fast ones near.
+    const std::vector<std::uint32_t>& base = near_[t];
+    const std::uint32_t* extra = extra_.data() + extra_begin_[t];
+    const std::uint32_t* const extra_end = extra_.data() + extra_begin_[t + 1];
+    for (const std::uint32_t j : base) {
+      if (fast_[j]) continue;
+      for (; extra != extra_end && *extra < j; ++extra) fn(*extra);
+      fn(j);
+    }
+    for (; extra != extra_end; ++extra) fn(*extra);
+  }
+
+ private:
+  static constexpr std::uint32_t kNone = 0xffffffffu;
+  /// Reach of the pairs of active sample `a` (w <= 1: at most reach_m_).
+  float reach_of(std::span<const float> wt, std::uint32_t a) const { return reach_m_ * (wt[a] + 1.0f) * 0.5f; }
+
+  void rebuild(std::span<const glm::vec3> pos, std::span<const float> wt) {
+    built_ = true;
+    built_at_.assign(pos.begin(), pos.end());
+    fast_.assign(pos.size(), 0);
+    fast_ids_.clear();
+    const Bounds b = bounds_of(pos);
+    // Cells twice the longest query radius: a query visits 2^3 cells.
+    grid_.build(pos, clamp_cell_size(2.0f * (reach_m_ + skin_m_), b.diagonal()), b.min);
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, movers_.size(), 128), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t t = r.begin(); t != r.end(); ++t) {
+        const std::uint32_t a = movers_[t];
+        const glm::vec3 p = pos[a];
+        const float list_reach = reach_of(wt, a) + skin_m_, list_reach2 = list_reach * list_reach;
+        std::vector<std::uint32_t>& list = near_[t];
+        list.clear();
+        grid_.for_each_near(p, list_reach, [&](std::uint32_t j) {
+          const glm::vec3 d = p - pos[j];
+          if (j != a && glm::dot(d, d) < list_reach2) list.push_back(j);
+        });
+        std::sort(list.begin(), list.end());
+      }
+    });
+    extra_.clear();
+    extra_begin_.assign(movers_.size() + 1, 0);
+  }
+
+  /// The lists of the fast samples and the fast samples near each slow mover.
+  void find_fast_pairs(std::span<const glm::vec3> pos, std::span<const float> wt) {
+    const std::size_t f_count = fast_ids_.size();
+    fast_index_.resize(pos.size());
+    std::vector<glm::vec3> fast_pos(f_count);
+    for (std::uint32_t f = 0; f < f_count; ++f) fast_index_[fast_ids_[f]] = f, fast_pos[f] = pos[fast_ids_[f]];
+    if (f_count > 0) {
+      const Bounds b = bounds_of(fast_pos);
+      fast_grid_.build(fast_pos, clamp_cell_size(2.0f * reach_m_, b.diagonal()), b.min);
+    }
+    own_.resize(std::max(own_.size(), f_count));
+    near_fast_.resize(std::max(near_fast_.size(), f_count));
+    // A slow sample lies within half the skin of where it was at the build.
+    const float half_skin = 0.5f * skin_m_;
+    tbb::parallel_for(tbb::blocked_range<std::size_t>(0, f_count, 16), [&](const tbb::blocked_range<std::size_t>& r) {
+      for (std::size_t f = r.begin(); f != r.end(); ++f) {
+        const std::uint32_t a = fast_ids_[f];
+        const glm::vec3 p = pos[a];
+        // Its own candidates: the slow samples whose build positions lie
+        // within its reach plus half the skin, and the fast ones within reach.
+        const float slow_reach = reach_of(wt, a) + half_skin, slow_reach2 = slow_reach * slow_reach;
+        std::vector<std::uint32_t>& own = own_[f];
+        own.clear();
+        grid_.for_each_near(p, slow_reach, [&](std::uint32_t j) {
+          const glm::vec3 d = p - built_at_[j];
+          if (!fast_[j] && glm::dot(d, d) < slow_reach2) own.push_back(j);
+        });
+        const float fast_reach = reach_of(wt, a), fast_reach2 = fast_reach * fast_reach;
+        fast_grid_.for_each_near(p, fast_reach, [&](std::uint32_t g) {
+          const glm::vec3 d = p - fast_pos[g];
+          if (fast_ids_[g] != a && glm::dot(d, d) < fast_reach2) own.push_back(fast_ids_[g]);
+        });
+        std::sort(own.begin(), own.end());
+        // The slow movers it may reach.
+        const float any_reach = reach_m_ + half_skin, any_reach2 = any_reach * any_reach;
+        std::vector<std::uint32_t>& reached = near_fast_[f];
+        reached.clear();
+        grid_.for_each_near(p, any_reach, [&](std::uint32_t j) {
+          const glm::vec3 d = p - built_at_[j];
+          if (!fast_[j] && mover_of_[j] != kNone && glm::dot(d, d) < any_reach2) reached.push_back(mover_of_[j]);
+        });
+      }
+    });
+    // Per slow mover, its fast neighbours, ascending (f ascends with the id).
+    extra_begin_.assign(movers_.size() + 1, 0);
+    for (std::size_t f = 0; f < f_count; ++f)
+      for (const std::uint32_t t : near_fast_[f]) ++extra_begin_[t + 1];
+    for (std::size_t t = 0; t < movers_.size(); ++t) extra_begin_[t + 1] += extra_begin_[t];
+    extra_.resize(extra_begin_.back());
+    std::vector<std::uint32_t> fill(extra_begin_.begin(), extra_begin_.end() - 1);
+    for (std::size_t f = 0; f < f_count; ++f)
+      for (const std::uint32_t t : near_fast_[f]) extra_[fill[t]++] = fast_ids_[f];
+  }
+
+  std::span<const std::uint32_t> movers_;
+  float reach_m_, skin_m_;
+  std::vector<std::uint32_t> mover_of_;  ///< active position -> mover index, kNone for fixed samples
+  bool built_ = false;
+  PointGrid grid_;                       ///< over built_at_
+  std::vector<glm::vec3> built_at_;      ///< the active samples' positions at the last build
+  std::vector<std::vector<std::uint32_t>> near_;  ///< per mover: within reach + skin at the build, ascending
+  std::vector<std::uint8_t> fast_;       ///< per active sample: moved half the skin since the build
+  std::vector<std::uint32_t> fast_ids_;  ///< the fast samples, ascending
+  std::vector<std::uint32_t> fast_index_;  ///< active position -> index in fast_ids_ (fast samples only)
+  PointGrid fast_grid_;                  ///< over the fast samples' positions now
+  std::vector<std::vector<std::uint32_t>> own_;        ///< per fast sample: its candidates, ascending
+  std::vector<std::vector<std::uint32_t>> near_fast_;  ///< per fast sample: the slow movers it may reach
+  std::vector<std::uint32_t> extra_begin_, extra_;     ///< per slow mover: its fast candidates (CSR, ascending)
+};
 
 }  // namespace
 
@@ -90,41 +273,70 @@ SurfaceFit::SurfaceFit(const Surfels& cloud, float max_radius_m) : has_colours_(
     }
 }
 
+inline void SurfaceFit::add(std::uint32_t s, const glm::vec3& p, float r2, float inv_bw2, const glm::vec3& normal,
+                            float inv_sigma_n2, Sums& sums) const {
+  const glm::vec3 d = positions_[s] - p;
+  const float e = glm::dot(d, d);
+  if (e >= r2) return;
+  const glm::vec3 dn = normals_[s] - normal;
+  const float w = std::exp(-e * inv_bw2 - glm::dot(dn, dn) * inv_sigma_n2);
+  sums.p += w * positions_[s];
+  sums.n += w * normals_[s];
+  if (has_colours_) sums.c += w * colour_at(s);
+  sums.total += w;
+  if (e < sums.nearest2 || (e == sums.nearest2 && input_of_[s] < sums.nearest))
+    sums.nearest2 = e, sums.nearest = input_of_[s], sums.nearest_slot = s;
+}
+
+SurfaceFit::Fit SurfaceFit::finish(const glm::vec3& p, Sums& sums) const {
+  Fit out;
+  if (!(sums.total > 0.0f)) return out;
+  const float n_len = glm::length(sums.n);
+  if (!(n_len > 1e-6f)) return out;  // opposing normals (a thin sheet): no plane
+  const glm::vec3 mean_p = sums.p / sums.total;
+  out.normal = sums.n / n_len;
+  out.position = p - glm::dot(p - mean_p, out.normal) * out.normal;
+  out.colour = sums.c / sums.total;
+  out.weight = weights_[sums.nearest_slot];
+  out.nearest_m = std::sqrt(sums.nearest2);
+  out.ok = true;
+  return out;
+}
+
 SurfaceFit::Fit SurfaceFit::project(const glm::vec3& p, float radius_m, const glm::vec3& normal,
                                     float inv_sigma_n2) const {
-  Fit out;
   const float r2 = radius_m * radius_m;
   const float inv_bw2 = 4.0f / r2;  // Gaussian bandwidth radius / 2
-  glm::vec3 mean_p(0.0f), mean_n(0.0f), mean_c(0.0f);
-  float total = 0.0f, nearest2 = r2;
-  std::uint32_t nearest = 0, nearest_slot = 0;
+  Sums sums;
+  sums.nearest2 = r2;
   // Cells in a fixed order, each cell's points in input order: the sums are
   // the same on any thread.
   grid_.for_each_cell_near(p, radius_m, [&](std::uint32_t begin, std::uint32_t end) {
+    for (std::uint32_t s = begin; s < end; ++s) add(s, p, r2, inv_bw2, normal, inv_sigma_n2, sums);
+  });
+  return finish(p, sums);
+}
+
+void SurfaceFit::gather(const glm::vec3& p, float radius_m, std::vector<std::uint32_t>& slots) const {
+  slots.clear();
+  const float r2 = radius_m * radius_m;
+  grid_.for_each_cell_near(p, radius_m, [&](std::uint32_t begin, std::uint32_t end) {
     for (std::uint32_t s = begin; s < end; ++s) {
       const glm::vec3 d = positions_[s] - p;
-      const float e = glm::dot(d, d);
-      if (e >= r2) continue;
-      const glm::vec3 dn = normals_[s] - normal;
-      const float w = std::exp(-e * inv_bw2 - glm::dot(dn, dn) * inv_sigma_n2);
-      mean_p += w * positions_[s];
-      mean_n += w * normals_[s];
-      if (has_colours_) mean_c += w * colour_at(s);
-      total += w;
-      if (e < nearest2 || (e == nearest2 && input_of_[s] < nearest)) nearest2 = e, nearest = input_of_[s], nearest_slot = s;
+      if (glm::dot(d, d) < r2) slots.push_back(s);
     }
   });
-  if (!(total > 0.0f)) return out;
-  const float n_len = glm::length(mean_n);
-  if (!(n_len > 1e-6f)) return out;  // opposing normals (a thin sheet): no plane
-  mean_p /= total;
-  out.normal = mean_n / n_len;
-  out.position = p - glm::dot(p - mean_p, out.normal) * out.normal;
-  out.colour = mean_c / total;
-  out.weight = weights_[nearest_slot];
-  out.nearest_m = std::sqrt(nearest2);
-  out.ok = true;
-  return out;
+  std::sort(slots.begin(), slots.end());
+}
+
+SurfaceFit::Fit SurfaceFit::project_near(std::span<const std::uint32_t> slots, const glm::vec3& p, float radius_m,
+                                         const glm::vec3& normal, float inv_sigma_n2) const {
+  const float r2 = radius_m * radius_m;
+  const float inv_bw2 = 4.0f / r2;
+  Sums sums;
+  sums.nearest2 = r2;
+  for (const std::uint32_t s : slots) add(s, p, r2, inv_bw2, normal, inv_sigma_n2, sums);
+  return finish(p, sums);
 }
 
 SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::uint32_t> indices,
@@ -233,6 +445,29 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
       if (mover_flag[k] || near_flag[k]) active.push_back(k);
     }
   }
+  // The active samples in Z-order of where they start (cells of the reach,
+  // ties by id): a step reads the samples, and the input points, of
+  // neighbouring movers one after another, from the cache. (In id order,
+  // the input's, they lie anywhere.) Only the order of the sums depends on
+  // it, and it on the positions alone.
+  {
+    Bounds b{samples.positions[active[0]], samples.positions[active[0]]};
+    for (const std::uint32_t k : active) b.min = glm::min(b.min, samples.positions[k]), b.max = glm::max(b.max, samples.positions[k]);
+    const float inv = 1.0f / clamp_cell_size(settings.reach * sigma, b.diagonal());
+    std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed(active.size());
+    for (std::size_t a = 0; a < active.size(); ++a) {
+      const glm::vec3 c = glm::floor((samples.positions[active[a]] - b.min) * inv);
+      keyed[a] = {morton_key(static_cast<std::int64_t>(c.x), static_cast<std::int64_t>(c.y),
+                             static_cast<std::int64_t>(c.z)),
+                  active[a]};
+    }
+    std::sort(keyed.begin(), keyed.end());
+    movers.clear();
+    for (std::size_t a = 0; a < active.size(); ++a) {
+      active[a] = keyed[a].second;
+      if (mover_flag[active[a]]) movers.push_back(static_cast<std::uint32_t>(a));
+    }
+  }
   const std::size_t m = active.size();
   std::vector<glm::vec3> pos(m), nrm(m), col(m), next_pos, next_nrm, next_col;
   std::vector<float> wt(m), next_wt;
@@ -240,11 +475,17 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
     const std::uint32_t k = active[a];
     pos[a] = samples.positions[k], nrm[a] = samples.normals[k], col[a] = samples.colours[k], wt[a] = samples.weights[k];
   }
+  // Per mover: the input points its fit reads (SurfaceFit::gather) and the
+  // point they were gathered around. Whether a list is renewed depends on
+  // the mover's own path only, and the list is the same point set either
+  // way, so neither threads nor the skin change a result.
+  std::vector<std::vector<std::uint32_t>> fit_slots(movers.size());
+  std::vector<glm::vec3> fit_anchor(movers.size());
+  std::vector<std::uint8_t> fit_gathered(movers.size(), 0);
+  NeighbourLists near(movers, m, settings.reach * sigma, kNeighbourSkinRel * sigma);
   std::atomic<std::size_t> moves{0};
-  PointGrid grid;
   for (std::uint32_t it = 0; it < settings.iterations; ++it) {
-    const Bounds b = bounds_of(pos);
-    grid.build(pos, clamp_cell_size(cell, b.diagonal()), b.min);
+    near.update(pos, wt);
     next_pos = pos, next_nrm = nrm, next_col = col, next_wt = wt;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, movers.size(), 128), [&](const tbb::blocked_range<std::size_t>& r) {
       std::size_t local_moves = 0;
@@ -254,10 +495,8 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
         const float wa = wt[a];
         glm::vec3 offset(0.0f);
         float total = 0.0f;
-        // Cells visited in a fixed order and each cell's samples in id
-        // order: the sums are the same on any thread.
-        grid.for_each_near(p, settings.reach * sigma * (wa + 1.0f) * 0.5f, [&](std::uint32_t j) {
-          if (j == a) return;
+        // The neighbours in id order: the sums are the same on any thread.
+        near.for_each(t, [&](std::uint32_t j) {
           const glm::vec3 dp = p - pos[j];
           const float h = sigma * (wa + wt[j]) * 0.5f;
           float d2 = glm::dot(dp, dp) / (h * h);
@@ -283,7 +522,16 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
         // nearest neighbour's offset dominates, would otherwise overshoot.
         const float len2 = glm::dot(move, move), max_move = settings.max_move * h;
         if (len2 > max_move * max_move) move *= max_move / std::sqrt(len2);
-        const SurfaceFit::Fit f = surface.project(p + move, settings.fit_radius * h, nrm[a], settings.fit_inv_sigma_n2);
+        const glm::vec3 q = p + move;
+        const float fit_radius = settings.fit_radius * h, skin = kFitSkinRel * h;
+        // Renewed a little before the skin is used up (0.99): float rounding
+        // must not drop a point on the ball's rim.
+        const glm::vec3 from_anchor = q - fit_anchor[t];
+        if (!fit_gathered[t] || glm::dot(from_anchor, from_anchor) > 0.98f * skin * skin) {
+          surface.gather(q, fit_radius + skin, fit_slots[t]);
+          fit_anchor[t] = q, fit_gathered[t] = 1;
+        }
+        const SurfaceFit::Fit f = surface.project_near(fit_slots[t], q, fit_radius, nrm[a], settings.fit_inv_sigma_n2);
         if (!f.ok || f.nearest_m > kOffSurfaceRel * h) continue;  // off the scan: stay
         // Into a region of another feature weight: stay. The denser side
         // pushes harder across the border, so thin feature strips (brows,

@@ -61,6 +61,16 @@ class SurfaceFit {
   /// (the lip line) only the side whose normals agree with the sample's own
   /// counts, as in RIMLS. Thread-safe.
   Fit project(const glm::vec3& p, float radius_m, const glm::vec3& normal, float inv_sigma_n2) const;
+  /// Replaces `slots` by the slots of the input points within `radius_m`
+  /// of `p`, ascending: what project_near() reads for a query near `p`.
+  void gather(const glm::vec3& p, float radius_m, std::vector<std::uint32_t>& slots) const;
+  /// project() summing over `slots` (ascending, from gather() around a
+  /// point within d of `p`, with a radius of at least radius_m + d), in their
+  /// order: the same point set, so the same fit up to the order of the sums,
+  /// without the grid lookups or the points of the cells off the ball.
+  /// Thread-safe.
+  Fit project_near(std::span<const std::uint32_t> slots, const glm::vec3& p, float radius_m, const glm::vec3& normal,
+                   float inv_sigma_n2) const;
 
   bool has_colours() const { return has_colours_; }
   /// Input point `i`'s position, unit normal, colour (sRGB on [0, 1], 0
@@ -77,6 +87,16 @@ class SurfaceFit {
   glm::vec3 colour_at(std::uint32_t slot) const {
     return has_colours_ ? glm::vec3(colours_[slot]) * (1.0f / 255.0f) : glm::vec3(0.0f);
   }
+  /// Adds input slot `s` to the fit's sums where it lies within the radius.
+  struct Sums {
+    glm::vec3 p{0.0f}, n{0.0f}, c{0.0f};
+    float total = 0.0f, nearest2 = 0.0f;
+    std::uint32_t nearest = 0, nearest_slot = 0;
+  };
+  void add(std::uint32_t s, const glm::vec3& p, float r2, float inv_bw2, const glm::vec3& normal, float inv_sigma_n2,
+           Sums& sums) const;
+  /// The fit from the sums of `p`'s neighbours.
+  Fit finish(const glm::vec3& p, Sums& sums) const;
   PointGrid grid_;
   bool has_colours_ = false;
   // Per slot, in the grid's cell order (each cell's points in input order).
