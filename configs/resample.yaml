@@ -28,9 +28,10 @@ resample:
     elimination_stop_spacing: 0.975 # elimination without a target (incremental): stop when the most crowded sample weighs one neighbour this far, kernel units (< reach)
     elimination_pool_fraction: 1.0 # elimination: fraction of the input points that start as samples, fraction in (0, 1]
     positions: input             # input (samples are input points) | surface (then moved over the surface to spread evenly, issue 26, see README)
-    surface_iterations: 64       # surface: repulsion steps of a full run, count (1,004k head, 15 % / 10 %: 32 steps 0.846 / 0.843, position only 0.877 / -; 64: 0.855 / 0.852, position only 0.886 / 0.885, in ~1.7x the time; step 0.8 instead: unstable)
+    surface_iterations: 32       # surface: repulsion steps of a full run, count (1,004k head, 15 % / 10 %, with surface_momentum 0.7; see README, Evenness)
     surface_incremental_iterations: 8 # surface: repulsion steps of an incremental update, count (its new samples start among spread ones; 16: 7-11 ms more, the region's w = 1 samples 1.4 % farther apart)
     surface_step: 0.5            # surface: fraction of the weighted mean offset from the neighbours moved per step, in (0, 1]
+    surface_momentum: 0.7        # surface: fraction of a sample's last move added to its next one (heavy ball), unitless in [0, 1); 0 = plain Jacobi steps (64 of them as even as 32 at 0.7)
     surface_reach: 2.0           # surface: neighbours farther than this push no more, kernel units (distance / (sigma_p w))
     surface_sharpness: 1.3       # surface: repulsion weight exp(-s d^2), per kernel unit^2 (1: 0.02 less even at 15 %, 1.6 or more: unstable)
     surface_fit_radius: 1.0      # surface: input points the local plane is fitted to, kernel units at the sample's scale

@@ -114,6 +114,7 @@ nlohmann::json spectral_json(const SpectralSamplerConfig& c) {
           {"surface_still_sweeps", c.surface_still_sweeps},
           {"surface_still_step_radius", c.surface_still_step_radius},
           {"surface_step", c.surface_step},
+          {"surface_momentum", c.surface_momentum},
           {"surface_reach", c.surface_reach},
           {"surface_sharpness", c.surface_sharpness},
           {"surface_fit_radius", c.surface_fit_radius}};

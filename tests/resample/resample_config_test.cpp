@@ -36,6 +36,7 @@ TEST(ResampleConfig, ShippedFileMatchesTheDefaults) {
   EXPECT_EQ(c.spectral.surface_iterations, d.surface_iterations);
   EXPECT_EQ(c.spectral.surface_incremental_iterations, d.surface_incremental_iterations);
   EXPECT_EQ(c.spectral.surface_step, d.surface_step);
+  EXPECT_EQ(c.spectral.surface_momentum, d.surface_momentum);
   EXPECT_EQ(c.spectral.surface_reach, d.surface_reach);
   EXPECT_EQ(c.spectral.surface_sharpness, d.surface_sharpness);
   EXPECT_EQ(c.spectral.surface_fit_radius, d.surface_fit_radius);

@@ -507,6 +507,7 @@ void for_each_ranged_setting(Config& c, F&& f) {
   f("surface_iterations", c.surface_iterations, ValueRange::at_most(1000));
   f("surface_incremental_iterations", c.surface_incremental_iterations, ValueRange::at_most(1000));
   f("surface_step", c.surface_step, ValueRange::open_closed(0, 1));
+  f("surface_momentum", c.surface_momentum, ValueRange{0.0, 1.0, false, true});
   f("surface_reach", c.surface_reach, ValueRange::open_closed(0, 8));
   f("surface_sharpness", c.surface_sharpness, ValueRange::open_closed(0, 100));
   f("surface_fit_radius", c.surface_fit_radius, ValueRange::open_closed(0, 8));
@@ -578,6 +579,7 @@ resample_detail::SpreadSettings spread_settings(const SpectralSamplerConfig& c, 
   s.reach = c.surface_reach;
   s.sharpness = c.surface_sharpness;
   s.step = c.surface_step;
+  s.momentum = c.surface_momentum;
   s.fit_radius = c.surface_fit_radius;
   s.max_move = c.surface_max_move;
   s.fit_inv_sigma_n2 = c.surface_fit_sigma_n > 0.0f ? 1.0f / (c.surface_fit_sigma_n * c.surface_fit_sigma_n) : 0.0f;

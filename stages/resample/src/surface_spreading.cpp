@@ -39,6 +39,11 @@
 //    colour terms put on brow hairs, lid creases and the lip line: at 15 %
 //    that cost the Fig. 4 features 3.8 dB, and 4 steps instead of 16 still
 //    3.0 dB, so it is where the samples sit, not how far they went.
+//  - Heavy-ball momentum: a step adds `momentum` times the sample's last
+//    move, before the tangent projection and the max_move clamp. The
+//    repulsion's slow modes (crowding that must travel across many
+//    spacings) then settle in fewer steps: 32 steps at 0.7 are as even as
+//    64 without (README, "Evenness").
 //  - Jacobi steps: every sample's move is computed from the previous step's
 //    positions and written to its own slot, so the result is the same for
 //    any thread count and any partition. Only the samples that move and the
@@ -484,6 +489,8 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
   std::vector<std::uint8_t> fit_gathered(movers.size(), 0);
   NeighbourLists near(movers, m, settings.reach * sigma, kNeighbourSkinRel * sigma);
   std::atomic<std::size_t> moves{0};
+  // Per mover: its last move (0 after a step it did not take).
+  std::vector<glm::vec3> last_move(movers.size(), glm::vec3(0.0f));
   for (std::uint32_t it = 0; it < settings.iterations; ++it) {
     near.update(pos, wt);
     next_pos = pos, next_nrm = nrm, next_col = col, next_wt = wt;
@@ -514,8 +521,13 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
           offset += phi * dp;
           total += phi;
         });
-        if (!(total > 0.0f)) continue;
-        glm::vec3 move = (settings.step / total) * offset;
+        if (!(total > 0.0f)) {
+          last_move[t] = glm::vec3(0.0f);
+          continue;
+        }
+        // Heavy-ball momentum: part of the last move, then the same tangent
+        // projection and clamp, so a sample still moves at most max_move.
+        glm::vec3 move = (settings.step / total) * offset + settings.momentum * last_move[t];
         move -= glm::dot(move, nrm[a]) * nrm[a];  // stay in the tangent plane
         const float h = sigma * wa;
         // At most max_move kernel units a step: a close pair, where the
@@ -532,12 +544,14 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
           fit_anchor[t] = q, fit_gathered[t] = 1;
         }
         const SurfaceFit::Fit f = surface.project_near(fit_slots[t], q, fit_radius, nrm[a], settings.fit_inv_sigma_n2);
+        last_move[t] = glm::vec3(0.0f);
         if (!f.ok || f.nearest_m > kOffSurfaceRel * h) continue;  // off the scan: stay
         // Into a region of another feature weight: stay. The denser side
         // pushes harder across the border, so thin feature strips (brows,
         // eyelids) would leak their samples into the skin.
         if (f.weight != wa) continue;
         next_pos[a] = f.position, next_nrm[a] = f.normal, next_wt[a] = f.weight;
+        last_move[t] = f.position - p;
         if (surface.has_colours()) next_col[a] = f.colour;
         ++local_moves;
       }

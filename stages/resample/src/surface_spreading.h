@@ -28,6 +28,7 @@ struct SpreadSettings {
   float reach = 2.5f;          ///< neighbours farther than this (kernel units) do not push
   float sharpness = 1.0f;      ///< repulsion weight exp(-sharpness d^2), per kernel unit^2
   float step = 0.5f;           ///< fraction of the weighted mean offset moved per iteration, in (0, 1]
+  float momentum = 0.0f;       ///< fraction of a sample's last move added to the next, in [0, 1)
   float fit_radius = 1.2f;     ///< surface fit neighbourhood, kernel units at the sample's scale
   float max_move = 0.3f;       ///< longest move of one step, kernel units at the sample's scale
   float fit_inv_sigma_n2 = 4.0f;  ///< 1 / sigma_n^2 of the fit's normal weight (0 = plain plane fit)

@@ -187,7 +187,7 @@ struct SpectralSamplerConfig {
   SpectralPositions positions = SpectralPositions::kInput;
   /// positions: surface: Jacobi steps of the repulsion, count (0 = only the
   /// plane fit at the input points).
-  std::uint32_t surface_iterations = 64;
+  std::uint32_t surface_iterations = 32;
   /// positions: surface: Jacobi steps of an incremental update's repulsion,
   /// count. Its new samples start among fixed neighbours that are already
   /// spread, so they need fewer steps than a full run (README, "Evenness").
@@ -195,6 +195,11 @@ struct SpectralSamplerConfig {
   /// positions: surface: fraction of the weighted mean offset from the
   /// neighbours that one step moves a sample, in (0, 1].
   float surface_step = 0.5f;
+  /// positions: surface: fraction of a sample's last move added to its next
+  /// one (heavy-ball momentum), unitless in [0, 1): the repulsion's slow
+  /// modes, long waves of crowding across the face, then settle in fewer
+  /// steps (README, "Evenness"). 0 = plain Jacobi steps.
+  float surface_momentum = 0.7f;
   /// positions: surface: neighbours farther than this push no more, kernel
   /// units (distance / (sigma_p w), with the pair's mean w), in (0, 8].
   float surface_reach = 2.0f;
