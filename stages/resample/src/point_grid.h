@@ -27,24 +27,6 @@ inline std::uint64_t pack_cell(std::int64_t x, std::int64_t y, std::int64_t z) {
          static_cast<std::uint64_t>(z + kOffset);
 }
 
-/// Z-order (Morton) key of integer cell coordinates (21 bits per axis,
-/// offset as in pack_cell): cells near in space mostly get near keys, so
-/// data sorted by it is read in fewer cache lines by a spatial query.
-inline std::uint64_t morton_key(std::int64_t x, std::int64_t y, std::int64_t z) {
-  constexpr std::int64_t kOffset = 1 << 20;
-  const auto spread = [](std::uint64_t v) {  // the low 21 bits of v, two zero bits between each
-    v &= 0x1fffff;
-    v = (v | v << 32) & 0x1f00000000ffffull;
-    v = (v | v << 16) & 0x1f0000ff0000ffull;
-    v = (v | v << 8) & 0x100f00f00f00f00full;
-    v = (v | v << 4) & 0x10c30c30c30c30c3ull;
-    v = (v | v << 2) & 0x1249249249249249ull;
-    return v;
-  };
-  return spread(static_cast<std::uint64_t>(x + kOffset)) << 2 | spread(static_cast<std::uint64_t>(y + kOffset)) << 1 |
-         spread(static_cast<std::uint64_t>(z + kOffset));
-}
-
 struct CellCoord {
   std::int32_t x, y, z;
 };

@@ -55,9 +55,9 @@
 //    (NeighbourLists: built with a skin, rebuilt when too many samples have
 //    outrun it), and its fit from the input points cached around it
 //    (SurfaceFit::gather, renewed when it moves past a skin), not from grid
-//    lookups each step (which cost half a step, and visited 5x the points in
-//    the fit's ball); the samples are processed in Z-order, so neighbouring
-//    movers read the same input points from the cache.
+//    lookups each step (the fit's 2^3 cells held ~5x the points of its
+//    ball, and the samples' grid was rebuilt every step): the same steps
+//    take 0.7x the CPU time.
 #include "surface_spreading.h"
 
 #include <algorithm>
@@ -448,29 +448,6 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
     for (std::uint32_t k = 0; k < n; ++k) {
       if (mover_flag[k]) movers.push_back(static_cast<std::uint32_t>(active.size()));
       if (mover_flag[k] || near_flag[k]) active.push_back(k);
-    }
-  }
-  // The active samples in Z-order of where they start (cells of the reach,
-  // ties by id): a step reads the samples, and the input points, of
-  // neighbouring movers one after another, from the cache. (In id order,
-  // the input's, they lie anywhere.) Only the order of the sums depends on
-  // it, and it on the positions alone.
-  {
-    Bounds b{samples.positions[active[0]], samples.positions[active[0]]};
-    for (const std::uint32_t k : active) b.min = glm::min(b.min, samples.positions[k]), b.max = glm::max(b.max, samples.positions[k]);
-    const float inv = 1.0f / clamp_cell_size(settings.reach * sigma, b.diagonal());
-    std::vector<std::pair<std::uint64_t, std::uint32_t>> keyed(active.size());
-    for (std::size_t a = 0; a < active.size(); ++a) {
-      const glm::vec3 c = glm::floor((samples.positions[active[a]] - b.min) * inv);
-      keyed[a] = {morton_key(static_cast<std::int64_t>(c.x), static_cast<std::int64_t>(c.y),
-                             static_cast<std::int64_t>(c.z)),
-                  active[a]};
-    }
-    std::sort(keyed.begin(), keyed.end());
-    movers.clear();
-    for (std::size_t a = 0; a < active.size(); ++a) {
-      active[a] = keyed[a].second;
-      if (mover_flag[active[a]]) movers.push_back(static_cast<std::uint32_t>(a));
     }
   }
   const std::size_t m = active.size();
