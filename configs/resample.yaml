@@ -28,7 +28,7 @@ resample:
     elimination_stop_spacing: 0.975 # elimination without a target (incremental): stop when the most crowded sample weighs one neighbour this far, kernel units (< reach)
     elimination_pool_fraction: 1.0 # elimination: fraction of the input points that start as samples, fraction in (0, 1]
     positions: input             # input (samples are input points) | surface (then moved over the surface to spread evenly, issue 26, see README)
-    surface_iterations: 32       # surface: repulsion steps of a full run, count (1,004k head, 15 % / 10 %, with surface_momentum 0.7; see README, Evenness)
+    surface_iterations: 32       # surface: repulsion steps of a full run, count (1,004k head, 15 % / 10 %, momentum 0.7: 0.857 / 0.854, position only 0.889 / 0.888; 64 plain steps: 0.855 / 0.852 in twice the time; see README, Evenness)
     surface_incremental_iterations: 8 # surface: repulsion steps of an incremental update, count (its new samples start among spread ones; 16: 7-11 ms more, the region's w = 1 samples 1.4 % farther apart)
     surface_step: 0.5            # surface: fraction of the weighted mean offset from the neighbours moved per step, in (0, 1]
     surface_momentum: 0.7        # surface: fraction of a sample's last move added to its next one (heavy ball), unitless in [0, 1); 0 = plain Jacobi steps (64 of them as even as 32 at 0.7)
