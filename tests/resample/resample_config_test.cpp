@@ -74,6 +74,10 @@ TEST(ResampleConfig, RejectsOutOfRangeAndUnknownKeys) {
   EXPECT_FACESTREAM_ERROR(
       ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    surface_step: 0\n", "t.yaml")),
       ErrorCode::kConfig, "surface_step");
+  // Momentum 1 never lets a move die out.
+  EXPECT_FACESTREAM_ERROR(
+      ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    surface_momentum: 1\n", "t.yaml")),
+      ErrorCode::kConfig, "surface_momentum");
   EXPECT_FACESTREAM_ERROR(
       ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    surface_still_below_weight: 2\n", "t.yaml")),
       ErrorCode::kConfig, "surface_still_below_weight");
