@@ -88,12 +88,13 @@ class SurfaceFit {
   glm::vec3 colour_at(std::uint32_t slot) const {
     return has_colours_ ? glm::vec3(colours_[slot]) * (1.0f / 255.0f) : glm::vec3(0.0f);
   }
-  /// Adds input slot `s` to the fit's sums where it lies within the radius.
+  /// A fit's running sums over the input points in its ball.
   struct Sums {
     glm::vec3 p{0.0f}, n{0.0f}, c{0.0f};
     float total = 0.0f, nearest2 = 0.0f;
     std::uint32_t nearest = 0, nearest_slot = 0;
   };
+  /// Adds input slot `s` to the sums where it lies within the radius.
   void add(std::uint32_t s, const glm::vec3& p, float r2, float inv_bw2, const glm::vec3& normal, float inv_sigma_n2,
            Sums& sums) const;
   /// The fit from the sums of `p`'s neighbours.
@@ -132,8 +133,9 @@ SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::
 /// Moves the samples with movable[k] != 0 (movable empty = all) and a
 /// weight of at least settings.still_below_weight by
 /// `settings.iterations` Jacobi steps of a repulsion among neighbouring
-/// samples in the kernel metric, each step kept in the tangent plane and
-/// projected back onto the surface; the others stay where they are (fixed
+/// samples in the kernel metric (plus settings.momentum of the sample's
+/// last move), each step kept in the tangent plane and projected back onto
+/// the surface; the others stay where they are (fixed
 /// neighbours). A step that would leave the input surface (no input point
 /// near, the boundary) is not taken. Deterministic: every step reads only
 /// the previous one's positions, so any thread count gives the same bits.
