@@ -36,6 +36,7 @@ TEST(ResampleConfig, ShippedFileMatchesTheDefaults) {
   EXPECT_EQ(c.spectral.surface_iterations, d.surface_iterations);
   EXPECT_EQ(c.spectral.surface_incremental_iterations, d.surface_incremental_iterations);
   EXPECT_EQ(c.spectral.surface_step, d.surface_step);
+  EXPECT_EQ(c.spectral.surface_momentum, d.surface_momentum);
   EXPECT_EQ(c.spectral.surface_reach, d.surface_reach);
   EXPECT_EQ(c.spectral.surface_sharpness, d.surface_sharpness);
   EXPECT_EQ(c.spectral.surface_fit_radius, d.surface_fit_radius);
@@ -73,6 +74,10 @@ TEST(ResampleConfig, RejectsOutOfRangeAndUnknownKeys) {
   EXPECT_FACESTREAM_ERROR(
       ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    surface_step: 0\n", "t.yaml")),
       ErrorCode::kConfig, "surface_step");
+  // Momentum 1 never lets a move die out.
+  EXPECT_FACESTREAM_ERROR(
+      ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    surface_momentum: 1\n", "t.yaml")),
+      ErrorCode::kConfig, "surface_momentum");
   EXPECT_FACESTREAM_ERROR(
       ResampleConfig::from_config(ConfigNode::parse("resample:\n  spectral:\n    surface_still_below_weight: 2\n", "t.yaml")),
       ErrorCode::kConfig, "surface_still_below_weight");

@@ -28,6 +28,7 @@ struct SpreadSettings {
   float reach = 2.5f;          ///< neighbours farther than this (kernel units) do not push
   float sharpness = 1.0f;      ///< repulsion weight exp(-sharpness d^2), per kernel unit^2
   float step = 0.5f;           ///< fraction of the weighted mean offset moved per iteration, in (0, 1]
+  float momentum = 0.0f;       ///< fraction of a sample's last move added to the next, in [0, 1)
   float fit_radius = 1.2f;     ///< surface fit neighbourhood, kernel units at the sample's scale
   float max_move = 0.3f;       ///< longest move of one step, kernel units at the sample's scale
   float fit_inv_sigma_n2 = 4.0f;  ///< 1 / sigma_n^2 of the fit's normal weight (0 = plain plane fit)
@@ -61,6 +62,16 @@ class SurfaceFit {
   /// (the lip line) only the side whose normals agree with the sample's own
   /// counts, as in RIMLS. Thread-safe.
   Fit project(const glm::vec3& p, float radius_m, const glm::vec3& normal, float inv_sigma_n2) const;
+  /// Replaces `slots` by the slots of the input points within `radius_m`
+  /// of `p`, ascending: what project_near() reads for a query near `p`.
+  void gather(const glm::vec3& p, float radius_m, std::vector<std::uint32_t>& slots) const;
+  /// project() summing over `slots` (ascending, from gather() around a
+  /// point within d of `p`, with a radius of at least radius_m + d), in their
+  /// order: the same point set, so the same fit up to the order of the sums,
+  /// without the grid lookups or the points of the cells off the ball.
+  /// Thread-safe.
+  Fit project_near(std::span<const std::uint32_t> slots, const glm::vec3& p, float radius_m, const glm::vec3& normal,
+                   float inv_sigma_n2) const;
 
   bool has_colours() const { return has_colours_; }
   /// Input point `i`'s position, unit normal, colour (sRGB on [0, 1], 0
@@ -77,6 +88,17 @@ class SurfaceFit {
   glm::vec3 colour_at(std::uint32_t slot) const {
     return has_colours_ ? glm::vec3(colours_[slot]) * (1.0f / 255.0f) : glm::vec3(0.0f);
   }
+  /// A fit's running sums over the input points in its ball.
+  struct Sums {
+    glm::vec3 p{0.0f}, n{0.0f}, c{0.0f};
+    float total = 0.0f, nearest2 = 0.0f;
+    std::uint32_t nearest = 0, nearest_slot = 0;
+  };
+  /// Adds input slot `s` to the sums where it lies within the radius.
+  void add(std::uint32_t s, const glm::vec3& p, float r2, float inv_bw2, const glm::vec3& normal, float inv_sigma_n2,
+           Sums& sums) const;
+  /// The fit from the sums of `p`'s neighbours.
+  Fit finish(const glm::vec3& p, Sums& sums) const;
   PointGrid grid_;
   bool has_colours_ = false;
   // Per slot, in the grid's cell order (each cell's points in input order).
@@ -111,8 +133,9 @@ SpreadSamples samples_at_inputs(const SurfaceFit& surface, std::span<const std::
 /// Moves the samples with movable[k] != 0 (movable empty = all) and a
 /// weight of at least settings.still_below_weight by
 /// `settings.iterations` Jacobi steps of a repulsion among neighbouring
-/// samples in the kernel metric, each step kept in the tangent plane and
-/// projected back onto the surface; the others stay where they are (fixed
+/// samples in the kernel metric (plus settings.momentum of the sample's
+/// last move), each step kept in the tangent plane and projected back onto
+/// the surface; the others stay where they are (fixed
 /// neighbours). A step that would leave the input surface (no input point
 /// near, the boundary) is not taken. Deterministic: every step reads only
 /// the previous one's positions, so any thread count gives the same bits.
