@@ -92,6 +92,19 @@ constexpr float kNeighbourSkinRel = 0.5f;
 /// moved half the skin since the last build.
 constexpr float kFastShare = 0.05f;
 
+/// Calls emit(j) for every point j of `grid` (built over `at`) strictly
+/// within `radius` of `p` for which keep(j) holds, in the grid's fixed
+/// order: the one ball query behind every list NeighbourLists keeps.
+template <typename Keep, typename Emit>
+void for_each_within(const PointGrid& grid, std::span<const glm::vec3> at, const glm::vec3& p, float radius, Keep&& keep,
+                     Emit&& emit) {
+  const float radius2 = radius * radius;
+  grid.for_each_near(p, radius, [&](std::uint32_t j) {
+    const glm::vec3 d = p - at[j];
+    if (glm::dot(d, d) < radius2 && keep(j)) emit(j);
+  });
+}
+
 /// The candidate neighbours of the movers, kept over the steps (Verlet
 /// lists): each mover's list holds the samples within its reach plus a skin
 /// when the lists were built. A pair's distance changes by at most the two
@@ -172,14 +185,10 @@ class NeighbourLists {
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, movers_.size(), 128), [&](const tbb::blocked_range<std::size_t>& r) {
       for (std::size_t t = r.begin(); t != r.end(); ++t) {
         const std::uint32_t a = movers_[t];
-        const glm::vec3 p = pos[a];
-        const float list_reach = reach_of(wt, a) + skin_m_, list_reach2 = list_reach * list_reach;
         std::vector<std::uint32_t>& list = near_[t];
         list.clear();
-        grid_.for_each_near(p, list_reach, [&](std::uint32_t j) {
-          const glm::vec3 d = p - pos[j];
-          if (j != a && glm::dot(d, d) < list_reach2) list.push_back(j);
-        });
+        for_each_within(grid_, pos, pos[a], reach_of(wt, a) + skin_m_, [a](std::uint32_t j) { return j != a; },
+                        [&list](std::uint32_t j) { list.push_back(j); });
         std::sort(list.begin(), list.end());
       }
     });
@@ -207,27 +216,19 @@ class NeighbourLists {
         const glm::vec3 p = pos[a];
         // Its own candidates: the slow samples whose build positions lie
         // within its reach plus half the skin, and the fast ones within reach.
-        const float slow_reach = reach_of(wt, a) + half_skin, slow_reach2 = slow_reach * slow_reach;
         std::vector<std::uint32_t>& own = own_[f];
         own.clear();
-        grid_.for_each_near(p, slow_reach, [&](std::uint32_t j) {
-          const glm::vec3 d = p - built_at_[j];
-          if (!fast_[j] && glm::dot(d, d) < slow_reach2) own.push_back(j);
-        });
-        const float fast_reach = reach_of(wt, a), fast_reach2 = fast_reach * fast_reach;
-        fast_grid_.for_each_near(p, fast_reach, [&](std::uint32_t g) {
-          const glm::vec3 d = p - fast_pos[g];
-          if (fast_ids_[g] != a && glm::dot(d, d) < fast_reach2) own.push_back(fast_ids_[g]);
-        });
+        for_each_within(grid_, built_at_, p, reach_of(wt, a) + half_skin, [this](std::uint32_t j) { return !fast_[j]; },
+                        [&own](std::uint32_t j) { own.push_back(j); });
+        for_each_within(fast_grid_, fast_pos, p, reach_of(wt, a), [&](std::uint32_t g) { return fast_ids_[g] != a; },
+                        [&](std::uint32_t g) { own.push_back(fast_ids_[g]); });
         std::sort(own.begin(), own.end());
         // The slow movers it may reach.
-        const float any_reach = reach_m_ + half_skin, any_reach2 = any_reach * any_reach;
         std::vector<std::uint32_t>& reached = near_fast_[f];
         reached.clear();
-        grid_.for_each_near(p, any_reach, [&](std::uint32_t j) {
-          const glm::vec3 d = p - built_at_[j];
-          if (!fast_[j] && mover_of_[j] != kNone && glm::dot(d, d) < any_reach2) reached.push_back(mover_of_[j]);
-        });
+        for_each_within(grid_, built_at_, p, reach_m_ + half_skin,
+                        [this](std::uint32_t j) { return !fast_[j] && mover_of_[j] != kNone; },
+                        [&](std::uint32_t j) { reached.push_back(mover_of_[j]); });
       }
     });
     // Per slow mover, its fast neighbours, ascending (f ascends with the id).
