@@ -88,15 +88,8 @@ PipelineConfig PipelineConfig::from_config(const ConfigNode& root) {
     r->read("thread_nice", c.resample_nice);
     if (c.resample_nice < 0 || c.resample_nice > 19) r->fail("thread_nice", "must be in [0, 19]");
     c.target_splats = static_cast<std::size_t>(target);
-    enum class Positions { kInput, kSurface, kSampler };
-    Positions positions = !c.resample_positions ? Positions::kSampler
-                          : *c.resample_positions == SpectralPositions::kInput ? Positions::kInput
-                                                                               : Positions::kSurface;
-    r->read_enum("positions", positions,
-                 {{"input", Positions::kInput}, {"surface", Positions::kSurface}, {"sampler", Positions::kSampler}});
-    c.resample_positions = positions == Positions::kSampler ? std::nullopt
-                           : positions == Positions::kInput ? std::optional(SpectralPositions::kInput)
-                                                            : std::optional(SpectralPositions::kSurface);
+    r->read_enum("positions", c.resample_positions,
+                 {{"input", SpectralPositions::kInput}, {"surface", SpectralPositions::kSurface}, {"sampler", std::nullopt}});
   }
   if (const auto r = p.optional_child("render")) {
     r->read("config", c.render_config);

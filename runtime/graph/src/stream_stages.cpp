@@ -637,25 +637,21 @@ bool ResampleStage::process() {
 
 void ResampleStage::publish() {
   auto set = std::make_shared<SampleSet>();
-  const std::vector<std::uint32_t> samples = sampler_->samples();
-  set->indices = samples;
-  set->splats.positions.reserve(samples.size());
-  for (std::uint32_t i : samples) {
-    set->splats.positions.push_back(base_.positions[i]);
-    set->splats.normals.push_back(base_.normals[i]);
-    set->splats.colors.push_back(base_.colors[i]);
-  }
-  // positions: surface: the samples are new points on the surface, coloured
-  // by the surface fit that placed them (eq. 5 over the whole set on every
-  // update would cost more than the update itself; the start point's colour
-  // lies up to half a spacing away).
+  set->indices = sampler_->samples();
   if (std::vector<glm::vec3> on_surface = sampler_->sample_positions(); !on_surface.empty()) {
-    set->offsets.resize(samples.size());
-    for (std::size_t k = 0; k < samples.size(); ++k) set->offsets[k] = on_surface[k] - base_.positions[samples[k]];
+    // positions: surface: the samples are new points on the surface, coloured
+    // by the surface fit that placed them (eq. 5 over the whole set on every
+    // update would cost more than the update itself; the start point's
+    // colour lies up to half a spacing away). Each rides on its start point
+    // when the face deforms (the offset).
+    set->offsets.resize(set->indices.size());
+    for (std::size_t k = 0; k < set->indices.size(); ++k)
+      set->offsets[k] = on_surface[k] - base_.positions[set->indices[k]];
     set->splats.positions = std::move(on_surface);
     set->splats.normals = sampler_->sample_normals();
-    if (std::vector<glm::u8vec3> colours = sampler_->sample_colors(); !colours.empty())
-      set->splats.colors = std::move(colours);
+    set->splats.colors = sampler_->sample_colors();
+  } else {
+    set->splats = base_.select(set->indices);
   }
   set->splats.radii = splat_radii(set->splats.positions, radius_);
   std::lock_guard lock(mutex_);
