@@ -452,8 +452,10 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
     }
   }
   const std::size_t m = active.size();
-  std::vector<glm::vec3> pos(m), nrm(m), col(m), next_pos, next_nrm, next_col;
-  std::vector<float> wt(m), next_wt;
+  // A sample's weight never changes (a move into another weight is
+  // refused), so the weights are read, never written.
+  std::vector<glm::vec3> pos(m), nrm(m), col(m);
+  std::vector<float> wt(m);
   for (std::size_t a = 0; a < m; ++a) {
     const std::uint32_t k = active[a];
     pos[a] = samples.positions[k], nrm[a] = samples.normals[k], col[a] = samples.colours[k], wt[a] = samples.weights[k];
@@ -469,15 +471,18 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
   std::atomic<std::size_t> moves{0};
   // Per mover: its last move (0 after a step it did not take).
   std::vector<glm::vec3> last_move(movers.size(), glm::vec3(0.0f));
+  // The next step's state: the fixed samples' entries are the same in both
+  // buffers for good, and every step writes each mover's, moved or not.
+  std::vector<glm::vec3> next_pos = pos, next_nrm = nrm, next_col = col;
   for (std::uint32_t it = 0; it < settings.iterations; ++it) {
     near.update(pos, wt);
-    next_pos = pos, next_nrm = nrm, next_col = col, next_wt = wt;
     tbb::parallel_for(tbb::blocked_range<std::size_t>(0, movers.size(), 128), [&](const tbb::blocked_range<std::size_t>& r) {
       std::size_t local_moves = 0;
       for (std::size_t t = r.begin(); t != r.end(); ++t) {
         const std::uint32_t a = movers[t];
         const glm::vec3 p = pos[a];
         const float wa = wt[a];
+        next_pos[a] = p, next_nrm[a] = nrm[a], next_col[a] = col[a];  // unless it moves
         glm::vec3 offset(0.0f);
         float total = 0.0f;
         // The neighbours in id order: the sums are the same on any thread.
@@ -528,18 +533,18 @@ std::size_t spread_on_surface(const SurfaceFit& surface, const SpreadSettings& s
         // pushes harder across the border, so thin feature strips (brows,
         // eyelids) would leak their samples into the skin.
         if (f.weight != wa) continue;
-        next_pos[a] = f.position, next_nrm[a] = f.normal, next_wt[a] = f.weight;
+        next_pos[a] = f.position, next_nrm[a] = f.normal;
         last_move[t] = f.position - p;
         if (surface.has_colours()) next_col[a] = f.colour;
         ++local_moves;
       }
       moves += local_moves;
     });
-    std::swap(pos, next_pos), std::swap(nrm, next_nrm), std::swap(col, next_col), std::swap(wt, next_wt);
+    std::swap(pos, next_pos), std::swap(nrm, next_nrm), std::swap(col, next_col);
   }
   for (const std::uint32_t a : movers) {
     const std::uint32_t k = active[a];
-    samples.positions[k] = pos[a], samples.normals[k] = nrm[a], samples.colours[k] = col[a], samples.weights[k] = wt[a];
+    samples.positions[k] = pos[a], samples.normals[k] = nrm[a], samples.colours[k] = col[a];
   }
   return moves.load();
 }
