@@ -567,6 +567,66 @@ TEST(ExpressionFitter, TemporalSmoothingReducesJitter) {
   EXPECT_LT(j_s2, 0.6 * j_r2);
 }
 
+// (6b) The sparsity prior is a dead zone in weight units. Exactly: one free
+// shape at the true pose, noise-free, λ = λ_t = 0, ends λ₁/2 below its true
+// weight (up to the projection's curvature). Statistically: on a still,
+// neutral face seen through noisy landmarks, most weights stay at exactly 0
+// and the largest one is smaller than without the prior.
+TEST(ExpressionFitter, SparsityIsADeadZoneInWeightUnits) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  const MonoRig rig;
+  const Pose pose = rig.head(10, -5, 2);
+  ExpressionFitter::Config config = exact_config();
+  config.sparsity = 0.2;
+  for (std::size_t k : {0u, 7u, 30u}) {
+    std::vector<float> truth(53, 0.0f);
+    truth[k] = 0.6f;
+    std::vector<std::uint8_t> free(53, 0);
+    free[k] = 1;
+    std::mt19937 rng(11);
+    const Landmarks2d obs = observe_2d(model, truth, pose, rig.camera, 0.0, rng);
+    ExpressionFitter fitter(model, config);
+    const ExpressionFitter::PoseGuess start{pose.R, pose.t};
+    ExpressionFitter::ViewFitOptions options;
+    options.start = &start;
+    options.weights_only = true;
+    options.free_shapes = free;
+    const ExpressionFit fit = fitter.fit_views(std::span(&obs, 1), std::span(&rig.camera, 1), options);
+    EXPECT_NEAR(fit.weights[k], 0.6 - 0.1, 2e-3) << "shape " << k;
+  }
+
+  std::mt19937 rng(12);
+  const std::vector<float> neutral(53, 0.0f);
+  ExpressionFitter::Config plain;
+  plain.temporal_smoothing = 0;
+  ExpressionFitter::Config sparse = plain;
+  sparse.sparsity = 0.2;
+  ExpressionFitter plain3(model, plain), sparse3(model, sparse), plain2(model, plain), sparse2(model, sparse);
+  double max_plain3 = 0, max_sparse3 = 0, max_plain2 = 0, max_sparse2 = 0;
+  int zero_plain = 0, zero_sparse = 0;
+  const Pose pose3{head_rotation(5, 0, 0), {0, 0, 0.5}};
+  for (int f = 0; f < 20; ++f) {
+    const Landmarks3d obs3 = observe_3d(model, neutral, pose3, 0.0005, rng);
+    const Landmarks2d obs2 = observe_2d(model, neutral, pose, rig.camera, 0.5, rng);
+    const ExpressionFit fits[4] = {plain3.fit_3d(obs3), sparse3.fit_3d(obs3), plain2.fit_2d(obs2, rig.camera),
+                                   sparse2.fit_2d(obs2, rig.camera)};
+    double* maxima[4] = {&max_plain3, &max_sparse3, &max_plain2, &max_sparse2};
+    for (int i = 0; i < 4; ++i) {
+      expect_in_bounds(fits[i]);
+      for (float w : fits[i].weights) *maxima[i] = std::max(*maxima[i], static_cast<double>(w));
+    }
+    for (int i : {0, 2})
+      for (float w : fits[i].weights) zero_plain += w == 0.0f;
+    for (int i : {1, 3})
+      for (float w : fits[i].weights) zero_sparse += w == 0.0f;
+  }
+  std::printf("neutral face, noisy: largest weight 3D %.3f -> %.3f, 2D %.3f -> %.3f; weights at 0: %d -> %d of %d\n",
+              max_plain3, max_sparse3, max_plain2, max_sparse2, zero_plain, zero_sparse, 2 * 20 * 53);
+  EXPECT_LT(max_sparse3, 0.7 * max_plain3);
+  EXPECT_LT(max_sparse2, 0.7 * max_plain2);
+  EXPECT_GT(zero_sparse, 0.9 * 2 * 20 * 53);  // without: about half
+}
+
 // (7) Observations no weight in [0, 1] can explain (true weights from −0.5 to
 // 1.5, heavy noise): every returned weight still lies in [0, 1].
 TEST(ExpressionFitter, BoundsAreNeverViolated) {
@@ -777,6 +837,9 @@ TEST(ExpressionFitter, ConfigFromYaml) {
   EXPECT_EQ(c.temporal_smoothing, 0.25);
   EXPECT_EQ(c.iterations, 7);
   EXPECT_EQ(c.tolerance, 1e-3);
+  EXPECT_EQ(c.sparsity, 0.0);
+  EXPECT_EQ(ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  sparsity: 0.25\n", "s.yaml").child("fit")).sparsity,
+            0.25);
 
   const ConfigNode empty = ConfigNode::parse("fit:\n  {}\n", "empty.yaml");
   const auto d = ExpressionFitter::Config::from_config(empty.child("fit"));
@@ -788,6 +851,9 @@ TEST(ExpressionFitter, ConfigFromYaml) {
   expect_error(ErrorCode::kConfig,
                [] { ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  regularization: -1\n", "neg.yaml").child("fit")); },
                "fit.regularization: must be");
+  expect_error(ErrorCode::kConfig,
+               [] { ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  sparsity: 1.5\n", "sp.yaml").child("fit")); },
+               "fit.sparsity: must be in [0, 1]");
   expect_error(ErrorCode::kConfig,
                [] { ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  tolerance: 0\n", "tol.yaml").child("fit")); },
                "fit.tolerance");

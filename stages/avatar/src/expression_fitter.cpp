@@ -162,10 +162,13 @@ ExpressionFitter::Config ExpressionFitter::Config::from_config(const ConfigNode&
   Config c;
   avatar_fit.read("regularization", c.regularization);
   avatar_fit.read("temporal_smoothing", c.temporal_smoothing);
+  avatar_fit.read("sparsity", c.sparsity);
   avatar_fit.read("iterations", c.iterations);
   avatar_fit.read("tolerance", c.tolerance);
   for (auto [key, v] : {std::pair{"regularization", c.regularization}, std::pair{"temporal_smoothing", c.temporal_smoothing}})
     if (!(v >= 0.0) || !std::isfinite(v)) avatar_fit.fail(key, fmt::format("must be a finite value >= 0, got {}", v));
+  if (!(c.sparsity >= 0.0 && c.sparsity <= 1.0))
+    avatar_fit.fail("sparsity", fmt::format("must be in [0, 1], got {}", c.sparsity));
   if (c.iterations < 1) avatar_fit.fail("iterations", fmt::format("must be >= 1, got {}", c.iterations));
   if (!(c.tolerance > 0.0) || !std::isfinite(c.tolerance))
     avatar_fit.fail("tolerance", fmt::format("must be a finite value > 0, got {}", c.tolerance));
@@ -182,6 +185,8 @@ ExpressionFitter::ExpressionFitter(LandmarkBlendshapeModel model, const Config& 
   if (!(config_.temporal_smoothing >= 0.0) || !std::isfinite(config_.temporal_smoothing))
     precondition_failed("ExpressionFitter: temporal_smoothing must be finite and >= 0, got {}",
                         config_.temporal_smoothing);
+  if (!(config_.sparsity >= 0.0 && config_.sparsity <= 1.0))
+    precondition_failed("ExpressionFitter: sparsity must be in [0, 1], got {}", config_.sparsity);
   if (config_.iterations < 1) precondition_failed("ExpressionFitter: iterations must be >= 1, got {}", config_.iterations);
   if (!(config_.tolerance > 0.0) || !std::isfinite(config_.tolerance))
     precondition_failed("ExpressionFitter: tolerance must be finite and > 0, got {}", config_.tolerance);
@@ -299,7 +304,9 @@ ExpressionFit ExpressionFitter::fit_3d(const Landmarks3d& observed) {
     for (std::size_t i = 0; i < K; ++i) {
       for (std::size_t j = 0; j < K; ++j) hessian[i * n + j] = cached_hessian_[i * K + j];
       hessian[i * n + i] += lambda + lambda_t + kRidgeRel * s2;
-      rhs[i] = lambda_t * w_prev[i];
+      // The sparsity prior is linear in w (w ≥ 0): it only shifts the rhs
+      // (these normal equations minimise half the objective).
+      rhs[i] = lambda_t * w_prev[i] - 0.5 * config_.sparsity * cached_hessian_[i * K + i];
     }
     const glm::dmat3 rt = glm::transpose(pose.R);
     for (std::size_t l = 0; l < L; ++l) {
@@ -534,10 +541,19 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
   const bool smooth = previous_.has_value() && config_.temporal_smoothing > 0.0;
   const double lambda = config_.regularization * s2;
   const double lambda_t = smooth ? config_.temporal_smoothing * s2 : 0.0;
+  // Sparsity prior per shape, λ₁·h_k with h_k the shape's own curvature
+  // at the starting point (held for the frame, as s²).
+  std::vector<double> lambda_1(K, 0.0);
+  if (config_.sparsity > 0.0)
+    for (std::size_t row = 0; row < rows; ++row) {
+      if (c[row / 2] == 0.0) continue;
+      for (std::size_t k = 0; k < K; ++k) lambda_1[k] += config_.sparsity * c[row / 2] * jac[row * n + 6 + k] * jac[row * n + 6 + k];
+    }
   const auto penalty = [&](const std::vector<double>& weights) {
     double p = 0.0;
     for (std::size_t k = 0; k < K; ++k)
-      p += lambda * weights[k] * weights[k] + lambda_t * (weights[k] - w_prev[k]) * (weights[k] - w_prev[k]);
+      p += lambda * weights[k] * weights[k] + lambda_t * (weights[k] - w_prev[k]) * (weights[k] - w_prev[k]) +
+           lambda_1[k] * weights[k];
     return p;
   };
   double cost = data_cost + penalty(w);
@@ -564,7 +580,7 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
     }
     for (std::size_t k = 0; k < K; ++k) {
       hessian[(6 + k) * n + 6 + k] += lambda + lambda_t + kRidgeRel * s2;
-      gradient[6 + k] += lambda * w[k] + lambda_t * (w[k] - w_prev[k]);
+      gradient[6 + k] += lambda * w[k] + lambda_t * (w[k] - w_prev[k]) + 0.5 * lambda_1[k];  // half the objective's gradient, as the rest
     }
     for (std::size_t a = 0; a < n; ++a)
       for (std::size_t b = 0; b < a; ++b) hessian[b * n + a] = hessian[a * n + b];

@@ -7,7 +7,8 @@
 // For weights w the model's landmark l sits at
 //   x_l(w) = n_l + Σ_k w_k·δ_kl            (model frame, metres)
 // and in the world at R·x_l(w) + t. Per frame the fitter minimises
-//   E(R, t, w) = Σ_l c_l·‖r_l‖² + s²·(λ·‖w‖² + λ_t·‖w − w_prev‖²),  0 ≤ w_k ≤ 1,
+//   E(R, t, w) = Σ_l c_l·‖r_l‖² + s²·(λ·‖w‖² + λ_t·‖w − w_prev‖²) + λ₁·Σ_k h_k·w_k,
+//   0 ≤ w_k ≤ 1,
 // where r_l is the landmark residual (metres in 3D, pixels in 2D), c_l the
 // landmark's weight (0 = missing), λ = Config::regularization, λ_t =
 // Config::temporal_smoothing, w_prev the previous frame's weights (the term is
@@ -18,6 +19,14 @@
 // With this normalisation λ is dimensionless and independent of the units,
 // the number of landmarks, the scale of c and the camera's focal length:
 // λ = 1 penalises a weight of 1 as much as an average shape's full motion.
+// The last term is a sparsity prior (an L1 norm, since w ≥ 0; as the
+// blendshape trackers of Bouaziz, Wang & Pauly, SIGGRAPH 2013): λ₁ =
+// Config::sparsity, h_k = Σ_l c_l·‖∂r_l/∂w_k‖² the data term's curvature along
+// shape k alone. Scaled by h_k it is a dead zone in weight units for every
+// shape alike: on its own (λ = λ_t = 0, no other shape moving) a shape whose
+// landmarks show less than λ₁/2 of its full motion stays at 0, and one that
+// shows more is lowered by λ₁/2. Noise on a still face then leaves the
+// weights at 0 rather than shrinking every true expression towards 0.
 //
 // Two inputs, two methods:
 //  * fit_3d: landmarks triangulated in world coordinates (multi-camera).
@@ -152,6 +161,12 @@ class ExpressionFitter {
     /// normalisation as regularization, ≥ 0. Trades jitter for lag; 0 fits
     /// every frame independently (the pose is never smoothed).
     double temporal_smoothing = 0.1;
+    /// avatar.fit.sparsity: λ₁, weight of the sparsity prior Σ_k h_k·w_k
+    /// (file comment), in weight units, [0, 1]: a shape whose landmarks
+    /// show less than λ₁/2 of its motion at weight 1 stays at 0 (a dead
+    /// zone against landmark noise), and every shape that moves is lowered
+    /// by about λ₁/2. 0 turns it off.
+    double sparsity = 0.0;
     /// avatar.fit.iterations: most alternations (fit_3d) or LM iterations
     /// (fit_2d) per frame, ≥ 1. A tracked face converges in a few.
     int iterations = 20;
