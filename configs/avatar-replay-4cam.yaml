@@ -105,11 +105,12 @@ pipeline:
   avatar:
     enabled: true
     fit_from: world               # world: fused 3D landmarks (2+ cameras) | pixels: the first tracked camera's 2D landmarks
-    ignore_ibug: [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14]  # left out of the fit: the IMM jaw contour is spaced unlike iBUG 2-14
+    ignore_ibug: [2, 3, 4, 5, 11, 12, 13, 14]  # left out of the fit: the jaw's sides; the chin (iBUG 6-10) stays, since it tells jawOpen from mouthFunnel, which open the lips alike (4-camera ring, fast, with sparsity 0.05: rotation 1.56 / 5.1 -> 1.40 / 4.0 deg)
     identity: -1                  # ICT identity shape 0 ... 9 for the avatar's face, -1 = pipeline.model.identity (set there: one face, named once)
     identity_weight: 1.0          # its weight, unitless
     fit:                          # stages/avatar/expression_fitter.h
-      regularization: 0.4         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: 0.3 left browDown_L at 0.16 on neutral frames of this face (0.13 at 0.4; mean error over the goal shapes 0.93 at both)
+      regularization: 0.4         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: 0.3 left browDown_L at 0.16 on neutral frames of this face (0.13 at 0.4; mean error over the goal shapes 0.93 at both); with the sparsity prior, 0.2 / 0.1 lowered the error to 0.71 but let neutral frames reach 0.16 / 0.21 and the brows' r fall to 0.62-0.68
+      sparsity: 0.05              # sparsity prior (L1 on w >= 0), a dead zone in weight units (configs/avatar-replay.yaml); with the chin, ring fast: goal shapes' error / true mean 0.81 -> 0.76, neutral off-weight 0.135 -> 0.104, position 2.7 -> 2.2 mm
       temporal_smoothing: 0.3     # weight on |w - w_prev|^2, same units: trades jitter for lag
       iterations: 20              # most alternations / LM iterations per frame
       tolerance: 0.0001           # stop when no weight moves more than this, unitless

@@ -31,7 +31,7 @@ pipeline:
     method: multiview             # multiview: one 3D face fitted in every camera at once (stages/track/multiview_face_tracker.h) | per_camera: a 2D AAM tracker per camera, then fusion
     multiview:                    # the multi-view 2D+3D AAM tracker
       constraint_weight: 0.2      # K of the 2D+3D constraint, unitless: each AAM iteration keeps 1/(1+K) of the image's step
-      passes: 2                   # per frame: a rigid pass (pose to rigid_landmarks), then joint passes, [1, 4]
+      passes: 3                   # per frame: a rigid pass (pose to rigid_landmarks), then joint passes, [1, 4]: each joint pass restarts the AAMs from the 3D face the last one fitted; rig-2cam, fast: goal shapes' error / true mean 0.51 / 0.48 / 0.45 at 2 / 3 / 4 passes, CPU per camera and frame 1.9 / 2.8 / 3.6 ms (mean, AAM plus a share of the 3D fit; the 4-camera ring gains nothing from a third pass, 0.76 -> 0.75)
       rigid_landmarks: [27, 33, 36, 39, 42, 45, 48, 54]  # iBUG-68: bridge, subnasale, eye and mouth corners
       joint_pose: false           # false: the joint pass fits the weights at the rigid pass's pose (rig-2cam: 3.1 vs 4.5 deg median)
       shape_prior_at_start: true  # each AAM's shape prior pulls towards its start (the 3D face's projection), not the mean shape, which shrank every expression towards neutral (rig-2cam, fast: landmarks 1.53 -> 1.38 px; the fitted mouth widens by 74-81 % of a smile's true widening, was 49-54 %)
@@ -101,11 +101,12 @@ pipeline:
   avatar:
     enabled: true
     fit_from: world               # world: fused 3D landmarks (2+ cameras) | pixels: the first tracked camera's 2D landmarks
-    ignore_ibug: [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14]  # left out of the fit: the IMM jaw contour is spaced unlike iBUG 2-14
+    ignore_ibug: [2, 3, 4, 5, 11, 12, 13, 14]  # left out of the fit: the jaw's sides; the chin (iBUG 6-10) stays, since it tells jawOpen from mouthFunnel, which open the lips alike (rig-2cam, fast, with the fit below: jawOpen error 0.38 -> 0.25 of its true mean, rotation max 6.2 -> 5.7 deg; the AAM model is 68-point, trained on iBUG-spaced renders)
     identity: -1                  # ICT identity shape 0 ... 9 for the avatar's face, -1 = the generic face
     identity_weight: 1.0          # its weight, unitless
     fit:                          # stages/avatar/expression_fitter.h
-      regularization: 0.3         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: 0.2 let a 2-frame mouthFunnel blip reach 0.27 on a neutral face (intensity model, rig-2cam)
+      regularization: 0.05        # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: with sparsity 0.05 and the chin, rig-2cam fast: goal shapes' error / true mean 0.71 -> 0.51 (smiles 0.61 / 0.65 -> 0.30 / 0.25), neutral off-weight 0.08 -> 0.14, rotation 0.86 / 7.3 -> 0.95 / 5.7 deg; without the sparsity prior, 0.05 let neutral frames reach 0.29
+      sparsity: 0.05              # sparsity prior (L1 on w >= 0), a dead zone in weight units: a shape showing less than half this of its motion stays 0; keeps a still face at 0 where a smaller regularization would let noise through
       temporal_smoothing: 0.3     # weight on |w - w_prev|^2, same units: trades jitter for lag
       iterations: 20              # most alternations / LM iterations per frame
       tolerance: 0.0001           # stop when no weight moves more than this, unitless

@@ -28,7 +28,7 @@ pipeline:
     method: multiview             # multiview: one 3D face fitted in every camera at once (stages/track/multiview_face_tracker.h) | per_camera: a 2D AAM tracker per camera, then fusion
     multiview:                    # the multi-view 2D+3D AAM tracker
       constraint_weight: 0.2      # K of the 2D+3D constraint, unitless: each AAM iteration keeps 1/(1+K) of the image's step
-      passes: 2                   # per frame: a rigid pass (pose to rigid_landmarks), then joint passes, [1, 4]
+      passes: 3                   # per frame: a rigid pass (pose to rigid_landmarks), then joint passes, [1, 4]: each joint pass restarts the AAMs from the 3D face the last one fitted; rig-2cam, fast: goal shapes' error / true mean 0.51 / 0.48 / 0.45 at 2 / 3 / 4 passes, CPU per camera and frame 1.9 / 2.8 / 3.6 ms (mean, AAM plus a share of the 3D fit; the 4-camera ring gains nothing from a third pass, 0.76 -> 0.75)
       rigid_landmarks: [27, 33, 36, 39, 42, 45, 48, 54]  # iBUG-68: bridge, subnasale, eye and mouth corners
       joint_pose: false           # false: the joint pass fits the weights at the rigid pass's pose (rig-2cam: 3.1 vs 4.5 deg median)
       shape_prior_at_start: true  # each AAM's shape prior pulls towards its start (the 3D face's projection), not the mean shape, which shrank every expression towards neutral (rig-2cam, fast: landmarks 1.53 -> 1.38 px; the fitted mouth widens by 74-81 % of a smile's true widening, was 49-54 %)
@@ -98,9 +98,10 @@ pipeline:
 
   avatar:                         # no avatar is drawn, but the multi-view tracker's 3D fit takes its expression settings from here
     enabled: false
-    ignore_ibug: [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14]  # left out of the fit: the IMM jaw contour is spaced unlike iBUG 2-14
+    ignore_ibug: [2, 3, 4, 5, 11, 12, 13, 14]  # left out of the fit: the jaw's sides; the chin (iBUG 6-10) stays, since it tells jawOpen from mouthFunnel, which open the lips alike (as configs/avatar-replay.yaml)
     fit:                          # stages/avatar/expression_fitter.h, as configs/avatar-replay.yaml
-      regularization: 0.3         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: at the built-in 0.001 the 13 free shapes let rig-2cam slip to 28 deg once
+      regularization: 0.05        # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: at the built-in 0.001 the 13 free shapes let rig-2cam slip to 28 deg once; 0.05 with the sparsity prior below: configs/avatar-replay.yaml
+      sparsity: 0.05              # sparsity prior (L1 on w >= 0), a dead zone in weight units: a shape showing less than half this of its motion stays 0; keeps a still face at 0 where a smaller regularization would let noise through
       temporal_smoothing: 0.3     # weight on |w - w_prev|^2, same units: trades jitter for lag
       iterations: 20              # most alternations / LM iterations per frame
       tolerance: 0.0001           # stop when no weight moves more than this, unitless

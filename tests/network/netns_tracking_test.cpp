@@ -77,6 +77,9 @@ Fixture& fixture() {
     x.config.source.sequence = x.sequence;
     x.config.aam_model = recording.aam_model;
     x.config.tracking_method = PipelineConfig::TrackingMethod::kPerCamera;
+    // The IMM-58 model's jaw contour is spaced unlike iBUG's: leave out the
+    // landmarks its own config (avatar-live.yaml) leaves out, the chin too.
+    x.config.avatar.ignore_ibug = PipelineConfig::load(project_config_dir() / "avatar-live.yaml").avatar.ignore_ibug;
     x.config.face.points = 60000;
     x.config.target_splats = 12000;
     x.config.warmup_frames = 0;

@@ -65,7 +65,8 @@ PipelineFixture& fixture() {
     const test::TestRigRecording recording = test::make_test_rig_recording(root, test::temp_dir("streaming_pipeline"));
     x.sequence = recording.sequence;
 
-    const ExpressionFitter::Config per_camera_fit = PipelineConfig::load(project_config_dir() / "avatar-live.yaml").avatar.fit;
+    const PipelineConfig live = PipelineConfig::load(project_config_dir() / "avatar-live.yaml");
+    const ExpressionFitter::Config per_camera_fit = live.avatar.fit;
     for (auto [file, c] : {std::pair{"demo.yaml", &x.config}, std::pair{"avatar-replay.yaml", &x.avatar}}) {
       *c = PipelineConfig::load(project_config_dir() / file);
       if (c == &x.avatar) x.multiview_fit = c->avatar.fit;
@@ -78,6 +79,10 @@ PipelineFixture& fixture() {
       // ... and the avatar fit of the shipped per-camera config: the
       // multi-view configs regularise harder for landmarks 7x as accurate.
       c->avatar.fit = per_camera_fit;
+      // ... and the landmarks the IMM-58 model's config leaves out: its jaw
+      // contour is spaced unlike iBUG's, so the chin the 68-point configs
+      // fit would read as an open jaw (jawOpen ~0.4 on every frame).
+      c->avatar.ignore_ibug = live.avatar.ignore_ibug;
       // ... and the mean-shape prior: a model of frontal photos drifts off a
       // turned face without it (these tests: 5.1 px median at the start
       // prior, 4.2 at the mean); the render-trained model of the shipped
