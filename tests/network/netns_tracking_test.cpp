@@ -77,15 +77,12 @@ Fixture& fixture() {
     x.config.source.sequence = x.sequence;
     x.config.aam_model = recording.aam_model;
     x.config.tracking_method = PipelineConfig::TrackingMethod::kPerCamera;
-    // The per-camera IMM-58 tracker with its own config's avatar settings
-    // (avatar-live.yaml), as streaming_pipeline_test: the landmarks it
-    // leaves out (its jaw contour is spaced unlike iBUG's, so the chin too)
-    // and its fit (the multi-view configs' weaker prior is for landmarks
-    // 7x as accurate; with it, two sets lost on the network turned the
-    // remote run 6.7 deg off against the local 4.1).
-    const PipelineConfig live = PipelineConfig::load(project_config_dir() / "avatar-live.yaml");
-    x.config.avatar.ignore_ibug = live.avatar.ignore_ibug;
-    x.config.avatar.fit = live.avatar.fit;
+    // The per-camera IMM-58 tracker with its own config's avatar fit
+    // (avatar-live.yaml), as streaming_pipeline_test: the multi-view
+    // configs' weaker prior is for landmarks 7x as accurate; with it, two
+    // sets lost on the network turned the remote run 6.7 deg off against
+    // the local 4.1.
+    x.config.avatar.fit = PipelineConfig::load(project_config_dir() / "avatar-live.yaml").avatar.fit;
     x.config.face.points = 60000;
     x.config.target_splats = 12000;
     x.config.warmup_frames = 0;

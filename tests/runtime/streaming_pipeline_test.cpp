@@ -65,8 +65,7 @@ PipelineFixture& fixture() {
     const test::TestRigRecording recording = test::make_test_rig_recording(root, test::temp_dir("streaming_pipeline"));
     x.sequence = recording.sequence;
 
-    const PipelineConfig live = PipelineConfig::load(project_config_dir() / "avatar-live.yaml");
-    const ExpressionFitter::Config per_camera_fit = live.avatar.fit;
+    const ExpressionFitter::Config per_camera_fit = PipelineConfig::load(project_config_dir() / "avatar-live.yaml").avatar.fit;
     for (auto [file, c] : {std::pair{"demo.yaml", &x.config}, std::pair{"avatar-replay.yaml", &x.avatar}}) {
       *c = PipelineConfig::load(project_config_dir() / file);
       if (c == &x.avatar) x.multiview_fit = c->avatar.fit;
@@ -79,10 +78,6 @@ PipelineFixture& fixture() {
       // ... and the avatar fit of the shipped per-camera config: the
       // multi-view configs regularise harder for landmarks 7x as accurate.
       c->avatar.fit = per_camera_fit;
-      // ... and the landmarks the IMM-58 model's config leaves out: its jaw
-      // contour is spaced unlike iBUG's, so the chin the 68-point configs
-      // fit would read as an open jaw (jawOpen ~0.4 on every frame).
-      c->avatar.ignore_ibug = live.avatar.ignore_ibug;
       // ... and the mean-shape prior: a model of frontal photos drifts off a
       // turned face without it (these tests: 5.1 px median at the start
       // prior, 4.2 at the mean); the render-trained model of the shipped
@@ -329,6 +324,15 @@ TEST(MultiViewTracker, AModelForAnotherMarkupIsAClearError) {
       << "IMM-58 outside the jaw: eyes 12, brows 6, nose 5, mouth 8 one-to-one partners (the bridge's pairs tie no vertex)";
   const AamModelLinks ibug = aam_model_links(68, {}, "ibug");
   for (int l = 0; l < 68; ++l) EXPECT_EQ(ibug.vertex_landmark[static_cast<std::size_t>(l)], l);
+  // The IMM jaw is spaced unlike iBUG's: it ties and observes no model
+  // landmark even when no list leaves it out, or its chin reads as an open
+  // jaw; a 68-point model's jaw is tied where the list allows.
+  const AamModelLinks imm_all = aam_model_links(58, {}, "imm");
+  EXPECT_EQ(imm_all.vertex_landmark, imm.vertex_landmark);
+  for (int l = 2; l <= 14; ++l) EXPECT_TRUE(imm_all.landmark_vertices[static_cast<std::size_t>(l)].empty()) << "iBUG " << l;
+  const AamModelLinks ibug_chin = aam_model_links(68, std::vector<int>{2, 3, 4, 5, 11, 12, 13, 14}, "ibug");
+  for (int l = 6; l <= 10; ++l) EXPECT_EQ(ibug_chin.landmark_vertices[static_cast<std::size_t>(l)], std::vector<int>{l});
+  EXPECT_TRUE(ibug_chin.landmark_vertices[3].empty());
 }
 
 // Incremental weights: between two expressions only the points whose label

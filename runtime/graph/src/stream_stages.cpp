@@ -381,8 +381,11 @@ HeadStage::HeadStage(std::unique_ptr<LandmarkFusion> fusion, std::unique_ptr<Exp
       cameras_(std::move(cameras)),
       metrics_(metrics),
       last_expression_(expression_count, 0.0f) {
+  // The fused landmarks are IMM points: their jaw contour is not the
+  // model's jaw vertices (LandmarkCorrespondence::at_the_ibug_point).
   for (const LandmarkCorrespondence& k : imm_to_ibug68())
-    if (std::find(avatar_.ignore_ibug.begin(), avatar_.ignore_ibug.end(), k.ibug) == avatar_.ignore_ibug.end())
+    if (k.at_the_ibug_point &&
+        std::find(avatar_.ignore_ibug.begin(), avatar_.ignore_ibug.end(), k.ibug) == avatar_.ignore_ibug.end())
       fitted_.push_back(k);
 }
 

@@ -193,7 +193,7 @@ const std::vector<LandmarkCorrespondence>& imm_to_ibug68() {
   // IMM contours (replay/RIG.md explains each group).
   static const std::vector<LandmarkCorrespondence> table = [] {
     std::vector<LandmarkCorrespondence> t;
-    for (int i = 0; i <= 12; ++i) t.push_back({2 + i, {i}});  // jaw: IMM 0..12 span iBUG 2..14
+    for (int i = 0; i <= 12; ++i) t.push_back({2 + i, {i}, false});  // jaw: IMM 0..12 span iBUG 2..14, spaced unlike it
     const std::vector<std::pair<int, std::vector<int>>> rest = {
         // eye on the image's left (subject's right): corners 21, 25; lids 22/24 upper, 26/28 lower
         {36, {21}}, {37, {22}}, {38, {24}}, {39, {25}}, {40, {26}}, {41, {28}},

@@ -30,7 +30,7 @@ AamModelLinks aam_model_links(std::size_t aam_points, std::span<const int> ignor
   links.landmark_vertices.assign(kModelLandmarks, {});
   if (aam_points == imm::kPointCount) {
     for (const LandmarkCorrespondence& k : imm_to_ibug68()) {
-      if (ignored(k.ibug)) continue;
+      if (ignored(k.ibug) || !k.at_the_ibug_point) continue;  // the IMM jaw is not the model's jaw vertices
       links.landmark_vertices[static_cast<std::size_t>(k.ibug)] = k.imm;
       if (k.imm.size() == 1) links.vertex_landmark[static_cast<std::size_t>(k.imm.front())] = k.ibug;
     }

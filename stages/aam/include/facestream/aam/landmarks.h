@@ -101,6 +101,12 @@ bool is_known_bad_imm_annotation(std::string_view stem);
 struct LandmarkCorrespondence {
   int ibug = 0;
   std::vector<int> imm;
+  /// false: the IMM point lies on the same contour as the iBUG point but
+  /// not at its place along it (the jaw: IMM 0 … 12 spread over iBUG 2 … 14
+  /// by index, spaced unlike iBUG's), so it measures the contour, not that
+  /// point. A fit to a model's iBUG vertices must leave it out: read as
+  /// iBUG 6 … 10 the IMM chin looks like an open jaw.
+  bool at_the_ibug_point = true;
 };
 
 /// The IMM-58 → iBUG-68 table: 46 of the 68 iBUG points, each with its IMM

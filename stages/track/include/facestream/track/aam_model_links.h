@@ -36,7 +36,9 @@ struct AamModelLinks {
 
 /// The links for an AAM of `aam_points` vertices against the 68 iBUG model
 /// landmarks: 58 (IMM) through imm_to_ibug68(), 68 one to one. Landmarks in
-/// `ignore_model_landmarks` are neither constrained nor observed. Throws
+/// `ignore_model_landmarks` are neither constrained nor observed, and
+/// neither is an IMM jaw point (LandmarkCorrespondence::at_the_ibug_point:
+/// IMM's jaw contour is spaced unlike iBUG's). Throws
 /// Error(kModel) naming `model_name` for any other markup.
 AamModelLinks aam_model_links(std::size_t aam_points, std::span<const int> ignore_model_landmarks,
                               std::string_view model_name);
