@@ -531,24 +531,24 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
   };
 
   double data_cost = linearise(R, t, true);
-  double s2 = 0.0;  // data term's scale at the starting point, held for the frame
+  // The data term's curvature along each weight at the starting point, h_k,
+  // held for the frame: its mean is the penalties' scale s², and the
+  // sparsity prior weighs each shape by its own, λ₁·h_k.
+  std::vector<double> lambda_1(K, 0.0);  // h_k, then λ₁·h_k
   for (std::size_t row = 0; row < rows; ++row) {
     if (c[row / 2] == 0.0) continue;
-    for (std::size_t k = 0; k < K; ++k) s2 += c[row / 2] * jac[row * n + 6 + k] * jac[row * n + 6 + k];
+    for (std::size_t k = 0; k < K; ++k) lambda_1[k] += c[row / 2] * jac[row * n + 6 + k] * jac[row * n + 6 + k];
+  }
+  double s2 = 0.0;
+  for (double& h : lambda_1) {
+    s2 += h;
+    h *= config_.sparsity;
   }
   s2 = K > 0 ? s2 / static_cast<double>(K) : 0.0;
   if (!(s2 > 0.0)) s2 = 1.0;
   const bool smooth = previous_.has_value() && config_.temporal_smoothing > 0.0;
   const double lambda = config_.regularization * s2;
   const double lambda_t = smooth ? config_.temporal_smoothing * s2 : 0.0;
-  // Sparsity prior per shape, λ₁·h_k with h_k the shape's own curvature
-  // at the starting point (held for the frame, as s²).
-  std::vector<double> lambda_1(K, 0.0);
-  if (config_.sparsity > 0.0)
-    for (std::size_t row = 0; row < rows; ++row) {
-      if (c[row / 2] == 0.0) continue;
-      for (std::size_t k = 0; k < K; ++k) lambda_1[k] += config_.sparsity * c[row / 2] * jac[row * n + 6 + k] * jac[row * n + 6 + k];
-    }
   const auto penalty = [&](const std::vector<double>& weights) {
     double p = 0.0;
     for (std::size_t k = 0; k < K; ++k)
