@@ -11,7 +11,7 @@ monocular:
   restart_from_box: true        # the restarts also at the box's initial shape (a first fit that slid off the face takes its restarts with it); twice the starts
   rigid_landmarks: [27, 33, 36, 39, 42, 45, 48, 54]  # iBUG: the first pose fit's landmarks
   free_shapes: []               # expression shapes the 3D fit may use (ARKit names); [] = all 53
-  ignore_ibug: [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14]  # the IMM jaw is spaced unlike iBUG 2-14
+  ignore_ibug: []               # iBUG landmarks left untied; an IMM-58 model's jaw never is (spaced unlike iBUG 2-14: stages/track aam_model_links)
 fit:                            # the 3D fit (ExpressionFitter; avatar.fit's keys)
   regularization: 0.001
   iterations: 20

@@ -75,7 +75,7 @@ pipeline:
   avatar:
     enabled: true
     fit_from: world               # world: fused 3D landmarks (2+ cameras) | pixels: the first tracked camera's 2D landmarks
-    ignore_ibug: [2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14]  # left out of the fit: the IMM jaw contour is spaced unlike iBUG 2-14
+    ignore_ibug: [2, 3, 4, 5, 11, 12, 13, 14]  # left out of the fit: the jaw's sides, as configs/avatar-replay.yaml; this config's IMM-58 model's jaw is never fitted (its contour is spaced unlike iBUG 2-14)
     identity: -1                  # ICT identity shape 0 ... 9 for the avatar's face, -1 = the generic face
     identity_weight: 1.0          # its weight, unitless
     fit:                          # stages/avatar/expression_fitter.h

@@ -41,8 +41,7 @@ double nme(const Landmarks& fit, const Landmarks& truth, std::size_t first = 0, 
                     truth.y[imm::kLeftEyeOuterCorner] - truth.y[imm::kRightEyeOuterCorner]);
 }
 
-// The fitter of configs/aam-monocular.yaml for `aam` (ignore: the iBUG
-// landmarks left untied, configs' for IMM-58, none for a 68-point model).
+// The fitter of configs/aam-monocular.yaml for `aam`.
 std::unique_ptr<MonocularFaceFitter> make_fitter(std::shared_ptr<const AamModel> aam, const AamSettings& settings,
                                                  const DataRoot& root) {
   FaceModelConfig face_config;
@@ -52,7 +51,6 @@ std::unique_ptr<MonocularFaceFitter> make_fitter(std::shared_ptr<const AamModel>
   const DeformableFaceModel face(face_config, 1, std::nullopt, root);
   const ConfigNode mono = ConfigNode::load_file(project_config_dir() / "aam-monocular.yaml");
   MonocularFitConfig config = MonocularFitConfig::from_config(mono.child("monocular"));
-  if (aam->shape.point_count() != imm::kPointCount) config.ignore_ibug.clear();
   return std::make_unique<MonocularFaceFitter>(aam, settings.fit, face.landmark_model(),
                                                ExpressionFitter::Config::from_config(mono.child("fit")), config);
 }

@@ -163,10 +163,12 @@ struct PipelineConfig {
     /// or more cameras tracked (fit_3d), `pixels` always fits the 2D landmarks
     /// of the first tracked camera (fit_2d); one camera always uses pixels.
     enum class FitFrom { kWorld, kPixels } fit_from = FitFrom::kWorld;
-    /// pipeline.avatar.ignore_ibug: iBUG-68 landmarks left out of the fit.
-    /// The IMM jaw contour is spaced differently from iBUG's 2–14 (replay/RIG.md),
-    /// so the tracked jaw sits ~15–20 px below the ICT one and reads as jawOpen.
-    std::vector<int> ignore_ibug{2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14};
+    /// pipeline.avatar.ignore_ibug: iBUG-68 landmarks left out of the fit:
+    /// the jaw's sides, which a 68-point AAM places worst (the face's
+    /// silhouette). An IMM-58 model's jaw is never fitted, whatever this
+    /// lists: its contour is spaced unlike iBUG's 2–14 (replay/RIG.md;
+    /// LandmarkCorrespondence::at_the_ibug_point).
+    std::vector<int> ignore_ibug{2, 3, 4, 5, 11, 12, 13, 14};
     int identity = -1;             ///< ICT identity shape 0 … 9, −1 = the generic face
     float identity_weight = 1.0f;  ///< its weight, unitless
   } avatar;

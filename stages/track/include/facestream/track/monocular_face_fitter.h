@@ -87,8 +87,9 @@ struct MonocularFitConfig {
   /// face model's names); empty = all.
   std::vector<std::string> free_shapes;
   /// aam.monocular.ignore_ibug: iBUG-68 landmarks neither constrained nor
-  /// observed (the IMM jaw is spaced unlike iBUG 2-14).
-  std::vector<int> ignore_ibug{2, 3, 4, 5, 6, 7, 8, 9, 10, 11, 12, 13, 14};
+  /// observed. An IMM-58 model's jaw never is (its contour is spaced unlike
+  /// iBUG 2-14: aam_model_links), so none need be listed for it.
+  std::vector<int> ignore_ibug;
 
   /// Reads `aam.monocular` (every key optional; unknown keys and values out
   /// of range are Error(kConfig) naming file, line and key).
