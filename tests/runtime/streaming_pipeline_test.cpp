@@ -919,6 +919,58 @@ TEST(MultiViewTracker, TheNeutralCalibrationMovesTheModelToWhereTheAamsSeeTheNeu
   EXPECT_LE(on.max_off_weight, off.max_off_weight + 0.02);
 }
 
+// The calibration frames are fitted as the neutral face they are taken to
+// be, weights held at 0, so the calibration does not depend on what a first
+// fit read into the AAMs' biases. Frames dropped right after the first
+// acquisition (a realtime graph drops the sets that arrive while the
+// cascade runs) changed that: on the 4-camera ring, realtime, the largest
+// weight on a shape that is off over the neutral frames varied 0.118-0.159
+// from run to run. Side by side, with and without three sets dropped after
+// the first: the later neutral frames agree.
+TEST(MultiViewTracker, TheCalibrationFramesAreFittedAsNeutralWhateverWasDroppedBefore) {
+  REQUIRE_FIXTURE();
+  const int calibration_frames = fx.avatar.multiview.neutral_calibration_frames;
+  ASSERT_GT(calibration_frames, 0) << "the shipped config calibrates";
+  struct Run {
+    float calibration_max_weight = 0;  // over the calibration frames
+    double later_max_off_weight = 0;   // over the neutral frames after them
+    int later_neutral_frames = 0;
+  };
+  const auto measure = [&](bool drop) {
+    const auto tracker = make_multiview_tracker(*fx.reader, fx.avatar.aam_model, fx.avatar.multiview);
+    std::vector<MultiViewFrame> frames;
+    run_multiview(*tracker, &frames, [drop](std::uint64_t f, std::size_t, cv::Mat&) { return !drop || f < 2 || f > 4; });
+    Run r;
+    int tracked = 0;
+    std::uint64_t f = 0;
+    for (const MultiViewFrame& frame : frames) {
+      while (drop && f >= 2 && f <= 4) ++f;  // run_multiview skips dropped sets
+      const FrameGroundTruth* gt = fx.reader->ground_truth_for(f++);
+      if (frame.state != MultiViewFrame::State::kTracking) continue;
+      const float w = frame.weights.empty() ? 0.0f : *std::max_element(frame.weights.begin(), frame.weights.end());
+      if (tracked++ < calibration_frames) {
+        r.calibration_max_weight = std::max(r.calibration_max_weight, w);
+      } else if (gt && *std::max_element(gt->expression_weights.begin(), gt->expression_weights.end()) <= 0.02f) {
+        r.later_max_off_weight = std::max(r.later_max_off_weight, static_cast<double>(w));
+        ++r.later_neutral_frames;
+      }
+    }
+    return r;
+  };
+  const Run all = measure(false), dropped = measure(true);
+  std::printf("calibration frames' largest weight %.3f / %.3f (all / 3 sets dropped after the first); later neutral "
+              "frames (%d / %d): largest off weight %.3f / %.3f\n",
+              all.calibration_max_weight, dropped.calibration_max_weight, all.later_neutral_frames,
+              dropped.later_neutral_frames, all.later_max_off_weight, dropped.later_max_off_weight);
+  EXPECT_EQ(all.calibration_max_weight, 0.0f);
+  EXPECT_EQ(dropped.calibration_max_weight, 0.0f);
+  ASSERT_GT(all.later_neutral_frames, 4);
+  ASSERT_GT(dropped.later_neutral_frames, 4);
+  EXPECT_LE(all.later_max_off_weight, 0.15);
+  EXPECT_LE(dropped.later_max_off_weight, 0.15);
+  EXPECT_NEAR(all.later_max_off_weight, dropped.later_max_off_weight, 0.03);
+}
+
 // The same recording through the streaming graph with method: multiview:
 // every view is placed, and the avatar's weights come out of the 3D fit.
 TEST(MultiViewTracker, DrivesTheAvatarThroughTheGraph) {

@@ -215,6 +215,15 @@ void MultiViewFaceTracker::fit_views_from_projection(std::span<const cv::Mat> fr
 
 bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool rigid) {
   const std::int64_t cpu0 = thread_cpu_now_ns();
+  // While calibrating, the face is the neutral face: its weights stay 0.
+  const bool neutral = calibrating();
+  rigid = rigid || neutral;
+  if (neutral) {
+    if (std::optional<ExpressionFit> previous = expression_.previous()) {
+      std::fill(previous->weights.begin(), previous->weights.end(), 0.0f);
+      expression_.set_previous(std::move(previous));
+    }
+  }
   std::vector<Landmarks2d> observed(cameras_.size());
   std::size_t used = 0;
   for (std::size_t v = 0; v < cameras_.size(); ++v) {
@@ -553,7 +562,7 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
   last_index_ = frame_index;
   weights_ = out.weights;
   coasted_ = 0;
-  if (config_.neutral_calibration_frames > 0 && !calibration_.applied && out.state == MultiViewFrame::State::kTracking)
+  if (calibrating() && out.state == MultiViewFrame::State::kTracking)
     calibrate_neutral(out);
   for (std::size_t v = 0; v < cameras_.size(); ++v)
     if (out.views[v].outcome != MultiViewView::Outcome::kNoFrame) out.views[v].model_px = project_face(v, *last_, weights_);

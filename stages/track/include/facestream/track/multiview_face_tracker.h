@@ -97,8 +97,13 @@ struct MultiViewTrackerConfig {
   /// offsets (rig-2cam, every AAM started at the true face: brows 1.5 px
   /// low, mouth corners 1.7 px high, nose 1.2 px high), which the 3D fit
   /// reads as browDown and a pitch; calibrated, the model expects them (as
-  /// a live-capture app's "calibrate on a neutral face"). The calibration is
-  /// kept when the face is lost (the same person); 0: none.
+  /// a live-capture app's "calibrate on a neutral face"). Until it is done
+  /// the face is fitted as the neutral face it is taken to be: every weight
+  /// held at 0 and the pose alone fitted to rigid_landmarks in every pass, so
+  /// the offsets do not depend on what weights a first fit happened to read
+  /// into the AAMs' biases (which differed with frames dropped after the
+  /// first acquisition). The calibration is kept when the face is lost (the
+  /// same person); 0: none.
   int neutral_calibration_frames = 8;
   /// multiview.neutral_calibration_max_offset_m: longest offset of one
   /// landmark, metres (> 0); a longer solution is shortened to it.
@@ -107,7 +112,7 @@ struct MultiViewTrackerConfig {
   /// relative to the mean curvature of its data term, unitless (> 0): the
   /// depth of a landmark that every view sees head-on is barely observed,
   /// and stays near the model's.
-  double neutral_calibration_ridge = 0.1;
+  double neutral_calibration_ridge = 0.3;
   /// multiview.free_shapes: expression shapes the fit may use (names of the
   /// face model's shapes); empty = all. Shapes that mimic a small head
   /// motion trade off against the pose in a 2D fit.
@@ -261,9 +266,12 @@ class MultiViewFaceTracker {
   bool shape_from_projection(std::size_t v, std::span<const glm::dvec2> model_px, Landmarks& shape) const;
   double disagreement(const Landmarks& aam, std::span<const glm::dvec2> model_px) const;
   double face_scale_px(std::span<const glm::dvec2> model_px) const;
-  /// Fits pose and weights to the used views (`rigid`: the pose alone, to
-  /// the rigid landmarks); false if the fit throws.
+  /// Fits pose and weights to the used views (`rigid`, or calibrating():
+  /// the pose alone, to the rigid landmarks, the weights held at the
+  /// previous fit's, at 0 while calibrating); false if the fit throws.
   bool fit_3d(MultiViewFrame& out, const Pose* start, bool rigid);
+  /// True until the neutral calibration is applied (config.neutral_calibration_frames > 0).
+  bool calibrating() const { return config_.neutral_calibration_frames > 0 && !calibration_.applied; }
   /// The face model at its 68 landmarks: the 3D fit's own.
   const LandmarkBlendshapeModel& face() const { return expression_.model(); }
   /// Adds a tracked frame's views to the neutral calibration and, at
