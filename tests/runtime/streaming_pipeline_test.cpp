@@ -27,6 +27,7 @@
 #include "facestream/aam/aam_training.h"
 #include "facestream/core/clock.h"
 #include "facestream/features/model_labels.h"
+#include "facestream/avatar/rigid_pose.h"
 #include "facestream/avatar/deformable_face.h"
 #include "facestream/runtime/tracking_accuracy.h"
 #include "facestream/track/multiview_face_tracker.h"
@@ -969,6 +970,36 @@ TEST(MultiViewTracker, TheCalibrationFramesAreFittedAsNeutralWhateverWasDroppedB
   EXPECT_LE(all.later_max_off_weight, 0.15);
   EXPECT_LE(dropped.later_max_off_weight, 0.15);
   EXPECT_NEAR(all.later_max_off_weight, dropped.later_max_off_weight, 0.03);
+}
+
+// The calibrated neutral keeps no rigid motion: offsets that together turn
+// or shift the face would be the calibration frames' pose error, which the
+// model would then carry into every later pose. Over the calibrated
+// landmarks (those some AAM vertex observes), the best-fit rigid motion from the
+// model's neutral to the calibrated one is the identity, while the
+// landmarks did move (the landmarks no AAM vertex observes move with that
+// motion taken out, and are left out here).
+TEST(MultiViewTracker, TheCalibratedNeutralKeepsNoRigidMotion) {
+  REQUIRE_FIXTURE();
+  const auto tracker = make_multiview_tracker();
+  const std::vector<glm::dvec3> before = tracker->face().neutral;
+  run_multiview(*tracker, nullptr);
+  const std::vector<glm::dvec3>& after = tracker->face().neutral;
+  ASSERT_EQ(after.size(), before.size());
+  std::vector<double> calibrated(before.size(), 0.0);
+  const std::vector<std::vector<int>>& observers = tracker->links().landmark_vertices;
+  for (std::size_t l = 0; l < calibrated.size() && l < observers.size(); ++l) calibrated[l] = observers[l].empty() ? 0.0 : 1.0;
+  double longest = 0;
+  for (std::size_t l = 0; l < before.size(); ++l)
+    if (calibrated[l] > 0) longest = std::max(longest, glm::length(after[l] - before[l]));
+  const std::optional<RigidPose> rigid = weighted_kabsch(before, after, calibrated);
+  ASSERT_TRUE(rigid.has_value());
+  const double turn_deg = rotation_angle(rigid->R) * 57.29577951308232;
+  std::printf("calibrated neutral: longest offset %.2f mm; its rigid part %.2g deg, %.2g mm\n", longest * 1e3, turn_deg,
+              glm::length(rigid->t) * 1e3);
+  EXPECT_GT(longest, 1e-4) << "the calibration moved the landmarks";
+  EXPECT_LT(turn_deg, 1e-6);
+  EXPECT_LT(glm::length(rigid->t), 1e-9);
 }
 
 // The same recording through the streaming graph with method: multiview:

@@ -16,15 +16,12 @@
 #include <opencv2/calib3d.hpp>
 
 #include "box_qp.h"
+#include "facestream/avatar/rigid_pose.h"
 #include "facestream/core/error.h"
-#include "rigid_pose.h"
 
 namespace facestream {
 
-using avatar_detail::rotation_angle;
-using avatar_detail::rotation_exp;
 using avatar_detail::solve_box_qp;
-using avatar_detail::weighted_kabsch;
 
 namespace {
 
@@ -291,7 +288,7 @@ ExpressionFit ExpressionFitter::fit_3d(const Landmarks3d& observed) {
   };
 
   evaluate_model();
-  avatar_detail::RigidPose pose = align();
+  RigidPose pose = align();
   ExpressionFit fit;
   for (int it = 1; it <= config_.iterations; ++it) {
     fit.iterations = it;

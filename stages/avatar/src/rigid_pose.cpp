@@ -1,11 +1,11 @@
-#include "rigid_pose.h"
+#include "facestream/avatar/rigid_pose.h"
 
 #include <algorithm>
 #include <cmath>
 
 #include <opencv2/core.hpp>
 
-namespace facestream::avatar_detail {
+namespace facestream {
 
 std::optional<RigidPose> weighted_kabsch(std::span<const glm::dvec3> from, std::span<const glm::dvec3> to,
                                          std::span<const double> c) {
@@ -70,4 +70,4 @@ double rotation_angle(const glm::dmat3& R) {
   return std::atan2(sin_angle, cos_angle);
 }
 
-}  // namespace facestream::avatar_detail
+}  // namespace facestream

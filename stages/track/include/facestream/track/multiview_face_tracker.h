@@ -102,11 +102,14 @@ struct MultiViewTrackerConfig {
   /// held at 0 and the pose alone fitted to rigid_landmarks in every pass, so
   /// the offsets do not depend on what weights a first fit happened to read
   /// into the AAMs' biases (which differed with frames dropped after the
-  /// first acquisition). The calibration is kept when the face is lost (the
-  /// same person); 0: none.
+  /// first acquisition). The offsets keep no rigid motion (their best-fit
+  /// rotation and translation are taken out): one would be the calibration
+  /// frames' pose error, carried into every later pose. The calibration is
+  /// kept when the face is lost (the same person); 0: none.
   int neutral_calibration_frames = 8;
   /// multiview.neutral_calibration_max_offset_m: longest offset of one
-  /// landmark, metres (> 0); a longer solution is shortened to it.
+  /// landmark, metres (> 0); a longer solution is shortened to it (before
+  /// the offsets' rigid motion is taken out).
   double neutral_calibration_max_offset_m = 0.005;
   /// multiview.neutral_calibration_ridge: Tikhonov weight on each offset,
   /// relative to the mean curvature of its data term, unitless (> 0): the
@@ -252,6 +255,9 @@ class MultiViewFaceTracker {
 
   std::size_t camera_count() const noexcept { return cameras_.size(); }
   const AamModelLinks& links() const noexcept { return links_; }
+  /// The face model at its 68 landmarks, the 3D fit's own: the one passed
+  /// in, its neutral moved by the neutral calibration once that is applied.
+  const LandmarkBlendshapeModel& face() const noexcept { return expression_.model(); }
 
  private:
   struct Pose {
@@ -272,8 +278,6 @@ class MultiViewFaceTracker {
   bool fit_3d(MultiViewFrame& out, const Pose* start, bool rigid);
   /// True until the neutral calibration is applied (config.neutral_calibration_frames > 0).
   bool calibrating() const { return config_.neutral_calibration_frames > 0 && !calibration_.applied; }
-  /// The face model at its 68 landmarks: the 3D fit's own.
-  const LandmarkBlendshapeModel& face() const { return expression_.model(); }
   /// Adds a tracked frame's views to the neutral calibration and, at
   /// config.neutral_calibration_frames frames, moves the model's neutral
   /// landmarks by the solved offsets.

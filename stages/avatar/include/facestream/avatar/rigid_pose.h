@@ -1,5 +1,7 @@
-// Rigid motions for the expression fitter: weighted Kabsch/Umeyama alignment
-// without scale, and the rotation exponential map.
+// Rigid motions of landmark sets: weighted Kabsch/Umeyama alignment without
+// scale, the rotation exponential map and a rotation's angle. The expression
+// fitter aligns its model with them; the multi-view tracker predicts poses
+// and keeps its neutral calibration free of a rigid motion.
 //
 // Umeyama, "Least-squares estimation of transformation parameters between
 // two point patterns", IEEE TPAMI 13(4), 1991 (with the scale fixed at 1).
@@ -11,7 +13,7 @@
 #include <glm/mat3x3.hpp>
 #include <glm/vec3.hpp>
 
-namespace facestream::avatar_detail {
+namespace facestream {
 
 struct RigidPose {
   glm::dmat3 R{1.0};  ///< x_to = R·x_from + t
@@ -32,4 +34,4 @@ glm::dmat3 rotation_exp(const glm::dvec3& v);
 /// The angle of a rotation matrix in radians, in [0, π].
 double rotation_angle(const glm::dmat3& R);
 
-}  // namespace facestream::avatar_detail
+}  // namespace facestream
