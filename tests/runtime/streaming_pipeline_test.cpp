@@ -938,14 +938,15 @@ TEST(MultiViewTracker, TheCalibrationFramesAreFittedAsNeutralWhateverWasDroppedB
     int later_neutral_frames = 0;
   };
   const auto measure = [&](bool drop) {
+    const auto kept = [drop](std::uint64_t f) { return !drop || f < 2 || f > 4; };
     const auto tracker = make_multiview_tracker(*fx.reader, fx.avatar.aam_model, fx.avatar.multiview);
     std::vector<MultiViewFrame> frames;
-    run_multiview(*tracker, &frames, [drop](std::uint64_t f, std::size_t, cv::Mat&) { return !drop || f < 2 || f > 4; });
+    run_multiview(*tracker, &frames, [&kept](std::uint64_t f, std::size_t, cv::Mat&) { return kept(f); });
     Run r;
     int tracked = 0;
     std::uint64_t f = 0;
     for (const MultiViewFrame& frame : frames) {
-      while (drop && f >= 2 && f <= 4) ++f;  // run_multiview skips dropped sets
+      while (!kept(f)) ++f;  // run_multiview returns no frame for a dropped set
       const FrameGroundTruth* gt = fx.reader->ground_truth_for(f++);
       if (frame.state != MultiViewFrame::State::kTracking) continue;
       const float w = frame.weights.empty() ? 0.0f : *std::max_element(frame.weights.begin(), frame.weights.end());
