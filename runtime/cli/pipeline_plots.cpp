@@ -2,9 +2,12 @@
 
 #include <algorithm>
 #include <cmath>
+#include <fstream>
 #include <numeric>
 
 #include <fmt/format.h>
+
+#include "facestream/core/error.h"
 
 namespace facestream::cli {
 
@@ -37,6 +40,25 @@ std::vector<std::size_t> frame_order(const std::vector<double>& frames) {
   std::iota(order.begin(), order.end(), 0);
   std::stable_sort(order.begin(), order.end(), [&](std::size_t a, std::size_t b) { return frames[a] < frames[b]; });
   return order;
+}
+
+// One row per fitted frame, in frame order: the frame, then each shape's
+// fitted and true weight. The PNG shows the traces to a person; this file
+// gives them to a script (a per-shape gain, a lag, a threshold).
+void write_expression_traces_csv(const AccuracyTraces& traces, const std::vector<std::size_t>& order,
+                                 const std::filesystem::path& path) {
+  std::ofstream out(path);
+  if (!out) fail(ErrorCode::kIo, "{}: cannot write the expression traces", path.string());
+  out << "frame";
+  for (const std::string& name : traces.names) out << ',' << name << "_fitted," << name << "_true";
+  out << '\n';
+  for (std::size_t i : order) {
+    out << fmt::format("{}", traces.expression_frame[i]);
+    for (std::size_t k = 0; k < traces.names.size(); ++k)
+      out << fmt::format(",{:.5f},{:.5f}", traces.fitted[k][i], traces.truth[k][i]);
+    out << '\n';
+  }
+  if (!out) fail(ErrorCode::kIo, "{}: writing the expression traces failed", path.string());
 }
 
 }  // namespace
@@ -172,8 +194,10 @@ void write_accuracy_plots(const AccuracyTraces& traces, const std::vector<ShapeE
                                                                    traces.rotation_error_deg.end()) * 1.05)};
     write_plot_png(rot, dir / "head_rotation_error.png");
   }
-  if (traces.expression_frame.empty() || shapes.empty()) return;
+  if (traces.expression_frame.empty()) return;
   const std::vector<std::size_t> order = frame_order(traces.expression_frame);
+  write_expression_traces_csv(traces, order, dir / "expression_weights.csv");
+  if (shapes.empty()) return;
   std::vector<PlotSpec> panels;
   for (const ShapeError& e : shapes) {
     const auto it = std::find(traces.names.begin(), traces.names.end(), e.name);

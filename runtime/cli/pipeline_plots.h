@@ -44,7 +44,10 @@ void write_pipeline_plots(const std::vector<PipelinePlotRun>& runs, const std::f
 ///   multiples, one panel per shape of `shapes` (in that order, e.g.
 ///   AccuracySummary::most_active), true weight dashed, fitted solid, on one
 ///   weight scale [0, 1]; panel titles carry the shape's mean absolute
-///   error and Pearson r.
+///   error and Pearson r;
+/// - expression_weights.csv (when `traces` has fitted frames): one row per
+///   fitted frame in frame order, `frame` then `<shape>_fitted,<shape>_true`
+///   for every shape of `traces`.
 /// Throws Error(kIo) as write_plot_png.
 void write_accuracy_plots(const AccuracyTraces& traces, const std::vector<ShapeError>& shapes,
                           const std::filesystem::path& dir);

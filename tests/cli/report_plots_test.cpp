@@ -3,9 +3,11 @@
 // against splat count of `bench render`, and the four plots of
 // `bench pipeline` / `run --plot` (latency histogram, stage-breakdown bars,
 // fps and RSS over time), and the accuracy traces of `run --plot` (head
-// rotation error, expression weights as small multiples). The PNGs stay in build/tests/cli/plots/ so that a
+// rotation error, expression weights as small multiples, and as CSV). The PNGs stay in build/tests/cli/plots/ so that a
 // person can open them after a test run.
 #include <cmath>
+#include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <map>
 #include <string>
@@ -159,6 +161,32 @@ TEST(ReportPlots, AccuracyTracesWriteRotationAndOnePanelPerShape) {
   const PngSize weights = png_size(dir / "expression_weights.png");
   EXPECT_EQ(weights.width, 3 * 380);  // three shapes: one row of three panels
   EXPECT_EQ(weights.height, 300);
+}
+
+TEST(ReportPlots, AccuracyTracesWriteEveryShapesWeightsAsCsvInFrameOrder) {
+  const auto dir = plot_path("accuracy_csv");
+  const AccuracyTraces t = made_up_traces();  // frames arrive 199 ... 0
+  cli::write_accuracy_plots(t, {}, dir);      // no panels asked for: the CSV still comes
+  EXPECT_FALSE(std::filesystem::exists(dir / "expression_weights.png"));
+  std::ifstream in(dir / "expression_weights.csv");
+  ASSERT_TRUE(in) << "no expression_weights.csv";
+  std::string line;
+  std::getline(in, line);
+  EXPECT_EQ(line, "frame,jawOpen_fitted,jawOpen_true,mouthSmile_L_fitted,mouthSmile_L_true,eyeBlink_L_fitted,eyeBlink_L_true");
+  int rows = 0;
+  while (std::getline(in, line)) {
+    double frame = 0, jaw_fitted = 0, jaw_true = 0, smile_fitted = 0, smile_true = 0, blink_fitted = 0, blink_true = 0;
+    ASSERT_EQ(std::sscanf(line.c_str(), "%lf,%lf,%lf,%lf,%lf,%lf,%lf", &frame, &jaw_fitted, &jaw_true, &smile_fitted,
+                          &smile_true, &blink_fitted, &blink_true),
+              7)
+        << line;
+    EXPECT_EQ(frame, rows) << "rows in frame order";
+    EXPECT_NEAR(jaw_true, 0.5 + 0.5 * std::sin(rows / 15.0), 1e-5);
+    EXPECT_NEAR(smile_fitted, 0.05, 1e-9);
+    EXPECT_NEAR(blink_fitted, 0.7 * blink_true, 1e-5);
+    ++rows;
+  }
+  EXPECT_EQ(rows, 200);
 }
 
 }  // namespace
