@@ -207,7 +207,77 @@ void precompute_project_out(AamLevel& l, const ShapeModel& shape, double residua
     for (std::size_t b = 0; b < k; ++b) l.inverse_hessian[a * k + b] = static_cast<float>(inverse.at<double>(static_cast<int>(a), static_cast<int>(b)));
 }
 
+// The residual variance σ² a level's shape prior was built with, from its
+// stored matrices: prior_matrix = M·σ²Λ⁻¹, so σ²Λ⁻¹ = M⁻¹·prior_matrix, and
+// Λ_jj = λ_j·frame_scale² (precompute_project_out). 0 for a plain
+// project-out level (or a model without shape components).
+double trained_residual_variance(const AamLevel& l, const ShapeModel& shape) {
+  const int k = static_cast<int>(4 + shape.component_count());
+  if (shape.component_count() == 0 || l.inverse_hessian.size() != static_cast<std::size_t>(k * k) ||
+      l.prior_matrix.size() != static_cast<std::size_t>(k * k))
+    return 0.0;
+  cv::Mat m(k, k, CV_64F), g(k, k, CV_64F);
+  for (int a = 0; a < k; ++a)
+    for (int b = 0; b < k; ++b) {
+      m.at<double>(a, b) = l.inverse_hessian[static_cast<std::size_t>(a * k + b)];
+      g.at<double>(a, b) = l.prior_matrix[static_cast<std::size_t>(a * k + b)];
+    }
+  cv::Mat m_inv;
+  cv::invert(m, m_inv, cv::DECOMP_SVD);
+  const cv::Mat prior = m_inv * g;
+  const double lambda_px = static_cast<double>(shape.eigenvalues()[0]) * l.frame_scale * l.frame_scale;
+  return std::max(0.0, prior.at<double>(4, 4) * lambda_px);
+}
+
 }  // namespace
+
+AamModel adapt_mean_appearance(const AamModel& generic, std::span<const AamTrainingSample> samples, double blend) {
+  if (!(blend >= 0.0 && blend <= 1.0)) precondition_failed("adapt_mean_appearance: blend {} outside [0, 1]", blend);
+  const std::size_t points = generic.shape.point_count();
+  for (const AamTrainingSample& s : samples)
+    if (s.landmarks.size() != points)
+      precondition_failed("adapt_mean_appearance: a sample has {} points, the model {}", s.landmarks.size(), points);
+  AamModel adapted = generic;
+  if (blend == 0.0 || samples.empty()) return adapted;
+  const auto& tris = generic.shape.triangles();
+  const std::size_t n = generic.shape.component_count();
+  std::vector<cv::Mat> gray(samples.size());
+  for (std::size_t i = 0; i < samples.size(); ++i)
+    if (!samples[i].image.empty()) gray[i] = aam_detail::to_gray_u8(samples[i].image);
+  std::vector<float> corners, row, in_crop;
+  for (std::size_t li = 0; li < adapted.levels.size(); ++li) {
+    AamLevel& level = adapted.levels[li];
+    const std::size_t pc = level.pixel_count() * static_cast<std::size_t>(level.channels);
+    const FeatureConfig features = generic.features.at_level(static_cast<int>(li));
+    std::vector<double> sum(pc, 0.0);
+    int used = 0;
+    for (std::size_t i = 0; i < samples.size(); ++i) {
+      if (gray[i].empty()) continue;
+      const std::vector<float> xy = samples[i].landmarks.interleaved();
+      Similarity pose;
+      std::vector<float> params(n);
+      generic.shape.decompose(xy, pose, params);
+      if (!(pose.scale() > 1e-3f) || !std::isfinite(pose.scale())) continue;
+      const FaceCrop crop = aam_detail::make_face_crop(gray[i], xy, level.frame_scale / pose.scale(), generic.crop_margin);
+      if (crop.gray.empty()) continue;
+      const cv::Mat feature = compute_feature_image(crop.gray, generic.variant, features);
+      in_crop.resize(xy.size());
+      aam_detail::image_to_crop(crop, xy, in_crop);
+      row.resize(pc);
+      aam_detail::warp_to_frame(feature, level, tris, in_crop, corners, row.data());
+      if (!aam_detail::normalise_appearance(row.data(), pc)) continue;
+      for (std::size_t q = 0; q < pc; ++q) sum[q] += row[q];
+      ++used;
+    }
+    if (used == 0) continue;
+    const double residual_variance = trained_residual_variance(level, generic.shape);
+    for (std::size_t q = 0; q < pc; ++q)
+      level.mean_appearance[q] =
+          static_cast<float>((1.0 - blend) * level.mean_appearance[q] + blend * sum[q] / static_cast<double>(used));
+    precompute_project_out(level, generic.shape, residual_variance);
+  }
+  return adapted;
+}
 
 AamModel train_aam(std::span<const AamTrainingSample> samples, const AamTrainingConfig& config,
                    const ProgressFn& progress) {

@@ -75,4 +75,19 @@ AamTrainingSample load_training_sample(const std::filesystem::path& image, const
 AamModel train_aam(std::span<const AamTrainingSample> samples, const AamTrainingConfig& config,
                    const ProgressFn& progress = {});
 
+/// A person-specific AAM from a generic one (Gross, Matthews & Baker,
+/// "Generic vs. person specific active appearance models", IVC 23(12),
+/// 2005: a generic model fits an unseen face far worse than one built on
+/// that face). Each level's mean appearance A0 becomes (1 − `blend`)·A0 +
+/// `blend`·Ā, with Ā the mean of `samples`' normalised appearances warped
+/// at their landmarks (the face, fitted); the steepest-descent images, the
+/// bias and gain directions and the project-out update are then recomputed
+/// from it, with the shape prior the model was trained with. The shape
+/// model, the appearance basis and the box initialisation stay. Samples
+/// whose face crop is empty or flat at a level are skipped there; a level
+/// with none keeps its A0. `blend` in [0, 1] (0: a copy of `generic`).
+/// Throws std::invalid_argument for a blend outside [0, 1] or a sample
+/// with the wrong point count.
+AamModel adapt_mean_appearance(const AamModel& generic, std::span<const AamTrainingSample> samples, double blend);
+
 }  // namespace facestream
