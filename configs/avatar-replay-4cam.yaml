@@ -42,6 +42,8 @@ pipeline:
       neutral_calibration_frames: 8  # the first this many tracked frames are taken as the neutral face (fitted so: weights held at 0, the pose alone to rigid_landmarks), and the model's landmarks move to where the AAMs put them (0: never); fast, with max_disagreement 0.08: rig-2cam rotation 1.34 / 7.7 -> 0.86 / 7.3 deg, position 2.7 -> 1.5 mm; 4-camera ring 2.45 / 8.2 -> 1.56 / 5.1 deg, 3.8 -> 2.7 mm
       neutral_calibration_max_offset_m: 0.005  # longest offset of one landmark, metres (the rig's are 0.1-1.6 mm)
       neutral_calibration_ridge: 0.3  # Tikhonov weight on an offset, relative to its data term's mean curvature, unitless: with the calibration frames fitted as neutral and the offsets' rigid motion taken out, fast rig-2cam / ring: 0.1 rotation 0.93 / 1.36 deg, neutral off-weight 0.116 / 0.095; 0.3 1.03 / 1.32 deg, 0.122 / 0.078; 1.0 1.20 / 1.67 deg
+      person_appearance_blend: 0.5  # the face's own appearance for the AAM, from the straight-on calibration views (configs/avatar-replay.yaml); on this ring no calibration view is within 14 deg, so it keeps the generic AAM (0.9 let views 25 deg off in: rotation median 1.32 -> 1.55 deg)
+      person_appearance_min_facing_cos: 0.97  # cosine, ~14 deg
       free_shapes: [browDown_L, browDown_R, browInnerUp_L, browInnerUp_R, eyeBlink_L, eyeBlink_R, eyeSquint_L, eyeSquint_R, jawOpen, mouthFunnel, mouthPucker, mouthSmile_L, mouthSmile_R]  # the weights the fit may move: the shapes the AAM's training renders show (configs/aam-training-renders.yaml expressions.groups); the rest stay 0, since a shape the 2D model never saw only soaks up its errors (rig-2cam, fast: mouthPucker r 0.06 -> 0.92 against the 24 before)
       max_disagreement_rel_iod: 0.08  # a view whose AAM is further from the 3D face than this (RMS, fraction of the eye-corner distance) is not used; with the neutral calibration, 0.12 let one glitching view (11.6 px off) start a slide (rig-2cam, fast: 20 views lost)
       max_step_deg: 6             # a fit turning further from the prediction than this per frame slipped, degrees
@@ -110,7 +112,7 @@ pipeline:
     identity_weight: 1.0          # its weight, unitless
     fit:                          # stages/avatar/expression_fitter.h
       regularization: 0.4         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: 0.3 left browDown_L at 0.16 on neutral frames of this face (0.13 at 0.4; mean error over the goal shapes 0.93 at both); with the sparsity prior, 0.2 / 0.1 lowered the error to 0.71 but let neutral frames reach 0.16 / 0.21 and the brows' r fall to 0.62-0.68
-      sparsity: 0.05              # sparsity prior (L1 on w >= 0), a dead zone in weight units (configs/avatar-replay.yaml); with the chin, ring fast: goal shapes' error / true mean 0.81 -> 0.76, neutral off-weight 0.135 -> 0.104, position 2.7 -> 2.2 mm
+      sparsity: 0.07              # sparsity prior (L1 on w >= 0), a dead zone in weight units (configs/avatar-replay.yaml); with the chin, ring fast: goal shapes' error / true mean 0.81 -> 0.76, neutral off-weight 0.135 -> 0.104, position 2.7 -> 2.2 mm (at 0.05); 0.07 as there: 0.760 -> 0.766, neutral 0.078 -> 0.068
       temporal_smoothing: 0.3     # weight on |w - w_prev|^2, same units: trades jitter for lag
       iterations: 20              # most alternations / LM iterations per frame
       tolerance: 0.0001           # stop when no weight moves more than this, unitless

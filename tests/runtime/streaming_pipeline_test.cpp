@@ -1003,6 +1003,46 @@ TEST(MultiViewTracker, TheCalibratedNeutralKeepsNoRigidMotion) {
   EXPECT_LT(glm::length(rigid->t), 1e-9);
 }
 
+// When the neutral calibration is applied, the tracker's AAM takes on the
+// face's own appearance (person_appearance_blend, from the calibration
+// views that see the face straight on) and tracks with it from then on. Its
+// template then matches the face it tracks: side by side with the generic
+// model, the AAM fits after the calibration leave a smaller appearance
+// residual, and the landmarks stay as close to the truth.
+TEST(MultiViewTracker, TracksWithThePersonsOwnAppearanceAfterTheCalibration) {
+  REQUIRE_FIXTURE();
+  ASSERT_GT(fx.avatar.multiview.person_appearance_blend, 0.0) << "the shipped config learns the person's appearance";
+  struct Run {
+    double residual = 0;  // mean over the used views of the frames after the calibration
+    double landmark_px = 0;
+  };
+  const auto measure = [&](double blend) {
+    MultiViewTrackerConfig config = fx.avatar.multiview;
+    config.person_appearance_blend = blend;
+    const auto tracker = make_multiview_tracker(*fx.reader, fx.avatar.aam_model, config);
+    std::vector<MultiViewFrame> frames;
+    const std::vector<TrackedError> errors = run_multiview(*tracker, &frames);
+    Run r;
+    int views = 0;
+    for (std::size_t f = static_cast<std::size_t>(config.neutral_calibration_frames) + 2; f < frames.size(); ++f)
+      for (const MultiViewView& v : frames[f].views)
+        if (v.outcome == MultiViewView::Outcome::kUsed) {
+          r.residual += v.fit.residual_rms;
+          ++views;
+        }
+    EXPECT_GT(views, 10);
+    r.residual /= std::max(views, 1);
+    r.landmark_px = 0.5 * (errors[0].median() + errors[1].median());
+    return r;
+  };
+  const Run generic = measure(0.0), person = measure(fx.avatar.multiview.person_appearance_blend);
+  std::printf("after the calibration: AAM residual %.3f with the person's appearance (%.3f generic); landmark error "
+              "median %.2f px (%.2f)\n",
+              person.residual, generic.residual, person.landmark_px, generic.landmark_px);
+  EXPECT_LT(person.residual, 0.9 * generic.residual);
+  EXPECT_LT(person.landmark_px, generic.landmark_px + 0.3);
+}
+
 // The same recording through the streaming graph with method: multiview:
 // every view is placed, and the avatar's weights come out of the 3D fit.
 TEST(MultiViewTracker, DrivesTheAvatarThroughTheGraph) {

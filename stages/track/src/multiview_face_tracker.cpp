@@ -8,8 +8,10 @@
 
 #include <glm/geometric.hpp>
 #include <opencv2/calib3d.hpp>
+#include <opencv2/imgproc.hpp>
 #include <tbb/parallel_for.h>
 
+#include "facestream/aam/aam_training.h"
 #include "facestream/aam/landmarks.h"
 #include "facestream/avatar/rigid_pose.h"
 #include "facestream/core/clock.h"
@@ -66,6 +68,8 @@ MultiViewTrackerConfig MultiViewTrackerConfig::from_config(const ConfigNode& nod
   node.read_in_range("neutral_calibration_frames", c.neutral_calibration_frames, ValueRange::at_least(0));
   node.read_in_range("neutral_calibration_max_offset_m", c.neutral_calibration_max_offset_m, ValueRange::above(0.0));
   node.read_in_range("neutral_calibration_ridge", c.neutral_calibration_ridge, ValueRange::above(0.0));
+  node.read_in_range("person_appearance_blend", c.person_appearance_blend, ValueRange::closed(0.0, 1.0));
+  node.read_in_range("person_appearance_min_facing_cos", c.person_appearance_min_facing_cos, ValueRange::closed(-1.0, 1.0));
   node.read_in_range("max_step_deg", c.max_step_deg, ValueRange::above(0.0));
   node.read_in_range("max_step_m", c.max_step_m, ValueRange::above(0.0));
   node.read_in_range("min_facing_cos", c.min_facing_cos, ValueRange::closed(-1.0, 1.0));
@@ -257,55 +261,100 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
   return ok;
 }
 
-void MultiViewFaceTracker::calibrate_neutral(const MultiViewFrame& out) {
-  const std::size_t L = kModelLandmarks;
-  if (calibration_.curvature.empty()) {
-    calibration_.curvature.assign(L, glm::dmat3(0.0));
-    calibration_.rhs.assign(L, glm::dvec3(0.0));
+void MultiViewFaceTracker::calibrate_neutral(std::span<const cv::Mat> frames, const MultiViewFrame& out) {
+  // The frame's used views are kept (grey) until the last calibration
+  // frame: the offsets are solved from them only once the AAM that will
+  // track the face is known, since its bias is what they calibrate.
+  for (std::size_t v = 0; v < cameras_.size(); ++v) {
+    const MultiViewView& view = out.views[v];
+    if (view.outcome != MultiViewView::Outcome::kUsed || v >= frames.size() || frames[v].empty()) continue;
+    NeutralCalibration::View kept;
+    kept.camera = v;
+    kept.R = out.head_R;
+    kept.t = out.head_t;
+    kept.facing_weight = view.facing_weight;
+    kept.landmarks = view.fit.landmarks;
+    kept.straight_on = facing_cos(v, Pose{out.head_R, out.head_t}) >= config_.person_appearance_min_facing_cos;
+    if (config_.person_appearance_blend > 0.0) {  // the image is needed only to learn the appearance and refit
+      if (frames[v].channels() == 1)
+        kept.gray = frames[v].clone();
+      else
+        cv::cvtColor(frames[v], kept.gray, frames[v].channels() == 4 ? cv::COLOR_BGRA2GRAY : cv::COLOR_BGR2GRAY);
+    }
+    calibration_.views.push_back(std::move(kept));
   }
+  if (++calibration_.frames < config_.neutral_calibration_frames) return;
+
+  std::vector<AamTrainingSample> samples;
+  for (const NeutralCalibration::View& k : calibration_.views)
+    if (k.straight_on && !k.gray.empty()) samples.push_back({k.gray, k.landmarks, std::nullopt});
+  if (!samples.empty()) {
+    // The person's own appearance, from the calibration views that see the
+    // face straight on, at their fits (Gross, Matthews & Baker 2005: a
+    // person-specific AAM fits that face far better than a generic one).
+    // Every view the offsets are solved from is then refitted with it from
+    // where it stood, under the same 2D+3D constraint to the neutral face:
+    // the offsets calibrate the bias of the AAM that tracks from now on.
+    aam_ = std::make_shared<const AamModel>(adapt_mean_appearance(*aam_, samples, config_.person_appearance_blend));
+    fitter_ = IcAamFitter(aam_, fitter_.config());
+    const std::vector<float> neutral_weights(face().shape_count(), 0.0f);
+    tbb::parallel_for(std::size_t{0}, calibration_.views.size(), [&](std::size_t i) {
+      NeutralCalibration::View& k = calibration_.views[i];
+      const std::vector<glm::dvec2> model_px = project_face(k.camera, Pose{k.R, k.t}, neutral_weights);
+      Landmarks projected;
+      if (k.gray.empty() || !shape_from_projection(k.camera, model_px, projected)) return;
+      AamShapeConstraint constraint =
+          tied_constraint(projected, aam_vertex_targets(links_, model_px), static_cast<float>(config_.constraint_weight));
+      constraint.prior_at_start = config_.shape_prior_at_start;
+      const AamFitResult refit =
+          fitter_.fit(k.gray, k.landmarks, 0, config_.constraint_weight > 0 ? &constraint : nullptr);
+      if (!refit.failed && !refit.landmarks.empty()) k.landmarks = refit.landmarks;
+    });
+  }
+
   // Residual of landmark l in a view, linear in its model-frame offset d:
   // a − p(R(n + d) + t) ≈ (a − p(Rn + t)) − J·d, with J = ∂p/∂d by central
   // differences (millimetre steps; the projection is smooth at that scale).
   // The face is taken as neutral: its weights are 0 here, whatever the fit
   // read into the AAMs' offsets.
+  const std::size_t L = kModelLandmarks;
+  std::vector<glm::dmat3> curvature(L, glm::dmat3(0.0));
+  std::vector<glm::dvec3> rhs(L, glm::dvec3(0.0));
   constexpr double kStep = 1e-3;
-  for (std::size_t v = 0; v < cameras_.size(); ++v) {
-    const MultiViewView& view = out.views[v];
-    if (view.outcome != MultiViewView::Outcome::kUsed) continue;
-    const Landmarks2d seen = observed_model_landmarks(links_, view.fit.landmarks, {});
+  for (const NeutralCalibration::View& k : calibration_.views) {
+    const Landmarks2d seen = observed_model_landmarks(links_, k.landmarks, {});
     for (std::size_t l = 0; l < L; ++l) {
-      const double c = seen.weights[l] * view.facing_weight;
+      const double c = seen.weights[l] * k.facing_weight;
       if (!(c > 0.0)) continue;
       const glm::dvec3 n = face().neutral[l];
-      const auto p = project(mono_[v], out.head_R * n + out.head_t);
+      const auto p = project(mono_[k.camera], k.R * n + k.t);
       if (!p) continue;
       glm::dvec2 jac[3];
       bool ok = true;
       for (int j = 0; j < 3 && ok; ++j) {
         glm::dvec3 e(0.0);
         e[j] = kStep;
-        const auto hi = project(mono_[v], out.head_R * (n + e) + out.head_t);
-        const auto lo = project(mono_[v], out.head_R * (n - e) + out.head_t);
+        const auto hi = project(mono_[k.camera], k.R * (n + e) + k.t);
+        const auto lo = project(mono_[k.camera], k.R * (n - e) + k.t);
         ok = hi && lo;
         if (ok) jac[j] = (*hi - *lo) / (2.0 * kStep);
       }
       if (!ok) continue;
       const glm::dvec2 r = seen.pixels[l] - *p;
       for (int i = 0; i < 3; ++i) {
-        calibration_.rhs[l][i] += c * glm::dot(jac[i], r);
-        for (int j = 0; j < 3; ++j) calibration_.curvature[l][j][i] += c * glm::dot(jac[i], jac[j]);
+        rhs[l][i] += c * glm::dot(jac[i], r);
+        for (int j = 0; j < 3; ++j) curvature[l][j][i] += c * glm::dot(jac[i], jac[j]);
       }
     }
   }
-  if (++calibration_.frames < config_.neutral_calibration_frames) return;
   std::vector<glm::dvec3> neutral = face().neutral;
   std::vector<double> seen(L, 0.0);  // 1: the landmark was calibrated
   for (std::size_t l = 0; l < L; ++l) {
-    glm::dmat3 A = calibration_.curvature[l];
+    glm::dmat3 A = curvature[l];
     const double scale = (A[0][0] + A[1][1] + A[2][2]) / 3.0;
     if (!(scale > 0.0)) continue;  // a landmark no view saw keeps the model's place
     for (int i = 0; i < 3; ++i) A[i][i] += config_.neutral_calibration_ridge * scale;
-    glm::dvec3 d = glm::inverse(A) * calibration_.rhs[l];
+    glm::dvec3 d = glm::inverse(A) * rhs[l];
     const double length = glm::length(d);
     if (!std::isfinite(length)) continue;
     if (length > config_.neutral_calibration_max_offset_m) d *= config_.neutral_calibration_max_offset_m / length;
@@ -320,8 +369,8 @@ void MultiViewFaceTracker::calibrate_neutral(const MultiViewFrame& out) {
     for (glm::dvec3& x : neutral) x = glm::transpose(rigid->R) * (x - rigid->t);
   expression_.set_neutral(std::move(neutral));
   calibration_.applied = true;
-  calibration_.curvature.clear();
-  calibration_.rhs.clear();
+  calibration_.views.clear();
+  calibration_.views.shrink_to_fit();
 }
 
 void MultiViewFaceTracker::start_check(std::span<const cv::Mat> frames, MultiViewFrame& out) {
@@ -563,7 +612,7 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
   weights_ = out.weights;
   coasted_ = 0;
   if (calibrating() && out.state == MultiViewFrame::State::kTracking)
-    calibrate_neutral(out);
+    calibrate_neutral(frames, out);
   for (std::size_t v = 0; v < cameras_.size(); ++v)
     if (out.views[v].outcome != MultiViewView::Outcome::kNoFrame) out.views[v].model_px = project_face(v, *last_, weights_);
   return out;

@@ -116,6 +116,23 @@ struct MultiViewTrackerConfig {
   /// depth of a landmark that every view sees head-on is barely observed,
   /// and stays near the model's.
   double neutral_calibration_ridge = 0.3;
+  /// multiview.person_appearance_blend: when the neutral calibration is
+  /// applied, the AAM's mean appearance moves this far towards the face's
+  /// own, as the calibration frames' AAM fits show it
+  /// (adapt_mean_appearance), and the calibration's views are refitted with
+  /// it before the offsets are solved, [0, 1] (0: the generic model
+  /// throughout). A generic AAM fits a face it was not trained on worse
+  /// than one built on that face (Gross, Matthews & Baker 2005): a face
+  /// coloured from IMM 33, outside the training split, lost its faint
+  /// brows against the generic template's dark ones. Like the offsets, the
+  /// appearance is learnt once and kept when the face is lost.
+  double person_appearance_blend = 0.5;
+  /// multiview.person_appearance_min_facing_cos: only views that see the
+  /// calibration frame's face within this of straight on (cosine between
+  /// the face's forward axis and the direction to the camera) give the
+  /// person's appearance, [-1, 1]: a view 40° off warps the far cheek and
+  /// the nose's side into the template, which then pulls the pose.
+  double person_appearance_min_facing_cos = 0.97;
   /// multiview.free_shapes: expression shapes the fit may use (names of the
   /// face model's shapes); empty = all. Shapes that mimic a small head
   /// motion trade off against the pose in a 2D fit.
@@ -278,10 +295,12 @@ class MultiViewFaceTracker {
   bool fit_3d(MultiViewFrame& out, const Pose* start, bool rigid);
   /// True until the neutral calibration is applied (config.neutral_calibration_frames > 0).
   bool calibrating() const { return config_.neutral_calibration_frames > 0 && !calibration_.applied; }
-  /// Adds a tracked frame's views to the neutral calibration and, at
-  /// config.neutral_calibration_frames frames, moves the model's neutral
-  /// landmarks by the solved offsets.
-  void calibrate_neutral(const MultiViewFrame& out);
+  /// Adds a tracked frame's used views (and, for person_appearance_blend,
+  /// their images from `frames`) to the neutral calibration; at
+  /// config.neutral_calibration_frames frames, learns the person's
+  /// appearance from them and refits them with it, then moves the model's
+  /// neutral landmarks by the solved offsets.
+  void calibrate_neutral(std::span<const cv::Mat> frames, const MultiViewFrame& out);
   void fit_views_from_projection(std::span<const cv::Mat> frames, MultiViewFrame& out, const Pose& pose,
                                  std::span<const float> weights, int start_level, bool from_previous_fit);
   /// The staged fit of one frame from `pose` and `weights` (updated in
@@ -324,11 +343,19 @@ class MultiViewFaceTracker {
   /// The 3D fit, and with it the one copy of the face model (its neutral
   /// calibrated in place, calibrate_neutral).
   ExpressionFitter expression_;
-  /// The neutral calibration's normal equations, per model landmark: the
-  /// offset's 3 × 3 curvature and right-hand side, summed over its frames.
+  /// The neutral calibration: the used views of its frames, kept until the
+  /// last one, when the offsets are solved from them.
   struct NeutralCalibration {
-    std::vector<glm::dmat3> curvature;
-    std::vector<glm::dvec3> rhs;
+    struct View {
+      std::size_t camera = 0;
+      glm::dmat3 R{1.0};            ///< the frame's fitted pose (model → world)
+      glm::dvec3 t{0.0};
+      double facing_weight = 1.0;   ///< the view's weight in that frame's 3D fit
+      Landmarks landmarks;          ///< its AAM fit (image pixels)
+      bool straight_on = false;     ///< within person_appearance_min_facing_cos of the face's forward axis
+      cv::Mat gray;                 ///< its image, 8-bit grey (kept only for person_appearance_blend > 0)
+    };
+    std::vector<View> views;
     int frames = 0;
     bool applied = false;
   };
