@@ -113,6 +113,6 @@ pipeline:
     fit:                          # stages/avatar/expression_fitter.h
       regularization: 0.4         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: 0.3 left browDown_L at 0.16 on neutral frames of this face (0.13 at 0.4; mean error over the goal shapes 0.93 at both); with the sparsity prior, 0.2 / 0.1 lowered the error to 0.71 but let neutral frames reach 0.16 / 0.21 and the brows' r fall to 0.62-0.68
       sparsity: 0.07              # sparsity prior (L1 on w >= 0), a dead zone in weight units (configs/avatar-replay.yaml); with the chin, ring fast: goal shapes' error / true mean 0.81 -> 0.76, neutral off-weight 0.135 -> 0.104, position 2.7 -> 2.2 mm (at 0.05); 0.07 as there: 0.760 -> 0.766, neutral 0.078 -> 0.068
-      temporal_smoothing: 0.3     # weight on |w - w_prev|^2, same units: trades jitter for lag
+      temporal_smoothing: 0.15    # weight on |w - w_prev|^2, same units: trades jitter for lag; with the person's appearance, fast, 0.3 -> 0.15: rig-2cam neutral off-weight 0.126 -> 0.117 (the lag at a pucker's and a brow raise's ends is most of it), goal shapes 0.431 -> 0.427; held-out textures 0.577 -> 0.565 (IMM 33) and 0.679 -> 0.658 (IMM 33 + identity 8); 0.05 and 0 gain no more
       iterations: 20              # most alternations / LM iterations per frame
       tolerance: 0.0001           # stop when no weight moves more than this, unitless

@@ -109,6 +109,6 @@ pipeline:
     fit:                          # stages/avatar/expression_fitter.h
       regularization: 0.05        # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless: with sparsity 0.05 and the chin, rig-2cam fast: goal shapes' error / true mean 0.71 -> 0.51 (smiles 0.61 / 0.65 -> 0.30 / 0.25), neutral off-weight 0.08 -> 0.14, rotation 0.86 / 7.3 -> 0.95 / 5.7 deg; without the sparsity prior, 0.05 let neutral frames reach 0.29
       sparsity: 0.07              # sparsity prior (L1 on w >= 0), a dead zone in weight units: a shape showing less than half this of its motion stays 0; keeps a still face at 0 where a smaller regularization would let noise through; with the person's appearance the AAMs show more motion, and 0.05 let rig-2cam's neutral frames reach 0.152 (0.126 at 0.07)
-      temporal_smoothing: 0.3     # weight on |w - w_prev|^2, same units: trades jitter for lag
+      temporal_smoothing: 0.15    # weight on |w - w_prev|^2, same units: trades jitter for lag; with the person's appearance, fast, 0.3 -> 0.15: rig-2cam neutral off-weight 0.126 -> 0.117 (the lag at a pucker's and a brow raise's ends is most of it), goal shapes 0.431 -> 0.427; held-out textures 0.577 -> 0.565 (IMM 33) and 0.679 -> 0.658 (IMM 33 + identity 8); 0.05 and 0 gain no more
       iterations: 20              # most alternations / LM iterations per frame
       tolerance: 0.0001           # stop when no weight moves more than this, unitless
