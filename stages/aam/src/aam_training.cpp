@@ -207,6 +207,29 @@ void precompute_project_out(AamLevel& l, const ShapeModel& shape, double residua
     for (std::size_t b = 0; b < k; ++b) l.inverse_hessian[a * k + b] = static_cast<float>(inverse.at<double>(static_cast<int>(a), static_cast<int>(b)));
 }
 
+// `gray`'s appearance at shape `xy` (image pixels) warped into `level`'s
+// reference frame and normalised into `row` (P·C values), as training and
+// fitting see it: the face crop at the level's scale, its feature image, the
+// piecewise-affine warp. False if the shape is degenerate, the crop empty or
+// the appearance flat.
+bool warp_sample_appearance(const cv::Mat& gray, const std::vector<float>& xy, const AamModel& model,
+                            const AamLevel& level, const FeatureConfig& features, std::vector<float>& corners,
+                            std::vector<float>& row) {
+  Similarity pose;
+  std::vector<float> params(model.shape.component_count());
+  model.shape.decompose(xy, pose, params);
+  if (!(pose.scale() > 1e-3f) || !std::isfinite(pose.scale())) return false;
+  const FaceCrop crop = aam_detail::make_face_crop(gray, xy, level.frame_scale / pose.scale(), model.crop_margin);
+  if (crop.gray.empty()) return false;
+  const cv::Mat feature = compute_feature_image(crop.gray, model.variant, features);
+  std::vector<float> in_crop(xy.size());
+  aam_detail::image_to_crop(crop, xy, in_crop);
+  const std::size_t pc = level.pixel_count() * static_cast<std::size_t>(level.channels);
+  row.resize(pc);
+  aam_detail::warp_to_frame(feature, level, model.shape.triangles(), in_crop, corners, row.data());
+  return aam_detail::normalise_appearance(row.data(), pc);
+}
+
 // The residual variance σ² a level's shape prior was built with, from its
 // stored matrices: prior_matrix = M·σ²Λ⁻¹, so σ²Λ⁻¹ = M⁻¹·prior_matrix, and
 // Λ_jj = λ_j·frame_scale² (precompute_project_out). 0 for a plain
@@ -239,12 +262,10 @@ AamModel adapt_mean_appearance(const AamModel& generic, std::span<const AamTrain
       precondition_failed("adapt_mean_appearance: a sample has {} points, the model {}", s.landmarks.size(), points);
   AamModel adapted = generic;
   if (blend == 0.0 || samples.empty()) return adapted;
-  const auto& tris = generic.shape.triangles();
-  const std::size_t n = generic.shape.component_count();
   std::vector<cv::Mat> gray(samples.size());
   for (std::size_t i = 0; i < samples.size(); ++i)
     if (!samples[i].image.empty()) gray[i] = aam_detail::to_gray_u8(samples[i].image);
-  std::vector<float> corners, row, in_crop;
+  std::vector<float> corners, row;
   for (std::size_t li = 0; li < adapted.levels.size(); ++li) {
     AamLevel& level = adapted.levels[li];
     const std::size_t pc = level.pixel_count() * static_cast<std::size_t>(level.channels);
@@ -252,20 +273,9 @@ AamModel adapt_mean_appearance(const AamModel& generic, std::span<const AamTrain
     std::vector<double> sum(pc, 0.0);
     int used = 0;
     for (std::size_t i = 0; i < samples.size(); ++i) {
-      if (gray[i].empty()) continue;
-      const std::vector<float> xy = samples[i].landmarks.interleaved();
-      Similarity pose;
-      std::vector<float> params(n);
-      generic.shape.decompose(xy, pose, params);
-      if (!(pose.scale() > 1e-3f) || !std::isfinite(pose.scale())) continue;
-      const FaceCrop crop = aam_detail::make_face_crop(gray[i], xy, level.frame_scale / pose.scale(), generic.crop_margin);
-      if (crop.gray.empty()) continue;
-      const cv::Mat feature = compute_feature_image(crop.gray, generic.variant, features);
-      in_crop.resize(xy.size());
-      aam_detail::image_to_crop(crop, xy, in_crop);
-      row.resize(pc);
-      aam_detail::warp_to_frame(feature, level, tris, in_crop, corners, row.data());
-      if (!aam_detail::normalise_appearance(row.data(), pc)) continue;
+      if (gray[i].empty() ||
+          !warp_sample_appearance(gray[i], samples[i].landmarks.interleaved(), generic, level, features, corners, row))
+        continue;
       for (std::size_t q = 0; q < pc; ++q) sum[q] += row[q];
       ++used;
     }
@@ -299,8 +309,7 @@ AamModel train_aam(std::span<const AamTrainingSample> samples, const AamTraining
   for (std::size_t i = 0; i < samples.size(); ++i) gray[i] = aam_detail::to_gray_u8(samples[i].image);
 
   const int channels = feature_channels(config.variant);
-  const std::size_t n = model.shape.component_count();
-  std::vector<float> corners;
+  std::vector<float> corners, row;
   for (int li = 0; li < config.levels; ++li) {
     const float width = config.mean_shape_width_px * std::pow(config.level_scale, static_cast<float>(li));
     AamLevel level = make_level(model.shape, width, config.frame_margin_px, channels);
@@ -310,18 +319,9 @@ AamModel train_aam(std::span<const AamTrainingSample> samples, const AamTraining
     cv::Mat data(static_cast<int>(samples.size()), static_cast<int>(pc), CV_32F);
     int rows = 0;
     for (std::size_t i = 0; i < samples.size(); ++i) {
-      const std::vector<float> xy = shapes[i].interleaved();
-      Similarity pose;
-      std::vector<float> params(n);
-      model.shape.decompose(xy, pose, params);
-      const FaceCrop crop = aam_detail::make_face_crop(gray[i], xy, level.frame_scale / pose.scale(), config.crop_margin);
-      if (crop.gray.empty()) continue;
-      const cv::Mat feature = compute_feature_image(crop.gray, config.variant, level_features);
-      std::vector<float> in_crop(xy.size());
-      aam_detail::image_to_crop(crop, xy, in_crop);
-      float* row = data.ptr<float>(rows);
-      aam_detail::warp_to_frame(feature, level, model.shape.triangles(), in_crop, corners, row);
-      if (aam_detail::normalise_appearance(row, pc)) ++rows;  // a flat sample carries no appearance
+      // A sample whose crop is empty or whose appearance is flat carries none.
+      if (warp_sample_appearance(gray[i], shapes[i].interleaved(), model, level, level_features, corners, row))
+        std::copy(row.begin(), row.end(), data.ptr<float>(rows++));
       report(progress, 0.05 + 0.9 * (li + (i + 1.0) / samples.size()) / config.levels,
              fmt::format("appearance level {}", li));
     }

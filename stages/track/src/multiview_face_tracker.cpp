@@ -164,6 +164,17 @@ double MultiViewFaceTracker::disagreement(const Landmarks& aam, std::span<const 
   return count ? std::sqrt(sum / count) : std::numeric_limits<double>::infinity();
 }
 
+std::optional<AamFitResult> MultiViewFaceTracker::fit_to_projection(const cv::Mat& image, std::size_t v,
+                                                                    std::span<const glm::dvec2> model_px,
+                                                                    const Landmarks* start, int start_level) const {
+  Landmarks projected;
+  if (!shape_from_projection(v, model_px, projected)) return std::nullopt;
+  AamShapeConstraint constraint =
+      tied_constraint(projected, aam_vertex_targets(links_, model_px), static_cast<float>(config_.constraint_weight));
+  constraint.prior_at_start = config_.shape_prior_at_start;
+  return fitter_.fit(image, start ? *start : projected, start_level, config_.constraint_weight > 0 ? &constraint : nullptr);
+}
+
 void MultiViewFaceTracker::fit_views_from_projection(std::span<const cv::Mat> frames, MultiViewFrame& out,
                                                      const Pose& pose, std::span<const float> weights,
                                                      int start_level, bool from_previous_fit) {
@@ -183,19 +194,16 @@ void MultiViewFaceTracker::fit_views_from_projection(std::span<const cv::Mat> fr
     }
     const double fade = config_.view_full_facing_cos - config_.view_min_facing_cos;
     view.facing_weight = fade > 0 ? std::clamp((facing - config_.view_min_facing_cos) / fade, 0.0, 1.0) : 1.0;
-    Landmarks projected;
-    if (!shape_from_projection(v, view.model_px, projected)) {
+    const bool resume = from_previous_fit && !view.fit.landmarks.empty() && view.outcome != MultiViewView::Outcome::kNoFrame &&
+                        view.outcome != MultiViewView::Outcome::kOutside;
+    std::optional<AamFitResult> fit =
+        fit_to_projection(frames[v], v, view.model_px, resume ? &view.fit.landmarks : nullptr, start_level);
+    if (!fit) {
       view.outcome = MultiViewView::Outcome::kOutside;
       view.cpu_ns += thread_cpu_now_ns() - cpu0;
       return;
     }
-    AamShapeConstraint constraint =
-        tied_constraint(projected, aam_vertex_targets(links_, view.model_px), static_cast<float>(config_.constraint_weight));
-    constraint.prior_at_start = config_.shape_prior_at_start;
-    const bool resume = from_previous_fit && !view.fit.landmarks.empty() && view.outcome != MultiViewView::Outcome::kNoFrame &&
-                        view.outcome != MultiViewView::Outcome::kOutside;
-    const Landmarks& init = resume ? view.fit.landmarks : projected;
-    view.fit = fitter_.fit(frames[v], init, start_level, config_.constraint_weight > 0 ? &constraint : nullptr);
+    view.fit = std::move(*fit);
     if (view.fit.failed || view.fit.landmarks.empty()) {
       view.outcome = MultiViewView::Outcome::kFitFailed;
     } else {
@@ -300,15 +308,10 @@ void MultiViewFaceTracker::calibrate_neutral(std::span<const cv::Mat> frames, co
     const std::vector<float> neutral_weights(face().shape_count(), 0.0f);
     tbb::parallel_for(std::size_t{0}, calibration_.views.size(), [&](std::size_t i) {
       NeutralCalibration::View& k = calibration_.views[i];
-      const std::vector<glm::dvec2> model_px = project_face(k.camera, Pose{k.R, k.t}, neutral_weights);
-      Landmarks projected;
-      if (k.gray.empty() || !shape_from_projection(k.camera, model_px, projected)) return;
-      AamShapeConstraint constraint =
-          tied_constraint(projected, aam_vertex_targets(links_, model_px), static_cast<float>(config_.constraint_weight));
-      constraint.prior_at_start = config_.shape_prior_at_start;
-      const AamFitResult refit =
-          fitter_.fit(k.gray, k.landmarks, 0, config_.constraint_weight > 0 ? &constraint : nullptr);
-      if (!refit.failed && !refit.landmarks.empty()) k.landmarks = refit.landmarks;
+      if (k.gray.empty()) return;
+      const std::optional<AamFitResult> refit = fit_to_projection(
+          k.gray, k.camera, project_face(k.camera, Pose{k.R, k.t}, neutral_weights), &k.landmarks, 0);
+      if (refit && !refit->failed && !refit->landmarks.empty()) k.landmarks = refit->landmarks;
     });
   }
 

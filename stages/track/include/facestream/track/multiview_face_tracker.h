@@ -301,6 +301,12 @@ class MultiViewFaceTracker {
   /// appearance from them and refits them with it, then moves the model's
   /// neutral landmarks by the solved offsets.
   void calibrate_neutral(std::span<const cv::Mat> frames, const MultiViewFrame& out);
+  /// Camera v's AAM fit of `image` under the 2D+3D constraint to
+  /// `model_px` (the 3D face's landmarks there), from `start` (nullptr: the
+  /// projection itself) at levels start_level … 0; nullopt if too few tied
+  /// landmarks project into the image.
+  std::optional<AamFitResult> fit_to_projection(const cv::Mat& image, std::size_t v, std::span<const glm::dvec2> model_px,
+                                                const Landmarks* start, int start_level) const;
   void fit_views_from_projection(std::span<const cv::Mat> frames, MultiViewFrame& out, const Pose& pose,
                                  std::span<const float> weights, int start_level, bool from_previous_fit);
   /// The staged fit of one frame from `pose` and `weights` (updated in
