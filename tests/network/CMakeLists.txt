@@ -14,7 +14,13 @@ target_link_libraries(network_netns_test PRIVATE facestream_test_support facestr
 target_compile_definitions(network_netns_test PRIVATE FACESTREAM_BINARY="$<TARGET_FILE:facestream>")
 add_dependencies(network_netns_test facestream)
 add_test(NAME NetworkNamespaces COMMAND network_netns_test --ctest-skip-exit-code)
-set_tests_properties(NetworkNamespaces PROPERTIES LABELS net SKIP_RETURN_CODE 77 TIMEOUT 120)
+# The loss and delivery figures are real time (a 20 ms jitter buffer, a
+# resend's round trip): never beside network_netem, whose emulated VM takes
+# a whole core. ctest -j2 had started the two together, and under the
+# sanitizer build the raw camera then lost 9 of 94 frames with
+# retransmission (the bound is 10 %) where alone it loses 0-3.
+set_tests_properties(NetworkNamespaces PROPERTIES LABELS net SKIP_RETURN_CODE 77 TIMEOUT 120
+  RESOURCE_LOCK realtime_network)
 if(FACESTREAM_SANITIZE)  # GStreamer's process-lifetime registry (see tests/CMakeLists.txt)
   set_tests_properties(NetworkNamespaces PROPERTIES
     ENVIRONMENT "ASAN_OPTIONS=detect_leaks=0:abort_on_error=1:strict_string_checks=1")
@@ -35,7 +41,8 @@ target_link_options(network_netem_test PRIVATE -Wl,--as-needed)
 add_test(NAME network_netem
          COMMAND ${PROJECT_SOURCE_DIR}/tools/vivid-vm --binary $<TARGET_FILE:network_netem_test>
                  --module veth --module sch_netem --cache ${CMAKE_BINARY_DIR}/vivid-vm --timeout 240)
-set_tests_properties(network_netem PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "net;vm")
+set_tests_properties(network_netem PROPERTIES SKIP_RETURN_CODE 77 TIMEOUT 300 LABELS "net;vm"
+  RESOURCE_LOCK realtime_network)
 # Instrumented, the emulated guest cannot carry the streams in real time
 # (measured: 0.3-0.6 s latency, a quarter of the clean camera's frames
 # lost), so the loss figures there would be the emulator's: each case then
@@ -57,7 +64,8 @@ target_link_libraries(network_netns_tracking_test PRIVATE facestream_test_suppor
 target_compile_definitions(network_netns_tracking_test PRIVATE FACESTREAM_BINARY="$<TARGET_FILE:facestream>")
 add_dependencies(network_netns_tracking_test facestream)
 add_test(NAME NetworkTracking COMMAND network_netns_tracking_test --ctest-skip-exit-code)
-set_tests_properties(NetworkTracking PROPERTIES LABELS "net;gl" SKIP_RETURN_CODE 77 TIMEOUT 300)
+set_tests_properties(NetworkTracking PROPERTIES LABELS "net;gl" SKIP_RETURN_CODE 77 TIMEOUT 300
+  RESOURCE_LOCK realtime_network)
 # Under ASan the pipeline tracks a few times slower than the 6 fps the
 # sender plays at, so its drops (in_flight_limit) would decide the accuracy
 # comparison: the instrumented run keeps the loss case, whose checks hold at
