@@ -1193,5 +1193,94 @@ TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
   EXPECT_LE(quantile(all_rotation, 0.5), 3.5) << "this 60-render model; the goal of 2 degrees is met by tools/demo's 400-render one";
 }
 
+// A clip for the rigid pass: rig-2cam's camera pair and head motion, the
+// jaw opening wide once the neutral calibration is done, nothing else moving
+// (no blink, no other shape), tracked with the yaw sweep's render-trained model.
+struct JawFixture {
+  bool ready = false;
+  std::string skip_reason;
+  std::unique_ptr<SequenceReader> reader;
+  std::vector<std::vector<cv::Mat>> frames;
+};
+
+JawFixture& jaw_fixture() {
+  static JawFixture f = [] {
+    JawFixture x;
+    const SweepFixture& sw = sweep_fixture();
+    if (!sw.ready) {
+      x.skip_reason = sw.skip_reason;
+      return x;
+    }
+    const auto dir = test::temp_dir("jaw_clip");
+    RigConfig rig = RigConfig::load(project_config_dir() / "rig-2cam.yaml");
+    rig.duration_s = 1.6;
+    rig.face.points = 60000;
+    rig.pulses = {RigConfig::Pulse{"jawOpen", 0.4, 1.2, 0.9}};
+    rig.blink_interval_s = 0.0;
+    run_virtual_rig(rig, dir / "sequence", test::data_root(), "jaw clip", {});
+    x.reader = std::make_unique<SequenceReader>(dir / "sequence");
+    x.frames = decode_sets(*x.reader);
+    x.ready = true;
+    return x;
+  }();
+  return f;
+}
+
+// The opening jaw moves the mouth corners, two of the rigid landmarks, and
+// a frame's prediction knows only part of it. Counted fully in the rigid
+// pass, the corners tilt the head, and the joint pass, which keeps that
+// pose, explains the tilt with other shapes (on the 4-camera ring, both
+// brows raised by 0.15-0.3) and opens the jaw less. Counted as far as the
+// predicted expression leaves them in place, they leave the head alone.
+TEST(MultiViewTracker, AnOpeningJawDoesNotTiltTheHead) {
+  JawFixture& jf = jaw_fixture();
+  if (!jf.ready) GTEST_SKIP() << jf.skip_reason;
+  MultiViewTrackerConfig shipped = fixture().avatar.multiview;
+  shipped.shape_prior_at_start = true;  // as configs/avatar-replay.yaml for its render-trained model
+  ASSERT_GT(shipped.rigid_expression_scale_m, 0.0) << "the shipped config weighs the rigid landmarks";
+  const std::vector<std::string>& names = jf.reader->description().ground_truth->expressions;
+  const auto index_of = [&](const char* name) {
+    return static_cast<std::size_t>(std::find(names.begin(), names.end(), name) - names.begin());
+  };
+  const std::size_t jaw = index_of("jawOpen"), brow_l = index_of("browInnerUp_L"), brow_r = index_of("browInnerUp_R");
+  ASSERT_LT(std::max({jaw, brow_l, brow_r}), names.size());
+  struct Run {
+    double brows = 0;         // mean fitted browInnerUp, L and R, while the jaw is open
+    double rotation_deg = 0;  // mean head rotation error over the same frames
+    double jaw_error = 0;     // mean |fitted - true| jawOpen over them
+    int frames = 0;
+  };
+  const auto measure = [&](double scale_m) {
+    MultiViewTrackerConfig config = shipped;
+    config.rigid_expression_scale_m = scale_m;
+    const auto tracker = make_multiview_tracker(*jf.reader, sweep_fixture().model, config);
+    Run r;
+    for (std::uint64_t f = 0; f < jf.frames.size(); ++f) {
+      const MultiViewFrame m = tracker->track(jf.frames[f], f);
+      const FrameGroundTruth* gt = jf.reader->ground_truth_for(f);
+      if (!gt || !m.fitted() || gt->expression_weights[jaw] < 0.2f) continue;
+      EXPECT_EQ(gt->expression_weights[brow_l] + gt->expression_weights[brow_r], 0.0f) << "frame " << f;
+      r.brows += 0.5 * (m.weights[brow_l] + m.weights[brow_r]);
+      r.jaw_error += std::abs(m.weights[jaw] - gt->expression_weights[jaw]);
+      const glm::dmat3 d = glm::transpose(m.head_R) * gt->head_R;
+      r.rotation_deg += std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / 3.14159265358979;
+      ++r.frames;
+    }
+    const double n = std::max(r.frames, 1);
+    r.brows /= n;
+    r.rotation_deg /= n;
+    r.jaw_error /= n;
+    return r;
+  };
+  const Run full = measure(0.0), weighed = measure(shipped.rigid_expression_scale_m);
+  std::printf("while the jaw is open (%d frames), rigid landmarks weighed by the predicted expression / counted fully: "
+              "brows %.3f / %.3f, rotation error %.2f / %.2f deg, jawOpen error %.3f / %.3f\n",
+              weighed.frames, weighed.brows, full.brows, weighed.rotation_deg, full.rotation_deg, weighed.jaw_error,
+              full.jaw_error);
+  ASSERT_GE(weighed.frames, 20);
+  EXPECT_LT(weighed.rotation_deg, full.rotation_deg);
+  EXPECT_LT(weighed.jaw_error, full.jaw_error);
+}
+
 }  // namespace
 }  // namespace facestream

@@ -62,6 +62,7 @@ MultiViewTrackerConfig MultiViewTrackerConfig::from_config(const ConfigNode& nod
   for (int l : c.rigid_landmarks)
     if (l < 0 || l >= static_cast<int>(kModelLandmarks)) node.fail("rigid_landmarks", "iBUG indices are 0 ... 67");
   if (c.rigid_landmarks.size() < 4) node.fail("rigid_landmarks", "need at least 4 for a pose");
+  node.read_in_range("rigid_expression_scale_m", c.rigid_expression_scale_m, ValueRange::at_least(0.0));
   node.read("free_shapes", c.free_shapes);
   node.read("joint_pose", c.joint_pose);
   node.read("shape_prior_at_start", c.shape_prior_at_start);
@@ -228,6 +229,22 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
       expression_.set_previous(std::move(previous));
     }
   }
+  // The rigid pass trusts a rigid landmark as far as the expression the
+  // frame starts from leaves it where the neutral face has it.
+  std::vector<float> trust(kModelLandmarks, 1.0f);
+  if (rigid && !neutral && config_.rigid_expression_scale_m > 0.0) {
+    if (const std::optional<ExpressionFit> start_weights = expression_.previous()) {
+      const LandmarkBlendshapeModel& face = expression_.model();
+      for (std::size_t l = 0; l < kModelLandmarks && l < face.landmark_count(); ++l) {
+        if (!rigid_[l]) continue;
+        glm::dvec3 d(0.0);
+        for (std::size_t k = 0; k < start_weights->weights.size() && k < face.shape_count(); ++k)
+          if (start_weights->weights[k] != 0.0f) d += static_cast<double>(start_weights->weights[k]) * face.deltas[k][l];
+        const double q = glm::length(d) / config_.rigid_expression_scale_m;
+        trust[l] = static_cast<float>(1.0 / (1.0 + q * q));
+      }
+    }
+  }
   std::vector<Landmarks2d> observed(cameras_.size());
   std::size_t used = 0;
   for (std::size_t v = 0; v < cameras_.size(); ++v) {
@@ -240,7 +257,8 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
     ++used;
     observed[v] = observed_model_landmarks(links_, view.fit.landmarks, rigid ? std::span<const std::uint8_t>(rigid_)
                                                                              : std::span<const std::uint8_t>());
-    for (float& w : observed[v].weights) w *= static_cast<float>(view.facing_weight);
+    for (std::size_t l = 0; l < observed[v].weights.size(); ++l)
+      observed[v].weights[l] *= static_cast<float>(view.facing_weight) * (l < trust.size() ? trust[l] : 1.0f);
   }
   out.views_used = used;
   bool ok = false;

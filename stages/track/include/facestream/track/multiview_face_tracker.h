@@ -79,6 +79,15 @@ struct MultiViewTrackerConfig {
   /// multiview.rigid_landmarks: iBUG-68 landmarks that do not move with the
   /// expression (eye corners, nose); the rigid pass fits the pose to them.
   std::vector<int> rigid_landmarks{27, 33, 36, 39, 42, 45, 48, 54};
+  /// multiview.rigid_expression_scale_m, metres, ≥ 0: in the rigid pass a
+  /// rigid landmark counts 1 / (1 + (d / scale)²), d how far the weights the
+  /// frame starts from (the prediction) move it off the neutral face. The
+  /// mouth corners move with a smile or an open jaw, and the prediction
+  /// knows only part of an expression under way: counted fully, the rest
+  /// tilts the head, and the joint pass then reads the tilt as brows (an
+  /// open jaw raised both brows by 0.15-0.3 on the 4-camera ring). 0 counts
+  /// every rigid landmark fully.
+  double rigid_expression_scale_m = 0.003;
   /// multiview.joint_pose: the joint passes also move the pose (true), or
   /// fit the weights at the rigid pass's pose (false: landmarks a 2D AAM
   /// places with a bias, brows and jaw, then cannot tilt the head).
