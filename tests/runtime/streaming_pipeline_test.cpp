@@ -690,6 +690,12 @@ struct TrackedError {
   }
 };
 
+// The angle of the rotation between two head orientations, degrees.
+double rotation_between_deg(const glm::dmat3& a, const glm::dmat3& b) {
+  const glm::dmat3 d = glm::transpose(a) * b;
+  return std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / 3.14159265358979;
+}
+
 double frame_error(const MultiViewFrame& r, const FrameGroundTruth& gt, std::size_t c) {
   if (!r.fitted() || r.views[c].model_px.size() != 68) return std::numeric_limits<double>::quiet_NaN();
   double sum = 0;
@@ -901,8 +907,7 @@ TEST(MultiViewTracker, TheNeutralCalibrationMovesTheModelToWhereTheAamsSeeTheNeu
           ++views;
         }
       for (float w : frames[f].weights) n.max_off_weight = std::max(n.max_off_weight, static_cast<double>(w));
-      const glm::dmat3 d = frames[f].head_R * glm::transpose(gt->head_R);
-      rotation.push_back(std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 57.29577951308232);
+      rotation.push_back(rotation_between_deg(frames[f].head_R, gt->head_R));
     }
     EXPECT_GT(views, 4) << "later neutral frames with used views";
     n.disagreement_px /= std::max(views, 1);
@@ -1166,8 +1171,7 @@ TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
       }
       if (n) band.landmark_px.push_back(sum / n);
     }
-    const glm::dmat3 d = glm::transpose(r.head_R) * gt->head_R;
-    const double deg = std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / 3.14159265358979;
+    const double deg = rotation_between_deg(r.head_R, gt->head_R);
     band.rotation_deg.push_back(deg);
     all_rotation.push_back(deg);
   }
@@ -1262,8 +1266,7 @@ TEST(MultiViewTracker, AnOpeningJawDoesNotTiltTheHead) {
       EXPECT_EQ(gt->expression_weights[brow_l] + gt->expression_weights[brow_r], 0.0f) << "frame " << f;
       r.brows += 0.5 * (m.weights[brow_l] + m.weights[brow_r]);
       r.jaw_error += std::abs(m.weights[jaw] - gt->expression_weights[jaw]);
-      const glm::dmat3 d = glm::transpose(m.head_R) * gt->head_R;
-      r.rotation_deg += std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / 3.14159265358979;
+      r.rotation_deg += rotation_between_deg(m.head_R, gt->head_R);
       ++r.frames;
     }
     const double n = std::max(r.frames, 1);
