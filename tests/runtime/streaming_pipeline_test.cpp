@@ -1075,12 +1075,32 @@ TEST(MultiViewTracker, DrivesTheAvatarThroughTheGraph) {
 // cameras. The tracker's AAM is the shipped kind (68 points, DoG, trained on
 // rig renders of the held-in faces, configs/aam-training-renders.yaml) at a
 // seventh of tools/demo's images, so that it trains in seconds.
-struct SweepFixture {
+// The shipped multi-view settings for a render-trained 68-point model.
+MultiViewTrackerConfig render_model_tracker_config() {
+  MultiViewTrackerConfig c = fixture().avatar.multiview;
+  c.shape_prior_at_start = true;  // as configs/avatar-replay.yaml for its render-trained model
+  return c;
+}
+
+// A short rig clip, recorded and decoded once.
+struct RecordedClip {
   bool ready = false;
   std::string skip_reason;
-  std::filesystem::path model;
   std::unique_ptr<SequenceReader> reader;
   std::vector<std::vector<cv::Mat>> frames;
+
+  /// Records `rig` into a fresh temporary directory named `name` and decodes it.
+  void record(const RigConfig& rig, const std::string& name) {
+    const auto dir = test::temp_dir(name);
+    run_virtual_rig(rig, dir / "sequence", test::data_root(), name, {});
+    reader = std::make_unique<SequenceReader>(dir / "sequence");
+    frames = decode_sets(*reader);
+    ready = true;
+  }
+};
+
+struct SweepFixture : RecordedClip {
+  std::filesystem::path model;
 };
 
 SweepFixture& sweep_fixture() {
@@ -1120,10 +1140,7 @@ SweepFixture& sweep_fixture() {
     rig.motion.pitch_deg = rig.motion.roll_deg = rig.motion.sway_m = 0.0;
     rig.pulses.clear();
     rig.blink_interval_s = 0.0;
-    run_virtual_rig(rig, dir / "sequence", root, "yaw sweep", {});
-    x.reader = std::make_unique<SequenceReader>(dir / "sequence");
-    x.frames = decode_sets(*x.reader);
-    x.ready = true;
+    x.record(rig, "yaw_sweep_clip");
     return x;
   }();
   return f;
@@ -1140,8 +1157,7 @@ SweepFixture& sweep_fixture() {
 TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
   SweepFixture& sw = sweep_fixture();
   if (!sw.ready) GTEST_SKIP() << sw.skip_reason;
-  MultiViewTrackerConfig shipped = fixture().avatar.multiview;
-  shipped.shape_prior_at_start = true;  // as configs/avatar-replay.yaml for its render-trained model
+  const MultiViewTrackerConfig shipped = render_model_tracker_config();
   const auto tracker_ptr = make_multiview_tracker(*sw.reader, sw.model, shipped);
   MultiViewFaceTracker& tracker = *tracker_ptr;
   const std::size_t camera_count = tracker.camera_count();
@@ -1200,31 +1216,20 @@ TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
 // A clip for the rigid pass: rig-2cam's camera pair and head motion, the
 // jaw opening wide once the neutral calibration is done, nothing else moving
 // (no blink, no other shape), tracked with the yaw sweep's render-trained model.
-struct JawFixture {
-  bool ready = false;
-  std::string skip_reason;
-  std::unique_ptr<SequenceReader> reader;
-  std::vector<std::vector<cv::Mat>> frames;
-};
-
-JawFixture& jaw_fixture() {
-  static JawFixture f = [] {
-    JawFixture x;
+RecordedClip& jaw_fixture() {
+  static RecordedClip f = [] {
+    RecordedClip x;
     const SweepFixture& sw = sweep_fixture();
     if (!sw.ready) {
       x.skip_reason = sw.skip_reason;
       return x;
     }
-    const auto dir = test::temp_dir("jaw_clip");
     RigConfig rig = RigConfig::load(project_config_dir() / "rig-2cam.yaml");
     rig.duration_s = 1.6;
     rig.face.points = 60000;
     rig.pulses = {RigConfig::Pulse{"jawOpen", 0.4, 1.2, 0.9}};
     rig.blink_interval_s = 0.0;
-    run_virtual_rig(rig, dir / "sequence", test::data_root(), "jaw clip", {});
-    x.reader = std::make_unique<SequenceReader>(dir / "sequence");
-    x.frames = decode_sets(*x.reader);
-    x.ready = true;
+    x.record(rig, "jaw_clip");
     return x;
   }();
   return f;
@@ -1237,10 +1242,9 @@ JawFixture& jaw_fixture() {
 // brows raised by 0.15-0.3) and opens the jaw less. Counted as far as the
 // predicted expression leaves them in place, they leave the head alone.
 TEST(MultiViewTracker, AnOpeningJawDoesNotTiltTheHead) {
-  JawFixture& jf = jaw_fixture();
+  RecordedClip& jf = jaw_fixture();
   if (!jf.ready) GTEST_SKIP() << jf.skip_reason;
-  MultiViewTrackerConfig shipped = fixture().avatar.multiview;
-  shipped.shape_prior_at_start = true;  // as configs/avatar-replay.yaml for its render-trained model
+  const MultiViewTrackerConfig shipped = render_model_tracker_config();
   ASSERT_GT(shipped.rigid_expression_scale_m, 0.0) << "the shipped config weighs the rigid landmarks";
   const std::vector<std::string>& names = jf.reader->description().ground_truth->expressions;
   const auto index_of = [&](const char* name) {
