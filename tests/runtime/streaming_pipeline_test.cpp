@@ -1070,11 +1070,6 @@ TEST(MultiViewTracker, DrivesTheAvatarThroughTheGraph) {
 
 // ---------------------------------------------------------------- a yaw sweep, with a 68-point AAM trained on renders
 
-// The head turns from 0 to 40 degrees of yaw in one second (a quarter of a
-// 4 s sine), neutral and without pitch, roll or sway, seen by rig-2cam's
-// cameras. The tracker's AAM is the shipped kind (68 points, DoG, trained on
-// rig renders of the held-in faces, configs/aam-training-renders.yaml) at a
-// seventh of tools/demo's images, so that it trains in seconds.
 // The shipped multi-view settings for a render-trained 68-point model.
 MultiViewTrackerConfig render_model_tracker_config() {
   MultiViewTrackerConfig c = fixture().avatar.multiview;
@@ -1099,6 +1094,11 @@ struct RecordedClip {
   }
 };
 
+// The head turns from 0 to 40 degrees of yaw in one second (a quarter of a
+// 4 s sine), neutral and without pitch, roll or sway, seen by rig-2cam's
+// cameras. The tracker's AAM is the shipped kind (68 points, DoG, trained on
+// rig renders of the held-in faces, configs/aam-training-renders.yaml) at a
+// seventh of tools/demo's images, so that it trains in seconds.
 struct SweepFixture : RecordedClip {
   std::filesystem::path model;
 };

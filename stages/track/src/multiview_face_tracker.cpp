@@ -233,14 +233,11 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
   // frame starts from leaves it where the neutral face has it.
   std::vector<float> trust(kModelLandmarks, 1.0f);
   if (rigid && !neutral && config_.rigid_expression_scale_m > 0.0) {
-    if (const std::optional<ExpressionFit> start_weights = expression_.previous()) {
-      const LandmarkBlendshapeModel& face = expression_.model();
-      for (std::size_t l = 0; l < kModelLandmarks && l < face.landmark_count(); ++l) {
+    if (const std::optional<ExpressionFit> starting = expression_.previous()) {
+      const std::vector<glm::dvec3> expressed = face().landmarks(starting->weights);
+      for (std::size_t l = 0; l < kModelLandmarks; ++l) {
         if (!rigid_[l]) continue;
-        glm::dvec3 d(0.0);
-        for (std::size_t k = 0; k < start_weights->weights.size() && k < face.shape_count(); ++k)
-          if (start_weights->weights[k] != 0.0f) d += static_cast<double>(start_weights->weights[k]) * face.deltas[k][l];
-        const double q = glm::length(d) / config_.rigid_expression_scale_m;
+        const double q = glm::length(expressed[l] - face().neutral[l]) / config_.rigid_expression_scale_m;
         trust[l] = static_cast<float>(1.0 / (1.0 + q * q));
       }
     }
@@ -257,8 +254,7 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
     ++used;
     observed[v] = observed_model_landmarks(links_, view.fit.landmarks, rigid ? std::span<const std::uint8_t>(rigid_)
                                                                              : std::span<const std::uint8_t>());
-    for (std::size_t l = 0; l < observed[v].weights.size(); ++l)
-      observed[v].weights[l] *= static_cast<float>(view.facing_weight) * (l < trust.size() ? trust[l] : 1.0f);
+    for (std::size_t l = 0; l < kModelLandmarks; ++l) observed[v].weights[l] *= static_cast<float>(view.facing_weight) * trust[l];
   }
   out.views_used = used;
   bool ok = false;

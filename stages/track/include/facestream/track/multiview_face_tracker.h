@@ -76,8 +76,9 @@ struct MultiViewTrackerConfig {
   /// fits the head pose alone (weights held) to the rigid landmarks, the
   /// others pose and weights jointly to all.
   int passes = 2;
-  /// multiview.rigid_landmarks: iBUG-68 landmarks that do not move with the
-  /// expression (eye corners, nose); the rigid pass fits the pose to them.
+  /// multiview.rigid_landmarks: iBUG-68 landmarks that move least with the
+  /// expression (eye corners, nose, mouth corners); the rigid pass fits the
+  /// pose to them, each weighed as rigid_expression_scale_m says.
   std::vector<int> rigid_landmarks{27, 33, 36, 39, 42, 45, 48, 54};
   /// multiview.rigid_expression_scale_m, metres, ≥ 0: in the rigid pass a
   /// rigid landmark counts 1 / (1 + (d / scale)²), d how far the weights the
