@@ -82,5 +82,7 @@ pipeline:
       regularization: 0.2         # Tikhonov weight on |w|^2, relative to the landmarks' data term, unitless
       sparsity: 0.0               # sparsity prior (L1 on w >= 0), a dead zone in weight units (configs/avatar-replay.yaml); off here: the per-camera IMM-58 landmarks are ~7x less accurate than the multi-view ones it was measured with
       temporal_smoothing: 0.3     # weight on |w - w_prev|^2, same units: trades jitter for lag
+      relaxed_min_weight: 0.0     # off: the relaxed refit (configs/avatar-replay.yaml) is measured on replayed rigs, not yet on live cameras
+      relaxed_penalty_scale: 1.0
       iterations: 20              # most alternations / LM iterations per frame
       tolerance: 0.0001           # stop when no weight moves more than this, unitless

@@ -627,6 +627,46 @@ TEST(ExpressionFitter, SparsityIsADeadZoneInWeightUnits) {
   EXPECT_GT(zero_sparse, 0.9 * 2 * 20 * 53);  // without: about half
 }
 
+// (6c) The relaxed refit: with strong penalties a shape seen noise-free is
+// shrunk well below its true weight (and the pose takes up some of it);
+// refitting the shapes at or above relaxed_min_weight with the penalties off
+// gives the true weight and pose back, while a free shape below the
+// threshold keeps exactly its penalised weight. At scale 1 the refit changes nothing.
+TEST(ExpressionFitter, RelaxedRefitUndoesThePenaltiesShrinkageOnTheShapesItKeeps) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  const MonoRig rig;
+  const Pose pose = rig.head(10, -5, 2);
+  constexpr std::size_t kOn = 7, kHeld = 30;  // the free shapes: true 0.6 and 0
+  std::vector<float> truth(53, 0.0f);
+  truth[kOn] = 0.6f;
+  std::vector<std::uint8_t> free(53, 0);
+  for (std::size_t k : {kOn, kHeld}) free[k] = 1;
+  std::mt19937 rng(13);
+  const Landmarks2d obs = observe_2d(model, truth, pose, rig.camera, 0.0, rng);
+  ExpressionFitter::Config penalised = exact_config();
+  penalised.regularization = 0.3;
+  penalised.sparsity = 0.1;
+  const auto fit_with = [&](double min_weight, double scale) {
+    ExpressionFitter::Config config = penalised;
+    config.relaxed_min_weight = min_weight;
+    config.relaxed_penalty_scale = scale;
+    ExpressionFitter fitter(model, config);
+    const ExpressionFitter::PoseGuess start{pose.R, pose.t};
+    ExpressionFitter::ViewFitOptions options;
+    options.start = &start;
+    options.free_shapes = free;
+    return fitter.fit_views(std::span(&obs, 1), std::span(&rig.camera, 1), options);
+  };
+  const ExpressionFit plain = fit_with(0.0, 1.0), relaxed = fit_with(0.2, 0.0), unchanged = fit_with(0.2, 1.0);
+  std::printf("true weight 0.6: penalised %.4f, relaxed %.4f\n", plain.weights[kOn], relaxed.weights[kOn]);
+  ASSERT_LT(plain.weights[kOn], 0.5);  // the premise: the penalties shrink it
+  EXPECT_NEAR(relaxed.weights[kOn], 0.6, 5e-3);
+  EXPECT_EQ(relaxed.weights[kHeld], plain.weights[kHeld]);
+  EXPECT_LT(rotation_error_deg(relaxed.head_R, pose.R), 0.01);
+  EXPECT_LT(glm::length(relaxed.head_t - pose.t), 1e-5);
+  for (std::size_t k = 0; k < 53; ++k) EXPECT_NEAR(unchanged.weights[k], plain.weights[k], 1e-6) << "shape " << k;
+}
+
 // (7) Observations no weight in [0, 1] can explain (true weights from −0.5 to
 // 1.5, heavy noise): every returned weight still lies in [0, 1].
 TEST(ExpressionFitter, BoundsAreNeverViolated) {
@@ -857,6 +897,14 @@ TEST(ExpressionFitter, ConfigFromYaml) {
   expect_error(ErrorCode::kConfig,
                [] { ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  tolerance: 0\n", "tol.yaml").child("fit")); },
                "fit.tolerance");
+  const auto relaxed = ExpressionFitter::Config::from_config(
+      ConfigNode::parse("fit:\n  relaxed_min_weight: 0.3\n  relaxed_penalty_scale: 0.25\n", "rx.yaml").child("fit"));
+  EXPECT_EQ(relaxed.relaxed_min_weight, 0.3);
+  EXPECT_EQ(relaxed.relaxed_penalty_scale, 0.25);
+  EXPECT_EQ(d.relaxed_min_weight, 0.0);  // off unless asked for
+  expect_error(ErrorCode::kConfig,
+               [] { ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  relaxed_penalty_scale: 2\n", "rs.yaml").child("fit")); },
+               "fit.relaxed_penalty_scale: must be in [0, 1]");
 }
 
 }  // namespace

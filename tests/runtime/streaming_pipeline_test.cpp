@@ -656,9 +656,12 @@ const std::vector<std::vector<cv::Mat>>& recording_frames() {
 }
 
 // The avatar config's multi-view tracker for `reader`'s cameras, fitting `aam_model`.
+// The tracker of the fixture's pipeline config for `reader`'s cameras, with
+// `aam_model`, `config` and the config's expression fit unless `fit` is given.
 std::unique_ptr<MultiViewFaceTracker> make_multiview_tracker(const SequenceReader& reader,
                                                              const std::filesystem::path& aam_model,
-                                                             const MultiViewTrackerConfig& config) {
+                                                             const MultiViewTrackerConfig& config,
+                                                             const std::optional<ExpressionFitter::Config>& fit_config = {}) {
   const PipelineFixture& fx = fixture();
   const AamSettings aam = AamSettings::load(fx.avatar.aam_config);
   IcAamFitter::Config fit = aam.fit;
@@ -667,7 +670,7 @@ std::unique_ptr<MultiViewFaceTracker> make_multiview_tracker(const SequenceReade
   std::vector<PinholeCamera> cameras;
   for (const SequenceCamera& c : reader.description().cameras) cameras.push_back(c.camera);
   return std::make_unique<MultiViewFaceTracker>(std::make_shared<const AamModel>(AamModel::load(aam_model)), fit,
-                                                aam.detect, face.landmark_model(), fx.avatar.avatar.fit, cameras,
+                                                aam.detect, face.landmark_model(), fit_config.value_or(fx.avatar.avatar.fit), cameras,
                                                 fx.avatar.avatar.ignore_ibug, config);
 }
 
@@ -1235,6 +1238,44 @@ RecordedClip& jaw_fixture() {
   return f;
 }
 
+// What a tracker makes of the jaw clip.
+struct JawClipRun {
+  double brows = 0;         // mean fitted browInnerUp, L and R, while the jaw is open (true jawOpen >= 0.2)
+  double rotation_deg = 0;  // mean head rotation error over the same frames
+  double jaw_error = 0;     // mean |fitted - true| jawOpen over them
+  int frames = 0;           // those frames
+  double neutral_max = 0;   // largest fitted weight on a tracked frame with every true weight below 0.05
+};
+
+JawClipRun track_jaw_clip(RecordedClip& jf, const MultiViewTrackerConfig& config, const ExpressionFitter::Config& fit) {
+  const std::vector<std::string>& names = jf.reader->description().ground_truth->expressions;
+  const auto index_of = [&](const char* name) {
+    return static_cast<std::size_t>(std::find(names.begin(), names.end(), name) - names.begin());
+  };
+  const std::size_t jaw = index_of("jawOpen"), brow_l = index_of("browInnerUp_L"), brow_r = index_of("browInnerUp_R");
+  EXPECT_LT(std::max({jaw, brow_l, brow_r}), names.size());
+  const auto tracker = make_multiview_tracker(*jf.reader, sweep_fixture().model, config, fit);
+  JawClipRun r;
+  for (std::uint64_t f = 0; f < jf.frames.size(); ++f) {
+    const MultiViewFrame m = tracker->track(jf.frames[f], f);
+    const FrameGroundTruth* gt = jf.reader->ground_truth_for(f);
+    if (!gt || !m.fitted()) continue;
+    if (std::all_of(gt->expression_weights.begin(), gt->expression_weights.end(), [](float w) { return w < 0.05f; }))
+      for (float w : m.weights) r.neutral_max = std::max(r.neutral_max, static_cast<double>(w));
+    if (gt->expression_weights[jaw] < 0.2f) continue;
+    EXPECT_EQ(gt->expression_weights[brow_l] + gt->expression_weights[brow_r], 0.0f) << "frame " << f;
+    r.brows += 0.5 * (m.weights[brow_l] + m.weights[brow_r]);
+    r.jaw_error += std::abs(m.weights[jaw] - gt->expression_weights[jaw]);
+    r.rotation_deg += rotation_between_deg(m.head_R, gt->head_R);
+    ++r.frames;
+  }
+  const double n = std::max(r.frames, 1);
+  r.brows /= n;
+  r.rotation_deg /= n;
+  r.jaw_error /= n;
+  return r;
+}
+
 // The opening jaw moves the mouth corners, two of the rigid landmarks, and
 // a frame's prediction knows only part of it. Counted fully in the rigid
 // pass, the corners tilt the head, and the joint pass, which keeps that
@@ -1246,40 +1287,10 @@ TEST(MultiViewTracker, AnOpeningJawDoesNotTiltTheHead) {
   if (!jf.ready) GTEST_SKIP() << jf.skip_reason;
   const MultiViewTrackerConfig shipped = render_model_tracker_config();
   ASSERT_GT(shipped.rigid_expression_scale_m, 0.0) << "the shipped config weighs the rigid landmarks";
-  const std::vector<std::string>& names = jf.reader->description().ground_truth->expressions;
-  const auto index_of = [&](const char* name) {
-    return static_cast<std::size_t>(std::find(names.begin(), names.end(), name) - names.begin());
-  };
-  const std::size_t jaw = index_of("jawOpen"), brow_l = index_of("browInnerUp_L"), brow_r = index_of("browInnerUp_R");
-  ASSERT_LT(std::max({jaw, brow_l, brow_r}), names.size());
-  struct Run {
-    double brows = 0;         // mean fitted browInnerUp, L and R, while the jaw is open
-    double rotation_deg = 0;  // mean head rotation error over the same frames
-    double jaw_error = 0;     // mean |fitted - true| jawOpen over them
-    int frames = 0;
-  };
-  const auto measure = [&](double scale_m) {
-    MultiViewTrackerConfig config = shipped;
-    config.rigid_expression_scale_m = scale_m;
-    const auto tracker = make_multiview_tracker(*jf.reader, sweep_fixture().model, config);
-    Run r;
-    for (std::uint64_t f = 0; f < jf.frames.size(); ++f) {
-      const MultiViewFrame m = tracker->track(jf.frames[f], f);
-      const FrameGroundTruth* gt = jf.reader->ground_truth_for(f);
-      if (!gt || !m.fitted() || gt->expression_weights[jaw] < 0.2f) continue;
-      EXPECT_EQ(gt->expression_weights[brow_l] + gt->expression_weights[brow_r], 0.0f) << "frame " << f;
-      r.brows += 0.5 * (m.weights[brow_l] + m.weights[brow_r]);
-      r.jaw_error += std::abs(m.weights[jaw] - gt->expression_weights[jaw]);
-      r.rotation_deg += rotation_between_deg(m.head_R, gt->head_R);
-      ++r.frames;
-    }
-    const double n = std::max(r.frames, 1);
-    r.brows /= n;
-    r.rotation_deg /= n;
-    r.jaw_error /= n;
-    return r;
-  };
-  const Run full = measure(0.0), weighed = measure(shipped.rigid_expression_scale_m);
+  MultiViewTrackerConfig full_config = shipped;
+  full_config.rigid_expression_scale_m = 0.0;
+  const ExpressionFitter::Config& fit = fixture().avatar.avatar.fit;
+  const JawClipRun full = track_jaw_clip(jf, full_config, fit), weighed = track_jaw_clip(jf, shipped, fit);
   std::printf("while the jaw is open (%d frames), rigid landmarks weighed by the predicted expression / counted fully: "
               "brows %.3f / %.3f, rotation error %.2f / %.2f deg, jawOpen error %.3f / %.3f\n",
               weighed.frames, weighed.brows, full.brows, weighed.rotation_deg, full.rotation_deg, weighed.jaw_error,
@@ -1287,6 +1298,28 @@ TEST(MultiViewTracker, AnOpeningJawDoesNotTiltTheHead) {
   ASSERT_GE(weighed.frames, 20);
   EXPECT_LT(weighed.rotation_deg, full.rotation_deg);
   EXPECT_LT(weighed.jaw_error, full.jaw_error);
+}
+
+// configs/avatar-replay.yaml's expression fit, priors and all, shrinks an
+// open jaw below its true weight; its relaxed refit fits the shapes the
+// priors let move again with a quarter of the priors on them, and the jaw
+// opens closer to its truth while the still face before it stays still.
+TEST(MultiViewTracker, TheRelaxedRefitOpensTheJawCloserToItsTrueWeight) {
+  RecordedClip& jf = jaw_fixture();
+  if (!jf.ready) GTEST_SKIP() << jf.skip_reason;
+  const ExpressionFitter::Config shipped = fixture().multiview_fit;
+  ASSERT_GT(shipped.relaxed_min_weight, 0.0) << "configs/avatar-replay.yaml relaxes";
+  ExpressionFitter::Config penalised = shipped;
+  penalised.relaxed_min_weight = 0.0;
+  const MultiViewTrackerConfig config = render_model_tracker_config();
+  const JawClipRun plain = track_jaw_clip(jf, config, penalised), relaxed = track_jaw_clip(jf, config, shipped);
+  std::printf("while the jaw is open (%d frames), relaxed refit / none: jawOpen error %.3f / %.3f, brows %.3f / %.3f, "
+              "rotation error %.2f / %.2f deg; still face, largest weight %.3f / %.3f\n",
+              relaxed.frames, relaxed.jaw_error, plain.jaw_error, relaxed.brows, plain.brows, relaxed.rotation_deg,
+              plain.rotation_deg, relaxed.neutral_max, plain.neutral_max);
+  ASSERT_GE(relaxed.frames, 20);
+  EXPECT_LT(relaxed.jaw_error, plain.jaw_error);
+  EXPECT_LE(relaxed.neutral_max, plain.neutral_max + 0.02);
 }
 
 }  // namespace

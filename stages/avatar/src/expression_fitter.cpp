@@ -162,6 +162,12 @@ ExpressionFitter::Config ExpressionFitter::Config::from_config(const ConfigNode&
   avatar_fit.read("sparsity", c.sparsity);
   avatar_fit.read("iterations", c.iterations);
   avatar_fit.read("tolerance", c.tolerance);
+  avatar_fit.read("relaxed_min_weight", c.relaxed_min_weight);
+  avatar_fit.read("relaxed_penalty_scale", c.relaxed_penalty_scale);
+  if (!(c.relaxed_min_weight >= 0.0 && c.relaxed_min_weight <= 1.0))
+    avatar_fit.fail("relaxed_min_weight", fmt::format("must be in [0, 1], got {}", c.relaxed_min_weight));
+  if (!(c.relaxed_penalty_scale >= 0.0 && c.relaxed_penalty_scale <= 1.0))
+    avatar_fit.fail("relaxed_penalty_scale", fmt::format("must be in [0, 1], got {}", c.relaxed_penalty_scale));
   for (auto [key, v] : {std::pair{"regularization", c.regularization}, std::pair{"temporal_smoothing", c.temporal_smoothing}})
     if (!(v >= 0.0) || !std::isfinite(v)) avatar_fit.fail(key, fmt::format("must be a finite value >= 0, got {}", v));
   if (!(c.sparsity >= 0.0 && c.sparsity <= 1.0))
@@ -187,6 +193,11 @@ ExpressionFitter::ExpressionFitter(LandmarkBlendshapeModel model, const Config& 
   if (config_.iterations < 1) precondition_failed("ExpressionFitter: iterations must be >= 1, got {}", config_.iterations);
   if (!(config_.tolerance > 0.0) || !std::isfinite(config_.tolerance))
     precondition_failed("ExpressionFitter: tolerance must be finite and > 0, got {}", config_.tolerance);
+  if (!(config_.relaxed_min_weight >= 0.0 && config_.relaxed_min_weight <= 1.0))
+    precondition_failed("ExpressionFitter: relaxed_min_weight must be in [0, 1], got {}", config_.relaxed_min_weight);
+  if (!(config_.relaxed_penalty_scale >= 0.0 && config_.relaxed_penalty_scale <= 1.0))
+    precondition_failed("ExpressionFitter: relaxed_penalty_scale must be in [0, 1], got {}",
+                        config_.relaxed_penalty_scale);
 
   const std::size_t L = model_.neutral.size(), K = model_.deltas.size();
   if (L < static_cast<std::size_t>(kMinValidLandmarks))
@@ -544,12 +555,16 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
   s2 = K > 0 ? s2 / static_cast<double>(K) : 0.0;
   if (!(s2 > 0.0)) s2 = 1.0;
   const bool smooth = previous_.has_value() && config_.temporal_smoothing > 0.0;
-  const double lambda = config_.regularization * s2;
+  std::vector<double> lambda(K, config_.regularization * s2);  // per shape: the relaxed refit lowers some
   const double lambda_t = smooth ? config_.temporal_smoothing * s2 : 0.0;
+  // The relaxed refit (Config::relaxed_min_weight) holds the shapes off its
+  // support.
+  std::vector<std::uint8_t> frozen(K, 0);
+  const auto held = [&](std::size_t k) { return fixed(k) || frozen[k] != 0; };
   const auto penalty = [&](const std::vector<double>& weights) {
     double p = 0.0;
     for (std::size_t k = 0; k < K; ++k)
-      p += lambda * weights[k] * weights[k] + lambda_t * (weights[k] - w_prev[k]) * (weights[k] - w_prev[k]) +
+      p += lambda[k] * weights[k] * weights[k] + lambda_t * (weights[k] - w_prev[k]) * (weights[k] - w_prev[k]) +
            lambda_1[k] * weights[k];
     return p;
   };
@@ -559,92 +574,118 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
   std::vector<double> w_try(K);
   double mu = 1e-3;  // Marquardt damping, relative to the Hessian's diagonal
   ExpressionFit fit;
-  for (int it = 1; it <= config_.iterations; ++it) {
-    fit.iterations = it;
-    // Gauss–Newton model: ½δᵀHδ + gᵀδ with H = JᵀCJ + penalties' curvature.
-    std::fill(hessian.begin(), hessian.end(), 0.0);
-    std::fill(gradient.begin(), gradient.end(), 0.0);
-    for (std::size_t row = 0; row < rows; ++row) {
-      const double cl = c[row / 2];
-      if (cl == 0.0) continue;
-      const double* j = &jac[row * n];
-      for (std::size_t a = 0; a < n; ++a) {
-        if (j[a] == 0.0) continue;
-        const double v = cl * j[a];
-        gradient[a] += v * r[row];
-        for (std::size_t b = 0; b <= a; ++b) hessian[a * n + b] += v * j[b];
+  // Levenberg–Marquardt from (R, t, w) under the current penalties.
+  const auto descend = [&] {
+    fit.converged = false;
+    for (int it = 1; it <= config_.iterations; ++it) {
+      ++fit.iterations;
+      // Gauss–Newton model: ½δᵀHδ + gᵀδ with H = JᵀCJ + penalties' curvature.
+      std::fill(hessian.begin(), hessian.end(), 0.0);
+      std::fill(gradient.begin(), gradient.end(), 0.0);
+      for (std::size_t row = 0; row < rows; ++row) {
+        const double cl = c[row / 2];
+        if (cl == 0.0) continue;
+        const double* j = &jac[row * n];
+        for (std::size_t a = 0; a < n; ++a) {
+          if (j[a] == 0.0) continue;
+          const double v = cl * j[a];
+          gradient[a] += v * r[row];
+          for (std::size_t b = 0; b <= a; ++b) hessian[a * n + b] += v * j[b];
+        }
       }
-    }
-    for (std::size_t k = 0; k < K; ++k) {
-      hessian[(6 + k) * n + 6 + k] += lambda + lambda_t + kRidgeRel * s2;
-      gradient[6 + k] += lambda * w[k] + lambda_t * (w[k] - w_prev[k]) + 0.5 * lambda_1[k];  // half the objective's gradient, as the rest
-    }
-    for (std::size_t a = 0; a < n; ++a)
-      for (std::size_t b = 0; b < a; ++b) hessian[b * n + a] = hessian[a * n + b];
-    double max_diag = 0.0;
-    for (std::size_t a = 0; a < n; ++a) max_diag = std::max(max_diag, hessian[a * n + a]);
-
-    bool stop = false;
-    while (true) {
-      // Damped, bounded step: minimise ½δᵀ(H + μ·diag H)δ + gᵀδ subject to
-      // 0 ≤ w + δ_w ≤ 1, exactly; the diagonal is floored so an unobserved
-      // weight is still damped.
-      damped = hessian;
-      for (std::size_t a = 0; a < n; ++a) damped[a * n + a] += mu * std::max(hessian[a * n + a], 1e-12 * max_diag);
       for (std::size_t k = 0; k < K; ++k) {
-        lo[6 + k] = fixed(k) ? 0.0 : -w[k];
-        hi[6 + k] = fixed(k) ? 0.0 : 1.0 - w[k];
+        hessian[(6 + k) * n + 6 + k] += lambda[k] + lambda_t + kRidgeRel * s2;
+        gradient[6 + k] += lambda[k] * w[k] + lambda_t * (w[k] - w_prev[k]) + 0.5 * lambda_1[k];  // half the objective's gradient, as the rest
       }
-      for (std::size_t a = 0; a < 6; ++a) {
-        lo[a] = options.weights_only ? 0.0 : -kInf;
-        hi[a] = options.weights_only ? 0.0 : kInf;
-      }
-      for (std::size_t a = 0; a < n; ++a) neg_gradient[a] = -gradient[a];  // b of ½δᵀAδ − bᵀδ
-      std::fill(delta.begin(), delta.end(), 0.0);
-      if (!solve_box_qp(damped, neg_gradient, lo, hi, delta, static_cast<int>(10 * n + 10)).positive_definite)
-        fail(ErrorCode::kFit, "fit_2d: the damped normal equations are singular (landmarks nearly collinear?)");
+      for (std::size_t a = 0; a < n; ++a)
+        for (std::size_t b = 0; b < a; ++b) hessian[b * n + a] = hessian[a * n + b];
+      double max_diag = 0.0;
+      for (std::size_t a = 0; a < n; ++a) max_diag = std::max(max_diag, hessian[a * n + a]);
 
-      const glm::dvec3 dr{delta[0], delta[1], delta[2]}, dt{delta[3], delta[4], delta[5]};
-      const glm::dmat3 R_try = rotation_exp(dr) * R;
-      const glm::dvec3 t_try = t + dt;
-      for (std::size_t k = 0; k < K; ++k) w_try[k] = std::clamp(w[k] + delta[6 + k], 0.0, 1.0);
-      evaluate_model(w_try);
-      const double cost_try = linearise(R_try, t_try, false) + penalty(w_try);
-      if (cost_try < cost) {
-        const double depth = glm::length(cameras.front().R * t + cameras.front().t);
-        double weight_step = 0.0;
-        for (std::size_t k = 0; k < K; ++k) weight_step = std::max(weight_step, std::abs(w_try[k] - w[k]));
-        R = R_try;
-        t = t_try;
-        w = w_try;
-        cost = cost_try;
-        data_cost = linearise(R, t, true);  // x already holds x(w)
-        mu = std::max(mu / 3.0, 1e-12);
-        fit.converged = weight_step <= config_.tolerance && glm::length(dr) <= config_.tolerance &&
-                        glm::length(dt) <= config_.tolerance * depth;
-        break;
+      bool stop = false;
+      while (true) {
+        // Damped, bounded step: minimise ½δᵀ(H + μ·diag H)δ + gᵀδ subject to
+        // 0 ≤ w + δ_w ≤ 1, exactly; the diagonal is floored so an unobserved
+        // weight is still damped.
+        damped = hessian;
+        for (std::size_t a = 0; a < n; ++a) damped[a * n + a] += mu * std::max(hessian[a * n + a], 1e-12 * max_diag);
+        for (std::size_t k = 0; k < K; ++k) {
+          lo[6 + k] = held(k) ? 0.0 : -w[k];
+          hi[6 + k] = held(k) ? 0.0 : 1.0 - w[k];
+        }
+        for (std::size_t a = 0; a < 6; ++a) {
+          lo[a] = options.weights_only ? 0.0 : -kInf;
+          hi[a] = options.weights_only ? 0.0 : kInf;
+        }
+        for (std::size_t a = 0; a < n; ++a) neg_gradient[a] = -gradient[a];  // b of ½δᵀAδ − bᵀδ
+        std::fill(delta.begin(), delta.end(), 0.0);
+        if (!solve_box_qp(damped, neg_gradient, lo, hi, delta, static_cast<int>(10 * n + 10)).positive_definite)
+          fail(ErrorCode::kFit, "fit_2d: the damped normal equations are singular (landmarks nearly collinear?)");
+
+        const glm::dvec3 dr{delta[0], delta[1], delta[2]}, dt{delta[3], delta[4], delta[5]};
+        const glm::dmat3 R_try = rotation_exp(dr) * R;
+        const glm::dvec3 t_try = t + dt;
+        for (std::size_t k = 0; k < K; ++k) w_try[k] = std::clamp(w[k] + delta[6 + k], 0.0, 1.0);
+        evaluate_model(w_try);
+        const double cost_try = linearise(R_try, t_try, false) + penalty(w_try);
+        if (cost_try < cost) {
+          const double depth = glm::length(cameras.front().R * t + cameras.front().t);
+          double weight_step = 0.0;
+          for (std::size_t k = 0; k < K; ++k) weight_step = std::max(weight_step, std::abs(w_try[k] - w[k]));
+          R = R_try;
+          t = t_try;
+          w = w_try;
+          cost = cost_try;
+          data_cost = linearise(R, t, true);  // x already holds x(w)
+          mu = std::max(mu / 3.0, 1e-12);
+          fit.converged = weight_step <= config_.tolerance && glm::length(dr) <= config_.tolerance &&
+                          glm::length(dt) <= config_.tolerance * depth;
+          break;
+        }
+        evaluate_model(w);  // back to x(w) for the next try
+        // Predicted decrease of the undamped model, −(gᵀδ + ½δᵀHδ): when even
+        // that is lost in rounding we are at the minimum.
+        double predicted = 0.0;
+        for (std::size_t a = 0; a < n; ++a) {
+          double hd = 0.0;
+          for (std::size_t b = 0; b < n; ++b) hd += hessian[a * n + b] * delta[b];
+          predicted -= gradient[a] * delta[a] + 0.5 * delta[a] * hd;
+        }
+        if (cost == 0.0 || predicted <= 1e-15 * cost) {
+          fit.converged = true;
+          stop = true;
+          break;
+        }
+        mu *= 4.0;
+        if (mu > 1e12) {  // no descent within any trust region: keep the best point
+          stop = true;
+          break;
+        }
       }
-      evaluate_model(w);  // back to x(w) for the next try
-      // Predicted decrease of the undamped model, −(gᵀδ + ½δᵀHδ): when even
-      // that is lost in rounding we are at the minimum.
-      double predicted = 0.0;
-      for (std::size_t a = 0; a < n; ++a) {
-        double hd = 0.0;
-        for (std::size_t b = 0; b < n; ++b) hd += hessian[a * n + b] * delta[b];
-        predicted -= gradient[a] * delta[a] + 0.5 * delta[a] * hd;
-      }
-      if (cost == 0.0 || predicted <= 1e-15 * cost) {
-        fit.converged = true;
-        stop = true;
-        break;
-      }
-      mu *= 4.0;
-      if (mu > 1e12) {  // no descent within any trust region: keep the best point
-        stop = true;
-        break;
-      }
+      if (fit.converged || stop) break;
     }
-    if (fit.converged || stop) break;
+  };
+  descend();
+  // Relaxed refit (Meinshausen, "Relaxed Lasso", CSDA 2007): the penalties
+  // chose which shapes move; refitted with the penalties lowered on those
+  // shapes alone (the others held, the pose as free as it was), the shapes'
+  // amplitudes are no longer shrunk by them.
+  if (config_.relaxed_min_weight > 0.0 && !options.pose_only) {
+    bool any = false;
+    for (std::size_t k = 0; k < K; ++k) {
+      frozen[k] = fixed(k) || w[k] < config_.relaxed_min_weight ? 1 : 0;
+      any = any || frozen[k] == 0;
+    }
+    if (any) {
+      for (std::size_t k = 0; k < K; ++k) {
+        if (frozen[k] != 0) continue;
+        lambda[k] *= config_.relaxed_penalty_scale;
+        lambda_1[k] *= config_.relaxed_penalty_scale;
+      }
+      cost = data_cost + penalty(w);
+      mu = 1e-3;
+      descend();
+    }
   }
 
   double sum_c = 0.0;

@@ -27,6 +27,9 @@
 // landmarks show less than λ₁/2 of its full motion stays at 0, and one that
 // shows more is lowered by λ₁/2. Noise on a still face then leaves the
 // weights at 0 rather than shrinking every true expression towards 0.
+// fit_views can then refit the shapes the penalties let move with less of
+// the penalties on them (Config::relaxed_min_weight, a relaxed lasso), so
+// the priors choose which shapes move and the landmarks how far.
 //
 // Two inputs, two methods:
 //  * fit_3d: landmarks triangulated in world coordinates (multi-camera).
@@ -176,6 +179,17 @@ class ExpressionFitter {
     /// radians and translates by at most this fraction of the head's distance
     /// from the camera. Weights are dimensionless in [0, 1].
     double tolerance = 1e-4;
+    /// avatar.fit.relaxed_min_weight: fit_views only, weight units, [0, 1]
+    /// (0: off). After the fit, the shapes at or above this weight are
+    /// fitted again from it, the other weights held and the pose as free as
+    /// before, with the Tikhonov and sparsity terms scaled by
+    /// relaxed_penalty_scale on them (the relaxed lasso, Meinshausen 2007):
+    /// the penalties pick which shapes move, and no longer shrink how far.
+    /// Temporal smoothing is kept. pose_only fits skip it.
+    double relaxed_min_weight = 0.0;
+    /// avatar.fit.relaxed_penalty_scale: the fraction of λ and λ₁ the
+    /// relaxed refit keeps, [0, 1] (1: the refit changes nothing).
+    double relaxed_penalty_scale = 1.0;
     // Bounds are fixed: every weight lies in [0, 1] (ARKit's range).
 
     /// Reads an `avatar.fit`-style mapping (the node itself, not its parent).
