@@ -31,6 +31,7 @@
 #include "facestream/avatar/deformable_face.h"
 #include "facestream/runtime/tracking_accuracy.h"
 #include "facestream/track/multiview_face_tracker.h"
+#include "../avatar/head_rotation.h"
 #include "../gpu/private_xvfb.h"
 #include "facestream/replay/aam_training_renders.h"
 #include "facestream/replay/sequence_reader.h"
@@ -655,9 +656,9 @@ const std::vector<std::vector<cv::Mat>>& recording_frames() {
   return frames;
 }
 
-// The avatar config's multi-view tracker for `reader`'s cameras, fitting `aam_model`.
-// The tracker of the fixture's pipeline config for `reader`'s cameras, with
-// `aam_model`, `config` and the config's expression fit unless `fit` is given.
+// The avatar config's multi-view tracker for `reader`'s cameras, fitting
+// `aam_model` with `config`, and with the config's expression fit unless
+// `fit_config` is given.
 std::unique_ptr<MultiViewFaceTracker> make_multiview_tracker(const SequenceReader& reader,
                                                              const std::filesystem::path& aam_model,
                                                              const MultiViewTrackerConfig& config,
@@ -692,12 +693,6 @@ struct TrackedError {
     return v[v.size() / 2];
   }
 };
-
-// The angle of the rotation between two head orientations, degrees.
-double rotation_between_deg(const glm::dmat3& a, const glm::dmat3& b) {
-  const glm::dmat3 d = glm::transpose(a) * b;
-  return std::acos(std::clamp((d[0][0] + d[1][1] + d[2][2] - 1.0) / 2.0, -1.0, 1.0)) * 180.0 / 3.14159265358979;
-}
 
 double frame_error(const MultiViewFrame& r, const FrameGroundTruth& gt, std::size_t c) {
   if (!r.fitted() || r.views[c].model_px.size() != 68) return std::numeric_limits<double>::quiet_NaN();
@@ -910,7 +905,7 @@ TEST(MultiViewTracker, TheNeutralCalibrationMovesTheModelToWhereTheAamsSeeTheNeu
           ++views;
         }
       for (float w : frames[f].weights) n.max_off_weight = std::max(n.max_off_weight, static_cast<double>(w));
-      rotation.push_back(rotation_between_deg(frames[f].head_R, gt->head_R));
+      rotation.push_back(test::rotation_error_deg(frames[f].head_R, gt->head_R));
     }
     EXPECT_GT(views, 4) << "later neutral frames with used views";
     n.disagreement_px /= std::max(views, 1);
@@ -1190,7 +1185,7 @@ TEST(MultiViewTracker, HoldsAYawSweepFromFrontalTo40Degrees) {
       }
       if (n) band.landmark_px.push_back(sum / n);
     }
-    const double deg = rotation_between_deg(r.head_R, gt->head_R);
+    const double deg = test::rotation_error_deg(r.head_R, gt->head_R);
     band.rotation_deg.push_back(deg);
     all_rotation.push_back(deg);
   }
@@ -1253,9 +1248,12 @@ JawClipRun track_jaw_clip(RecordedClip& jf, const MultiViewTrackerConfig& config
     return static_cast<std::size_t>(std::find(names.begin(), names.end(), name) - names.begin());
   };
   const std::size_t jaw = index_of("jawOpen"), brow_l = index_of("browInnerUp_L"), brow_r = index_of("browInnerUp_R");
-  EXPECT_LT(std::max({jaw, brow_l, brow_r}), names.size());
-  const auto tracker = make_multiview_tracker(*jf.reader, sweep_fixture().model, config, fit);
   JawClipRun r;
+  if (std::max({jaw, brow_l, brow_r}) >= names.size()) {
+    ADD_FAILURE() << "the jaw clip's truth lacks jawOpen or browInnerUp_L/_R";
+    return r;  // no frames: the callers' frame-count assertion stops them
+  }
+  const auto tracker = make_multiview_tracker(*jf.reader, sweep_fixture().model, config, fit);
   for (std::uint64_t f = 0; f < jf.frames.size(); ++f) {
     const MultiViewFrame m = tracker->track(jf.frames[f], f);
     const FrameGroundTruth* gt = jf.reader->ground_truth_for(f);
@@ -1266,7 +1264,7 @@ JawClipRun track_jaw_clip(RecordedClip& jf, const MultiViewTrackerConfig& config
     EXPECT_EQ(gt->expression_weights[brow_l] + gt->expression_weights[brow_r], 0.0f) << "frame " << f;
     r.brows += 0.5 * (m.weights[brow_l] + m.weights[brow_r]);
     r.jaw_error += std::abs(m.weights[jaw] - gt->expression_weights[jaw]);
-    r.rotation_deg += rotation_between_deg(m.head_R, gt->head_R);
+    r.rotation_deg += test::rotation_error_deg(m.head_R, gt->head_R);
     ++r.frames;
   }
   const double n = std::max(r.frames, 1);

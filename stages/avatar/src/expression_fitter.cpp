@@ -557,10 +557,10 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
   const bool smooth = previous_.has_value() && config_.temporal_smoothing > 0.0;
   std::vector<double> lambda(K, config_.regularization * s2);  // per shape: the relaxed refit lowers some
   const double lambda_t = smooth ? config_.temporal_smoothing * s2 : 0.0;
-  // The relaxed refit (Config::relaxed_min_weight) holds the shapes off its
-  // support.
-  std::vector<std::uint8_t> frozen(K, 0);
-  const auto held = [&](std::size_t k) { return fixed(k) || frozen[k] != 0; };
+  // The weights a step may not move: the fixed ones, and in the relaxed
+  // refit (Config::relaxed_min_weight) also those off its support.
+  std::vector<std::uint8_t> held(K);
+  for (std::size_t k = 0; k < K; ++k) held[k] = fixed(k) ? 1 : 0;
   const auto penalty = [&](const std::vector<double>& weights) {
     double p = 0.0;
     for (std::size_t k = 0; k < K; ++k)
@@ -610,8 +610,8 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
         damped = hessian;
         for (std::size_t a = 0; a < n; ++a) damped[a * n + a] += mu * std::max(hessian[a * n + a], 1e-12 * max_diag);
         for (std::size_t k = 0; k < K; ++k) {
-          lo[6 + k] = held(k) ? 0.0 : -w[k];
-          hi[6 + k] = held(k) ? 0.0 : 1.0 - w[k];
+          lo[6 + k] = held[k] ? 0.0 : -w[k];
+          hi[6 + k] = held[k] ? 0.0 : 1.0 - w[k];
         }
         for (std::size_t a = 0; a < 6; ++a) {
           lo[a] = options.weights_only ? 0.0 : -kInf;
@@ -673,12 +673,12 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
   if (config_.relaxed_min_weight > 0.0 && !options.pose_only) {
     bool any = false;
     for (std::size_t k = 0; k < K; ++k) {
-      frozen[k] = fixed(k) || w[k] < config_.relaxed_min_weight ? 1 : 0;
-      any = any || frozen[k] == 0;
+      if (w[k] < config_.relaxed_min_weight) held[k] = 1;
+      any = any || held[k] == 0;
     }
     if (any) {
       for (std::size_t k = 0; k < K; ++k) {
-        if (frozen[k] != 0) continue;
+        if (held[k]) continue;
         lambda[k] *= config_.relaxed_penalty_scale;
         lambda_1[k] *= config_.relaxed_penalty_scale;
       }

@@ -27,7 +27,7 @@
 // landmarks show less than λ₁/2 of its full motion stays at 0, and one that
 // shows more is lowered by λ₁/2. Noise on a still face then leaves the
 // weights at 0 rather than shrinking every true expression towards 0.
-// fit_views can then refit the shapes the penalties let move with less of
+// fit_2d and fit_views can then refit the shapes the penalties let move with less of
 // the penalties on them (Config::relaxed_min_weight, a relaxed lasso), so
 // the priors choose which shapes move and the landmarks how far.
 //
@@ -179,8 +179,8 @@ class ExpressionFitter {
     /// radians and translates by at most this fraction of the head's distance
     /// from the camera. Weights are dimensionless in [0, 1].
     double tolerance = 1e-4;
-    /// avatar.fit.relaxed_min_weight: fit_views only, weight units, [0, 1]
-    /// (0: off). After the fit, the shapes at or above this weight are
+    /// avatar.fit.relaxed_min_weight: fit_2d and fit_views (fit_3d ignores
+    /// it), weight units, [0, 1] (0: off). After the fit, the shapes at or above this weight are
     /// fitted again from it, the other weights held and the pose as free as
     /// before, with the Tikhonov and sparsity terms scaled by
     /// relaxed_penalty_scale on them (the relaxed lasso, Meinshausen 2007):
