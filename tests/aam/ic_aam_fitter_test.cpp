@@ -3,6 +3,8 @@
 
 #include <algorithm>
 #include <cstdio>
+#include <limits>
+#include <stdexcept>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -110,6 +112,35 @@ TEST(IcAamFitter, APriorAtTheStartKeepsAShapeThatThePriorAtTheMeanShrinks) {
               error_mean, distance_mean, error_start, distance_start, distance_truth);
   EXPECT_LT(error_start, error_mean);
   EXPECT_GT(distance_start, distance_mean);
+}
+
+// AamShapeConstraint::prior_scale: 1 is the trained prior exactly, and a
+// negative or NaN scale is a precondition error. (What a weaker prior does
+// is measured where it is used: on IMM's own unseen faces, with no 3D face
+// to tie them, a tenth of the prior lets the generic model drift, 6.8 ->
+// 8.3 px from a half-expressed start; MultiViewTracker's joint passes keep
+// their AAMs on the 3D face.)
+TEST(IcAamFitter, ThePriorScaleIsOneAsTrainedAndMustBeNonNegative) {
+  const auto imm = FACESTREAM_REQUIRE_DATASET("imm");
+  const auto images = test::load_imm(imm, 1, 3, {1, 2, 6});
+  AamTrainingConfig c;
+  c.levels = 1;
+  c.mean_shape_width_px = 40;
+  auto model = std::make_shared<const AamModel>(train_aam(test::as_training(images), c));
+  const IcAamFitter fitter(model, IcAamFitter::Config{});
+  const test::ImmImage& im = images[0];
+  AamShapeConstraint constraint{im.truth, std::vector<float>(im.truth.size(), 0.2f)};
+  constraint.prior_at_start = true;
+  const AamFitResult trained = fitter.fit(im.gray, im.truth, -1, &constraint);
+  constraint.prior_scale = 1.0f;
+  const AamFitResult one = fitter.fit(im.gray, im.truth, -1, &constraint);
+  ASSERT_FALSE(trained.landmarks.empty());
+  EXPECT_EQ(trained.landmarks.x, one.landmarks.x);
+  EXPECT_EQ(trained.landmarks.y, one.landmarks.y);
+  constraint.prior_scale = -0.5f;
+  EXPECT_THROW(fitter.fit(im.gray, im.truth, -1, &constraint), std::invalid_argument);
+  constraint.prior_scale = std::numeric_limits<float>::quiet_NaN();
+  EXPECT_THROW(fitter.fit(im.gray, im.truth, -1, &constraint), std::invalid_argument);
 }
 
 TEST(IcAamFitter, EmptyOrGreyImageIsAFailedFitNotACrash) {

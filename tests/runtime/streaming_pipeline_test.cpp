@@ -1320,5 +1320,46 @@ TEST(MultiViewTracker, TheRelaxedRefitOpensTheJawCloserToItsTrueWeight) {
   EXPECT_LE(relaxed.neutral_max, plain.neutral_max + 0.02);
 }
 
+// multiview.joint_shape_prior_scale is read, defaults to the trained prior,
+// and a value outside [0, 1] is a config error naming the key.
+TEST(MultiViewTrackerConfig, ReadsTheJointPassesPriorScaleAndRejectsOneOutsideZeroToOne) {
+  const auto read = [](const char* value) {
+    const ConfigNode root = ConfigNode::parse(fmt::format("multiview:\n  joint_shape_prior_scale: {}\n", value), "p.yaml");
+    return MultiViewTrackerConfig::from_config(root.child("multiview"));
+  };
+  EXPECT_DOUBLE_EQ(read("0.25").joint_shape_prior_scale, 0.25);
+  EXPECT_DOUBLE_EQ(MultiViewTrackerConfig::from_config(ConfigNode::parse("multiview: {}\n", "p.yaml").child("multiview"))
+                       .joint_shape_prior_scale,
+                   1.0);
+  EXPECT_FACESTREAM_ERROR(read("1.5"), ErrorCode::kConfig, "joint_shape_prior_scale");
+  EXPECT_FACESTREAM_ERROR(read("-0.1"), ErrorCode::kConfig, "joint_shape_prior_scale");
+}
+
+// The joint passes' AAMs resume from the last pass's fits with their shape
+// prior at that start, which holds each view short of the expression the
+// image shows, and the 3D fit then reads less of it. With a tenth of the
+// prior there (configs/avatar-replay.yaml) the jaw opens a little further
+// (0.115 -> 0.112 of error here: the jaw is the best-seen shape). The gain is
+// on the subtler shapes that tools/demo's 400-render model sees and this
+// 60-render one hardly does (its brows reach 0.15 of 0.69 at any scale):
+// on the recordings, the 4-camera ring's goal shapes 0.64 -> 0.57 (README).
+TEST(MultiViewTracker, AWeakerShapePriorInTheJointPassesOpensTheJawFurther) {
+  RecordedClip& jf = jaw_fixture();
+  if (!jf.ready) GTEST_SKIP() << jf.skip_reason;
+  const MultiViewTrackerConfig shipped = render_model_tracker_config();
+  ASSERT_LT(shipped.joint_shape_prior_scale, 1.0) << "configs/avatar-replay.yaml weakens the joint passes' prior";
+  MultiViewTrackerConfig trained = shipped;
+  trained.joint_shape_prior_scale = 1.0;
+  const ExpressionFitter::Config& fit = fixture().multiview_fit;
+  const JawClipRun whole = track_jaw_clip(jf, trained, fit), weaker = track_jaw_clip(jf, shipped, fit);
+  std::printf("while the jaw is open (%d frames), joint passes' AAM prior x%.2f / x1: jawOpen error %.3f / %.3f, "
+              "rotation error %.2f / %.2f deg; still face, largest weight %.3f / %.3f\n",
+              weaker.frames, shipped.joint_shape_prior_scale, weaker.jaw_error, whole.jaw_error, weaker.rotation_deg,
+              whole.rotation_deg, weaker.neutral_max, whole.neutral_max);
+  ASSERT_GE(weaker.frames, 20);
+  EXPECT_LT(weaker.jaw_error, whole.jaw_error);
+  EXPECT_LE(weaker.neutral_max, whole.neutral_max + 0.02);
+}
+
 }  // namespace
 }  // namespace facestream

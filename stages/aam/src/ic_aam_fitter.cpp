@@ -84,6 +84,9 @@ AamFitResult IcAamFitter::fit(const cv::Mat& image, const Landmarks& initial, in
                      constraint->weight.size() != points))
     precondition_failed("IcAamFitter::fit: the constraint has {} targets and {} weights, the model {} points",
                         constraint->target.size(), constraint->weight.size(), points);
+  if (constraint && !(constraint->prior_scale >= 0.0f && std::isfinite(constraint->prior_scale)))
+    precondition_failed("IcAamFitter::fit: the constraint's prior_scale must be finite and >= 0, got {}",
+                        constraint->prior_scale);
   if (image.empty()) return {};
   return fit_gray(aam_detail::to_gray_u8(image), initial.interleaved(), start_level, constraint);
 }
@@ -151,6 +154,7 @@ AamFitResult IcAamFitter::fit_gray(const cv::Mat& gray, std::vector<float> shape
   };
   if (!project_onto_model(shape_xy)) return result;
   // The shape prior's centre in shape parameters (model units).
+  const float prior_scale = constraint ? constraint->prior_scale : 1.0f;
   const std::vector<float> prior_centre = constraint && constraint->prior_at_start ? params : std::vector<float>(n, 0.0f);
 
   // Projected-out residual RMS at `xy_crop`, appearance parameters into `lambda`
@@ -207,7 +211,7 @@ AamFitResult IcAamFitter::fit_gray(const cv::Mat& gray, std::vector<float> shape
         const float* g = level.prior_matrix.data() + j * k;
         float acc = 0;
         for (std::size_t i = 0; i < n; ++i) acc += g[4 + i] * (params[i] - prior_centre[i]);
-        dp[j] += acc * level.frame_scale;
+        dp[j] += acc * level.frame_scale * prior_scale;
       }
       // W(x; Δp)⁻¹ to first order moves the base vertices by −Σ Δp_j b_j.
       std::fill(delta.begin(), delta.end(), 0.0f);

@@ -66,6 +66,7 @@ MultiViewTrackerConfig MultiViewTrackerConfig::from_config(const ConfigNode& nod
   node.read("free_shapes", c.free_shapes);
   node.read("joint_pose", c.joint_pose);
   node.read("shape_prior_at_start", c.shape_prior_at_start);
+  node.read_in_range("joint_shape_prior_scale", c.joint_shape_prior_scale, ValueRange::closed(0.0, 1.0));
   node.read_in_range("neutral_calibration_frames", c.neutral_calibration_frames, ValueRange::at_least(0));
   node.read_in_range("neutral_calibration_max_offset_m", c.neutral_calibration_max_offset_m, ValueRange::above(0.0));
   node.read_in_range("neutral_calibration_ridge", c.neutral_calibration_ridge, ValueRange::above(0.0));
@@ -167,18 +168,19 @@ double MultiViewFaceTracker::disagreement(const Landmarks& aam, std::span<const 
 
 std::optional<AamFitResult> MultiViewFaceTracker::fit_to_projection(const cv::Mat& image, std::size_t v,
                                                                     std::span<const glm::dvec2> model_px,
-                                                                    const Landmarks* start, int start_level) const {
+                                                                    const Landmarks* start, int start_level, float prior_scale) const {
   Landmarks projected;
   if (!shape_from_projection(v, model_px, projected)) return std::nullopt;
   AamShapeConstraint constraint =
       tied_constraint(projected, aam_vertex_targets(links_, model_px), static_cast<float>(config_.constraint_weight));
   constraint.prior_at_start = config_.shape_prior_at_start;
+  constraint.prior_scale = prior_scale;
   return fitter_.fit(image, start ? *start : projected, start_level, config_.constraint_weight > 0 ? &constraint : nullptr);
 }
 
 void MultiViewFaceTracker::fit_views_from_projection(std::span<const cv::Mat> frames, MultiViewFrame& out,
                                                      const Pose& pose, std::span<const float> weights,
-                                                     int start_level, bool from_previous_fit) {
+                                                     int start_level, bool from_previous_fit, float prior_scale) {
   tbb::parallel_for(std::size_t{0}, cameras_.size(), [&](std::size_t v) {
     MultiViewView& view = out.views[v];
     if (v >= frames.size() || frames[v].empty()) {
@@ -198,7 +200,7 @@ void MultiViewFaceTracker::fit_views_from_projection(std::span<const cv::Mat> fr
     const bool resume = from_previous_fit && !view.fit.landmarks.empty() && view.outcome != MultiViewView::Outcome::kNoFrame &&
                         view.outcome != MultiViewView::Outcome::kOutside;
     std::optional<AamFitResult> fit =
-        fit_to_projection(frames[v], v, view.model_px, resume ? &view.fit.landmarks : nullptr, start_level);
+        fit_to_projection(frames[v], v, view.model_px, resume ? &view.fit.landmarks : nullptr, start_level, prior_scale);
     if (!fit) {
       view.outcome = MultiViewView::Outcome::kOutside;
       view.cpu_ns += thread_cpu_now_ns() - cpu0;
@@ -498,7 +500,7 @@ bool MultiViewFaceTracker::acquire(std::span<const cv::Mat> frames, MultiViewFra
   const std::vector<float> cold_weights = out.weights;
   const std::optional<ExpressionFit> cold = expression_.previous();
   MultiViewFrame kept = out;
-  fit_views_from_projection(frames, kept, cold_pose, cold_weights, 0, true);
+  fit_views_from_projection(frames, kept, cold_pose, cold_weights, 0, true, 1.0f);
   const bool kept_ok = fit_3d(kept, &cold_pose, false) && faces_a_used_camera({kept.head_R, kept.head_t});
   const std::optional<ExpressionFit> kept_fit = expression_.previous();
   expression_.set_previous(cold);
@@ -529,8 +531,12 @@ bool MultiViewFaceTracker::fit_passes(std::span<const cv::Mat> frames, MultiView
                                       std::vector<float>& weights, int first_level) {
   // Every pass's 3D fit keeps its temporal prior to the previous frame.
   const std::optional<ExpressionFit> previous_frame = expression_.previous();
+  // Only a prior at the start holds a shape short of its expression; one at
+  // the mean is what keeps a generic model from drifting.
+  const float joint_prior = config_.shape_prior_at_start ? static_cast<float>(config_.joint_shape_prior_scale) : 1.0f;
   for (int pass = 0; pass < config_.passes; ++pass) {
-    fit_views_from_projection(frames, out, pose, weights, pass == 0 ? first_level : 0, pass > 0);
+    fit_views_from_projection(frames, out, pose, weights, pass == 0 ? first_level : 0, pass > 0,
+                              pass > 0 ? joint_prior : 1.0f);
     expression_.set_previous(previous_frame);
     if (pass == 0 && config_.passes > 1 && previous_frame && weights.size() == previous_frame->weights.size()) {
       // The rigid pass holds the weights the frame starts from (the

@@ -80,6 +80,14 @@ struct AamShapeConstraint {
   /// expression towards neutral (rig-2cam: the fitted mouth widened by
   /// 49-54 % of a smile's true widening at the mean, 74-81 % at the start).
   bool prior_at_start = false;
+  /// Multiplies the shape prior's pull (its σ²Λ⁻¹·(p − p₀) term), ≥ 0 and
+  /// finite: 1 as trained, 0 none. The fit converges where the image's pull
+  /// meets the scaled prior's; each step keeps the trained prior's damping
+  /// (M = (H + σ²Λ⁻¹)⁻¹ is precomputed), so a value above 1 can overshoot.
+  /// A fit resuming from a constrained fit of the same frame needs less of
+  /// it: there the prior holds the shape where the last fit left it, and
+  /// shrinks what the image shows beyond.
+  float prior_scale = 1.0f;
 };
 
 class IcAamFitter {

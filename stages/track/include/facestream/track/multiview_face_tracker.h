@@ -99,6 +99,15 @@ struct MultiViewTrackerConfig {
   /// prior_at_start). Applies only with constraint_weight > 0: the
   /// constraint is what keeps the shape on a face.
   bool shape_prior_at_start = true;
+  /// multiview.joint_shape_prior_scale, [0, 1]: the AAM shape prior's pull
+  /// in the passes after the rigid one, as a fraction of the trained prior
+  /// (AamShapeConstraint::prior_scale); the rigid pass keeps it whole. Those
+  /// AAMs resume from the last pass's fits, where the prior only holds each
+  /// view's shape where it was, short of the expression the image shows;
+  /// the 2D+3D constraint already keeps it on a face. 1 leaves every pass
+  /// as trained. Applies only with shape_prior_at_start: a prior at the mean
+  /// shape is what keeps a generic model from drifting.
+  double joint_shape_prior_scale = 1.0;
   /// multiview.neutral_calibration_frames: the first this many tracked
   /// frames are taken to show the face neutral, and the model's neutral
   /// landmarks then move to where the AAMs placed them (per landmark, one 3D
@@ -313,12 +322,14 @@ class MultiViewFaceTracker {
   void calibrate_neutral(std::span<const cv::Mat> frames, const MultiViewFrame& out);
   /// Camera v's AAM fit of `image` under the 2D+3D constraint to
   /// `model_px` (the 3D face's landmarks there), from `start` (nullptr: the
-  /// projection itself) at levels start_level … 0; nullopt if too few tied
-  /// landmarks project into the image.
+  /// projection itself) at levels start_level … 0, the AAM's shape prior
+  /// scaled by `prior_scale`; nullopt if too few tied landmarks project into
+  /// the image.
   std::optional<AamFitResult> fit_to_projection(const cv::Mat& image, std::size_t v, std::span<const glm::dvec2> model_px,
-                                                const Landmarks* start, int start_level) const;
+                                                const Landmarks* start, int start_level, float prior_scale = 1.0f) const;
   void fit_views_from_projection(std::span<const cv::Mat> frames, MultiViewFrame& out, const Pose& pose,
-                                 std::span<const float> weights, int start_level, bool from_previous_fit);
+                                 std::span<const float> weights, int start_level, bool from_previous_fit,
+                                 float prior_scale);
   /// The staged fit of one frame from `pose` and `weights` (updated in
   /// place): per pass, every view's AAM under the constraint to the face's
   /// projection, then the 3D fit (the first pass rigid when there are
