@@ -114,6 +114,15 @@ TEST(IcAamFitter, APriorAtTheStartKeepsAShapeThatThePriorAtTheMeanShrinks) {
   EXPECT_GT(distance_start, distance_mean);
 }
 
+// A one-level model with a 40-px mean shape: trains in milliseconds, for
+// tests of the fitter's contract rather than its accuracy.
+std::shared_ptr<const AamModel> small_model(const std::vector<test::ImmImage>& images) {
+  AamTrainingConfig c;
+  c.levels = 1;
+  c.mean_shape_width_px = 40;
+  return std::make_shared<const AamModel>(train_aam(test::as_training(images), c));
+}
+
 // AamShapeConstraint::prior_scale: 1 is the trained prior exactly, and a
 // negative or NaN scale is a precondition error. (What a weaker prior does
 // is measured where it is used: on IMM's own unseen faces, with no 3D face
@@ -123,11 +132,7 @@ TEST(IcAamFitter, APriorAtTheStartKeepsAShapeThatThePriorAtTheMeanShrinks) {
 TEST(IcAamFitter, ThePriorScaleIsOneAsTrainedAndMustBeNonNegative) {
   const auto imm = FACESTREAM_REQUIRE_DATASET("imm");
   const auto images = test::load_imm(imm, 1, 3, {1, 2, 6});
-  AamTrainingConfig c;
-  c.levels = 1;
-  c.mean_shape_width_px = 40;
-  auto model = std::make_shared<const AamModel>(train_aam(test::as_training(images), c));
-  const IcAamFitter fitter(model, IcAamFitter::Config{});
+  const IcAamFitter fitter(small_model(images), IcAamFitter::Config{});
   const test::ImmImage& im = images[0];
   AamShapeConstraint constraint{im.truth, std::vector<float>(im.truth.size(), 0.2f)};
   constraint.prior_at_start = true;
@@ -146,11 +151,7 @@ TEST(IcAamFitter, ThePriorScaleIsOneAsTrainedAndMustBeNonNegative) {
 TEST(IcAamFitter, EmptyOrGreyImageIsAFailedFitNotACrash) {
   const auto imm = FACESTREAM_REQUIRE_DATASET("imm");
   const auto images = test::load_imm(imm, 1, 3, {1, 2, 6});
-  AamTrainingConfig c;
-  c.levels = 1;
-  c.mean_shape_width_px = 40;
-  auto model = std::make_shared<const AamModel>(train_aam(test::as_training(images), c));
-  const IcAamFitter fitter(model, IcAamFitter::Config{});
+  const IcAamFitter fitter(small_model(images), IcAamFitter::Config{});
   const AamFitResult empty = fitter.fit(cv::Mat(), images[0].truth);
   EXPECT_EQ(empty.status, AamFitStatus::kFailed);
   EXPECT_TRUE(empty.failed);

@@ -500,6 +500,8 @@ bool MultiViewFaceTracker::acquire(std::span<const cv::Mat> frames, MultiViewFra
   const std::vector<float> cold_weights = out.weights;
   const std::optional<ExpressionFit> cold = expression_.previous();
   MultiViewFrame kept = out;
+  // The trained prior here too, not joint_shape_prior_scale: these AAMs resume
+  // from unconstrained cold fits (the ring, fast: 0.567 against 0.578 scaled).
   fit_views_from_projection(frames, kept, cold_pose, cold_weights, 0, true, 1.0f);
   const bool kept_ok = fit_3d(kept, &cold_pose, false) && faces_a_used_camera({kept.head_R, kept.head_t});
   const std::optional<ExpressionFit> kept_fit = expression_.previous();
