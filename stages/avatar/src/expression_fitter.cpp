@@ -36,6 +36,9 @@ constexpr double kMinDepth = 1e-9;
 // λ = λ_t = 0 (such a weight then goes to 0), and is far too small to bias
 // an observed weight (1e-10 of a full shape's cost).
 constexpr double kRidgeRel = 1e-10;
+// The range of Config::relaxed_min_weight and relaxed_penalty_scale, for a
+// value from a file (Config::from_config) and one set in code (the constructor).
+const ValueRange kRelaxedRange = ValueRange::closed(0.0, 1.0);
 
 bool finite(const glm::dvec3& v) { return std::isfinite(v.x) && std::isfinite(v.y) && std::isfinite(v.z); }
 bool finite(const glm::dvec2& v) { return std::isfinite(v.x) && std::isfinite(v.y); }
@@ -162,12 +165,8 @@ ExpressionFitter::Config ExpressionFitter::Config::from_config(const ConfigNode&
   avatar_fit.read("sparsity", c.sparsity);
   avatar_fit.read("iterations", c.iterations);
   avatar_fit.read("tolerance", c.tolerance);
-  avatar_fit.read("relaxed_min_weight", c.relaxed_min_weight);
-  avatar_fit.read("relaxed_penalty_scale", c.relaxed_penalty_scale);
-  if (!(c.relaxed_min_weight >= 0.0 && c.relaxed_min_weight <= 1.0))
-    avatar_fit.fail("relaxed_min_weight", fmt::format("must be in [0, 1], got {}", c.relaxed_min_weight));
-  if (!(c.relaxed_penalty_scale >= 0.0 && c.relaxed_penalty_scale <= 1.0))
-    avatar_fit.fail("relaxed_penalty_scale", fmt::format("must be in [0, 1], got {}", c.relaxed_penalty_scale));
+  avatar_fit.read_in_range("relaxed_min_weight", c.relaxed_min_weight, kRelaxedRange);
+  avatar_fit.read_in_range("relaxed_penalty_scale", c.relaxed_penalty_scale, kRelaxedRange);
   for (auto [key, v] : {std::pair{"regularization", c.regularization}, std::pair{"temporal_smoothing", c.temporal_smoothing}})
     if (!(v >= 0.0) || !std::isfinite(v)) avatar_fit.fail(key, fmt::format("must be a finite value >= 0, got {}", v));
   if (!(c.sparsity >= 0.0 && c.sparsity <= 1.0))
@@ -193,11 +192,8 @@ ExpressionFitter::ExpressionFitter(LandmarkBlendshapeModel model, const Config& 
   if (config_.iterations < 1) precondition_failed("ExpressionFitter: iterations must be >= 1, got {}", config_.iterations);
   if (!(config_.tolerance > 0.0) || !std::isfinite(config_.tolerance))
     precondition_failed("ExpressionFitter: tolerance must be finite and > 0, got {}", config_.tolerance);
-  if (!(config_.relaxed_min_weight >= 0.0 && config_.relaxed_min_weight <= 1.0))
-    precondition_failed("ExpressionFitter: relaxed_min_weight must be in [0, 1], got {}", config_.relaxed_min_weight);
-  if (!(config_.relaxed_penalty_scale >= 0.0 && config_.relaxed_penalty_scale <= 1.0))
-    precondition_failed("ExpressionFitter: relaxed_penalty_scale must be in [0, 1], got {}",
-                        config_.relaxed_penalty_scale);
+  check_in_range("ExpressionFitter: relaxed_min_weight", config_.relaxed_min_weight, kRelaxedRange);
+  check_in_range("ExpressionFitter: relaxed_penalty_scale", config_.relaxed_penalty_scale, kRelaxedRange);
 
   const std::size_t L = model_.neutral.size(), K = model_.deltas.size();
   if (L < static_cast<std::size_t>(kMinValidLandmarks))
