@@ -667,6 +667,57 @@ TEST(ExpressionFitter, RelaxedRefitUndoesThePenaltiesShrinkageOnTheShapesItKeeps
   for (std::size_t k = 0; k < 53; ++k) EXPECT_NEAR(unchanged.weights[k], plain.weights[k], 1e-6) << "shape " << k;
 }
 
+// (6d) The output refit: with the relaxed refit keeping a quarter of the
+// penalties and a temporal prior towards a previous frame at 0, the fit
+// stays shrunk; output_weights, the support refitted with no priors at the
+// same (held) pose, gives the true weight back, while the fit and what the fitter
+// remembers (previous()) are exactly the fit without the output refit.
+// A frame in which no shape reaches relaxed_min_weight shows its weights.
+TEST(ExpressionFitter, OutputRefitShowsTheSupportUnshrunkAndRemembersTheShrunkFit) {
+  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  const MonoRig rig;
+  const Pose pose = rig.head(10, -5, 2);
+  constexpr std::size_t kOn = 7, kHeld = 30;  // the free shapes: true 0.6 and 0
+  std::vector<float> truth(53, 0.0f);
+  truth[kOn] = 0.6f;
+  std::vector<std::uint8_t> free(53, 0);
+  for (std::size_t k : {kOn, kHeld}) free[k] = 1;
+  std::mt19937 rng(13);
+  const Landmarks2d neutral_obs = observe_2d(model, std::vector<float>(53, 0.0f), pose, rig.camera, 0.0, rng);
+  const Landmarks2d obs = observe_2d(model, truth, pose, rig.camera, 0.0, rng);
+  ExpressionFitter::Config config = exact_config();
+  config.regularization = 0.3;
+  config.sparsity = 0.1;
+  config.temporal_smoothing = 0.5;
+  config.relaxed_min_weight = 0.1;
+  config.relaxed_penalty_scale = 0.25;
+  const auto two_frames = [&](double output_scale, ExpressionFit* first) {
+    ExpressionFitter::Config c = config;
+    c.output_prior_scale = output_scale;
+    ExpressionFitter fitter(model, c);
+    const ExpressionFitter::PoseGuess start{pose.R, pose.t};
+    ExpressionFitter::ViewFitOptions options;
+    options.start = &start;
+    options.weights_only = true;  // as the tracker's joint passes: the pose held at the start
+    options.free_shapes = free;
+    *first = fitter.fit_views(std::span(&neutral_obs, 1), std::span(&rig.camera, 1), options);
+    ExpressionFit second = fitter.fit_views(std::span(&obs, 1), std::span(&rig.camera, 1), options);
+    EXPECT_EQ(fitter.previous()->weights, second.weights);
+    return second;
+  };
+  ExpressionFit first_off, first_on;
+  const ExpressionFit off = two_frames(1.0, &first_off), on = two_frames(0.0, &first_on);
+  std::printf("true weight 0.6: fit %.4f, shown %.4f\n", on.weights[kOn], on.output_weights[kOn]);
+  ASSERT_LT(off.weights[kOn], 0.5);  // the premise: the priors shrink it
+  EXPECT_EQ(off.output_weights, off.weights);
+  EXPECT_EQ(on.weights, off.weights);  // the fit itself is untouched
+  EXPECT_EQ(on.head_R, off.head_R);
+  EXPECT_EQ(on.head_t, off.head_t);
+  EXPECT_NEAR(on.output_weights[kOn], 0.6, 5e-3);
+  EXPECT_EQ(on.output_weights[kHeld], on.weights[kHeld]);
+  EXPECT_EQ(first_on.output_weights, first_on.weights);  // the neutral frame: nothing reached the support
+}
+
 // (7) Observations no weight in [0, 1] can explain (true weights from −0.5 to
 // 1.5, heavy noise): every returned weight still lies in [0, 1].
 TEST(ExpressionFitter, BoundsAreNeverViolated) {
@@ -905,6 +956,13 @@ TEST(ExpressionFitter, ConfigFromYaml) {
   expect_error(ErrorCode::kConfig,
                [] { ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  relaxed_penalty_scale: 2\n", "rs.yaml").child("fit")); },
                "fit.relaxed_penalty_scale: must be in [0, 1]");
+  EXPECT_EQ(d.output_prior_scale, 1.0);  // off unless asked for
+  EXPECT_EQ(ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  output_prior_scale: 0\n", "op.yaml").child("fit"))
+                .output_prior_scale,
+            0.0);
+  expect_error(ErrorCode::kConfig,
+               [] { ExpressionFitter::Config::from_config(ConfigNode::parse("fit:\n  output_prior_scale: -0.5\n", "on.yaml").child("fit")); },
+               "fit.output_prior_scale: must be in [0, 1]");
 }
 
 }  // namespace

@@ -1327,6 +1327,24 @@ TEST(MultiViewTracker, TheRelaxedRefitOpensTheJawCloserToItsTrueWeight) {
   expect_jaw_read_closer("relaxed refit / none", track_jaw_clip(jf, config, shipped), track_jaw_clip(jf, config, penalised));
 }
 
+// configs/avatar-replay.yaml's output refit: the weights the tracker shows
+// are its relaxed refit's support refitted with none of the priors, while
+// the fit it starts the next frame from keeps them. The open jaw reads
+// closer to its truth, the still face before it stays still, and the pose,
+// which the output refit holds, is the same to the bit.
+TEST(MultiViewTracker, TheOutputRefitShowsTheOpenJawCloserAndLeavesThePoseAlone) {
+  RecordedClip& jf = jaw_fixture();
+  if (!jf.ready) GTEST_SKIP() << jf.skip_reason;
+  const ExpressionFitter::Config shipped = fixture().multiview_fit;
+  ASSERT_LT(shipped.output_prior_scale, 1.0) << "configs/avatar-replay.yaml refits the output";
+  ExpressionFitter::Config off = shipped;
+  off.output_prior_scale = 1.0;
+  const MultiViewTrackerConfig config = render_model_tracker_config();
+  const JawClipRun on_run = track_jaw_clip(jf, config, shipped), off_run = track_jaw_clip(jf, config, off);
+  expect_jaw_read_closer("output refit / none", on_run, off_run);
+  EXPECT_EQ(on_run.rotation_deg, off_run.rotation_deg);
+}
+
 // multiview.joint_shape_prior_scale is read, defaults to the trained prior,
 // and a value outside [0, 1] is a config error naming the key.
 TEST(MultiViewTrackerConfig, ReadsTheJointPassesPriorScaleAndRejectsOneOutsideZeroToOne) {
@@ -1386,8 +1404,9 @@ TEST(MultiViewTrackerConfig, ReadsTheWeakLandmarksAndRejectsBadOnes) {
 // that lowers every goal shape's error (rig-2cam 0.335 -> 0.311, the ring
 // 0.567 -> 0.547, README). The inner lips are also where an open jaw shows
 // most, yet at half weight the jaw is read better, not worse: on the jaw
-// clip its error while open goes 0.112 -> 0.103 (asserted lower), the
-// still face's largest weight 0.043 -> 0.048 (asserted within +0.02).
+// clip its error while open goes 0.103 -> 0.094 (asserted lower; 0.112 ->
+// 0.103 before the output refit), the still face's largest weight 0.043 ->
+// 0.048 (asserted within +0.02).
 TEST(MultiViewTracker, HalfWeightInnerLipsReadTheOpenJawCloser) {
   RecordedClip& jf = jaw_fixture();
   if (!jf.ready) GTEST_SKIP() << jf.skip_reason;

@@ -401,7 +401,7 @@ void HeadStage::process(Packet& p) {
     if (found) {
       if (const auto fit = fit_expression(p.frame)) {
         last_pose_ = RigidTransform{fit->head_R, fit->head_t};
-        last_expression_ = fit->weights;
+        last_expression_ = fit->output_weights;  // what to show (Config::output_prior_scale)
         p.frame.expression_fitted = true;
       }
     } else {

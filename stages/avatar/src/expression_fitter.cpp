@@ -36,7 +36,7 @@ constexpr double kMinDepth = 1e-9;
 // λ = λ_t = 0 (such a weight then goes to 0), and is far too small to bias
 // an observed weight (1e-10 of a full shape's cost).
 constexpr double kRidgeRel = 1e-10;
-// The range of Config::relaxed_min_weight and relaxed_penalty_scale, for a
+// The range of Config::relaxed_min_weight, relaxed_penalty_scale and output_prior_scale, for a
 // value from a file (Config::from_config) and one set in code (the constructor).
 const ValueRange kRelaxedRange = ValueRange::closed(0.0, 1.0);
 
@@ -167,6 +167,7 @@ ExpressionFitter::Config ExpressionFitter::Config::from_config(const ConfigNode&
   avatar_fit.read("tolerance", c.tolerance);
   avatar_fit.read_in_range("relaxed_min_weight", c.relaxed_min_weight, kRelaxedRange);
   avatar_fit.read_in_range("relaxed_penalty_scale", c.relaxed_penalty_scale, kRelaxedRange);
+  avatar_fit.read_in_range("output_prior_scale", c.output_prior_scale, kRelaxedRange);
   for (auto [key, v] : {std::pair{"regularization", c.regularization}, std::pair{"temporal_smoothing", c.temporal_smoothing}})
     if (!(v >= 0.0) || !std::isfinite(v)) avatar_fit.fail(key, fmt::format("must be a finite value >= 0, got {}", v));
   if (!(c.sparsity >= 0.0 && c.sparsity <= 1.0))
@@ -194,6 +195,7 @@ ExpressionFitter::ExpressionFitter(LandmarkBlendshapeModel model, const Config& 
     precondition_failed("ExpressionFitter: tolerance must be finite and > 0, got {}", config_.tolerance);
   check_in_range("ExpressionFitter: relaxed_min_weight", config_.relaxed_min_weight, kRelaxedRange);
   check_in_range("ExpressionFitter: relaxed_penalty_scale", config_.relaxed_penalty_scale, kRelaxedRange);
+  check_in_range("ExpressionFitter: output_prior_scale", config_.output_prior_scale, kRelaxedRange);
 
   const std::size_t L = model_.neutral.size(), K = model_.deltas.size();
   if (L < static_cast<std::size_t>(kMinValidLandmarks))
@@ -363,6 +365,7 @@ ExpressionFit ExpressionFitter::fit_3d(const Landmarks3d& observed) {
   fit.head_R = pose.R;
   fit.head_t = pose.t;
   fit.weights.assign(w.begin(), w.end());
+  fit.output_weights = fit.weights;
   fit.rms_residual = std::sqrt(sum_sq / sum_c);
   previous_ = fit;
   return fit;
@@ -552,7 +555,8 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
   if (!(s2 > 0.0)) s2 = 1.0;
   const bool smooth = previous_.has_value() && config_.temporal_smoothing > 0.0;
   std::vector<double> lambda(K, config_.regularization * s2);  // per shape: the relaxed refit lowers some
-  const double lambda_t = smooth ? config_.temporal_smoothing * s2 : 0.0;
+  // Per shape, as lambda: the output refit lowers some.
+  std::vector<double> lambda_t(K, smooth ? config_.temporal_smoothing * s2 : 0.0);
   // The weights a step may not move: the fixed ones, and in the relaxed
   // refit (Config::relaxed_min_weight) also those off its support.
   std::vector<std::uint8_t> held(K);
@@ -560,7 +564,7 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
   const auto penalty = [&](const std::vector<double>& weights) {
     double p = 0.0;
     for (std::size_t k = 0; k < K; ++k)
-      p += lambda[k] * weights[k] * weights[k] + lambda_t * (weights[k] - w_prev[k]) * (weights[k] - w_prev[k]) +
+      p += lambda[k] * weights[k] * weights[k] + lambda_t[k] * (weights[k] - w_prev[k]) * (weights[k] - w_prev[k]) +
            lambda_1[k] * weights[k];
     return p;
   };
@@ -569,6 +573,7 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
   std::vector<double> hessian(n * n), damped(n * n), gradient(n), neg_gradient(n), delta(n), lo(n, -kInf), hi(n, kInf);
   std::vector<double> w_try(K);
   double mu = 1e-3;  // Marquardt damping, relative to the Hessian's diagonal
+  bool hold_pose = options.weights_only;  // the output refit holds it too
   ExpressionFit fit;
   // Levenberg–Marquardt from (R, t, w) under the current penalties.
   const auto descend = [&] {
@@ -590,8 +595,8 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
         }
       }
       for (std::size_t k = 0; k < K; ++k) {
-        hessian[(6 + k) * n + 6 + k] += lambda[k] + lambda_t + kRidgeRel * s2;
-        gradient[6 + k] += lambda[k] * w[k] + lambda_t * (w[k] - w_prev[k]) + 0.5 * lambda_1[k];  // half the objective's gradient, as the rest
+        hessian[(6 + k) * n + 6 + k] += lambda[k] + lambda_t[k] + kRidgeRel * s2;
+        gradient[6 + k] += lambda[k] * w[k] + lambda_t[k] * (w[k] - w_prev[k]) + 0.5 * lambda_1[k];  // half the objective's gradient, as the rest
       }
       for (std::size_t a = 0; a < n; ++a)
         for (std::size_t b = 0; b < a; ++b) hessian[b * n + a] = hessian[a * n + b];
@@ -610,8 +615,8 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
           hi[6 + k] = held[k] ? 0.0 : 1.0 - w[k];
         }
         for (std::size_t a = 0; a < 6; ++a) {
-          lo[a] = options.weights_only ? 0.0 : -kInf;
-          hi[a] = options.weights_only ? 0.0 : kInf;
+          lo[a] = hold_pose ? 0.0 : -kInf;
+          hi[a] = hold_pose ? 0.0 : kInf;
         }
         for (std::size_t a = 0; a < n; ++a) neg_gradient[a] = -gradient[a];  // b of ½δᵀAδ − bᵀδ
         std::fill(delta.begin(), delta.end(), 0.0);
@@ -690,7 +695,28 @@ ExpressionFit ExpressionFitter::fit_views(std::span<const Landmarks2d> observed,
   fit.head_t = t;
   fit.weights.assign(w.begin(), w.end());
   fit.rms_residual = std::sqrt(data_cost / sum_c);
-  previous_ = fit;
+  fit.output_weights = fit.weights;
+  previous_ = fit;  // the fit with its priors: what the next frame starts from
+  // Output refit (Config::output_prior_scale): the support the relaxed
+  // refit moved, at its pose, with the priors lowered on it.
+  bool support = false;
+  for (std::size_t k = 0; k < K; ++k) support = support || held[k] == 0;
+  if (config_.output_prior_scale < 1.0 && config_.relaxed_min_weight > 0.0 && !options.pose_only && support) {
+    for (std::size_t k = 0; k < K; ++k) {
+      if (held[k]) continue;
+      lambda[k] *= config_.output_prior_scale;
+      lambda_1[k] *= config_.output_prior_scale;
+      lambda_t[k] *= config_.output_prior_scale;
+    }
+    hold_pose = true;
+    cost = data_cost + penalty(w);
+    mu = 1e-3;
+    descend();
+    const int iterations = fit.iterations;  // the work done, this refit's included
+    fit = *previous_;
+    fit.iterations = iterations;
+    fit.output_weights.assign(w.begin(), w.end());
+  }
   return fit;
 }
 

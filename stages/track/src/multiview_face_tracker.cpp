@@ -123,6 +123,7 @@ void MultiViewFaceTracker::reset() {
   before_last_.reset();
   previous_index_.reset();
   weights_.clear();
+  shown_weights_.clear();
   coasted_ = 0;
   expression_.reset();
   check_ = {};  // a check of the face forgotten here would judge the next one (waits for it to finish)
@@ -284,7 +285,8 @@ bool MultiViewFaceTracker::fit_3d(MultiViewFrame& out, const Pose* start, bool r
       const ExpressionFit fit = expression_.fit_views(observed, mono_, options);
       out.head_R = fit.head_R;
       out.head_t = fit.head_t;
-      out.weights = fit.weights;
+      out.weights = fit.output_weights;
+      out.prior_weights = fit.weights;
       out.rms_px = fit.rms_residual;
       ok = true;
     } catch (const Error&) {
@@ -507,7 +509,7 @@ bool MultiViewFaceTracker::acquire(std::span<const cv::Mat> frames, MultiViewFra
   //    included (the first frame of a yaw sweep: 2.8 degrees off against
   //    8.6 the other way, 1.0-1.5 once tracking).
   const Pose cold_pose{out.head_R, out.head_t};
-  const std::vector<float> cold_weights = out.weights;
+  const std::vector<float> cold_weights = out.prior_weights;
   const std::optional<ExpressionFit> cold = expression_.previous();
   MultiViewFrame kept = out;
   // The trained prior here too, not joint_shape_prior_scale: these AAMs resume
@@ -521,7 +523,7 @@ bool MultiViewFaceTracker::acquire(std::span<const cv::Mat> frames, MultiViewFra
   const bool refined_ok = fit_passes(frames, out, pose, weights, 0) && faces_a_used_camera(pose);
   out.head_R = pose.R;
   out.head_t = pose.t;
-  out.weights = weights;
+  out.prior_weights = weights;  // out.weights: the last pass's, to show
   const auto mean_residual = [](const MultiViewFrame& f) {
     double sum = 0;
     int n = 0;
@@ -559,7 +561,7 @@ bool MultiViewFaceTracker::fit_passes(std::span<const cv::Mat> frames, MultiView
     }
     if (!fit_3d(out, &pose, pass == 0 && config_.passes > 1)) return pass > 0;
     pose = {out.head_R, out.head_t};
-    weights = out.weights;
+    weights = out.prior_weights;
   }
   return true;
 }
@@ -605,7 +607,7 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
     if (fitted) {
       out.head_R = pose.R;
       out.head_t = pose.t;
-      out.weights = weights;
+      out.prior_weights = weights;  // out.weights: the last pass's, to show
       out.state = MultiViewFrame::State::kTracking;
     } else {
       expression_.set_previous(previous_frame);
@@ -613,7 +615,8 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
         out.state = MultiViewFrame::State::kCoasting;
         out.head_R = predicted.R;
         out.head_t = predicted.t;
-        out.weights = weights_;
+        out.weights = shown_weights_;
+        out.prior_weights = weights_;
         for (std::size_t v = 0; v < cameras_.size(); ++v)
           if (out.views[v].outcome != MultiViewView::Outcome::kNoFrame) out.views[v].model_px = project_face(v, predicted, weights_);
         return out;
@@ -629,6 +632,7 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
       expression_.reset();
       out.state = MultiViewFrame::State::kLost;
       out.weights.clear();
+      out.prior_weights.clear();
       return out;
     }
     out.state = MultiViewFrame::State::kAcquired;
@@ -644,7 +648,8 @@ MultiViewFrame MultiViewFaceTracker::track(std::span<const cv::Mat> frames, std:
   }
   last_ = Pose{out.head_R, out.head_t};
   last_index_ = frame_index;
-  weights_ = out.weights;
+  weights_ = out.prior_weights;
+  shown_weights_ = out.weights;
   coasted_ = 0;
   if (calibrating() && out.state == MultiViewFrame::State::kTracking)
     calibrate_neutral(frames, out);

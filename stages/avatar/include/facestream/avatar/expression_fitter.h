@@ -29,7 +29,10 @@
 // weights at 0 rather than shrinking every true expression towards 0.
 // fit_2d and fit_views can then refit the shapes the penalties let move with less of
 // the penalties on them (Config::relaxed_min_weight, a relaxed lasso), so
-// the priors choose which shapes move and the landmarks how far.
+// the priors choose which shapes move and the landmarks how far; and the
+// weights to show can be that support fitted once more with less of every
+// prior still (Config::output_prior_scale), while the fit, which the next
+// frame starts from, keeps them.
 //
 // Two inputs, two methods:
 //  * fit_3d: landmarks triangulated in world coordinates (multi-camera).
@@ -135,6 +138,11 @@ struct ExpressionFit {
   glm::dmat3 head_R{1.0};      ///< model → world rotation: x_w = head_R·x_m + head_t
   glm::dvec3 head_t{0.0};      ///< model → world translation, metres
   std::vector<float> weights;  ///< K blendshape weights, each in [0, 1]
+  /// K weights to show (Config::output_prior_scale): `weights` refitted on
+  /// the relaxed refit's support with less of the priors, at the same pose.
+  /// Equal to `weights` when that is off, for fit_3d, for a pose_only fit
+  /// and when no shape reached relaxed_min_weight.
+  std::vector<float> output_weights;
   /// sqrt(Σ c_l‖r_l‖² / Σ c_l) over the landmarks with c_l > 0: metres for
   /// fit_3d, pixels for fit_2d (the data term only, no penalties).
   double rms_residual = 0.0;
@@ -190,6 +198,16 @@ class ExpressionFitter {
     /// avatar.fit.relaxed_penalty_scale: the fraction of λ and λ₁ the
     /// relaxed refit keeps, [0, 1] (1: the refit changes nothing).
     double relaxed_penalty_scale = 1.0;
+    /// avatar.fit.output_prior_scale: fit_2d and fit_views, [0, 1] (1:
+    /// off). After the relaxed refit, its support is fitted once more at
+    /// its pose, with this fraction of every prior on those shapes (the
+    /// Tikhonov, sparsity and temporal terms), into ExpressionFit::
+    /// output_weights: 0 is least squares on the support, the relaxed
+    /// lasso's estimate with φ = 0 (Meinshausen 2007). The fit itself, and
+    /// what the fitter remembers for the next frame, keeps the priors: a
+    /// tracker that starts its next frame from the shrunk weights stays as
+    /// stable as before, and only what it shows loses the shrinkage.
+    double output_prior_scale = 1.0;
     // Bounds are fixed: every weight lies in [0, 1] (ARKit's range).
 
     /// Reads an `avatar.fit`-style mapping (the node itself, not its parent).

@@ -268,7 +268,11 @@ struct MultiViewFrame {
   std::size_t views_used = 0;
   glm::dmat3 head_R{1.0};                ///< model → world (kTracking, kAcquired, kCoasting)
   glm::dvec3 head_t{0.0};
-  std::vector<float> weights;            ///< K expression weights (the last fitted ones while coasting)
+  std::vector<float> weights;            ///< K expression weights to show: the fitter's output_weights (the last ones while coasting)
+  /// K weights as the 3D fit's priors leave them, shrunk: what the next
+  /// frame starts from (ExpressionFitter::Config::output_prior_scale says
+  /// why the two differ); equal to `weights` when that is off.
+  std::vector<float> prior_weights;
   double rms_px = 0.0;                   ///< reprojection RMS of the 3D fit over the used views
   std::int64_t fit_3d_cpu_ns = 0;        ///< thread CPU time of the 3D fits
   bool fitted() const { return state == State::kTracking || state == State::kAcquired; }
@@ -416,7 +420,8 @@ class MultiViewFaceTracker {
   std::uint64_t last_step_ = 1;      ///< frames between before_last_ and last_
   std::uint64_t verified_index_ = 0; ///< frame of the last detection check (or acquisition)
   std::optional<std::uint64_t> previous_index_;
-  std::vector<float> weights_;       ///< the last fitted weights
+  std::vector<float> weights_;       ///< the last fitted weights, with their priors (MultiViewFrame::prior_weights)
+  std::vector<float> shown_weights_;  ///< the last shown ones (MultiViewFrame::weights), for coasting
   std::vector<float> weights_before_;  ///< the fit's before them (with before_last_)
   int coasted_ = 0;                  ///< frames since the last accepted fit
 };
