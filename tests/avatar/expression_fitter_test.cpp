@@ -627,21 +627,40 @@ TEST(ExpressionFitter, SparsityIsADeadZoneInWeightUnits) {
   EXPECT_GT(zero_sparse, 0.9 * 2 * 20 * 53);  // without: about half
 }
 
+// The relaxed and output refits' case: one camera, a turned head, two free
+// shapes, kOn at a true 0.6 and kHeld at 0, the other 51 held at 0.
+struct TwoFreeShapes {
+  static constexpr std::size_t kOn = 7, kHeld = 30;
+  LandmarkBlendshapeModel model = synthetic_model(53, 1);
+  MonoRig rig;
+  Pose pose = rig.head(10, -5, 2);
+  std::vector<float> truth = [] {
+    std::vector<float> t(53, 0.0f);
+    t[kOn] = 0.6f;
+    return t;
+  }();
+  std::vector<std::uint8_t> free = [] {
+    std::vector<std::uint8_t> f(53, 0);
+    f[kOn] = f[kHeld] = 1;
+    return f;
+  }();
+  std::mt19937 rng{13};
+};
+
 // (6c) The relaxed refit: with strong penalties a shape seen noise-free is
 // shrunk well below its true weight (and the pose takes up some of it);
 // refitting the shapes at or above relaxed_min_weight with the penalties off
 // gives the true weight and pose back, while a free shape below the
 // threshold keeps exactly its penalised weight. At scale 1 the refit changes nothing.
 TEST(ExpressionFitter, RelaxedRefitUndoesThePenaltiesShrinkageOnTheShapesItKeeps) {
-  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
-  const MonoRig rig;
-  const Pose pose = rig.head(10, -5, 2);
-  constexpr std::size_t kOn = 7, kHeld = 30;  // the free shapes: true 0.6 and 0
-  std::vector<float> truth(53, 0.0f);
-  truth[kOn] = 0.6f;
-  std::vector<std::uint8_t> free(53, 0);
-  for (std::size_t k : {kOn, kHeld}) free[k] = 1;
-  std::mt19937 rng(13);
+  TwoFreeShapes fixture;
+  const LandmarkBlendshapeModel& model = fixture.model;
+  const MonoRig& rig = fixture.rig;
+  const Pose& pose = fixture.pose;
+  const std::vector<float>& truth = fixture.truth;
+  const std::vector<std::uint8_t>& free = fixture.free;
+  constexpr std::size_t kOn = TwoFreeShapes::kOn, kHeld = TwoFreeShapes::kHeld;
+  std::mt19937& rng = fixture.rng;
   const Landmarks2d obs = observe_2d(model, truth, pose, rig.camera, 0.0, rng);
   ExpressionFitter::Config penalised = exact_config();
   penalised.regularization = 0.3;
@@ -674,15 +693,14 @@ TEST(ExpressionFitter, RelaxedRefitUndoesThePenaltiesShrinkageOnTheShapesItKeeps
 // remembers (previous()) are exactly the fit without the output refit.
 // A frame in which no shape reaches relaxed_min_weight shows its weights.
 TEST(ExpressionFitter, OutputRefitShowsTheSupportUnshrunkAndRemembersTheShrunkFit) {
-  const LandmarkBlendshapeModel model = synthetic_model(53, 1);
-  const MonoRig rig;
-  const Pose pose = rig.head(10, -5, 2);
-  constexpr std::size_t kOn = 7, kHeld = 30;  // the free shapes: true 0.6 and 0
-  std::vector<float> truth(53, 0.0f);
-  truth[kOn] = 0.6f;
-  std::vector<std::uint8_t> free(53, 0);
-  for (std::size_t k : {kOn, kHeld}) free[k] = 1;
-  std::mt19937 rng(13);
+  TwoFreeShapes fixture;
+  const LandmarkBlendshapeModel& model = fixture.model;
+  const MonoRig& rig = fixture.rig;
+  const Pose& pose = fixture.pose;
+  const std::vector<float>& truth = fixture.truth;
+  const std::vector<std::uint8_t>& free = fixture.free;
+  constexpr std::size_t kOn = TwoFreeShapes::kOn, kHeld = TwoFreeShapes::kHeld;
+  std::mt19937& rng = fixture.rng;
   const Landmarks2d neutral_obs = observe_2d(model, std::vector<float>(53, 0.0f), pose, rig.camera, 0.0, rng);
   const Landmarks2d obs = observe_2d(model, truth, pose, rig.camera, 0.0, rng);
   ExpressionFitter::Config config = exact_config();
