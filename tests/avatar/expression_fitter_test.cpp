@@ -653,15 +653,8 @@ struct TwoFreeShapes {
 // gives the true weight and pose back, while a free shape below the
 // threshold keeps exactly its penalised weight. At scale 1 the refit changes nothing.
 TEST(ExpressionFitter, RelaxedRefitUndoesThePenaltiesShrinkageOnTheShapesItKeeps) {
-  TwoFreeShapes fixture;
-  const LandmarkBlendshapeModel& model = fixture.model;
-  const MonoRig& rig = fixture.rig;
-  const Pose& pose = fixture.pose;
-  const std::vector<float>& truth = fixture.truth;
-  const std::vector<std::uint8_t>& free = fixture.free;
-  constexpr std::size_t kOn = TwoFreeShapes::kOn, kHeld = TwoFreeShapes::kHeld;
-  std::mt19937& rng = fixture.rng;
-  const Landmarks2d obs = observe_2d(model, truth, pose, rig.camera, 0.0, rng);
+  TwoFreeShapes f;
+  const Landmarks2d obs = observe_2d(f.model, f.truth, f.pose, f.rig.camera, 0.0, f.rng);
   ExpressionFitter::Config penalised = exact_config();
   penalised.regularization = 0.3;
   penalised.sparsity = 0.1;
@@ -669,20 +662,20 @@ TEST(ExpressionFitter, RelaxedRefitUndoesThePenaltiesShrinkageOnTheShapesItKeeps
     ExpressionFitter::Config config = penalised;
     config.relaxed_min_weight = min_weight;
     config.relaxed_penalty_scale = scale;
-    ExpressionFitter fitter(model, config);
-    const ExpressionFitter::PoseGuess start{pose.R, pose.t};
+    ExpressionFitter fitter(f.model, config);
+    const ExpressionFitter::PoseGuess start{f.pose.R, f.pose.t};
     ExpressionFitter::ViewFitOptions options;
     options.start = &start;
-    options.free_shapes = free;
-    return fitter.fit_views(std::span(&obs, 1), std::span(&rig.camera, 1), options);
+    options.free_shapes = f.free;
+    return fitter.fit_views(std::span(&obs, 1), std::span(&f.rig.camera, 1), options);
   };
   const ExpressionFit plain = fit_with(0.0, 1.0), relaxed = fit_with(0.2, 0.0), unchanged = fit_with(0.2, 1.0);
-  std::printf("true weight 0.6: penalised %.4f, relaxed %.4f\n", plain.weights[kOn], relaxed.weights[kOn]);
-  ASSERT_LT(plain.weights[kOn], 0.5);  // the premise: the penalties shrink it
-  EXPECT_NEAR(relaxed.weights[kOn], 0.6, 5e-3);
-  EXPECT_EQ(relaxed.weights[kHeld], plain.weights[kHeld]);
-  EXPECT_LT(rotation_error_deg(relaxed.head_R, pose.R), 0.01);
-  EXPECT_LT(glm::length(relaxed.head_t - pose.t), 1e-5);
+  std::printf("true weight 0.6: penalised %.4f, relaxed %.4f\n", plain.weights[TwoFreeShapes::kOn], relaxed.weights[TwoFreeShapes::kOn]);
+  ASSERT_LT(plain.weights[TwoFreeShapes::kOn], 0.5);  // the premise: the penalties shrink it
+  EXPECT_NEAR(relaxed.weights[TwoFreeShapes::kOn], 0.6, 5e-3);
+  EXPECT_EQ(relaxed.weights[TwoFreeShapes::kHeld], plain.weights[TwoFreeShapes::kHeld]);
+  EXPECT_LT(rotation_error_deg(relaxed.head_R, f.pose.R), 0.01);
+  EXPECT_LT(glm::length(relaxed.head_t - f.pose.t), 1e-5);
   for (std::size_t k = 0; k < 53; ++k) EXPECT_NEAR(unchanged.weights[k], plain.weights[k], 1e-6) << "shape " << k;
 }
 
@@ -693,16 +686,9 @@ TEST(ExpressionFitter, RelaxedRefitUndoesThePenaltiesShrinkageOnTheShapesItKeeps
 // remembers (previous()) are exactly the fit without the output refit.
 // A frame in which no shape reaches relaxed_min_weight shows its weights.
 TEST(ExpressionFitter, OutputRefitShowsTheSupportUnshrunkAndRemembersTheShrunkFit) {
-  TwoFreeShapes fixture;
-  const LandmarkBlendshapeModel& model = fixture.model;
-  const MonoRig& rig = fixture.rig;
-  const Pose& pose = fixture.pose;
-  const std::vector<float>& truth = fixture.truth;
-  const std::vector<std::uint8_t>& free = fixture.free;
-  constexpr std::size_t kOn = TwoFreeShapes::kOn, kHeld = TwoFreeShapes::kHeld;
-  std::mt19937& rng = fixture.rng;
-  const Landmarks2d neutral_obs = observe_2d(model, std::vector<float>(53, 0.0f), pose, rig.camera, 0.0, rng);
-  const Landmarks2d obs = observe_2d(model, truth, pose, rig.camera, 0.0, rng);
+  TwoFreeShapes f;
+  const Landmarks2d neutral_obs = observe_2d(f.model, std::vector<float>(53, 0.0f), f.pose, f.rig.camera, 0.0, f.rng);
+  const Landmarks2d obs = observe_2d(f.model, f.truth, f.pose, f.rig.camera, 0.0, f.rng);
   ExpressionFitter::Config config = exact_config();
   config.regularization = 0.3;
   config.sparsity = 0.1;
@@ -712,27 +698,27 @@ TEST(ExpressionFitter, OutputRefitShowsTheSupportUnshrunkAndRemembersTheShrunkFi
   const auto two_frames = [&](double output_scale, ExpressionFit* first) {
     ExpressionFitter::Config c = config;
     c.output_prior_scale = output_scale;
-    ExpressionFitter fitter(model, c);
-    const ExpressionFitter::PoseGuess start{pose.R, pose.t};
+    ExpressionFitter fitter(f.model, c);
+    const ExpressionFitter::PoseGuess start{f.pose.R, f.pose.t};
     ExpressionFitter::ViewFitOptions options;
     options.start = &start;
     options.weights_only = true;  // as the tracker's joint passes: the pose held at the start
-    options.free_shapes = free;
-    *first = fitter.fit_views(std::span(&neutral_obs, 1), std::span(&rig.camera, 1), options);
-    ExpressionFit second = fitter.fit_views(std::span(&obs, 1), std::span(&rig.camera, 1), options);
+    options.free_shapes = f.free;
+    *first = fitter.fit_views(std::span(&neutral_obs, 1), std::span(&f.rig.camera, 1), options);
+    ExpressionFit second = fitter.fit_views(std::span(&obs, 1), std::span(&f.rig.camera, 1), options);
     EXPECT_EQ(fitter.previous()->weights, second.weights);
     return second;
   };
   ExpressionFit first_off, first_on;
   const ExpressionFit off = two_frames(1.0, &first_off), on = two_frames(0.0, &first_on);
-  std::printf("true weight 0.6: fit %.4f, shown %.4f\n", on.weights[kOn], on.output_weights[kOn]);
-  ASSERT_LT(off.weights[kOn], 0.5);  // the premise: the priors shrink it
+  std::printf("true weight 0.6: fit %.4f, shown %.4f\n", on.weights[TwoFreeShapes::kOn], on.output_weights[TwoFreeShapes::kOn]);
+  ASSERT_LT(off.weights[TwoFreeShapes::kOn], 0.5);  // the premise: the priors shrink it
   EXPECT_EQ(off.output_weights, off.weights);
   EXPECT_EQ(on.weights, off.weights);  // the fit itself is untouched
   EXPECT_EQ(on.head_R, off.head_R);
   EXPECT_EQ(on.head_t, off.head_t);
-  EXPECT_NEAR(on.output_weights[kOn], 0.6, 5e-3);
-  EXPECT_EQ(on.output_weights[kHeld], on.weights[kHeld]);
+  EXPECT_NEAR(on.output_weights[TwoFreeShapes::kOn], 0.6, 5e-3);
+  EXPECT_EQ(on.output_weights[TwoFreeShapes::kHeld], on.weights[TwoFreeShapes::kHeld]);
   EXPECT_EQ(first_on.output_weights, first_on.weights);  // the neutral frame: nothing reached the support
 }
 
